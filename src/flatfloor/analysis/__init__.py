@@ -1,0 +1,1 @@
+"""Run folders, metrics, figures and reports: everything made from data after a run."""
