@@ -1,0 +1,47 @@
+"""Figures of merit of a tracking run, as in the paper's Table 2.
+
+Errors are means over the samples of the trajectory (``t0 <= t <= tf``), of the true
+state against the reference: ``e_x = mean |x - x_ref|``, ``e_y`` likewise,
+``e_xy = mean ||(x, y) - (x, y)_ref||`` (euclidean), ``e_theta`` the mean absolute
+wrapped angle error, in degrees.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["tracking_errors", "actuation_metrics"]
+
+
+def tracking_errors(t: np.ndarray, x_true: np.ndarray, x_ref: np.ndarray, t0: float, tf: float) -> dict[str, float]:
+    """Table 2 errors (m, deg) plus maxima and the estimate-free final error."""
+    mask = (t >= t0 - 1e-9) & (t <= tf + 1e-9)
+    if not np.any(mask):
+        raise ValueError(f"no samples between t0 = {t0} and tf = {tf}")
+    err = x_true[mask] - x_ref[mask]
+    dth = (err[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    exy = np.hypot(err[:, 0], err[:, 1])
+    return {
+        "e_x": float(np.mean(np.abs(err[:, 0]))),
+        "e_y": float(np.mean(np.abs(err[:, 1]))),
+        "e_xy": float(np.mean(exy)),
+        "e_theta_deg": float(np.degrees(np.mean(np.abs(dth)))),
+        "e_xy_max": float(np.max(exy)),
+        "e_theta_max_deg": float(np.degrees(np.max(np.abs(dth)))),
+        "e_xy_final": float(exy[-1]),
+    }
+
+
+def actuation_metrics(stats, duration: float) -> dict[str, float]:
+    """Valve openings per second, impulse (N s), wheel saturation and clipping time (s)."""
+    openings = np.asarray(stats.openings)
+    return {
+        "firings_per_s": float(openings.sum() / duration),
+        "openings": int(openings.sum()),
+        "impulse_Ns": float(stats.impulse),
+        "wheel_saturated_s": float(stats.wheel_saturated_s),
+        "wheel_torque_clipped_s": float(stats.wheel_torque_clipped_s),
+        "valve_violations": int(np.asarray(stats.valve_violations).sum()),
+    }

@@ -1,0 +1,143 @@
+"""Allocators: make a continuous input realisable by thrusters that can only push.
+
+A feedback law gives ``u = [tau, f_0, ...]`` whose thrusts may be negative or above
+``f_max``. Clipping them (:class:`ClipAllocator`, the paper's way) changes the force
+and torque the body receives. :class:`PairAllocator` instead keeps the body wrench the
+input asks for: it computes that wrench, solves for one signed force per
+counter-facing pair (least norm), and gives each sign to the thruster of the pair that
+pushes that way. When the wheel cannot deliver its share of torque (motor limit, or
+the wheel at its speed limit), the thrusters take it. :class:`NNLSAllocator` does the
+same for any layout, by non-negative least squares.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+
+from ..errors import ConfigError
+from ..platform import Platform
+from .options import make_config
+from .protocols import BuildContext, Estimate
+
+__all__ = ["ClipAllocator", "PairAllocator", "NNLSAllocator", "find_counter_facing_pairs"]
+
+
+class ClipAllocator:
+    """Clip every input to its bounds (thrust in ``[0, f_max]``, torque within limit)."""
+
+    def __init__(self, context: BuildContext, **options) -> None:
+        if options:
+            raise ConfigError(f"allocator 'clip' takes no options, got {sorted(options)}")
+        self.platform = context.platform
+
+    def reset(self) -> None:
+        pass
+
+    def allocate(self, u: np.ndarray, estimate: Estimate) -> np.ndarray:
+        return np.clip(u, self.platform.u_min, self.platform.u_max)
+
+
+def find_counter_facing_pairs(platform: Platform, tol: float = 1e-6) -> list[tuple[int, int]]:
+    """Pairs ``(i, j)`` of thrusters at the same mount pushing in opposite directions."""
+    pairs: list[tuple[int, int]] = []
+    used: set[int] = set()
+    for i, ti in enumerate(platform.thrusters):
+        if i in used:
+            continue
+        for j in range(i + 1, platform.n_thrusters):
+            tj = platform.thrusters[j]
+            if j in used:
+                continue
+            same_mount = math.dist(ti.position, tj.position) < tol
+            opposite = abs(ti.direction[0] + tj.direction[0]) < tol and abs(ti.direction[1] + tj.direction[1]) < tol
+            if same_mount and opposite:
+                pairs.append((i, j))
+                used.update((i, j))
+                break
+    return pairs
+
+
+@dataclass(frozen=True)
+class WheelShareConfig:
+    """How much torque the wheel keeps. ``speed_margin``: fraction of the speed limit
+    beyond which torque that would spin the wheel further goes to the thrusters."""
+
+    speed_margin: float = 0.9
+
+
+class _WrenchAllocator:
+    """Shared part: body wrench of the input, wheel share, then thrusters (subclass)."""
+
+    def __init__(self, context: BuildContext, options: dict, name: str) -> None:
+        self.config = make_config(WheelShareConfig, options, f"allocator '{name}'")
+        self.platform = context.platform
+        self._w_thr = np.ascontiguousarray(self.platform.wrench_matrix[:, 1:])
+        self._f_max = self.platform.thrust
+
+    def reset(self) -> None:
+        pass
+
+    def allocate(self, u: np.ndarray, estimate: Estimate) -> np.ndarray:
+        wheel = self.platform.wheel
+        tau = float(u[0])
+        tau_ok = min(max(tau, -wheel.max_torque), wheel.max_torque)
+        omega = float(estimate.x[6])
+        limit = self.config.speed_margin * wheel.max_speed
+        if (omega >= limit and tau_ok > 0) or (omega <= -limit and tau_ok < 0):
+            tau_ok = 0.0
+        body = self._w_thr @ u[1:]
+        # Body torque of the wheel is -tau: what the wheel does not deliver, thrusters do.
+        body[2] += tau_ok - tau
+        out = np.empty_like(u)
+        out[0] = tau_ok
+        out[1:] = self._thrusts(body)
+        return out
+
+    def _thrusts(self, body: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class PairAllocator(_WrenchAllocator):
+    """Least-norm signed force per counter-facing pair; needs a layout made of pairs."""
+
+    def __init__(self, context: BuildContext, **options) -> None:
+        super().__init__(context, options, "pairs")
+        pairs = find_counter_facing_pairs(self.platform)
+        if 2 * len(pairs) != self.platform.n_thrusters:
+            raise ConfigError(
+                "allocator 'pairs' needs every thruster in a counter-facing pair (same mount, opposite direction); "
+                f"found {len(pairs)} pairs for {self.platform.n_thrusters} thrusters: use allocator 'nnls'"
+            )
+        self._plus = np.array([i for i, _ in pairs])
+        self._minus = np.array([j for _, j in pairs])
+        pair_wrench = self._w_thr[:, self._plus]
+        if np.linalg.matrix_rank(pair_wrench) < 3:
+            raise ConfigError("allocator 'pairs': the thruster pairs cannot produce every body force and torque")
+        self._pinv = np.linalg.pinv(pair_wrench)
+        self._pair_max = np.minimum(self._f_max[self._plus], self._f_max[self._minus])
+
+    def _thrusts(self, body: np.ndarray) -> np.ndarray:
+        s = self._pinv @ body
+        over = np.max(np.abs(s) / self._pair_max)
+        if over > 1.0:  # keep the wrench's direction, shrink its size
+            s = s / over
+        f = np.zeros(self.platform.n_thrusters)
+        f[self._plus] = np.maximum(s, 0.0)
+        f[self._minus] = np.maximum(-s, 0.0)
+        return f
+
+
+class NNLSAllocator(_WrenchAllocator):
+    """Non-negative least squares for any thruster layout, then scaled to ``f_max``."""
+
+    def __init__(self, context: BuildContext, **options) -> None:
+        super().__init__(context, options, "nnls")
+
+    def _thrusts(self, body: np.ndarray) -> np.ndarray:
+        f, _ = scipy.optimize.nnls(self._w_thr, body)
+        over = np.max(f / self._f_max)
+        return f / over if over > 1.0 else f

@@ -1,0 +1,169 @@
+"""Time-varying LQR along a planned trajectory (the paper's tracker, after Tedrake's
+Underactuated Robotics), in discrete time at the controller rate.
+
+Offline, on the controller's grid ``t_k = t0 + k T``:
+
+1. linearise the model's own dynamics at the plan, ``A_k, B_k = df/dx, df/du``
+   (:meth:`flatfloor.Platform.jacobians`);
+2. discretise with a zero-order hold, ``[A_d B_d; 0 I] = expm([A B; 0 0] T)``;
+3. run the Riccati recursion backwards from the infinite-horizon solution at the end
+   of the plan, giving gains ``K_k``.
+
+Online: ``u = u_ref(t_k) - K_k (x_hat - x_ref(t_k))`` with the angle error wrapped,
+plus (optionally) the input that cancels the observer's estimate of the external
+wrench (the floor's push), distributed with the same input weights ``R``.
+Output is the continuous input, clipped to the model's bounds only if asked
+(``clip=True``); an allocator downstream usually makes it realisable.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ..errors import ConfigError
+from ..signals import NX, X
+from .options import make_config
+from .protocols import BuildContext, Estimate
+
+__all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "riccati_backward"]
+
+
+@dataclass(frozen=True)
+class TVLQRConfig:
+    """Settings of :class:`TVLQRController`.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Controller rate (Hz); must divide the plant rate.
+    Q : sequence of 7 floats
+        Diagonal state weights, ``[x, y, theta, xdot, ydot, thetadot, omega_rw]``
+        in 1/m^2, 1/rad^2, (s/m)^2, ...
+    R : sequence of nu floats, or one float
+        Diagonal input weights on ``[tau, f_0, ...]`` (1/(N m)^2, 1/N^2).
+    feedforward : bool
+        Add the plan's input ``u_ref`` (the paper does).
+    disturbance_feedforward : bool
+        Cancel the observer's estimated external wrench.
+    clip : bool
+        Clip the output to the model's input bounds (thrust in [0, f_max]).
+    """
+
+    rate_hz: float = 10.0
+    Q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.001)
+    R: tuple[float, ...] | float = 1.0
+    feedforward: bool = True
+    disturbance_feedforward: bool = False
+    clip: bool = False
+
+
+def discretize_zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation of ``xdot = A x + B u`` over ``period`` seconds."""
+    n, m = b.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n] = a
+    block[:n, n:] = b
+    e = scipy.linalg.expm(block * period)
+    return e[:n, :n], e[:n, n:]
+
+
+def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray) -> np.ndarray:
+    """Gains ``K_k`` (N, m, n) of the finite-horizon discrete LQR with stage cost
+    ``x'Qx + u'Ru`` and terminal cost ``x'P_final x``, for ``A_d, B_d`` of shape
+    (N, n, n), (N, n, m)."""
+    steps, n, m = b_d.shape
+    gains = np.empty((steps, m, n))
+    p = p_final
+    for k in range(steps - 1, -1, -1):
+        a, b = a_d[k], b_d[k]
+        pb = p @ b
+        gain = np.linalg.solve(r + b.T @ pb, pb.T @ a)
+        gains[k] = gain
+        p = q + a.T @ p @ (a - b @ gain)
+        p = 0.5 * (p + p.T)
+    return gains
+
+
+class TVLQRController:
+    """Discrete-time TVLQR tracking a :class:`~flatfloor.trajectory.Trajectory`.
+
+    Build with ``TVLQRController(context, **options)``; options are the fields of
+    :class:`TVLQRConfig`.
+    """
+
+    def __init__(self, context: BuildContext, **options) -> None:
+        self.config = make_config(TVLQRConfig, options, "controller")
+        self.platform = context.platform
+        self.rate_hz = self.config.rate_hz
+        nu = self.platform.nu
+        q = np.asarray(self.config.Q, dtype=float)
+        r = np.asarray(self.config.R, dtype=float)
+        if q.shape != (NX,) or np.any(q < 0):
+            raise ConfigError(f"controller.Q must list {NX} non-negative weights (state order), got {self.config.Q}")
+        r = np.full(nu, float(r)) if r.ndim == 0 else r
+        if r.shape != (nu,) or np.any(r <= 0):
+            raise ConfigError(f"controller.R must be one positive weight or {nu} (tau, f_0..), got {self.config.R}")
+        self._q = np.diag(q)
+        self._r = np.diag(r)
+        # Weighted least-norm input for a wanted body wrench: u = W_R w, W_R = R^-1 W' (W R^-1 W')^-1.
+        w = self.platform.wrench_matrix
+        r_inv = np.diag(1.0 / r)
+        self._wrench_to_input = r_inv @ w.T @ np.linalg.inv(w @ r_inv @ w.T)
+        self._period = 1.0 / self.rate_hz
+        self._t0 = 0.0
+        self._x_ref = np.zeros((1, NX))
+        self._u_ref = np.zeros((1, nu))
+        self._gains = np.zeros((1, nu, NX))
+
+    @property
+    def gains(self) -> np.ndarray:
+        """The gains ``K_k``, shape (N, nu, 7), on the controller grid."""
+        return self._gains
+
+    def reset(self, trajectory) -> None:
+        """Linearise along ``trajectory`` and compute the gains (offline)."""
+        period = self._period
+        steps = int(math.floor(trajectory.duration / period + 1e-9))
+        times = trajectory.t0 + period * np.arange(steps + 1)
+        x_ref, u_ref = trajectory.sample(times)
+        nu = self.platform.nu
+        a_d = np.empty((steps + 1, NX, NX))
+        b_d = np.empty((steps + 1, NX, nu))
+        for k in range(steps + 1):
+            a, b = self.platform.jacobians(x_ref[k], u_ref[k])
+            a_d[k], b_d[k] = discretize_zoh(a, b, period)
+        try:
+            p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], self._q, self._r)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise ConfigError(f"controller: no stabilising LQR at the end of the plan ({exc}); check Q and R") from exc
+        self._gains = riccati_backward(a_d, b_d, self._q, self._r, p_final)
+        self._t0 = trajectory.t0
+        self._x_ref = x_ref
+        self._u_ref = u_ref
+
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Reference state and input held on the controller grid at time ``t``."""
+        k = int(round((t - self._t0) * self.rate_hz))
+        k = min(max(k, 0), len(self._x_ref) - 1)
+        return self._x_ref[k], self._u_ref[k]
+
+    def command(self, t: float, estimate: Estimate) -> np.ndarray:
+        k = int(round((t - self._t0) * self.rate_hz))
+        k = min(max(k, 0), len(self._x_ref) - 1)
+        dx = estimate.x - self._x_ref[k]
+        dx[X.theta] = (dx[X.theta] + math.pi) % (2.0 * math.pi) - math.pi
+        u = -self._gains[k] @ dx
+        if self.config.feedforward:
+            u += self._u_ref[k]
+        if self.config.disturbance_feedforward:
+            d = estimate.disturbance
+            c, s = math.cos(estimate.x[X.theta]), math.sin(estimate.x[X.theta])
+            body = np.array([-(c * d[0] + s * d[1]), -(-s * d[0] + c * d[1]), -d[2]])
+            u += self._wrench_to_input @ body
+        if self.config.clip:
+            u = np.clip(u, self.platform.u_min, self.platform.u_max)
+        return u

@@ -1,0 +1,284 @@
+"""The plant: the true state of the platform on its floor, integrated at a fixed base step.
+
+Inputs are what the hardware takes: eight (or n) valve states and a wheel motor torque.
+The plant
+
+- integrates :func:`flatfloor.platform.rigid_body_rhs` with classical RK4 at the base
+  step ``dt`` (1 ms by default), inputs held over the step, the floor's push
+  re-evaluated at every RK4 stage from the air-bearing positions;
+- enforces the valves' minimum on and off times: a command that would switch a valve
+  too early is held until the switch is allowed, and counted as a violation;
+- clips the wheel torque to the motor's limit, and cuts it when the wheel is at its
+  speed limit and the torque would spin it further (a saturated wheel cannot spin up);
+- counts valve openings, impulse, and the time the wheel spent clipped or saturated.
+
+Time is counted in integer ticks of ``dt``. The loop over base steps runs in one
+numba-compiled kernel per call of :meth:`Plant.advance`, so the caller pays Python
+overhead once per control or measurement period, not once per millisecond.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from .errors import ConfigError
+from .floor import Floor, floor_wrench_at
+from .platform import Platform, rigid_body_rhs
+from .signals import NX
+
+__all__ = ["PlantConfig", "PlantStats", "Plant"]
+
+_rhs = numba.njit(cache=True)(rigid_body_rhs)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Settings of the plant.
+
+    Attributes
+    ----------
+    dt : float
+        Base integration step (s). 1 ms resolves the 100 ms minimum valve pulse to 1 %.
+    enforce_valve_timing : bool
+        Hold valves for their minimum on/off times (as the hardware driver does).
+    thrust_scale : tuple of float or None
+        Per-thruster factor on the nominal thrust (model error studies); None = all 1.
+    """
+
+    dt: float = 1e-3
+    enforce_valve_timing: bool = True
+    thrust_scale: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not (self.dt > 0 and math.isfinite(self.dt)):
+            raise ConfigError(f"plant.dt must be a positive step in s (e.g. 0.001), got {self.dt}")
+
+    @classmethod
+    def from_dict(cls, data: dict | None) -> "PlantConfig":
+        """Build from a config mapping; unknown keys are refused with the allowed list."""
+        data = dict(data or {})
+        allowed = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - allowed)
+        if unknown:
+            raise ConfigError(f"plant: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        if data.get("thrust_scale") is not None:
+            data["thrust_scale"] = tuple(float(v) for v in data["thrust_scale"])
+        return cls(**data)
+
+
+@dataclass
+class PlantStats:
+    """What the plant counted since :meth:`Plant.reset`.
+
+    Attributes
+    ----------
+    openings : (n,) int array
+        Valve openings (off -> on transitions) per thruster.
+    impulse : float
+        Total thruster impulse (N s), all thrusters.
+    valve_violations : (n,) int array
+        Valve commands (changes of the commanded state) that came before the valve had
+        been on / off for its minimum time, and were held back.
+    wheel_saturated_s : float
+        Time the wheel torque was cut because the wheel was at its speed limit (s).
+    wheel_torque_clipped_s : float
+        Time the commanded torque exceeded the motor limit and was clipped (s).
+    """
+
+    openings: np.ndarray
+    impulse: float = 0.0
+    valve_violations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    wheel_saturated_s: float = 0.0
+    wheel_torque_clipped_s: float = 0.0
+
+
+# Layout of the kernel's scratch counters (float64 array).
+_S_IMPULSE, _S_SAT_TICKS, _S_CLIP_TICKS = 0, 1, 2
+
+
+@numba.njit(cache=True)
+def _advance_kernel(
+    x, valve_on, last_switch, last_cmd, openings, violations, counters,
+    cmd, tau_cmd, n_steps, tick0, dt, min_on_ticks, min_off_ticks, enforce,
+    thrust, wrench, mass, body_inertia, wheel_inertia, max_torque, max_speed,
+    flat, heights, gx0, gy0, cell, bearings,
+):  # pragma: no cover - compiled
+    """Integrate ``n_steps`` RK4 steps in place; returns the floor wrench at the end."""
+    n = thrust.shape[0]
+    u = np.zeros(n + 1)
+    k = np.zeros((4, 7))
+    xs = np.empty(7)
+    # Torque limit: clip once per call (the command is held over the call).
+    tau = tau_cmd
+    clipped = False
+    if tau > max_torque:
+        tau = max_torque
+        clipped = True
+    elif tau < -max_torque:
+        tau = -max_torque
+        clipped = True
+    # A new command that conflicts with the dwell times counts as one violation.
+    for i in range(n):
+        if cmd[i] != last_cmd[i] and cmd[i] != valve_on[i]:
+            elapsed = tick0 - last_switch[i]
+            need = min_on_ticks if valve_on[i] else min_off_ticks
+            if enforce and elapsed < need:
+                violations[i] += 1
+        last_cmd[i] = cmd[i]
+    for s in range(n_steps):
+        tick = tick0 + s
+        for i in range(n):
+            if cmd[i] != valve_on[i]:
+                need = min_on_ticks if valve_on[i] else min_off_ticks
+                if (not enforce) or tick - last_switch[i] >= need:
+                    valve_on[i] = cmd[i]
+                    last_switch[i] = tick
+                    if valve_on[i]:
+                        openings[i] += 1
+            u[1 + i] = thrust[i] if valve_on[i] else 0.0
+            if valve_on[i]:
+                counters[_S_IMPULSE] += thrust[i] * dt
+        # A wheel at its speed limit cannot be spun further.
+        t_eff = tau
+        if (x[6] >= max_speed and tau > 0.0) or (x[6] <= -max_speed and tau < 0.0):
+            t_eff = 0.0
+            counters[_S_SAT_TICKS] += 1.0
+        if clipped:
+            counters[_S_CLIP_TICKS] += 1.0
+        u[0] = t_eff
+        for stage in range(4):
+            if stage == 0:
+                for j in range(7):
+                    xs[j] = x[j]
+            else:
+                h = dt if stage == 3 else 0.5 * dt
+                for j in range(7):
+                    xs[j] = x[j] + h * k[stage - 1, j]
+            fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, xs[0], xs[1], xs[2])
+            d = _rhs(xs, u, fx, fy, mz, math.sin(xs[2]), math.cos(xs[2]), wrench, mass, body_inertia, wheel_inertia)
+            for j in range(7):
+                k[stage, j] = d[j]
+        for j in range(7):
+            x[j] += dt / 6.0 * (k[0, j] + 2.0 * k[1, j] + 2.0 * k[2, j] + k[3, j])
+    return floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, x[0], x[1], x[2])
+
+
+class Plant:
+    """True-state simulation of a platform on a floor.
+
+    Parameters
+    ----------
+    platform : Platform
+    floor : Floor
+    config : PlantConfig
+
+    Notes
+    -----
+    Data in, data out: :meth:`advance` takes the valve states (n bools) and the wheel
+    torque (N m), holds them for ``n_steps`` base steps and returns the new state.
+    The theta state is not wrapped (it is continuous); wrap it where it is reported.
+    """
+
+    def __init__(self, platform: Platform, floor: Floor, config: PlantConfig | None = None) -> None:
+        self.platform = platform
+        self.floor = floor
+        self.config = config or PlantConfig()
+        n = platform.n_thrusters
+        scale = np.ones(n) if self.config.thrust_scale is None else np.asarray(self.config.thrust_scale, float)
+        if scale.shape != (n,):
+            raise ConfigError(f"plant.thrust_scale must list {n} factors (one per thruster), got {scale.size}")
+        self._thrust = platform.thrust * scale
+        dt = self.config.dt
+        self._min_on_ticks = int(round(platform.valves.min_on_time / dt))
+        self._min_off_ticks = int(round(platform.valves.min_off_time / dt))
+        self._floor_data = floor.kernel_data()
+        self._wrench = np.ascontiguousarray(platform.wrench_matrix)
+        self._bearings = np.ascontiguousarray(platform.bearing_positions)
+        self.reset(np.zeros(NX))
+
+    @property
+    def dt(self) -> float:
+        return self.config.dt
+
+    @property
+    def tick(self) -> int:
+        """Base steps since reset."""
+        return self._tick
+
+    @property
+    def time(self) -> float:
+        """Simulated time since reset (s), from the integer tick count."""
+        return self._tick * self.config.dt
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the true state (7,)."""
+        return self._x.copy()
+
+    @property
+    def valves(self) -> np.ndarray:
+        """Copy of the valve states actually applied (n bools)."""
+        return self._valve_on.copy()
+
+    @property
+    def floor_wrench(self) -> np.ndarray:
+        """Floor wrench ``[F_x, F_y, M_z]`` (N, N, N m) at the current state."""
+        return self._floor_wrench.copy()
+
+    def reset(self, x0: np.ndarray) -> np.ndarray:
+        """Start again from state ``x0`` (7,) at tick 0 with all valves closed."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (NX,) or not np.all(np.isfinite(x0)):
+            raise ConfigError(f"initial state must be 7 finite numbers [x, y, theta, xdot, ydot, thetadot, omega_rw], got {x0}")
+        n = self.platform.n_thrusters
+        self._x = x0.copy()
+        self._tick = 0
+        self._valve_on = np.zeros(n, dtype=np.bool_)
+        # Valves start as if closed long ago: they may open at once.
+        self._last_switch = np.full(n, -(10**9), dtype=np.int64)
+        self._last_cmd = np.zeros(n, dtype=np.bool_)
+        self._openings = np.zeros(n, dtype=np.int64)
+        self._violations = np.zeros(n, dtype=np.int64)
+        self._counters = np.zeros(3)
+        self._floor_wrench = self.floor.wrench(self._x, self.platform) if not self.floor.is_flat else np.zeros(3)
+        return self.state
+
+    def advance(self, valves: np.ndarray, tau: float, n_steps: int = 1) -> np.ndarray:
+        """Hold valve commands ``valves`` (n bools) and wheel torque ``tau`` (N m) for
+        ``n_steps`` base steps; returns the new true state (7,)."""
+        cmd = np.asarray(valves, dtype=np.bool_)
+        if cmd.shape != (self.platform.n_thrusters,):
+            raise ValueError(f"valves must be {self.platform.n_thrusters} booleans, got shape {cmd.shape}")
+        if n_steps < 1:
+            raise ValueError(f"n_steps must be at least 1, got {n_steps}")
+        p = self.platform
+        fw = _advance_kernel(
+            self._x, self._valve_on, self._last_switch, self._last_cmd, self._openings, self._violations, self._counters,
+            cmd, float(tau), int(n_steps), self._tick, self.config.dt, self._min_on_ticks, self._min_off_ticks,
+            self.config.enforce_valve_timing,
+            self._thrust, self._wrench, p.mass, p.body_inertia, p.wheel.inertia, p.wheel.max_torque,
+            p.wheel.max_speed, *self._floor_data, self._bearings,
+        )
+        self._tick += int(n_steps)
+        self._floor_wrench = np.array(fw)
+        if not np.all(np.isfinite(self._x)):
+            raise FloatingPointError(
+                f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {self._x}"
+            )
+        return self._x.copy()
+
+    @property
+    def stats(self) -> PlantStats:
+        """Counters since reset (copies)."""
+        dt = self.config.dt
+        return PlantStats(
+            openings=self._openings.copy(),
+            impulse=float(self._counters[_S_IMPULSE]),
+            valve_violations=self._violations.copy(),
+            wheel_saturated_s=float(self._counters[_S_SAT_TICKS] * dt),
+            wheel_torque_clipped_s=float(self._counters[_S_CLIP_TICKS] * dt),
+        )

@@ -1,0 +1,162 @@
+"""The multi-rate closed loop, in one place.
+
+Time is an integer count of plant base steps (ticks). Each block declares its rate;
+at a tick that is a multiple of a block's period, the block runs, in the order of the
+block diagram:
+
+1. sensors sample the true state, the observer fuses the sample (mocap rate);
+2. the controller computes a continuous input from the estimate, the allocator makes
+   it realisable (controller rate);
+3. the modulator turns it into valve states and a wheel torque (modulator rate);
+4. the plant integrates up to the next tick at which anything runs, inputs held, and
+   the observer predicts over the same interval with the command that was applied.
+
+Samples are logged at the mocap rate. Nothing here knows which implementation of a
+block it runs.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..control.protocols import Allocator, Controller, Modulator, Observer, ValveCommand
+from ..errors import ConfigError
+from ..plant import PlantStats
+from ..sensors import Sensors
+from ..signals import NX
+
+__all__ = ["LoopResult", "run_closed_loop", "period_ticks"]
+
+ProgressCallback = Callable[[float, float], None]
+"""``progress(simulated_s, total_s)``, called now and then during a run."""
+
+
+@dataclass
+class LoopResult:
+    """Series logged at the mocap rate (keys of :mod:`flatfloor.analysis.runfolder`),
+    the plant's counters, and the wall time of the loop (s)."""
+
+    series: dict[str, np.ndarray]
+    stats: PlantStats
+    wall_s: float
+    duration_s: float
+
+
+def period_ticks(rate_hz: float, dt: float, what: str) -> int:
+    """Period of a block running at ``rate_hz`` in plant ticks; refuses rates that do
+    not divide the plant rate."""
+    ticks = round(1.0 / (rate_hz * dt))
+    if ticks < 1 or abs(ticks * dt * rate_hz - 1.0) > 1e-9:
+        raise ConfigError(
+            f"{what}.rate_hz = {rate_hz:g} Hz does not divide the plant rate {1 / dt:g} Hz; "
+            "choose a divisor (e.g. 10, 20, 25, 50, 100 Hz at a 1 kHz plant)"
+        )
+    return ticks
+
+
+def run_closed_loop(
+    plant,
+    sensors: Sensors,
+    observer: Observer,
+    controller: Controller,
+    modulator: Modulator,
+    trajectory,
+    *,
+    allocator: Allocator | None = None,
+    duration: float | None = None,
+    progress: ProgressCallback | None = None,
+) -> LoopResult:
+    """Track ``trajectory`` from its first state; returns the logged run.
+
+    The controller must already be reset on the trajectory (its offline work is timed
+    by the caller). ``duration`` defaults to the trajectory's.
+    """
+    dt = plant.dt
+    t0 = trajectory.t0
+    duration = trajectory.duration if duration is None else duration
+    n_total = int(round(duration / dt))
+    p_meas = sensors.config.period_ticks(dt)
+    p_ctrl = period_ticks(controller.rate_hz, dt, "controller")
+    p_mod = period_ticks(modulator.rate_hz, dt, "modulator")
+    periods = (p_meas, p_ctrl, p_mod)
+
+    x_true = plant.reset(trajectory.state_at(t0))
+    modulator.reset()
+    if allocator is not None:
+        allocator.reset()
+    meas = sensors.measure(t0, x_true)
+    est = observer.reset(meas)
+    n = plant.platform.n_thrusters
+    u = np.zeros(plant.platform.nu)
+    command = ValveCommand(np.zeros(n, dtype=bool), 0.0)
+
+    n_log = n_total // p_meas + 1
+    log_t = np.empty(n_log)
+    log_x = np.empty((n_log, NX))
+    log_y = np.empty((n_log, NX))
+    log_est = np.empty((n_log, NX))
+    log_d = np.empty((n_log, 3))
+    log_u = np.empty((n_log, plant.platform.nu))
+    log_valves = np.empty((n_log, n), dtype=bool)
+    log_tau = np.empty(n_log)
+    log_floor = np.empty((n_log, 3))
+    row = 0
+    report_every = max(1, n_total // 200)
+    next_report = 0
+
+    wall0 = _time.perf_counter()
+    tick = 0
+    while tick <= n_total:
+        t = t0 + tick * dt
+        if tick % p_meas == 0 and tick > 0:
+            meas = sensors.measure(t, x_true)
+            est = observer.update(meas)
+        if tick % p_ctrl == 0:
+            u = controller.command(t, est)
+            if allocator is not None:
+                u = allocator.allocate(u, est)
+        if tick % p_mod == 0:
+            command = modulator.modulate(t, u)
+        if tick % p_meas == 0:
+            log_t[row] = t
+            log_x[row] = x_true
+            log_y[row] = meas.y
+            log_est[row] = est.x
+            log_d[row] = est.disturbance
+            log_u[row] = u
+            log_valves[row] = command.valves
+            log_tau[row] = command.tau
+            log_floor[row] = plant.floor_wrench
+            row += 1
+        if tick == n_total:
+            break
+        nxt = min(tick + p - tick % p for p in periods)
+        nxt = min(nxt, n_total)
+        steps = nxt - tick
+        x_true = plant.advance(command.valves, command.tau, steps)
+        est = observer.predict(steps * dt, command)
+        tick = nxt
+        if progress is not None and tick >= next_report:
+            progress(tick * dt, n_total * dt)
+            next_report = tick + report_every
+    wall = _time.perf_counter() - wall0
+    log_t = log_t[:row]
+    series = {
+        "t": log_t,
+        "x_true": log_x[:row],
+        "y_meas": log_y[:row],
+        "x_est": log_est[:row],
+        "disturbance_est": log_d[:row],
+        "x_ref": trajectory.state_at(np.clip(log_t, trajectory.t0, trajectory.tf)),
+        "u_cmd": log_u[:row],
+        "valves": log_valves[:row],
+        "tau": log_tau[:row],
+        "floor_wrench": log_floor[:row],
+    }
+    if progress is not None:
+        progress(n_total * dt, n_total * dt)
+    return LoopResult(series, plant.stats, wall, n_total * dt)
