@@ -27,12 +27,13 @@ import numpy as np
 
 from .errors import ConfigError
 from .floor import Floor, floor_wrench_at
-from .platform import Platform, rigid_body_rhs
+from ._compiled import rhs as _rhs
+from .platform import Platform
 from .signals import NX
 
 __all__ = ["PlantConfig", "PlantStats", "Plant"]
 
-_rhs = numba.njit(cache=True)(rigid_body_rhs)
+
 
 
 @dataclass(frozen=True)

@@ -5,9 +5,12 @@ commanded, and the noisy mocap and encoder samples.
 State of the filter: the platform state (7) and, with ``estimate_disturbance``, the
 external world wrench ``d = [F_x, F_y, M_z]`` as a random walk (the floor's push,
 which changes slowly as the platform moves over the map). The prediction is one RK4
-step of the model's own dynamics (:attr:`flatfloor.Platform.casadi_dynamics`) with
-its exact Jacobian, both from one CasADi function. The angle innovation is wrapped,
-so the estimate crosses +-pi without a jump.
+step of the model's own dynamics (:func:`flatfloor.platform.rigid_body_rhs`,
+compiled), and its state-transition matrix is the central-difference Jacobian of that
+same step. The filter runs at the mocap rate inside the closed loop, so predict and
+update are compiled (numba) rather than CasADi calls, whose Python overhead alone
+would halve the loop's speed. The angle innovation is wrapped, so the estimate
+crosses +-pi without a jump.
 """
 
 from __future__ import annotations
@@ -15,8 +18,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
+from .._compiled import rk4_step
 from ..errors import ConfigError
 from ..sensors import Measurement
 from ..signals import NX, X
@@ -61,6 +66,58 @@ class KalmanConfig:
     initial_torque_sigma: float = 0.2
 
 
+@numba.njit(cache=True)
+def _predict(z, p, u, dt, q_rate, wrench, mass, body_inertia, wheel_inertia):  # pragma: no cover - compiled
+    """In place: ``z <- step(z)``, ``P <- Phi P Phi' + Q dt`` with ``Phi = d step / dz``."""
+    nz = z.shape[0]
+    has_d = nz > 7
+
+    def step(zz):
+        if has_d:
+            return rk4_step(zz[:7], u, zz[7], zz[8], zz[9], dt, wrench, mass, body_inertia, wheel_inertia)
+        return rk4_step(zz[:7], u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia)
+
+    x_next = step(z)
+    phi = np.eye(nz)
+    zz = z.copy()
+    for j in range(nz):
+        eps = 1e-6 * max(1.0, abs(z[j]))
+        zz[j] = z[j] + eps
+        plus = step(zz)
+        zz[j] = z[j] - eps
+        minus = step(zz)
+        zz[j] = z[j]
+        for i in range(7):
+            phi[i, j] = (plus[i] - minus[i]) / (2.0 * eps)
+    for i in range(7):
+        z[i] = x_next[i]
+    p[:, :] = phi @ p @ phi.T + q_rate * dt
+
+
+@numba.njit(cache=True)
+def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
+    """In place: Kalman update with ``H`` selecting ``measured`` states (Joseph form)."""
+    nz = z.shape[0]
+    m = measured.shape[0]
+    innovation = np.empty(m)
+    for a in range(m):
+        innovation[a] = y[measured[a]] - z[measured[a]]
+    innovation[angle_row] = (innovation[angle_row] + math.pi) % (2.0 * math.pi) - math.pi
+    ph = np.empty((nz, m))
+    for a in range(m):
+        ph[:, a] = p[:, measured[a]]
+    s = np.empty((m, m))
+    for a in range(m):
+        s[a, :] = ph[measured[a], :]
+    s += r
+    gain = np.linalg.solve(s, ph.T).T
+    z += gain @ innovation
+    i_kh = np.eye(nz)
+    for a in range(m):
+        i_kh[:, measured[a]] -= gain[:, a]
+    p[:, :] = i_kh @ p @ i_kh.T + gain @ r @ gain.T
+
+
 class KalmanObserver:
     """Extended Kalman filter; build with ``KalmanObserver(context, **options)``."""
 
@@ -71,12 +128,15 @@ class KalmanObserver:
                 raise ConfigError(f"observer.{name} must be zero or positive, got {getattr(cfg, name)}")
         self.platform = context.platform
         self._nz = NX + (3 if cfg.estimate_disturbance else 0)
-        self._step = self._build_step()
+        self._model = (
+            np.ascontiguousarray(self.platform.wrench_matrix),
+            self.platform.mass,
+            self.platform.body_inertia,
+            self.platform.wheel.inertia,
+        )
         self._thrust = self.platform.thrust
         measured = list(range(NX)) if cfg.use_velocity else [X.x, X.y, X.theta, X.omega_rw]
-        self._measured = np.array(measured)
-        self._h = np.zeros((len(measured), self._nz))
-        self._h[np.arange(len(measured)), self._measured] = 1.0
+        self._measured = np.array(measured, dtype=np.int64)
         self._r = np.diag(context.sensors.sigmas[self._measured] ** 2)
         self._angle_row = measured.index(X.theta)
         q = np.zeros(self._nz)
@@ -90,24 +150,6 @@ class KalmanObserver:
         self._z = np.zeros(self._nz)
         self._p = np.eye(self._nz)
         self._t = 0.0
-
-    def _build_step(self):
-        """CasADi function ``(z, u, dt) -> (z_next, dz_next/dz)``: one RK4 step."""
-        import casadi as ca
-
-        f = self.platform.casadi_dynamics
-        z = ca.SX.sym("z", self._nz)
-        u = ca.SX.sym("u", self.platform.nu)
-        dt = ca.SX.sym("dt")
-        x = z[:NX]
-        w = z[NX:] if self._nz > NX else ca.SX.zeros(3)
-        k1 = f(x, u, w)
-        k2 = f(x + 0.5 * dt * k1, u, w)
-        k3 = f(x + 0.5 * dt * k2, u, w)
-        k4 = f(x + dt * k3, u, w)
-        x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        z_next = ca.vertcat(x_next, z[NX:]) if self._nz > NX else x_next
-        return ca.Function("kalman_step", [z, u, dt], [z_next, ca.jacobian(z_next, z)])
 
     def _estimate(self) -> Estimate:
         d = self._z[NX:].copy() if self._nz > NX else np.zeros(3)
@@ -132,22 +174,11 @@ class KalmanObserver:
         u = np.empty(self.platform.nu)
         u[0] = command.tau
         u[1:] = self._thrust * command.valves
-        z_next, phi = self._step(self._z, u, dt)
-        self._z = np.asarray(z_next).ravel()
-        phi = np.asarray(phi)
-        self._p = phi @ self._p @ phi.T + self._q_rate * dt
+        _predict(self._z, self._p, u, dt, self._q_rate, *self._model)
         self._t += dt
         return self._estimate()
 
     def update(self, measurement: Measurement) -> Estimate:
-        innovation = measurement.y[self._measured] - self._z[self._measured]
-        a = self._angle_row
-        innovation[a] = (innovation[a] + math.pi) % (2.0 * math.pi) - math.pi
-        ph = self._p[:, self._measured]  # P H'
-        s = ph[self._measured] + self._r  # H P H' + R
-        gain = np.linalg.solve(s, ph.T).T
-        self._z = self._z + gain @ innovation
-        i_kh = np.eye(self._nz) - gain @ self._h
-        self._p = i_kh @ self._p @ i_kh.T + gain @ self._r @ gain.T  # Joseph form
+        _update(self._z, self._p, measurement.y, self._measured, self._r, self._angle_row)
         self._t = measurement.t
         return self._estimate()
