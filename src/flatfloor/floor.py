@@ -166,6 +166,7 @@ def height_gradient_at(
     j = min(int(math.floor(fy)), ny - 2)
     wx0, wx1, wx2, wx3, dx0, dx1, dx2, dx3 = _catmull_rom_weights(fx - i)
     wy0, wy1, wy2, wy3, dy0, dy1, dy2, dy3 = _catmull_rom_weights(fy - j)
+    interior = i >= 1 and j >= 1 and i + 2 <= nx - 1 and j + 2 <= ny - 1
     h = 0.0
     hx = 0.0
     hy = 0.0
@@ -179,10 +180,16 @@ def height_gradient_at(
         else:
             wy, dy = wy3, dy3
         jj = j - 1 + b
-        v0 = _grid_value(heights, jj, i - 1)
-        v1 = _grid_value(heights, jj, i)
-        v2 = _grid_value(heights, jj, i + 1)
-        v3 = _grid_value(heights, jj, i + 2)
+        if interior:  # fast path: all 16 nodes inside the grid
+            v0 = heights[jj, i - 1]
+            v1 = heights[jj, i]
+            v2 = heights[jj, i + 1]
+            v3 = heights[jj, i + 2]
+        else:
+            v0 = _grid_value(heights, jj, i - 1)
+            v1 = _grid_value(heights, jj, i)
+            v2 = _grid_value(heights, jj, i + 1)
+            v3 = _grid_value(heights, jj, i + 2)
         row = wx0 * v0 + wx1 * v1 + wx2 * v2 + wx3 * v3
         drow = dx0 * v0 + dx1 * v1 + dx2 * v2 + dx3 * v3
         h += wy * row

@@ -199,7 +199,7 @@ class Plant:
         self._floor_data = floor.kernel_data()
         self._wrench = np.ascontiguousarray(platform.wrench_matrix)
         self._bearings = np.ascontiguousarray(platform.bearing_positions)
-        self.reset(np.zeros(NX))
+        self._x = None  # set by reset()
 
     @property
     def dt(self) -> float:
@@ -231,7 +231,10 @@ class Plant:
         return self._floor_wrench.copy()
 
     def reset(self, x0: np.ndarray) -> np.ndarray:
-        """Start again from state ``x0`` (7,) at tick 0 with all valves closed."""
+        """Start from state ``x0`` (7,) at tick 0 with all valves closed; returns the state.
+
+        Raises :class:`~flatfloor.errors.OutOfMapError` if ``x0`` puts an air bearing
+        off the floor map."""
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (NX,) or not np.all(np.isfinite(x0)):
             raise ConfigError(f"initial state must be 7 finite numbers [x, y, theta, xdot, ydot, thetadot, omega_rw], got {x0}")
@@ -245,12 +248,14 @@ class Plant:
         self._openings = np.zeros(n, dtype=np.int64)
         self._violations = np.zeros(n, dtype=np.int64)
         self._counters = np.zeros(3)
-        self._floor_wrench = self.floor.wrench(self._x, self.platform) if not self.floor.is_flat else np.zeros(3)
+        self._floor_wrench = self.floor.wrench(self._x, self.platform)  # raises OutOfMapError off the map
         return self.state
 
     def advance(self, valves: np.ndarray, tau: float, n_steps: int = 1) -> np.ndarray:
         """Hold valve commands ``valves`` (n bools) and wheel torque ``tau`` (N m) for
         ``n_steps`` base steps; returns the new true state (7,)."""
+        if self._x is None:
+            raise RuntimeError("Plant.advance() before reset(x0): give the plant its initial state first")
         cmd = np.asarray(valves, dtype=np.bool_)
         if cmd.shape != (self.platform.n_thrusters,):
             raise ValueError(f"valves must be {self.platform.n_thrusters} booleans, got shape {cmd.shape}")

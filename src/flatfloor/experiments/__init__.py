@@ -1,0 +1,6 @@
+"""The paper's experiments: resolve a run config, plan, track, write the run folder."""
+
+from .config import PRESETS, resolve_config
+from .run import RunResult, run_experiment
+
+__all__ = ["PRESETS", "resolve_config", "RunResult", "run_experiment"]

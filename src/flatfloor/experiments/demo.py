@@ -1,0 +1,76 @@
+"""The simulator demo (``flatfloor simulate``): fire a couple of thrusters, spin the
+wheel, drift on the floor; written as a run folder."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..analysis.runfolder import write_run
+from ..floor import Floor
+from ..plant import Plant, PlantConfig
+from ..platform import Platform
+from ..runtime.loop import LoopResult
+from ..runtime.open_loop import DEMO_SCHEDULE, simulate_schedule
+from ..sensors import SensorConfig, Sensors
+from ..signals import STATE_NAMES
+
+__all__ = ["DEMO_START", "run_demo"]
+
+DEMO_START = (0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+"""Start state of the demo: at rest at (0, 1) m, on the default floor."""
+
+
+def run_demo(
+    out: str | Path | None,
+    *,
+    floor: str = "default",
+    seed: int = 0,
+    duration: float = 30.0,
+    figures: bool = True,
+    progress: Callable[[float, float], None] | None = None,
+) -> tuple[LoopResult, dict]:
+    """Run the demo schedule; returns the logged run and its metrics (and writes ``out``)."""
+    platform = Platform.default()
+    the_floor = Floor.load(floor)
+    plant = Plant(platform, the_floor, PlantConfig())
+    sensor_config = SensorConfig()
+    sensors = Sensors(sensor_config, np.random.default_rng(seed))
+    result = simulate_schedule(plant, sensors, np.array(DEMO_START), duration, DEMO_SCHEDULE, progress)
+    x = result.series["x_true"]
+    h = platform.angular_momentum(x)
+    metrics = {
+        "duration_s": result.duration_s,
+        "wall_s": result.wall_s,
+        "real_time_factor": result.duration_s / result.wall_s,
+        "final_state": dict(zip(STATE_NAMES, x[-1].tolist())),
+        "distance_m": float(np.sum(np.hypot(*np.diff(x[:, :2], axis=0).T))),
+        "angular_momentum_start": float(h[0]),
+        "angular_momentum_end": float(h[-1]),
+        "openings": int(result.stats.openings.sum()),
+        "impulse_Ns": result.stats.impulse,
+        "valve_violations": int(result.stats.valve_violations.sum()),
+        "wheel_saturated_s": result.stats.wheel_saturated_s,
+        "seed": seed,
+    }
+    if out is not None:
+        config = {
+            "scenario": "simulate-demo",
+            "description": "open-loop demo: +x push (T3+T6), spin (T0+T4), wheel torque, T1 alone, drift",
+            "floor": the_floor.name if not the_floor.is_flat else "flat",
+            "seed": seed,
+            "platform": platform.to_dict(),
+            "sensors": asdict(sensor_config),
+            "plant": asdict(plant.config),
+            "schedule": [asdict(p) for p in DEMO_SCHEDULE],
+        }
+        path = write_run(out, config, result.series, metrics)
+        if figures:
+            from ..analysis.figures import plot_run
+            from ..analysis.runfolder import read_run
+
+            plot_run(read_run(path))
+    return result, metrics

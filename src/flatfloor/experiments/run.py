@@ -1,0 +1,175 @@
+"""One experiment: plan the waypoints, track the plan in closed loop, write the run folder.
+
+Everything is built from the resolved config (:func:`flatfloor.experiments.resolve_config`);
+one seeded generator per run feeds every random draw, so a config and a seed give the
+same run, bit for bit.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..analysis.metrics import actuation_metrics, tracking_errors
+from ..analysis.runfolder import write_metrics, write_run
+from ..control.protocols import BuildContext
+from ..errors import ConfigError
+from ..floor import Floor
+from ..planning.protocol import Plan
+from ..planning.waypoints import Waypoints, scenario_waypoints
+from ..plant import Plant, PlantConfig
+from ..platform import Platform
+from ..runtime.loop import LoopResult, run_closed_loop
+from ..runtime.registry import build_component
+from ..sensors import SensorConfig, Sensors
+
+__all__ = ["RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "PLANT_BACKENDS"]
+
+PLANT_BACKENDS = ("native", "mujoco")
+
+
+@dataclass
+class Setup:
+    """The pieces a run config resolves to (before anything is planned or run)."""
+
+    config: dict
+    platform: Platform
+    floor: Floor
+    waypoints: Waypoints
+    sensor_config: SensorConfig
+    context: BuildContext
+
+
+@dataclass
+class RunResult:
+    """A finished run: where it was written, its metrics, its plan and logged series."""
+
+    path: Path | None
+    metrics: dict
+    plan: Plan
+    loop: LoopResult
+
+
+def build_setup(config: dict) -> Setup:
+    """Load the platform, the floor, the waypoints and the sensor config of a run."""
+    spec = config.get("platform", "default")
+    if isinstance(spec, dict):  # a run folder's config.yaml holds the parameters themselves
+        platform = Platform.from_dict(spec, source=str(config.get("platform_source", "config")))
+    elif spec == "default":
+        platform = Platform.default()
+    else:
+        platform = Platform.from_file(spec)
+    floor = Floor.load(str(config.get("floor", "default")))
+    if "waypoints" in config:
+        waypoints = Waypoints.from_dict({"waypoints": config["waypoints"]}, source="config")
+    else:
+        waypoints = scenario_waypoints(str(config.get("scenario", "circle")))
+    sensor_config = SensorConfig.from_dict(config.get("sensors"))
+    plant_dt = float(config.get("plant", {}).get("dt", 1e-3))
+    context = BuildContext(platform, sensor_config, plant_dt, floor)
+    return Setup(config, platform, floor, waypoints, sensor_config, context)
+
+
+def make_plant(setup: Setup):
+    """The plant backend the config names (``plant.backend``: native | mujoco)."""
+    options = dict(setup.config.get("plant", {}))
+    backend = options.pop("backend", "native")
+    plant_config = PlantConfig.from_dict(options)
+    if backend == "native":
+        return Plant(setup.platform, setup.floor, plant_config)
+    if backend == "mujoco":
+        try:
+            from ..mujoco_plant import MujocoPlant
+        except ImportError as exc:
+            raise ConfigError(f"plant.backend 'mujoco' needs the 'viz' extra (pip install flatfloor[viz]): {exc}") from exc
+        return MujocoPlant(setup.platform, setup.floor, plant_config)
+    raise ConfigError(f"plant.backend must be one of {PLANT_BACKENDS}, got {backend!r}")
+
+
+def plan_waypoints(setup: Setup, progress: Callable | None = None) -> tuple[Plan, float]:
+    """Plan with the configured planner; returns the plan and its wall time (s)."""
+    planner = build_component("planner", setup.config.get("planner"), setup.context)
+    start = time.perf_counter()
+    plan = planner.plan(setup.waypoints, progress=progress)
+    return plan, time.perf_counter() - start
+
+
+def run_experiment(
+    config: dict,
+    out: str | Path | None = None,
+    *,
+    plan: Plan | None = None,
+    plan_progress: Callable | None = None,
+    progress: Callable[[float, float], None] | None = None,
+    figures: bool = True,
+) -> RunResult:
+    """Plan (unless ``plan`` is given), track, and write the run folder ``out``.
+
+    Parameters
+    ----------
+    config : dict
+        A resolved config (:func:`~flatfloor.experiments.resolve_config`).
+    out : path or None
+        Run folder to write; None keeps everything in memory.
+    plan : Plan, optional
+        A plan made earlier for the same waypoints (its time is then reported as 0).
+    plan_progress, progress : callables, optional
+        Progress of planning ``(i, n, segment)`` and of tracking ``(sim_s, total_s)``.
+    figures : bool
+        Draw the figures into ``out/figures``.
+    """
+    setup = build_setup(config)
+    plan_s = 0.0
+    if plan is None:
+        plan, plan_s = plan_waypoints(setup, plan_progress)
+    trajectory = plan.trajectory
+    ctx = setup.context
+    controller = build_component("controller", config.get("controller"), ctx)
+    allocator = build_component("allocator", config["allocator"], ctx) if config.get("allocator") else None
+    modulator = build_component("modulator", config.get("modulator"), ctx)
+    observer = build_component("observer", config.get("observer"), ctx)
+    start = time.perf_counter()
+    controller.reset(trajectory)
+    controller_s = time.perf_counter() - start
+
+    rng = np.random.default_rng(int(config.get("seed", 0)))
+    sensors = Sensors(setup.sensor_config, rng)
+    plant = make_plant(setup)
+    loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory,
+                           allocator=allocator, progress=progress)
+    s = loop.series
+    metrics = {
+        **tracking_errors(s["t"], s["x_true"], s["x_ref"], trajectory.t0, trajectory.tf),
+        **actuation_metrics(loop.stats, loop.duration_s),
+        "duration_s": loop.duration_s,
+        "plan_s": plan_s,
+        "controller_setup_s": controller_s,
+        "wall_s": loop.wall_s,
+        "real_time_factor": loop.duration_s / loop.wall_s if loop.wall_s > 0 else float("inf"),
+        "seed": int(config.get("seed", 0)),
+        "preset": config.get("preset"),
+        "scenario": config.get("scenario"),
+        "floor": str(config.get("floor")),
+        "plan_cost": plan.total_cost,
+    }
+    path = None
+    if out is not None:
+        path = Path(out)
+        resolved = dict(config)
+        resolved["platform"] = setup.platform.to_dict()
+        resolved["platform_source"] = setup.platform.source
+        resolved["floor"] = setup.floor.name if not setup.floor.is_flat else "flat"
+        resolved.setdefault("waypoints", setup.waypoints.to_dict()["waypoints"])
+        write_run(path, resolved, s, metrics)
+        plan.save(path / "plan.json")
+        if figures:
+            from ..analysis.figures import plot_run
+            from ..analysis.runfolder import read_run
+
+            plot_run(read_run(path))
+        write_metrics(path, metrics)
+    return RunResult(path, metrics, plan, loop)

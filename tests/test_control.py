@@ -1,0 +1,303 @@
+"""The tracker's components: modulator, allocators, Kalman filter, TVLQR, registry."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flatfloor import ConfigError, Platform, PluginError
+from flatfloor.control import (
+    BuildContext,
+    ClipAllocator,
+    Estimate,
+    KalmanObserver,
+    MeasurementObserver,
+    NNLSAllocator,
+    PairAllocator,
+    SigmaDeltaModulator,
+    TVLQRController,
+)
+from flatfloor.control.allocation import find_counter_facing_pairs
+from flatfloor.floor import Floor
+from flatfloor.plant import Plant
+from flatfloor.runtime.open_loop import DEMO_SCHEDULE, simulate_schedule
+from flatfloor.runtime.registry import build_component
+from flatfloor.sensors import Measurement, SensorConfig, Sensors
+from flatfloor.trajectory import Trajectory
+
+P = Platform.default()
+CTX = BuildContext(P, SensorConfig(), 1e-3, Floor.flat())
+
+
+def _estimate(x=None, d=None):
+    return Estimate(0.0, np.zeros(7) if x is None else np.asarray(x, float), np.eye(7), np.zeros(3) if d is None else d)
+
+
+# ---------------------------------------------------------------------- modulator
+def _modulate(mod, u, seconds):
+    steps = int(round(seconds * mod.rate_hz))
+    return np.array([mod.modulate(k / mod.rate_hz, u).valves for k in range(steps)])
+
+
+@pytest.mark.parametrize("rate", [10.0, 50.0])
+@pytest.mark.parametrize("force", [0.3, 2.5, 7.0])
+def test_sigma_delta_mean_force_follows_the_command(rate, force):
+    mod = SigmaDeltaModulator(CTX, rate_hz=rate)
+    u = np.zeros(9)
+    u[3] = force
+    on = _modulate(mod, u, 100.0)
+    delivered = on[:, 2].mean() * 10.0
+    # The accumulator bounds the impulse error by one pulse: over 100 s, < 0.01 N.
+    assert delivered == pytest.approx(force, abs=0.015)
+    assert not on[:, [0, 1, 3, 4, 5, 6, 7]].any()
+
+
+def _runs(column):
+    """Lengths of the on and off runs of a boolean series."""
+    edges = np.flatnonzero(np.diff(column.astype(int))) + 1
+    pieces = np.split(column, edges)
+    return [len(p) for p in pieces if p[0]], [len(p) for p in pieces[1:-1] if not p[0]]
+
+
+@pytest.mark.parametrize("pairs", [False, True])
+def test_sigma_delta_honours_the_valve_dwell_times(pairs):
+    mod = SigmaDeltaModulator(CTX, rate_hz=50.0, pairs=pairs)
+    rng = np.random.default_rng(0)
+    rows = []
+    for k in range(5000):
+        u = np.concatenate([[0.0], rng.uniform(0, 10, 8) * (rng.random(8) < 0.3)])
+        rows.append(mod.modulate(k / 50, u).valves)
+    on = np.array(rows)
+    for i in range(8):
+        on_runs, off_runs = _runs(on[:, i])
+        assert min(on_runs) >= 5  # 0.1 s at 50 Hz
+        assert min(off_runs) >= 10  # 0.2 s
+    if pairs:
+        for i, j in find_counter_facing_pairs(P):
+            assert not np.any(on[:, i] & on[:, j])
+
+
+def test_pair_modulation_cancels_zero_mean_noise():
+    """Noise on a pair's signed command fires a per-thruster modulator but mostly cancels
+    in a signed pair accumulator."""
+    rng = np.random.default_rng(1)
+    noise = rng.normal(0.0, 1.5, size=(3000, 8))
+    counts = {}
+    for pairs in (False, True):
+        mod = SigmaDeltaModulator(CTX, rate_hz=50.0, pairs=pairs)
+        on = []
+        for k in range(3000):
+            s = noise[k, ::2]  # one signed demand per pair
+            f = np.zeros(8)
+            f[0::2] = np.maximum(s, 0)
+            f[1::2] = np.maximum(-s, 0)
+            on.append(mod.modulate(k / 50, np.concatenate([[0.0], f])).valves)
+        on = np.array(on)
+        counts[pairs] = int(np.sum(np.diff(on.astype(int), axis=0) == 1))
+    assert counts[True] < 0.5 * counts[False]
+
+
+def test_wheel_torque_passes_through_within_its_limit():
+    mod = SigmaDeltaModulator(CTX, rate_hz=10.0)
+    assert mod.modulate(0.0, np.concatenate([[0.7], np.zeros(8)])).tau == pytest.approx(0.7)
+    assert mod.modulate(0.1, np.concatenate([[-9.0], np.zeros(8)])).tau == pytest.approx(-1.44)
+
+
+# ---------------------------------------------------------------------- allocators
+def test_pair_allocator_keeps_the_body_wrench_with_pushing_thrusters():
+    alloc = PairAllocator(CTX)
+    rng = np.random.default_rng(2)
+    w = P.wrench_matrix
+    for _ in range(50):
+        u = np.concatenate([[rng.uniform(-1, 1)], rng.normal(0, 2.0, 8)])  # negative thrusts too
+        out = alloc.allocate(u, _estimate())
+        assert np.all(out[1:] >= 0) and np.all(out[1:] <= 10.0)
+        np.testing.assert_allclose(w @ out, w @ u, atol=1e-9)
+        for i, j in find_counter_facing_pairs(P):
+            assert min(out[1 + i], out[1 + j]) == 0.0
+
+
+def test_pair_allocator_hands_torque_to_thrusters_when_the_wheel_is_saturated():
+    alloc = PairAllocator(CTX)
+    u = np.concatenate([[1.0], np.zeros(8)])
+    x = np.zeros(7)
+    x[6] = 0.95 * P.wheel.max_speed
+    out = alloc.allocate(u, _estimate(x))
+    assert out[0] == 0.0
+    np.testing.assert_allclose(P.wrench_matrix @ out, P.wrench_matrix @ u, atol=1e-9)
+
+
+def test_nnls_allocator_works_for_any_layout_and_clip_just_clips():
+    u = np.concatenate([[0.2], [3.0, -1.0, 0.0, 2.0, -4.0, 0.5, 0.0, 1.0]])
+    out = NNLSAllocator(CTX).allocate(u, _estimate())
+    assert np.all(out[1:] >= 0)
+    np.testing.assert_allclose(P.wrench_matrix @ out, P.wrench_matrix @ u, atol=1e-8)
+    clipped = ClipAllocator(CTX).allocate(u, _estimate())
+    np.testing.assert_allclose(clipped, np.clip(u, P.u_min, P.u_max))
+
+
+def test_pair_allocator_refuses_a_layout_without_pairs():
+    data = P.to_dict()
+    data["thrusters"] = data["thrusters"][::2]  # one of each pair
+    ctx = BuildContext(Platform.from_dict(data), SensorConfig())
+    with pytest.raises(ConfigError, match="use allocator 'nnls'"):
+        PairAllocator(ctx)
+
+
+# ---------------------------------------------------------------------- Kalman filter
+def _filter_demo(observer_name, **options):
+    plant = Plant(P, Floor.default())
+    rng = np.random.default_rng(5)
+    sensors = Sensors(SensorConfig(), rng)
+    run = simulate_schedule(plant, sensors, np.array([0, 1.0, 0, 0, 0, 0, 0]), 20.0, DEMO_SCHEDULE)
+    obs = build_component("observer", {"name": observer_name, **options}, CTX)
+    s = run.series
+    est = [obs.reset(Measurement(s["t"][0], s["y_meas"][0])).x]
+    for k in range(1, len(s["t"])):
+        command = type("C", (), {"valves": s["valves"][k - 1], "tau": float(s["tau"][k - 1])})()
+        obs.predict(s["t"][k] - s["t"][k - 1], command)
+        est.append(obs.update(Measurement(s["t"][k], s["y_meas"][k])).x)
+    return s, np.array(est), obs
+
+
+def test_kalman_filter_beats_the_raw_measurement():
+    s, est, _ = _filter_demo("kalman")
+    late = slice(200, None)  # after 2 s
+    err_kf = est[late] - s["x_true"][late]
+    err_raw = s["y_meas"][late] - s["x_true"][late]
+    rms = lambda e: np.sqrt(np.mean(e**2, axis=0))  # noqa: E731
+    kf, raw = rms(err_kf), rms(err_raw)
+    assert kf[0] < 0.7 * raw[0] and kf[1] < 0.7 * raw[1]  # position
+    assert kf[3] < 0.5 * raw[3] and kf[4] < 0.5 * raw[4]  # velocity
+    assert kf[2] < raw[2]
+
+
+def test_kalman_filter_estimates_the_floor_push():
+    s, _, obs = _filter_demo("kalman", estimate_disturbance=True)
+    # Compare the estimate with the floor's push over the last 10 s of drift.
+    mask = s["t"] > 10.0
+    true = s["floor_wrench"][mask, :2].mean(axis=0)
+    assert np.hypot(*true) > 0.1  # there is a push to find
+    d = obs._estimate().disturbance[:2]
+    assert np.hypot(*(d - s["floor_wrench"][-1, :2])) < 0.35 * np.hypot(*s["floor_wrench"][-1, :2]) + 0.05
+
+
+def test_kalman_filter_handles_angles_across_pi():
+    obs = KalmanObserver(CTX)
+    obs.reset(Measurement(0.0, np.array([0, 0, math.pi - 0.01, 0, 0, 0, 0])))
+    est = obs.update(Measurement(0.01, np.array([0, 0, -math.pi + 0.01, 0, 0, 0, 0])))
+    # The innovation is +0.02 rad, not -2 pi + 0.02: the estimate moves a little, forward.
+    assert math.pi - 0.01 < est.x[2] < math.pi + 0.01
+
+
+def test_raw_observer_passes_the_measurement():
+    obs = MeasurementObserver(CTX)
+    y = np.arange(7.0)
+    assert np.array_equal(obs.update(Measurement(1.0, y)).x, y)
+
+
+# ---------------------------------------------------------------------- TVLQR
+def _line_trajectory():
+    t = np.linspace(0.0, 20.0, 41)
+    s = t / 20.0
+    x = np.zeros((41, 7))
+    x[:, 0] = 0.5 * (3 * s**2 - 2 * s**3)
+    x[:, 3] = 0.5 * (6 * s - 6 * s**2) / 20.0
+    acc = 0.5 * (6 - 12 * s) / 400.0
+    u = np.zeros((41, 9))
+    u[:, 4] = np.maximum(acc, 0) * P.mass / 2  # T3 (+x) and T6 (+x)
+    u[:, 7] = np.maximum(acc, 0) * P.mass / 2
+    u[:, 3] = np.maximum(-acc, 0) * P.mass / 2  # T2 (-x) and T7 (-x)
+    u[:, 8] = np.maximum(-acc, 0) * P.mass / 2
+    return Trajectory.from_knots(t, x, u, P.dynamics)
+
+
+def test_tvlqr_closed_loop_is_stable_along_the_plan():
+    traj = _line_trajectory()
+    ctrl = TVLQRController(CTX, rate_hz=10.0, Q=[100, 100, 100, 10, 10, 10, 0.01], R=1.0)
+    ctrl.reset(traj)
+    from flatfloor.control.tvlqr import discretize_zoh
+
+    # Discrete closed-loop transition along the whole plan: it must contract.
+    phi = np.eye(7)
+    times = traj.t0 + np.arange(len(ctrl.gains)) * 0.1
+    for k, t in enumerate(times[:-1]):
+        a, b = P.jacobians(*traj.sample(t))
+        ad, bd = discretize_zoh(a, b, 0.1)
+        phi = (ad - bd @ ctrl.gains[k]) @ phi
+    assert np.max(np.abs(np.linalg.eigvals(phi))) < 0.5
+
+
+def test_tvlqr_tracks_from_an_offset_with_continuous_thrust():
+    traj = _line_trajectory()
+    ctrl = TVLQRController(CTX, rate_hz=10.0, Q=[100, 100, 100, 10, 10, 10, 0.01], R=1.0)
+    ctrl.reset(traj)
+    alloc = PairAllocator(CTX)
+    x = traj.state_at(0.0) + np.array([0.05, -0.03, 0.05, 0, 0, 0, 0])
+    start_error = np.hypot(0.05, -0.03)
+    for k in range(200):
+        t = 0.1 * k
+        u = alloc.allocate(ctrl.command(t, _estimate(x)), _estimate(x))
+        for _ in range(10):  # RK4 at 10 ms
+            f = lambda z: P.dynamics(z, u)  # noqa: E731
+            k1 = f(x); k2 = f(x + 0.005 * k1); k3 = f(x + 0.005 * k2); k4 = f(x + 0.01 * k3)  # noqa: E702
+            x = x + 0.01 / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    err = x - traj.state_at(20.0)
+    assert np.hypot(err[0], err[1]) < 0.03 * start_error  # 5.8 cm -> under 2 mm in 20 s
+    assert abs(err[2]) < 0.03 * 0.05
+
+
+def test_tvlqr_cancels_an_estimated_disturbance():
+    traj = _line_trajectory()
+    ctrl = TVLQRController(CTX, rate_hz=10.0, disturbance_feedforward=True, feedforward=False)
+    ctrl.reset(traj)
+    d = np.array([0.4, -0.2, 0.05])
+    x = traj.state_at(0.0)
+    u = ctrl.command(0.0, _estimate(x, d))
+    xdot = P.dynamics(x, u, d)
+    np.testing.assert_allclose(xdot[3:6], 0.0, atol=1e-12)
+
+
+def test_bad_component_options_are_refused_by_name():
+    with pytest.raises(ConfigError, match=r"controller: unknown option\(s\) \['gain'\]"):
+        TVLQRController(CTX, gain=3)
+    with pytest.raises(ConfigError, match="controller.Q must list 7"):
+        TVLQRController(CTX, Q=[1, 2])
+    with pytest.raises(ConfigError, match="modulator.pair_threshold must be in"):
+        SigmaDeltaModulator(CTX, pairs=True, pair_threshold=0.2)
+
+
+# ---------------------------------------------------------------------- registry
+class CountingModulator:
+    """A user's plug-in: bang-bang on the first thruster, for the registry tests."""
+
+    def __init__(self, context, threshold=1.0):
+        self.rate_hz = 10.0
+        self.threshold = threshold
+        self.n = context.platform.n_thrusters
+
+    def reset(self):
+        pass
+
+    def modulate(self, t, u):
+        from flatfloor.control import ValveCommand
+
+        return ValveCommand(np.asarray(u[1:]) > self.threshold, 0.0)
+
+
+def test_a_users_component_plugs_in_by_dotted_path():
+    mod = build_component("modulator", {"name": "tests.test_control:CountingModulator", "threshold": 2.0}, CTX)
+    assert isinstance(mod, CountingModulator) and mod.threshold == 2.0
+
+
+def test_registry_errors_name_the_fix():
+    with pytest.raises(PluginError, match=r"observer 'kalmann' is unknown: use a built-in \['kalman', 'raw'\]"):
+        build_component("observer", {"name": "kalmann"}, CTX)
+    with pytest.raises(PluginError, match="cannot import module 'no_such_pkg.filters' .No module named 'no_such_pkg'.; is it installed"):
+        build_component("observer", {"name": "no_such_pkg.filters:F"}, CTX)
+    with pytest.raises(PluginError, match="needs a 'name'"):
+        build_component("controller", {"rate_hz": 5}, CTX)
+    with pytest.raises(PluginError, match=r"lacks method\(s\) \['predict', 'update'\]"):
+        build_component("observer", {"name": "tests.test_control:CountingModulator"}, CTX)
