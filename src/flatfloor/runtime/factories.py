@@ -8,7 +8,9 @@ from ..planning.collocation import CollocationPlanner
 
 __all__ = ["collocation_planner"]
 
-_PLANNER_OPTIONS = ("knots_per_segment", "R", "edge_margin", "warm_start", "ipopt_options", "floor_area")
+_PLANNER_OPTIONS = (
+    "knots_per_segment", "R", "cost_quadrature", "edge_margin", "warm_start", "ipopt_options", "floor_area",
+)
 
 
 def collocation_planner(context: BuildContext, **options) -> CollocationPlanner:
