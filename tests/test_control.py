@@ -99,6 +99,46 @@ def test_pair_modulation_cancels_zero_mean_noise():
     assert counts[True] < 0.5 * counts[False]
 
 
+def _wrench_modulator(**options):
+    from flatfloor.control.wrench_sigma_delta import WrenchSigmaDeltaModulator
+
+    return WrenchSigmaDeltaModulator(CTX, **options)
+
+
+@pytest.mark.parametrize("force", [(0.4, 0.0), (0.3, -0.8), (-2.0, 1.0)])
+def test_wrench_sigma_delta_delivers_the_commanded_body_force(force):
+    """The thrust command for a pure body force (from the pair allocator) is delivered
+    on average, with the wheel taking the torque of lone pulses."""
+    mod = _wrench_modulator(rate_hz=50.0)
+    alloc = PairAllocator(CTX)
+    u = alloc.allocate(np.concatenate([[0.0], np.linalg.pinv(P.wrench_matrix[:2, 1:]) @ np.array(force)]), _estimate())
+    w = P.wrench_matrix
+    delivered = np.zeros(3)
+    seconds = 100.0
+    for k in range(int(seconds * 50)):
+        cmd = mod.modulate(k / 50, u)
+        delivered += w @ np.concatenate([[cmd.tau], P.thrust * cmd.valves]) / 50
+    np.testing.assert_allclose(delivered[:2] / seconds, force, atol=0.02)
+    assert abs(delivered[2] / seconds) < 0.01  # no net torque: the wheel cleaned up
+
+
+def test_wrench_sigma_delta_honours_dwell_times_and_fires_single_thrusters():
+    mod = _wrench_modulator(rate_hz=50.0)
+    u = np.zeros(9)
+    u[4], u[7] = 0.25, 0.25  # T3 + T6: 0.5 N along +x, no torque
+    rows = [mod.modulate(k / 50, u).valves for k in range(5000)]
+    on = np.array(rows)
+    for i in range(8):
+        on_runs, off_runs = _runs(on[:, i])
+        assert not on_runs or min(on_runs) >= 5
+        assert not off_runs or min(off_runs) >= 10
+    starts = np.diff(on.astype(int), axis=0) == 1
+    # A pure force comes mostly as lone pulses (the wheel absorbs their torque): a
+    # per-thruster modulator would open T3 and T6 together every time.
+    assert np.sum(starts.sum(axis=1) > 1) < 0.5 * np.sum(starts.sum(axis=1) == 1)
+    assert on[:, [3, 6]].mean() * 10 == pytest.approx(0.5 / 2, abs=0.01)
+
+
 def test_wheel_torque_passes_through_within_its_limit():
     mod = SigmaDeltaModulator(CTX, rate_hz=10.0)
     assert mod.modulate(0.0, np.concatenate([[0.7], np.zeros(8)])).tau == pytest.approx(0.7)

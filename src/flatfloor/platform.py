@@ -428,6 +428,17 @@ class Platform:
         a, b, _ = self.full_jacobians(x, u, wrench)
         return a, b
 
+    def jacobians_along(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Linearisations at many points at once (no external wrench): ``xs`` (N, 7),
+        ``us`` (N, nu) -> ``A`` (N, 7, 7), ``B`` (N, 7, nu). One CasADi call, not N."""
+        xs = np.atleast_2d(np.asarray(xs, dtype=float))
+        us = np.atleast_2d(np.asarray(us, dtype=float))
+        n = xs.shape[0]
+        a, b, _ = self._casadi_jacobians.map(n)(xs.T, us.T, np.zeros((3, n)))
+        a = np.array(a).reshape(NX, n, NX).transpose(1, 0, 2)
+        b = np.array(b).reshape(NX, n, self.nu).transpose(1, 0, 2)
+        return a, b
+
     def full_jacobians(self, x, u, wrench=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(df/dx, df/du, df/dw)``, the last (7, 3) for an external world wrench."""
         w = np.zeros(3) if wrench is None else np.asarray(wrench, dtype=float)

@@ -29,7 +29,7 @@ from ..signals import NX, X
 from .options import make_config
 from .protocols import BuildContext, Estimate
 
-__all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "riccati_backward"]
+__all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "discretize_zoh_batch", "riccati_backward"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,20 @@ def discretize_zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndar
     block[:n, n:] = b
     e = scipy.linalg.expm(block * period)
     return e[:n, :n], e[:n, n:]
+
+
+def discretize_zoh_batch(a: np.ndarray, b: np.ndarray, period: float, order: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`discretize_zoh` for stacks ``a`` (N, n, n), ``b`` (N, n, m), by the Taylor
+    series of the block exponential (``order`` terms; exact for nilpotent ``[A B; 0 0]``
+    as on this platform, and accurate to rounding while ``|A| T`` is small)."""
+    steps, n, m = b.shape
+    block = np.zeros((steps, n + m, n + m))
+    block[:, :n, :n] = a * period
+    block[:, :n, n:] = b * period
+    result = np.broadcast_to(np.eye(n + m), block.shape).copy()
+    for k in range(order, 0, -1):  # Horner: I + M/1 (I + M/2 (I + ...))
+        result = np.eye(n + m) + block @ result / k
+    return result[:, :n, :n], result[:, :n, n:]
 
 
 def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray) -> np.ndarray:
@@ -130,12 +144,8 @@ class TVLQRController:
         steps = int(math.floor(trajectory.duration / period + 1e-9))
         times = trajectory.t0 + period * np.arange(steps + 1)
         x_ref, u_ref = trajectory.sample(times)
-        nu = self.platform.nu
-        a_d = np.empty((steps + 1, NX, NX))
-        b_d = np.empty((steps + 1, NX, nu))
-        for k in range(steps + 1):
-            a, b = self.platform.jacobians(x_ref[k], u_ref[k])
-            a_d[k], b_d[k] = discretize_zoh(a, b, period)
+        a, b = self.platform.jacobians_along(x_ref, u_ref)
+        a_d, b_d = discretize_zoh_batch(a, b, period)
         try:
             p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], self._q, self._r)
         except (np.linalg.LinAlgError, ValueError) as exc:

@@ -32,7 +32,10 @@ BUILTINS: dict[str, dict[str, str]] = {
         "pairs": "flatfloor.control.allocation:PairAllocator",
         "nnls": "flatfloor.control.allocation:NNLSAllocator",
     },
-    "modulator": {"sigma_delta": "flatfloor.control.sigma_delta:SigmaDeltaModulator"},
+    "modulator": {
+        "sigma_delta": "flatfloor.control.sigma_delta:SigmaDeltaModulator",
+        "wrench_sigma_delta": "flatfloor.control.wrench_sigma_delta:WrenchSigmaDeltaModulator",
+    },
     "observer": {
         "kalman": "flatfloor.control.kalman:KalmanObserver",
         "raw": "flatfloor.control.observers:MeasurementObserver",
