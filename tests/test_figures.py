@@ -1,0 +1,71 @@
+"""Figures of a run folder (paper Figs. 5-8) drawn from what the folder holds."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from flatfloor.analysis.demo import synthetic_circle_run
+from flatfloor.analysis.figures import plot_plan, plot_run, valve_intervals
+from flatfloor.analysis.runfolder import read_run, write_run
+from flatfloor.errors import ConfigError
+from flatfloor.platform import Platform
+
+
+def _png_ok(path):
+    img = np.asarray(Image.open(path).convert("RGB"))
+    assert img.shape[0] > 200 and img.shape[1] > 200 and img.std() > 10, path
+    return img
+
+
+def test_valve_intervals_sample_and_hold():
+    t = np.arange(6) * 0.1
+    on = np.array([0, 1, 1, 0, 0, 1], bool)
+    got = valve_intervals(t, on)
+    assert [(a, round(w, 12)) for a, w in got] == [(0.1, 0.2), (0.5, 0.1)]
+    assert valve_intervals(t, np.zeros(6, bool)) == []
+
+
+def test_plot_run_draws_every_figure_of_a_full_run(tmp_path):
+    run = read_run(synthetic_circle_run(tmp_path / "run", duration=5.0))
+    (run.path / "plan.json").write_text(json.dumps({
+        "t": run.series["t"][::25].tolist(), "x": run.series["x_ref"][::25].tolist(),
+        "u": run.series["u_cmd"][::25].tolist(), "waypoints": run.series["x_ref"][::50].tolist()}))
+    paths = plot_run(run)
+    assert [p.name for p in paths] == ["ground_track.png", "coordinates.png", "velocities.png", "actuation.png",
+                                       "floor_push.png", "plan.png"]
+    for p in paths:
+        assert p.parent == run.figures_dir
+        _png_ok(p)
+
+
+def test_plot_run_with_only_the_required_series_on_a_flat_floor(tmp_path):
+    t = np.linspace(0, 3, 31)
+    x = np.zeros((31, 7))
+    x[:, 0] = 0.1 * t
+    series = {"t": t, "x_true": x, "y_meas": x, "valves": np.zeros((31, 8), bool), "tau": np.zeros(31),
+              "floor_wrench": np.zeros((31, 3))}
+    run = read_run(write_run(tmp_path / "bare", {"platform": Platform.default().to_dict(), "floor": "flat"}, series))
+    names = [p.name for p in plot_run(run)]
+    assert names == ["ground_track.png", "coordinates.png", "velocities.png", "actuation.png"]  # no push, no plan
+
+
+def test_plot_plan_from_arrays_and_bad_plans(tmp_path):
+    k = 11
+    t = np.linspace(0, 5, k)
+    x = np.zeros((k, 7))
+    x[:, 0] = np.cos(t)
+    x[:, 1] = np.sin(t)
+    u = np.zeros((k, 9))
+    u[:, 1] = 2.0
+    out = plot_plan({"t": t, "x": x, "u": u}, tmp_path / "p.png")
+    _png_ok(out)
+    with pytest.raises(ConfigError, match=r"missing key\(s\) \['u'\]"):
+        plot_plan({"t": t, "x": x}, tmp_path / "q.png")
+    with pytest.raises(ConfigError, match="do not fit"):
+        plot_plan({"t": t, "x": x[:, :3], "u": u}, tmp_path / "q.png")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        plot_plan(tmp_path / "none.json")
