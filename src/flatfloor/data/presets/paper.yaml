@@ -7,7 +7,9 @@ description: the paper's design - low-gain TVLQR, clip, Sigma-Delta at 10 Hz, st
 controller:
   name: tvlqr
   rate_hz: 10                                  # assumed (the hardware loop rate)
-  Q: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.001]     # assumed: unit weights, wheel speed nearly free
+  # assumed: low weights, so the controller "settles where actuation cost balances pose
+  # error" (paper); Q on [x, y, theta, xdot, ydot, thetadot, omega_rw], wheel nearly free
+  Q: [30.0, 30.0, 0.3, 1.0, 1.0, 0.3, 0.001]
   R: 1.0                                       # assumed: unit weights on [tau, f_0..f_7]
   clip: true
 allocator:
