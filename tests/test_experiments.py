@@ -107,6 +107,6 @@ def test_reproduce_table_lines_up_with_the_paper():
     m = {"e_x": 0.01, "e_y": 0.02, "e_xy": 0.025, "e_theta_deg": 1.5, "firings_per_s": 0.5}
     text = format_table({"paper": {"circle_flat": m}, "default": {"circle_flat": m}})
     lines = text.splitlines()
-    assert lines[0].split() == ["circle_flat", "paper", "paper", "default"]
+    assert lines[0].split() == ["circle_flat", "Table", "2", "paper", "default"]
     assert lines[3].split()[:3] == ["e_xy", "[cm]", "3.27"]  # the paper's 0.0327 m
     assert json.loads(json.dumps(m)) == m

@@ -47,8 +47,8 @@ def _run(args: argparse.Namespace) -> int:
     table = reproduce(args.out, presets=presets, cases=cases, seed=args.seed, figures=not args.no_figures,
                       on_result=done)
     bar.close()
-    print(f"Table 2, paper vs flatfloor presets (seed {args.seed}; line and semicircle: paper on hardware, "
-          "here in simulation on the map)")
+    print(f"Table 2 as published beside flatfloor's presets 'paper' and 'default' (seed {args.seed}; "
+          "line and semicircle: the paper's are hardware runs, ours simulated on the map)")
     print(format_table(table), end="")
     print(f"runs and table2.json in {args.out}/")
     return 0

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..errors import ConfigError
@@ -91,7 +92,7 @@ class WrenchSigmaDeltaModulator:
         n = self.platform.n_thrusters
         self._owed = np.zeros(3)
         self._on = np.zeros(n, dtype=bool)
-        self._held = np.full(n, 10**6)
+        self._held = np.full(n, 10**6, dtype=np.int64)
 
     @property
     def owed(self) -> np.ndarray:
@@ -99,43 +100,79 @@ class WrenchSigmaDeltaModulator:
         return self._owed.copy()
 
     def modulate(self, t: float, u: np.ndarray) -> ValveCommand:
-        f_cmd = np.clip(u[1:], 0.0, self._f_max)
-        owed = self._owed + self._w_thr @ f_cmd * self._period
-        on, held = self._on, self._held
-        forced = on & (held < self._min_on)
-        blocked = ~on & (held < self._min_off)
-        # What is left once the pulses already committed have been delivered.
-        remaining = np.where(forced, self._min_on - held, 0)
-        free = owed - self._tick_impulse @ remaining
-        new_on = forced.copy()
-        metric = self._metric
-        # Valves past their minimum on-time: one more period if it still helps.
-        for i in np.flatnonzero(on & ~forced):
-            j = self._tick_impulse[:, i]
-            if metric @ (free * j) >= 0.5 * self._tick_norm2[i]:
-                new_on[i] = True
-                free = free - j
-        # Closed valves: open the most helpful minimum pulse while one helps enough.
-        candidates = ~on & ~blocked
-        pulse_norm2 = self._tick_norm2 * self._min_on**2
-        while np.any(candidates):
-            gain = (metric[:, None] * free[:, None] * self._tick_impulse * self._min_on).sum(axis=0)
-            score = np.where(candidates, gain / pulse_norm2, -np.inf)
-            best = int(np.argmax(score))
-            if score[best] < self.config.threshold:
-                break
-            new_on[best] = True
-            candidates[best] = False
-            free = free - self._tick_impulse[:, best] * self._min_on
-        owed = owed - self._tick_impulse @ new_on
         tau_max = self.platform.wheel.max_torque
-        tau = min(max(float(u[0]), -tau_max), tau_max)
-        if self.config.wheel_absorbs_torque:
-            # The wheel's body torque is -tau: clear the owed torque within the limit.
-            tau_new = min(max(tau - owed[2] / self._period, -tau_max), tau_max)
-            owed[2] += (tau_new - tau) * self._period
-            tau = tau_new
-        self._owed = np.clip(owed, -self._bound, self._bound)
-        self._held = np.where(new_on == on, held + 1, 1)
+        new_on = np.empty_like(self._on)
+        tau = _modulate_kernel(
+            self._owed, self._on, self._held, new_on, np.asarray(u, dtype=np.float64),
+            self._f_max, self._w_thr, self._tick_impulse, self._tick_norm2, self._metric, self._bound,
+            self._period, self._min_on, self._min_off, self.config.threshold,
+            self.config.wheel_absorbs_torque, tau_max,
+        )
         self._on = new_on
         return ValveCommand(new_on.copy(), tau)
+
+
+@numba.njit(cache=True)
+def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
+                     period, min_on, min_off, threshold, wheel_absorbs, tau_max):  # pragma: no cover - compiled
+    """One modulator period, in place on ``owed`` (3,), ``held`` (n,); writes the new
+    valve states into ``new_on`` and returns the wheel torque (see the module notes)."""
+    n = f_max.shape[0]
+    for i in range(n):
+        f = min(max(u[1 + i], 0.0), f_max[i])
+        for r in range(3):
+            owed[r] += w_thr[r, i] * f * period
+    free = owed.copy()
+    forced = np.empty(n, dtype=np.bool_)
+    candidate = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        forced[i] = on[i] and held[i] < min_on
+        candidate[i] = (not on[i]) and held[i] >= min_off
+        new_on[i] = forced[i]
+        if forced[i]:  # the rest of a committed pulse
+            for r in range(3):
+                free[r] -= tick_impulse[r, i] * (min_on - held[i])
+    # Open valves past their minimum on-time: one more period if it still helps.
+    for i in range(n):
+        if on[i] and not forced[i]:
+            gain = 0.0
+            for r in range(3):
+                gain += metric[r] * free[r] * tick_impulse[r, i]
+            if gain >= 0.5 * tick_norm2[i]:
+                new_on[i] = True
+                for r in range(3):
+                    free[r] -= tick_impulse[r, i]
+    # Closed valves: open the most helpful minimum pulse while one helps enough.
+    while True:
+        best = -1
+        best_score = 0.0
+        for i in range(n):
+            if candidate[i]:
+                gain = 0.0
+                for r in range(3):
+                    gain += metric[r] * free[r] * tick_impulse[r, i]
+                score = gain / (tick_norm2[i] * min_on)  # share of the pulse that helps
+                if score >= threshold and (best < 0 or score > best_score):  # ties: lowest index
+                    best_score = score
+                    best = i
+        if best < 0:
+            break
+        new_on[best] = True
+        candidate[best] = False
+        for r in range(3):
+            free[r] -= tick_impulse[r, best] * min_on
+    for i in range(n):
+        if new_on[i]:
+            for r in range(3):
+                owed[r] -= tick_impulse[r, i]
+    tau = min(max(u[0], -tau_max), tau_max)
+    if wheel_absorbs:
+        # The wheel's body torque is -tau: clear the owed torque within the limit.
+        tau_new = min(max(tau - owed[2] / period, -tau_max), tau_max)
+        owed[2] += (tau_new - tau) * period
+        tau = tau_new
+    for r in range(3):
+        owed[r] = min(max(owed[r], -bound[r]), bound[r])
+    for i in range(n):
+        held[i] = held[i] + 1 if new_on[i] == on[i] else 1
+    return tau

@@ -83,7 +83,8 @@ def reproduce(
 
 
 def format_table(table: dict[str, dict[str, dict]]) -> str:
-    """Table 2 as text: per case, the paper's figures beside each preset's."""
+    """Table 2 as text: per case, the paper's published figures ("Table 2") beside
+    each preset's run."""
     rows = [("e_x", "m", 100.0, "cm"), ("e_y", "m", 100.0, "cm"), ("e_xy", "m", 100.0, "cm"),
             ("e_theta_deg", "deg", 1.0, "deg"), ("firings_per_s", "1/s", 1.0, "1/s")]
     presets = list(table)
@@ -92,7 +93,7 @@ def format_table(table: dict[str, dict[str, dict]]) -> str:
         if not any(case.name in table[p] for p in presets):
             continue
         paper = PAPER_TABLE2.get(case.name, {})
-        header = f"{case.name:<16}" + f"{'paper':>10}" + "".join(f"{p:>10}" for p in presets)
+        header = f"{case.name:<16}" + f"{'Table 2':>10}" + "".join(f"{p:>10}" for p in presets)
         lines.append(header)
         for key, _, scale, unit in rows:
             cells = [f"{paper[key] * scale:10.2f}" if key in paper else f"{'-':>10}"]
