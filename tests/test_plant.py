@@ -172,3 +172,43 @@ def test_bad_plant_input():
         plant.advance(np.zeros(3, bool), 0.0)
     with pytest.raises(ConfigError, match="initial state must be 7 finite numbers"):
         plant.reset(np.full(7, math.nan))
+
+
+def test_per_pulse_thrust_noise_has_the_configured_spread():
+    plant = Plant(P, Floor.flat(), PlantConfig(thrust_noise=0.05), rng=np.random.default_rng(0))
+    plant.reset(np.zeros(7))
+    impulses = []
+    for _ in range(400):
+        before = plant.stats.impulse
+        plant.advance(valves(3), 0.0, 100)
+        plant.advance(CLOSED, 0.0, 200)
+        impulses.append(plant.stats.impulse - before)
+    factors = np.array(impulses) / 1.0  # nominal 10 N x 0.1 s
+    assert factors.mean() == pytest.approx(1.0, abs=4 * 0.05 / 20)
+    assert factors.std() == pytest.approx(0.05, rel=0.15)
+    with pytest.raises(ConfigError, match="needs the run's random generator"):
+        Plant(P, Floor.flat(), PlantConfig(thrust_noise=0.05))
+
+
+def test_model_error_scales_the_true_platform_only():
+    plant = Plant(P, Floor.flat(), PlantConfig(mass_scale=1.1, inertia_scale=0.9))
+    assert plant.platform is P and plant.true_platform.mass == pytest.approx(1.1 * P.mass)
+    plant.reset(np.zeros(7))
+    x = plant.advance(valves(0), 0.0, 1)
+    # One thruster for 1 ms: the true (heavier, less inert) body responds.
+    assert x[5] == pytest.approx(3.5e-3 / (0.9 * P.inertia - P.wheel.inertia), rel=1e-6)
+    assert np.hypot(x[3], x[4]) == pytest.approx(10.0e-3 / (1.1 * P.mass), rel=1e-6)
+    with pytest.raises(ConfigError, match="plant.mass_scale must be a positive factor"):
+        PlantConfig(mass_scale=0.0)
+
+
+def test_floor_scale_multiplies_the_push():
+    floor = Floor.default()
+    x0 = np.array([0.5, 1.5, 0.0, 0, 0, 0, 0])
+    base, doubled = Plant(P, floor), Plant(P, floor, PlantConfig(floor_scale=2.0))
+    base.reset(x0)
+    doubled.reset(x0)
+    np.testing.assert_allclose(doubled.floor_wrench, 2 * base.floor_wrench)
+    a = base.advance(CLOSED, 0.0, 1000)
+    b = doubled.advance(CLOSED, 0.0, 1000)
+    np.testing.assert_allclose(b[3:5], 2 * a[3:5], rtol=5e-3)  # not exact: the paths part a little

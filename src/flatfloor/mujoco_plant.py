@@ -157,6 +157,12 @@ class MujocoPlant:
         self.platform = platform
         self.floor = floor
         self.config = config or PlantConfig()
+        unsupported = [
+            name for name, default in (("thrust_noise", 0.0), ("mass_scale", 1.0), ("inertia_scale", 1.0), ("floor_scale", 1.0))
+            if getattr(self.config, name) != default
+        ]
+        if unsupported:
+            raise ConfigError(f"plant.backend 'mujoco' does not model {unsupported}; use the native plant for model-error runs")
         n = platform.n_thrusters
         scale = np.ones(n) if self.config.thrust_scale is None else np.asarray(self.config.thrust_scale, float)
         if scale.shape != (n,):

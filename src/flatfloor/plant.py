@@ -20,7 +20,7 @@ overhead once per control or measurement period, not once per millisecond.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
@@ -48,15 +48,45 @@ class PlantConfig:
         Hold valves for their minimum on/off times (as the hardware driver does).
     thrust_scale : tuple of float or None
         Per-thruster factor on the nominal thrust (model error studies); None = all 1.
+    thrust_noise : float
+        Relative sigma of each pulse's thrust: every valve opening draws its own factor
+        ``1 + thrust_noise * N(0, 1)`` from the run's generator (valve repeatability).
+    mass_scale, inertia_scale : float
+        The true platform's mass and stack inertia relative to the model's (the
+        controller and observer keep the nominal values): model error studies.
+    floor_scale : float
+        Factor on the floor's push (a rougher or smoother floor than the map says).
     """
 
     dt: float = 1e-3
     enforce_valve_timing: bool = True
     thrust_scale: tuple[float, ...] | None = None
+    thrust_noise: float = 0.0
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+    floor_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and math.isfinite(self.dt)):
             raise ConfigError(f"plant.dt must be a positive step in s (e.g. 0.001), got {self.dt}")
+        if not (0.0 <= self.thrust_noise < 1.0):
+            raise ConfigError(f"plant.thrust_noise must be a relative sigma in [0, 1), got {self.thrust_noise}")
+        for name in ("mass_scale", "inertia_scale"):
+            if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
+                raise ConfigError(f"plant.{name} must be a positive factor (1 = the model's value), got {getattr(self, name)}")
+        if not (self.floor_scale >= 0 and math.isfinite(self.floor_scale)):
+            raise ConfigError(f"plant.floor_scale must be zero or a positive factor, got {self.floor_scale}")
+
+    @property
+    def nominal(self) -> bool:
+        """True when the plant is the model itself (no model error, no thrust noise)."""
+        return (
+            self.thrust_scale is None
+            and self.thrust_noise == 0.0
+            and self.mass_scale == 1.0
+            and self.inertia_scale == 1.0
+            and self.floor_scale == 1.0
+        )
 
     @classmethod
     def from_dict(cls, data: dict | None) -> "PlantConfig":
@@ -68,7 +98,10 @@ class PlantConfig:
             raise ConfigError(f"plant: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
         if data.get("thrust_scale") is not None:
             data["thrust_scale"] = tuple(float(v) for v in data["thrust_scale"])
-        return cls(**data)
+        try:
+            return cls(**data)
+        except TypeError as exc:
+            raise ConfigError(f"plant: {exc}") from exc
 
 
 @dataclass
@@ -103,9 +136,9 @@ _S_IMPULSE, _S_SAT_TICKS, _S_CLIP_TICKS = 0, 1, 2
 
 @numba.njit(cache=True)
 def _advance_kernel(
-    x, valve_on, last_switch, last_cmd, openings, violations, counters,
+    x, valve_on, last_switch, last_cmd, openings, violations, counters, pulse_factor, fresh_factor,
     cmd, tau_cmd, n_steps, tick0, dt, min_on_ticks, min_off_ticks, enforce,
-    thrust, wrench, mass, body_inertia, wheel_inertia, max_torque, max_speed,
+    thrust, wrench, mass, body_inertia, wheel_inertia, max_torque, max_speed, floor_scale,
     flat, heights, gx0, gy0, cell, bearings,
 ):  # pragma: no cover - compiled
     """Integrate ``n_steps`` RK4 steps in place; returns the floor wrench at the end."""
@@ -140,9 +173,9 @@ def _advance_kernel(
                     last_switch[i] = tick
                     if valve_on[i]:
                         openings[i] += 1
-            u[1 + i] = thrust[i] if valve_on[i] else 0.0
-            if valve_on[i]:
-                counters[_S_IMPULSE] += thrust[i] * dt
+                        pulse_factor[i] = fresh_factor[i]
+            u[1 + i] = thrust[i] * pulse_factor[i] if valve_on[i] else 0.0
+            counters[_S_IMPULSE] += u[1 + i] * dt
         # A wheel at its speed limit cannot be spun further.
         t_eff = tau
         if (x[6] >= max_speed and tau > 0.0) or (x[6] <= -max_speed and tau < 0.0):
@@ -160,12 +193,24 @@ def _advance_kernel(
                 for j in range(7):
                     xs[j] = x[j] + h * k[stage - 1, j]
             fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, xs[0], xs[1], xs[2])
-            d = _rhs(xs, u, fx, fy, mz, math.sin(xs[2]), math.cos(xs[2]), wrench, mass, body_inertia, wheel_inertia)
+            d = _rhs(xs, u, floor_scale * fx, floor_scale * fy, floor_scale * mz, math.sin(xs[2]), math.cos(xs[2]),
+                     wrench, mass, body_inertia, wheel_inertia)
             for j in range(7):
                 k[stage, j] = d[j]
         for j in range(7):
             x[j] += dt / 6.0 * (k[0, j] + 2.0 * k[1, j] + 2.0 * k[2, j] + k[3, j])
-    return floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, x[0], x[1], x[2])
+    fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, x[0], x[1], x[2])
+    return floor_scale * fx, floor_scale * fy, floor_scale * mz
+
+
+def _scaled(platform: Platform, mass_scale: float, inertia_scale: float) -> Platform:
+    """The platform with its mass and stack inertia scaled (the rotor unchanged)."""
+    if mass_scale == 1.0 and inertia_scale == 1.0:
+        return platform
+    inertia = platform.inertia * inertia_scale
+    if inertia <= platform.wheel.inertia:
+        raise ConfigError(f"plant.inertia_scale = {inertia_scale} leaves the stack lighter than its rotor; use a factor near 1")
+    return replace(platform, mass=platform.mass * mass_scale, inertia=inertia)
 
 
 class Plant:
@@ -174,8 +219,12 @@ class Plant:
     Parameters
     ----------
     platform : Platform
+        The model. With ``config.mass_scale`` / ``inertia_scale`` the true platform
+        differs from it (:attr:`true_platform`).
     floor : Floor
     config : PlantConfig
+    rng : numpy.random.Generator, optional
+        The run's generator; needed when ``config.thrust_noise`` > 0.
 
     Notes
     -----
@@ -184,10 +233,20 @@ class Plant:
     The theta state is not wrapped (it is continuous); wrap it where it is reported.
     """
 
-    def __init__(self, platform: Platform, floor: Floor, config: PlantConfig | None = None) -> None:
-        self.platform = platform
-        self.floor = floor
+    def __init__(
+        self,
+        platform: Platform,
+        floor: Floor,
+        config: PlantConfig | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> None:
         self.config = config or PlantConfig()
+        if self.config.thrust_noise > 0 and rng is None:
+            raise ConfigError("plant.thrust_noise > 0 needs the run's random generator: pass rng=")
+        self.platform = platform
+        self.true_platform = _scaled(platform, self.config.mass_scale, self.config.inertia_scale)
+        self.floor = floor
+        self.rng = rng
         n = platform.n_thrusters
         scale = np.ones(n) if self.config.thrust_scale is None else np.asarray(self.config.thrust_scale, float)
         if scale.shape != (n,):
@@ -198,6 +257,7 @@ class Plant:
         self._min_off_ticks = int(round(platform.valves.min_off_time / dt))
         self._floor_data = floor.kernel_data()
         self._wrench = np.ascontiguousarray(platform.wrench_matrix)
+        self._fresh = np.ones(n)
         self._bearings = np.ascontiguousarray(platform.bearing_positions)
         self._x = None  # set by reset()
 
@@ -248,7 +308,8 @@ class Plant:
         self._openings = np.zeros(n, dtype=np.int64)
         self._violations = np.zeros(n, dtype=np.int64)
         self._counters = np.zeros(3)
-        self._floor_wrench = self.floor.wrench(self._x, self.platform)  # raises OutOfMapError off the map
+        self._pulse_factor = np.ones(n)
+        self._floor_wrench = self.config.floor_scale * self.floor.wrench(self._x, self.true_platform)  # raises off the map
         return self.state
 
     def advance(self, valves: np.ndarray, tau: float, n_steps: int = 1) -> np.ndarray:
@@ -261,13 +322,16 @@ class Plant:
             raise ValueError(f"valves must be {self.platform.n_thrusters} booleans, got shape {cmd.shape}")
         if n_steps < 1:
             raise ValueError(f"n_steps must be at least 1, got {n_steps}")
-        p = self.platform
+        p = self.true_platform
+        if self.config.thrust_noise > 0:  # factors for pulses that start during this call
+            self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(p.n_thrusters)
         fw = _advance_kernel(
             self._x, self._valve_on, self._last_switch, self._last_cmd, self._openings, self._violations, self._counters,
+            self._pulse_factor, self._fresh,
             cmd, float(tau), int(n_steps), self._tick, self.config.dt, self._min_on_ticks, self._min_off_ticks,
             self.config.enforce_valve_timing,
             self._thrust, self._wrench, p.mass, p.body_inertia, p.wheel.inertia, p.wheel.max_torque,
-            p.wheel.max_speed, *self._floor_data, self._bearings,
+            p.wheel.max_speed, self.config.floor_scale, *self._floor_data, self._bearings,
         )
         self._tick += int(n_steps)
         self._floor_wrench = np.array(fw)

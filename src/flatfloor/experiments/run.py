@@ -74,13 +74,14 @@ def build_setup(config: dict) -> Setup:
     return Setup(config, platform, floor, waypoints, sensor_config, context)
 
 
-def make_plant(setup: Setup):
-    """The plant backend the config names (``plant.backend``: native | mujoco)."""
+def make_plant(setup: Setup, rng: np.random.Generator | None = None):
+    """The plant backend the config names (``plant.backend``: native | mujoco);
+    ``rng`` is the run's generator (for per-pulse thrust noise)."""
     options = dict(setup.config.get("plant", {}))
     backend = options.pop("backend", "native")
     plant_config = PlantConfig.from_dict(options)
     if backend == "native":
-        return Plant(setup.platform, setup.floor, plant_config)
+        return Plant(setup.platform, setup.floor, plant_config, rng=rng)
     if backend == "mujoco":
         try:
             from ..mujoco_plant import MujocoPlant
@@ -138,7 +139,7 @@ def run_experiment(
 
     rng = np.random.default_rng(int(config.get("seed", 0)))
     sensors = Sensors(setup.sensor_config, rng)
-    plant = make_plant(setup)
+    plant = make_plant(setup, rng)
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory,
                            allocator=allocator, progress=progress)
     s = loop.series
