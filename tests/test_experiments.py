@@ -110,3 +110,15 @@ def test_reproduce_table_lines_up_with_the_paper():
     assert lines[0].split() == ["circle_flat", "Table", "2", "paper", "default"]
     assert lines[3].split()[:3] == ["e_xy", "[cm]", "3.27"]  # the paper's 0.0327 m
     assert json.loads(json.dumps(m)) == m
+
+
+def test_shipped_examples_resolve():
+    from pathlib import Path
+
+    from flatfloor.experiments.run import build_setup, make_plant
+
+    for path in sorted(Path(__file__).parent.parent.joinpath("examples").glob("*.yaml")):
+        config = resolve_config(str(path))
+        setup = build_setup(config)
+        make_plant(setup, np.random.default_rng(0))  # plant options valid
+        assert len(setup.waypoints) >= 2

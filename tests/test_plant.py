@@ -212,3 +212,21 @@ def test_floor_scale_multiplies_the_push():
     a = base.advance(CLOSED, 0.0, 1000)
     b = doubled.advance(CLOSED, 0.0, 1000)
     np.testing.assert_allclose(b[3:5], 2 * a[3:5], rtol=5e-3)  # not exact: the paths part a little
+
+
+def test_latency_delays_commands_by_whole_steps():
+    plant = Plant(P, Floor.flat(), PlantConfig(latency=0.02))
+    plant.reset(np.zeros(7))
+    plant.advance(valves(3, 6), 0.0, 10)  # ordered at t = 0, acts from t = 20 ms
+    plant.advance(CLOSED, 0.0, 10)  # ordered at 10 ms, acts from 30 ms: held by the dwell time
+    assert plant.stats.impulse == 0.0
+    plant.advance(CLOSED, 0.0, 200)
+    assert plant.stats.impulse == pytest.approx(2.0)  # one 0.1 s pulse on two thrusters
+    assert plant.stats.valve_violations[3] == 1
+    undelayed = Plant(P, Floor.flat())
+    undelayed.reset(np.zeros(7))
+    undelayed.advance(valves(3, 6), 0.0, 100)
+    x_late = plant.state
+    x_now = undelayed.advance(CLOSED, 0.0, 120)
+    assert x_late[3] == pytest.approx(x_now[3])
+    assert x_late[0] == pytest.approx(x_now[0] - x_now[3] * 0.02, rel=1e-9)

@@ -158,7 +158,8 @@ class MujocoPlant:
         self.floor = floor
         self.config = config or PlantConfig()
         unsupported = [
-            name for name, default in (("thrust_noise", 0.0), ("mass_scale", 1.0), ("inertia_scale", 1.0), ("floor_scale", 1.0))
+            name for name, default in (("thrust_noise", 0.0), ("mass_scale", 1.0), ("inertia_scale", 1.0), ("floor_scale", 1.0),
+                                  ("latency", 0.0))
             if getattr(self.config, name) != default
         ]
         if unsupported:

@@ -20,6 +20,7 @@ overhead once per control or measurement period, not once per millisecond.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numba
@@ -56,6 +57,9 @@ class PlantConfig:
         controller and observer keep the nominal values): model error studies.
     floor_scale : float
         Factor on the floor's push (a rougher or smoother floor than the map says).
+    latency : float
+        Delay (s) between a command reaching the plant and the valves and motor acting
+        on it (bus and driver latency); rounded to whole base steps.
     """
 
     dt: float = 1e-3
@@ -65,6 +69,7 @@ class PlantConfig:
     mass_scale: float = 1.0
     inertia_scale: float = 1.0
     floor_scale: float = 1.0
+    latency: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and math.isfinite(self.dt)):
@@ -74,6 +79,8 @@ class PlantConfig:
         for name in ("mass_scale", "inertia_scale"):
             if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
                 raise ConfigError(f"plant.{name} must be a positive factor (1 = the model's value), got {getattr(self, name)}")
+        if not (self.latency >= 0 and math.isfinite(self.latency)):
+            raise ConfigError(f"plant.latency must be zero or a positive delay in s, got {self.latency}")
         if not (self.floor_scale >= 0 and math.isfinite(self.floor_scale)):
             raise ConfigError(f"plant.floor_scale must be zero or a positive factor, got {self.floor_scale}")
 
@@ -86,6 +93,7 @@ class PlantConfig:
             and self.mass_scale == 1.0
             and self.inertia_scale == 1.0
             and self.floor_scale == 1.0
+            and self.latency == 0.0
         )
 
     @classmethod
@@ -258,6 +266,7 @@ class Plant:
         self._floor_data = floor.kernel_data()
         self._wrench = np.ascontiguousarray(platform.wrench_matrix)
         self._fresh = np.ones(n)
+        self._delay_ticks = int(round(self.config.latency / dt))
         self._bearings = np.ascontiguousarray(platform.bearing_positions)
         self._x = None  # set by reset()
 
@@ -309,12 +318,18 @@ class Plant:
         self._violations = np.zeros(n, dtype=np.int64)
         self._counters = np.zeros(3)
         self._pulse_factor = np.ones(n)
+        self._pending: deque = deque()  # (apply_tick, valves, tau) not yet acting
+        self._applied_cmd = np.zeros(n, dtype=np.bool_)
+        self._applied_tau = 0.0
         self._floor_wrench = self.config.floor_scale * self.floor.wrench(self._x, self.true_platform)  # raises off the map
         return self.state
 
     def advance(self, valves: np.ndarray, tau: float, n_steps: int = 1) -> np.ndarray:
-        """Hold valve commands ``valves`` (n bools) and wheel torque ``tau`` (N m) for
-        ``n_steps`` base steps; returns the new true state (7,)."""
+        """Command valve states ``valves`` (n bools) and wheel torque ``tau`` (N m) and
+        integrate ``n_steps`` base steps; returns the new true state (7,).
+
+        The command takes effect ``config.latency`` after it is given (at once by
+        default); until then the previous command holds."""
         if self._x is None:
             raise RuntimeError("Plant.advance() before reset(x0): give the plant its initial state first")
         cmd = np.asarray(valves, dtype=np.bool_)
@@ -322,24 +337,37 @@ class Plant:
             raise ValueError(f"valves must be {self.platform.n_thrusters} booleans, got shape {cmd.shape}")
         if n_steps < 1:
             raise ValueError(f"n_steps must be at least 1, got {n_steps}")
+        if self._delay_ticks == 0:
+            self._integrate(cmd, float(tau), int(n_steps))
+        else:
+            self._pending.append((self._tick + self._delay_ticks, cmd.copy(), float(tau)))
+            end = self._tick + int(n_steps)
+            while self._tick < end:
+                while self._pending and self._pending[0][0] <= self._tick:
+                    _, self._applied_cmd, self._applied_tau = self._pending.popleft()
+                nxt = min(end, self._pending[0][0]) if self._pending else end
+                self._integrate(self._applied_cmd, self._applied_tau, nxt - self._tick)
+        return self._x.copy()
+
+    def _integrate(self, cmd: np.ndarray, tau: float, n_steps: int) -> None:
+        """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` applied."""
         p = self.true_platform
         if self.config.thrust_noise > 0:  # factors for pulses that start during this call
             self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(p.n_thrusters)
         fw = _advance_kernel(
             self._x, self._valve_on, self._last_switch, self._last_cmd, self._openings, self._violations, self._counters,
             self._pulse_factor, self._fresh,
-            cmd, float(tau), int(n_steps), self._tick, self.config.dt, self._min_on_ticks, self._min_off_ticks,
+            cmd, tau, n_steps, self._tick, self.config.dt, self._min_on_ticks, self._min_off_ticks,
             self.config.enforce_valve_timing,
             self._thrust, self._wrench, p.mass, p.body_inertia, p.wheel.inertia, p.wheel.max_torque,
             p.wheel.max_speed, self.config.floor_scale, *self._floor_data, self._bearings,
         )
-        self._tick += int(n_steps)
+        self._tick += n_steps
         self._floor_wrench = np.array(fw)
         if not np.all(np.isfinite(self._x)):
             raise FloatingPointError(
                 f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {self._x}"
             )
-        return self._x.copy()
 
     @property
     def stats(self) -> PlantStats:
