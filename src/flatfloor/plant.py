@@ -27,6 +27,7 @@ import numba
 import numpy as np
 
 from .errors import ConfigError
+from .options import make_config
 from .floor import Floor, floor_wrench_at
 from ._compiled import rhs as _rhs
 from .platform import Platform
@@ -99,17 +100,7 @@ class PlantConfig:
     @classmethod
     def from_dict(cls, data: dict | None) -> "PlantConfig":
         """Build from a config mapping; unknown keys are refused with the allowed list."""
-        data = dict(data or {})
-        allowed = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - allowed)
-        if unknown:
-            raise ConfigError(f"plant: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
-        if data.get("thrust_scale") is not None:
-            data["thrust_scale"] = tuple(float(v) for v in data["thrust_scale"])
-        try:
-            return cls(**data)
-        except TypeError as exc:
-            raise ConfigError(f"plant: {exc}") from exc
+        return make_config(cls, dict(data or {}), "plant", noun="key")
 
 
 @dataclass

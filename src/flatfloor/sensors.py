@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError
+from .options import make_config
 from .signals import NX, X
 
 __all__ = ["SensorConfig", "Measurement", "Sensors", "quaternion_z", "quaternion_multiply", "quaternion_yaw"]
@@ -74,15 +75,7 @@ class SensorConfig:
     @classmethod
     def from_dict(cls, data: dict | None) -> "SensorConfig":
         """Build from a config mapping; unknown keys are refused with the allowed list."""
-        data = dict(data or {})
-        allowed = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - allowed)
-        if unknown:
-            raise ConfigError(f"sensors: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
-        try:
-            return cls(**{k: float(v) for k, v in data.items()})
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"sensors: every value must be a number ({exc})") from exc
+        return make_config(cls, dict(data or {}), "sensors", noun="key")
 
     @property
     def sigmas(self) -> np.ndarray:

@@ -20,7 +20,7 @@ import scipy.optimize
 
 from ..errors import ConfigError
 from ..platform import Platform
-from .options import make_config
+from ..options import make_config
 from .protocols import BuildContext, Estimate
 
 __all__ = ["ClipAllocator", "PairAllocator", "NNLSAllocator", "find_counter_facing_pairs"]

@@ -25,7 +25,7 @@ from .._compiled import rk4_step
 from ..errors import ConfigError
 from ..sensors import Measurement
 from ..signals import NX, X
-from .options import make_config
+from ..options import make_config
 from .protocols import BuildContext, Estimate, ValveCommand
 
 __all__ = ["KalmanConfig", "KalmanObserver"]

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .allocation import find_counter_facing_pairs
-from .options import make_config
+from ..options import make_config
 from .protocols import BuildContext, ValveCommand
 
 __all__ = ["SigmaDeltaConfig", "SigmaDeltaModulator"]

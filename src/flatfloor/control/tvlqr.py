@@ -26,7 +26,7 @@ import scipy.linalg
 
 from ..errors import ConfigError
 from ..signals import NX, X
-from .options import make_config
+from ..options import make_config
 from .protocols import BuildContext, Estimate
 
 __all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "discretize_zoh_batch", "riccati_backward"]

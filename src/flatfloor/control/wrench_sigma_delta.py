@@ -29,7 +29,7 @@ import numba
 import numpy as np
 
 from ..errors import ConfigError
-from .options import make_config
+from ..options import make_config
 from .protocols import BuildContext, ValveCommand
 
 __all__ = ["WrenchSigmaDeltaConfig", "WrenchSigmaDeltaModulator"]
