@@ -145,3 +145,24 @@ def test_bad_input_is_refused():
         plant.reset(np.zeros(6))
     with pytest.raises(ValueError, match="thrust_scale must list 8"):
         MujocoPlant(P, Floor.flat(), PlantConfig(thrust_scale=(1.0,)))
+
+
+def test_both_plants_count_dwell_violations_the_same_way():
+    from flatfloor import Platform
+    from flatfloor.floor import Floor
+    from flatfloor.mujoco_plant import MujocoPlant
+    from flatfloor.plant import Plant
+
+    platform = Platform.default()
+    counts = []
+    for cls in (Plant, MujocoPlant):
+        plant = cls(platform, Floor.flat())
+        plant.reset(np.zeros(7))
+        on = np.zeros(8, dtype=bool)
+        on[2] = True
+        plant.advance(on, 0.0, 30)
+        for _ in range(5):  # the same early "close" command, repeated: one violation
+            plant.advance(np.zeros(8, dtype=bool), 0.0, 10)
+        counts.append((plant.stats.valve_violations.tolist(), plant.stats.impulse))
+    assert counts[0] == counts[1]
+    assert counts[0][0][2] == 1

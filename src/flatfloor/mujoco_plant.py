@@ -247,6 +247,7 @@ class MujocoPlant:
         self._last_switch = np.full(n, -(10**9), dtype=np.int64)
         self._openings = np.zeros(n, dtype=np.int64)
         self._violations = np.zeros(n, dtype=np.int64)
+        self._last_cmd = np.zeros(n, dtype=np.bool_)
         self._impulse = 0.0
         self._sat_ticks = 0
         self._clip_ticks = 0
@@ -280,9 +281,10 @@ class MujocoPlant:
             if cmd[i] != self._valve_on[i]:
                 need = self._min_on_ticks if self._valve_on[i] else self._min_off_ticks
                 elapsed = self._tick - self._last_switch[i]
-                if enforce and elapsed < need:
-                    self._violations[i] += 1
+                if enforce and elapsed < need and cmd[i] != self._last_cmd[i]:
+                    self._violations[i] += 1  # once per new command, as Plant counts
                 switch_at[i] = self._tick if not enforce else max(self._tick, self._last_switch[i] + need)
+        self._last_cmd = cmd.copy()
         flat = self.floor.is_flat
         half = 0.5 * dt
         qpos, qvel, ctrl, xfrc = d.qpos, d.qvel, d.ctrl, d.xfrc_applied[self._body]
