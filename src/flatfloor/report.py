@@ -42,6 +42,19 @@ METRIC_ROWS: tuple[tuple[str, str, str], ...] = (
     ("plan_s", "planning time", "s"),
     ("wall_s", "simulation wall time", "s"),
     ("seed", "random seed", ""),
+    ("e_xy_max", "largest euclidean error", "m"),
+    ("e_theta_max_deg", "largest |heading error|", "deg"),
+    ("e_xy_final", "euclidean error at the end", "m"),
+    ("openings", "valve openings in all", ""),
+    ("valve_violations", "commands held back by valve dwell times", ""),
+    ("wheel_torque_clipped_s", "wheel torque at the motor limit", "s"),
+    ("duration_s", "simulated time", "s"),
+    ("controller_setup_s", "controller set-up (TVLQR gains)", "s"),
+    ("real_time_factor", "simulated s per wall s", ""),
+    ("plan_cost", "plan cost, sum of u'Ru", ""),
+    ("preset", "preset", ""),
+    ("scenario", "scenario", ""),
+    ("floor", "floor", ""),
 )
 """Metrics shown first, in this order: key, description, unit. Other keys follow."""
 
