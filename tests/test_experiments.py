@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
@@ -109,7 +107,7 @@ def test_reproduce_table_lines_up_with_the_paper():
     lines = text.splitlines()
     assert lines[0].split() == ["circle_flat", "Table", "2", "paper", "default"]
     assert lines[3].split()[:3] == ["e_xy", "[cm]", "3.27"]  # the paper's 0.0327 m
-    assert json.loads(json.dumps(m)) == m
+    assert lines[3].split()[3:] == ["2.50", "2.50"]
 
 
 def test_shipped_examples_resolve():
