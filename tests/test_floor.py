@@ -179,7 +179,7 @@ def test_wrench_equals_sum_of_bearing_forces(default_floor, platform):
     np.testing.assert_array_equal(default_floor.wrench(states[0], platform), w[0])
 
 
-@numba.njit(cache=True)
+@numba.njit  # no cache: a test module's name depends on how pytest imports it
 def _wrench_in_compiled_loop(flat, heights, x0, y0, cell, bearings, mass, poses):
     out = np.empty((poses.shape[0], 3))
     for k in range(poses.shape[0]):
