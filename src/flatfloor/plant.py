@@ -29,7 +29,7 @@ import numpy as np
 from .errors import ConfigError
 from .options import make_config
 from .floor import Floor, floor_wrench_at
-from ._compiled import rhs as _rhs
+from ._compiled import rk4_step
 from .platform import Platform
 from .signals import NX
 
@@ -143,8 +143,6 @@ def _advance_kernel(
     """Integrate ``n_steps`` RK4 steps in place; returns the floor wrench at the end."""
     n = thrust.shape[0]
     u = np.zeros(n + 1)
-    k = np.zeros((4, 7))
-    xs = np.empty(7)
     # Torque limit: clip once per call (the command is held over the call).
     tau = tau_cmd
     clipped = False
@@ -183,21 +181,8 @@ def _advance_kernel(
         if clipped:
             counters[_S_CLIP_TICKS] += 1.0
         u[0] = t_eff
-        for stage in range(4):
-            if stage == 0:
-                for j in range(7):
-                    xs[j] = x[j]
-            else:
-                h = dt if stage == 3 else 0.5 * dt
-                for j in range(7):
-                    xs[j] = x[j] + h * k[stage - 1, j]
-            fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, xs[0], xs[1], xs[2])
-            d = _rhs(xs, u, floor_scale * fx, floor_scale * fy, floor_scale * mz, math.sin(xs[2]), math.cos(xs[2]),
-                     wrench, mass, body_inertia, wheel_inertia)
-            for j in range(7):
-                k[stage, j] = d[j]
-        for j in range(7):
-            x[j] += dt / 6.0 * (k[0, j] + 2.0 * k[1, j] + 2.0 * k[2, j] + k[3, j])
+        x[:] = rk4_step(x, u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia,
+                        floor_scale, flat, heights, gx0, gy0, cell, bearings)
     fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, x[0], x[1], x[2])
     return floor_scale * fx, floor_scale * fy, floor_scale * mz
 

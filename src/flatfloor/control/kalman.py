@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .._compiled import rk4_step
+from .._compiled import NO_FLOOR, rk4_step
 from ..errors import ConfigError
 from ..sensors import Measurement
 from ..signals import NX, X
@@ -74,8 +74,8 @@ def _predict(z, p, u, dt, q_rate, wrench, mass, body_inertia, wheel_inertia):  #
 
     def step(zz):
         if has_d:
-            return rk4_step(zz[:7], u, zz[7], zz[8], zz[9], dt, wrench, mass, body_inertia, wheel_inertia)
-        return rk4_step(zz[:7], u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia)
+            return rk4_step(zz[:7], u, zz[7], zz[8], zz[9], dt, wrench, mass, body_inertia, wheel_inertia, *NO_FLOOR)
+        return rk4_step(zz[:7], u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, *NO_FLOOR)
 
     x_next = step(z)
     phi = np.eye(nz)
