@@ -40,10 +40,19 @@ def register(sub) -> None:
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. --set controller.rate_hz=20 (repeatable)")
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
+    p.add_argument("--nodes", action="store_true",
+                   help="run each component as its own ROS 2 node process over DDS (see docs/ros2.md)")
+    from .node import add_ros_arguments
+
+    add_ros_arguments(p)
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.nodes:
+        from ._nodes import run_over_nodes
+
+        return run_over_nodes(args)
     from ..experiments import resolve_config, run_experiment
     from ._progress import segment_progress, sim_progress
 

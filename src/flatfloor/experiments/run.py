@@ -167,6 +167,15 @@ def run_experiment(
         resolved.setdefault("waypoints", setup.waypoints.to_dict()["waypoints"])
         write_run(path, resolved, s, metrics)
         plan.save(path / "plan.json")
+        try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
+            from ..ros.bag import write_run_bag
+        except ImportError as exc:
+            import warnings
+
+            warnings.warn(f"{path}: no ROS 2 bag written, the 'ros' extra is missing ({exc}); "
+                          "pip install flatfloor[ros]", stacklevel=2)
+        else:
+            write_run_bag(path)
         if figures:
             from ..analysis.figures import plot_run
             from ..analysis.runfolder import read_run

@@ -29,7 +29,7 @@ from ..plant import PlantStats
 from ..sensors import Sensors
 from ..signals import NX
 
-__all__ = ["LoopResult", "run_closed_loop", "period_ticks"]
+__all__ = ["LoopResult", "Schedule", "run_closed_loop", "period_ticks"]
 
 ProgressCallback = Callable[[float, float], None]
 """``progress(simulated_s, total_s)``, called now and then during a run."""
@@ -58,6 +58,71 @@ def period_ticks(rate_hz: float, dt: float, what: str) -> int:
     return ticks
 
 
+@dataclass(frozen=True)
+class Schedule:
+    """When each block of the loop runs, in plant ticks (the loop's clock).
+
+    A block runs at the ticks that are multiples of its period; the plant integrates
+    from one *event tick* (a tick at which any block runs) to the next. Tick 0 runs
+    every block; the run ends at tick ``n_total``. The in-process loop and the ROS 2
+    nodes (:mod:`flatfloor.ros`) both follow this one schedule.
+
+    Attributes
+    ----------
+    measure, control, modulate : int
+        Periods of the sensors (and observer update), the controller (and allocator)
+        and the modulator, in ticks (>= 1).
+    n_total : int
+        Last tick of the run (duration / plant step).
+    """
+
+    measure: int
+    control: int
+    modulate: int
+    n_total: int
+
+    @classmethod
+    def for_blocks(
+        cls, dt: float, sensor_rate_hz: float, controller_rate_hz: float, modulator_rate_hz: float, duration: float
+    ) -> "Schedule":
+        """The schedule of blocks at these rates (Hz) on a plant step ``dt`` (s) over
+        ``duration`` (s); refuses rates that do not divide the plant rate."""
+        p_meas = period_ticks(sensor_rate_hz, dt, "sensors")
+        p_ctrl = period_ticks(controller_rate_hz, dt, "controller")
+        p_mod = period_ticks(modulator_rate_hz, dt, "modulator")
+        return cls(p_meas, p_ctrl, p_mod, int(round(duration / dt)))
+
+    def measures(self, tick: int) -> bool:
+        """Sensors sample at ``tick`` (and the run's series logs a row)."""
+        return tick % self.measure == 0
+
+    def controls(self, tick: int) -> bool:
+        """The controller (and the allocator) run at ``tick``."""
+        return tick % self.control == 0
+
+    def modulates(self, tick: int) -> bool:
+        """The modulator runs at ``tick``."""
+        return tick % self.modulate == 0
+
+    def next_tick(self, tick: int) -> int:
+        """The first event tick after ``tick`` (at most ``n_total``)."""
+        nxt = min(tick + p - tick % p for p in (self.measure, self.control, self.modulate))
+        return min(nxt, self.n_total)
+
+    def last_control(self, tick: int) -> int:
+        """The latest controller tick at or before ``tick``."""
+        return tick - tick % self.control
+
+    def last_modulation(self, tick: int) -> int:
+        """The latest modulator tick at or before ``tick``."""
+        return tick - tick % self.modulate
+
+    @property
+    def n_samples(self) -> int:
+        """Rows the run logs (one per measurement tick)."""
+        return self.n_total // self.measure + 1
+
+
 def run_closed_loop(
     plant,
     sensors: Sensors,
@@ -78,11 +143,8 @@ def run_closed_loop(
     dt = plant.dt
     t0 = trajectory.t0
     duration = trajectory.duration if duration is None else duration
-    n_total = int(round(duration / dt))
-    p_meas = sensors.config.period_ticks(dt)
-    p_ctrl = period_ticks(controller.rate_hz, dt, "controller")
-    p_mod = period_ticks(modulator.rate_hz, dt, "modulator")
-    periods = (p_meas, p_ctrl, p_mod)
+    schedule = Schedule.for_blocks(dt, sensors.config.rate_hz, controller.rate_hz, modulator.rate_hz, duration)
+    n_total = schedule.n_total
 
     x_true = plant.reset(trajectory.state_at(t0))
     modulator.reset()
@@ -94,7 +156,7 @@ def run_closed_loop(
     u = np.zeros(plant.platform.nu)
     command = ValveCommand(np.zeros(n, dtype=bool), 0.0)
 
-    n_log = n_total // p_meas + 1
+    n_log = schedule.n_samples
     log_t = np.empty(n_log)
     log_x = np.empty((n_log, NX))
     log_y = np.empty((n_log, NX))
@@ -112,16 +174,16 @@ def run_closed_loop(
     tick = 0
     while tick <= n_total:
         t = t0 + tick * dt
-        if tick % p_meas == 0 and tick > 0:
+        if tick > 0 and schedule.measures(tick):
             meas = sensors.measure(t, x_true)
             est = observer.update(meas)
-        if tick % p_ctrl == 0:
+        if schedule.controls(tick):
             u = controller.command(t, est)
             if allocator is not None:
                 u = allocator.allocate(u, est)
-        if tick % p_mod == 0:
+        if schedule.modulates(tick):
             command = modulator.modulate(t, u)
-        if tick % p_meas == 0:
+        if schedule.measures(tick):
             log_t[row] = t
             log_x[row] = x_true
             log_y[row] = meas.y
@@ -134,8 +196,7 @@ def run_closed_loop(
             row += 1
         if tick == n_total:
             break
-        nxt = min(tick + p - tick % p for p in periods)
-        nxt = min(nxt, n_total)
+        nxt = schedule.next_tick(tick)
         steps = nxt - tick
         x_true = plant.advance(command.valves, command.tau, steps)
         est = observer.predict(steps * dt, command)

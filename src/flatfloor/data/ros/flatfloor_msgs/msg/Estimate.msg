@@ -1,0 +1,6 @@
+# The observer's estimate (topic estimate), in flatfloor's state order and exact doubles
+# (theta unwrapped). Topic odom carries the same as nav_msgs/Odometry for standard tools.
+std_msgs/Header header
+float64[7] state          # [x, y, theta, xdot, ydot, thetadot, omega_rw]: m, m, rad, m/s, m/s, rad/s, rad/s; world frame
+float64[49] covariance    # 7 x 7 covariance of state, row-major
+float64[3] disturbance    # estimated external wrench [F_x, F_y, M_z]: N, N, N m; world frame

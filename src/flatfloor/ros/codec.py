@@ -1,0 +1,319 @@
+"""flatfloor's messages <-> ROS 2 messages (rosbags message objects).
+
+Every conversion that a lockstep run depends on is exact: doubles go through as
+doubles, and the measured yaw goes through the quaternion of ``PoseStamped`` without
+losing a bit (:func:`yaw_to_quaternion` picks, among the unit quaternions within a few
+ulps of ``(cos theta/2, sin theta/2)``, one that :func:`quaternion_to_yaw` maps back
+to the same double). Times are integer nanoseconds of sim time from
+:class:`SimClock`, so a stamp names a plant tick without rounding.
+
+Frames: ``world`` (the floor's frame, in which mocap reports pose and velocity) and
+``base_link`` (the platform). ``nav_msgs/Odometry`` twists are in ``base_link`` as
+REP 105 asks; everything else stays in ``world`` as flatfloor computes it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control.protocols import Estimate, ValveCommand
+from ..sensors import Measurement
+from ..signals import NX, X
+from ..trajectory import Trajectory
+from .typestore import typestore
+
+__all__ = [
+    "WORLD_FRAME", "BODY_FRAME", "WHEEL_JOINT", "SimClock", "yaw_to_quaternion", "quaternion_to_yaw",
+    "stamp", "stamp_ns", "header", "clock", "measurement_messages", "measurement_from", "ground_truth",
+    "estimate_message", "estimate_from", "odometry", "control_message", "control_from", "command_messages",
+    "command_from", "floor_wrench", "trajectory_message", "trajectory_from", "path_message", "log_message",
+    "LOG_LEVELS",
+]
+
+WORLD_FRAME = "world"
+BODY_FRAME = "base_link"
+WHEEL_JOINT = "reaction_wheel"
+LOG_LEVELS = {"debug": 10, "info": 20, "warn": 30, "error": 40, "fatal": 50}
+"""``rcl_interfaces/msg/Log`` severities."""
+
+_NS = 1_000_000_000
+
+
+def _t(name: str):
+    return typestore().types[name]
+
+
+@dataclass(frozen=True)
+class SimClock:
+    """Plant ticks <-> sim time: ``t = t0 + tick * dt`` (s, the loop's own float
+    arithmetic) and ``stamp = t0_ns + tick * dt_ns`` (integer ns, exact).
+
+    Attributes
+    ----------
+    t0 : float
+        Start of the run (s): the trajectory's first time.
+    dt : float
+        Plant step (s); must be a whole number of nanoseconds.
+    """
+
+    t0: float
+    dt: float
+
+    def __post_init__(self) -> None:
+        dt_ns = round(self.dt * _NS)
+        if dt_ns < 1 or abs(dt_ns - self.dt * _NS) > 1e-3:
+            raise ValueError(f"plant.dt = {self.dt} s is not a whole number of nanoseconds; use e.g. 0.001")
+
+    @property
+    def t0_ns(self) -> int:
+        return round(self.t0 * _NS)
+
+    @property
+    def dt_ns(self) -> int:
+        return round(self.dt * _NS)
+
+    def time(self, tick: int) -> float:
+        """Sim time of ``tick`` (s), computed as the loop computes it."""
+        return self.t0 + tick * self.dt
+
+    def ns(self, tick: int) -> int:
+        """Stamp of ``tick`` (ns)."""
+        return self.t0_ns + tick * self.dt_ns
+
+    def tick(self, ns: int) -> int | None:
+        """The tick a stamp names, or None if it falls between ticks."""
+        q, r = divmod(ns - self.t0_ns, self.dt_ns)
+        return int(q) if r == 0 else None
+
+
+# ---------------------------------------------------------------------- time, yaw
+def stamp(ns: int):
+    """``builtin_interfaces/Time`` of ``ns`` nanoseconds (nanosec always in [0, 1e9))."""
+    sec, nanosec = divmod(int(ns), _NS)
+    return _t("builtin_interfaces/msg/Time")(sec, nanosec)
+
+
+def stamp_ns(time_msg) -> int:
+    """Nanoseconds of a ``builtin_interfaces/Time``."""
+    return int(time_msg.sec) * _NS + int(time_msg.nanosec)
+
+
+def header(ns: int, frame: str = WORLD_FRAME):
+    return _t("std_msgs/msg/Header")(stamp(ns), frame)
+
+
+def clock(ns: int):
+    """``rosgraph_msgs/Clock`` at ``ns``."""
+    return _t("rosgraph_msgs/msg/Clock")(stamp(ns))
+
+
+def quaternion_to_yaw(z: float, w: float) -> float:
+    """Yaw (rad) of a rotation about z given by quaternion ``(0, 0, z, w)``."""
+    return 2.0 * math.atan2(z, w)
+
+
+def yaw_to_quaternion(theta: float) -> tuple[float, float]:
+    """``(z, w)`` of the rotation by ``theta`` about z, chosen so that
+    :func:`quaternion_to_yaw` returns ``theta`` exactly (for ``theta`` in [-pi, pi];
+    other angles come back wrapped). The pair is a unit quaternion to 1e-16."""
+    theta = float(theta)
+    z, w = math.sin(0.5 * theta), math.cos(0.5 * theta)
+    if not -math.pi <= theta <= math.pi or quaternion_to_yaw(z, w) == theta:
+        return z, w
+    for steps in range(1, 8):
+        for direction in (math.inf, -math.inf):
+            zn, wn = z, w
+            for _ in range(steps):
+                zn = math.nextafter(zn, direction)
+                wn = math.nextafter(wn, direction)
+            if quaternion_to_yaw(zn, w) == theta:
+                return zn, w
+            if quaternion_to_yaw(z, wn) == theta:
+                return z, wn
+    return z, w  # not reached for the angles a wrap produces; off by an ulp at worst
+
+
+def _quaternion(theta: float):
+    z, w = yaw_to_quaternion(theta)
+    return _t("geometry_msgs/msg/Quaternion")(0.0, 0.0, z, w)
+
+
+def _vector(x: float, y: float, z: float):
+    return _t("geometry_msgs/msg/Vector3")(float(x), float(y), float(z))
+
+
+def _pose(x: float, y: float, theta: float):
+    return _t("geometry_msgs/msg/Pose")(_t("geometry_msgs/msg/Point")(float(x), float(y), 0.0), _quaternion(theta))
+
+
+def _twist(vx: float, vy: float, wz: float):
+    return _t("geometry_msgs/msg/Twist")(_vector(vx, vy, 0.0), _vector(0.0, 0.0, wz))
+
+
+# ---------------------------------------------------------------------- sensors
+def measurement_messages(measurement: Measurement, ns: int) -> tuple:
+    """Mocap and encoder sample -> ``(PoseStamped, TwistStamped, JointState)``: pose and
+    velocity in ``world``, the wheel's speed relative to the body as the velocity of
+    joint ``reaction_wheel``."""
+    y = measurement.y
+    hdr = header(ns, WORLD_FRAME)
+    pose = _t("geometry_msgs/msg/PoseStamped")(hdr, _pose(y[X.x], y[X.y], y[X.theta]))
+    twist = _t("geometry_msgs/msg/TwistStamped")(hdr, _twist(y[X.xdot], y[X.ydot], y[X.thetadot]))
+    joint = _t("sensor_msgs/msg/JointState")(
+        header(ns, BODY_FRAME), [WHEEL_JOINT], np.zeros(0), np.array([float(y[X.omega_rw])]), np.zeros(0)
+    )
+    return pose, twist, joint
+
+
+def measurement_from(pose, twist, joint, t: float) -> Measurement:
+    """The :class:`~flatfloor.sensors.Measurement` at ``t`` (s) the three messages carry."""
+    y = np.empty(NX)
+    p, q = pose.pose.position, pose.pose.orientation
+    y[X.x], y[X.y], y[X.theta] = p.x, p.y, quaternion_to_yaw(q.z, q.w)
+    lin, ang = twist.twist.linear, twist.twist.angular
+    y[X.xdot], y[X.ydot], y[X.thetadot] = lin.x, lin.y, ang.z
+    try:
+        index = list(joint.name).index(WHEEL_JOINT)
+    except ValueError:
+        raise ValueError(f"joint_states: no joint named {WHEEL_JOINT!r} (got {list(joint.name)})") from None
+    y[X.omega_rw] = joint.velocity[index]
+    return Measurement(t, y)
+
+
+_POSE_ROWS = np.array([X.x, X.y, X.theta])
+_TWIST_ROWS = np.array([X.xdot, X.ydot, X.thetadot])
+_ROS6 = np.array([0, 1, 5])  # x, y, rz in ROS's (x, y, z, rx, ry, rz) covariance
+_ROS6_FLAT = (6 * _ROS6[:, None] + _ROS6[None, :]).reshape(-1)
+
+
+def _covariance6(c3: np.ndarray | None) -> np.ndarray:
+    """A 6 x 6 ROS covariance (x, y, z, rx, ry, rz), flat, from a planar 3 x 3 one (x, y, yaw)."""
+    out = np.zeros(36)
+    if c3 is not None:
+        out[_ROS6_FLAT] = c3.reshape(-1)
+    return out
+
+
+def odometry(x: np.ndarray, ns: int, covariance: np.ndarray | None = None):
+    """``nav_msgs/Odometry`` of a state ``x`` (7,): pose in ``world``, twist in
+    ``base_link`` (REP 105); covariances from the 7 x 7 ``covariance`` if given."""
+    theta = float(x[X.theta])
+    c, s = math.cos(theta), math.sin(theta)
+    vx, vy = c * x[X.xdot] + s * x[X.ydot], -s * x[X.xdot] + c * x[X.ydot]
+    pose_cov = twist_cov = None
+    if covariance is not None:
+        pose_cov = covariance[_POSE_ROWS][:, _POSE_ROWS]
+        rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        twist_cov = rot @ covariance[_TWIST_ROWS][:, _TWIST_ROWS] @ rot.T
+    wrapped = (theta + math.pi) % (2.0 * math.pi) - math.pi
+    return _t("nav_msgs/msg/Odometry")(
+        header(ns, WORLD_FRAME),
+        BODY_FRAME,
+        _t("geometry_msgs/msg/PoseWithCovariance")(_pose(x[X.x], x[X.y], wrapped), _covariance6(pose_cov)),
+        _t("geometry_msgs/msg/TwistWithCovariance")(_twist(vx, vy, x[X.thetadot]), _covariance6(twist_cov)),
+    )
+
+
+def ground_truth(x: np.ndarray, ns: int):
+    """The simulator's true state as ``nav_msgs/Odometry`` (topic ``ground_truth/odom``)."""
+    return odometry(x, ns)
+
+
+def floor_wrench(wrench: np.ndarray, ns: int):
+    """The floor's push ``[F_x, F_y, M_z]`` (world frame) as ``geometry_msgs/WrenchStamped``."""
+    return _t("geometry_msgs/msg/WrenchStamped")(
+        header(ns, WORLD_FRAME),
+        _t("geometry_msgs/msg/Wrench")(_vector(wrench[0], wrench[1], 0.0), _vector(0.0, 0.0, wrench[2])),
+    )
+
+
+# ---------------------------------------------------------------------- estimate
+def estimate_message(estimate: Estimate, ns: int):
+    """:class:`~flatfloor.control.protocols.Estimate` -> ``flatfloor_msgs/Estimate`` (exact)."""
+    return _t("flatfloor_msgs/msg/Estimate")(
+        header(ns, WORLD_FRAME),
+        np.array(estimate.x, dtype=float),
+        np.array(estimate.covariance, dtype=float).reshape(NX * NX),
+        np.array(estimate.disturbance, dtype=float),
+    )
+
+
+def estimate_from(msg, t: float) -> Estimate:
+    """``flatfloor_msgs/Estimate`` -> :class:`Estimate` at time ``t`` (s)."""
+    return Estimate(t, np.array(msg.state, dtype=float), np.array(msg.covariance, dtype=float).reshape(NX, NX),
+                    np.array(msg.disturbance, dtype=float))
+
+
+# ---------------------------------------------------------------------- commands
+def control_message(u: np.ndarray, ns: int):
+    """Continuous input ``u = [tau, f_0, ...]`` -> ``flatfloor_msgs/ContinuousCommand``."""
+    u = np.asarray(u, dtype=float)
+    return _t("flatfloor_msgs/msg/ContinuousCommand")(header(ns, BODY_FRAME), float(u[0]), u[1:].copy())
+
+
+def control_from(msg) -> np.ndarray:
+    """``flatfloor_msgs/ContinuousCommand`` -> ``u`` (nu,)."""
+    return np.concatenate(([msg.wheel_torque], np.asarray(msg.thrust, dtype=float)))
+
+
+def command_messages(command: ValveCommand, ns: int) -> tuple:
+    """:class:`ValveCommand` -> ``(flatfloor_msgs/ThrusterCommand, geometry_msgs/WrenchStamped)``:
+    the valves on ``thrusters_command``, the wheel torque as ``torque.z`` in
+    ``base_link`` on ``wrench/reaction_wheel``."""
+    hdr = header(ns, BODY_FRAME)
+    valves = _t("flatfloor_msgs/msg/ThrusterCommand")(hdr, np.array(command.valves, dtype=bool))
+    wheel = _t("geometry_msgs/msg/WrenchStamped")(
+        hdr, _t("geometry_msgs/msg/Wrench")(_vector(0.0, 0.0, 0.0), _vector(0.0, 0.0, command.tau))
+    )
+    return valves, wheel
+
+
+def command_from(valves_msg, wheel_msg) -> ValveCommand:
+    """The two command messages -> :class:`ValveCommand`."""
+    return ValveCommand(np.array(valves_msg.valves, dtype=bool), float(wheel_msg.wrench.torque.z))
+
+
+# ---------------------------------------------------------------------- plans
+def trajectory_message(trajectory: Trajectory, ns: int, name: str = "plan"):
+    """:class:`~flatfloor.trajectory.Trajectory` -> ``flatfloor_msgs/Trajectory`` (exact)."""
+    return _t("flatfloor_msgs/msg/Trajectory")(
+        header(ns, WORLD_FRAME), str(name), int(trajectory.nu),
+        np.array(trajectory.t), np.array(trajectory.x).reshape(-1), np.array(trajectory.u).reshape(-1),
+        np.array(trajectory.xdot).reshape(-1),
+    )
+
+
+def trajectory_from(msg) -> Trajectory:
+    """``flatfloor_msgs/Trajectory`` -> :class:`Trajectory`; a clear error if the arrays
+    do not fit together."""
+    t = np.asarray(msg.t, dtype=float)
+    k, nu = t.size, int(msg.nu)
+    sizes = {"x": (len(msg.x), k * NX), "u": (len(msg.u), k * nu), "xdot": (len(msg.xdot), k * NX)}
+    for field_name, (got, want) in sizes.items():
+        if got != want:
+            raise ValueError(f"planned_trajectory: '{field_name}' has {got} values, expected {want} "
+                             f"({k} knots x {NX if field_name != 'u' else nu})")
+    return Trajectory(t, np.asarray(msg.x).reshape(k, NX), np.asarray(msg.u).reshape(k, nu),
+                      np.asarray(msg.xdot).reshape(k, NX))
+
+
+def path_message(trajectory: Trajectory, ns: int, step: float = 0.5):
+    """``nav_msgs/Path`` through the plan's states every ``step`` seconds (for viewers);
+    each pose stamped with its planned time."""
+    n = max(2, int(math.floor(trajectory.duration / step)) + 1)
+    times = np.linspace(trajectory.t0, trajectory.tf, n)
+    states = trajectory.state_at(times)
+    pose_stamped = _t("geometry_msgs/msg/PoseStamped")
+    poses = [pose_stamped(header(round(tk * _NS), WORLD_FRAME), _pose(s[X.x], s[X.y], s[X.theta]))
+             for tk, s in zip(times, states)]
+    return _t("nav_msgs/msg/Path")(header(ns, WORLD_FRAME), poses)
+
+
+# ---------------------------------------------------------------------- logs
+def log_message(ns: int, level: str, node: str, text: str, function: str = ""):
+    """``rcl_interfaces/Log`` (the ``/rosout`` message) from node ``node``."""
+    return _t("rcl_interfaces/msg/Log")(stamp(ns), LOG_LEVELS[level], node, text, "", function, 0)
+

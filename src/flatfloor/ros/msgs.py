@@ -1,0 +1,235 @@
+"""The DDS types of the ROS 2 messages flatfloor speaks, as Cyclone DDS ``IdlStruct``\\ s.
+
+Each class carries ROS 2's DDS type name (``package::msg::dds_::Name_``) and the fields
+of the ROS 2 definition in order, so that Cyclone announces the same type a ROS 2 node
+with ``rmw_cyclonedds_cpp`` does (topics match by type name). The tests compare every
+class, field by field, with rosbags' definitions and check that both serialise to the
+same bytes.
+
+The classes define the topics' types; the bytes on the wire are made by rosbags' type
+store (:mod:`flatfloor.ros.typestore`), which is faster and is the same code that
+writes the bags. :data:`IDL_TYPES` maps each ROS type name to its class.
+
+Services follow ``rmw_cyclonedds_cpp``'s wire layout: a request or reply sample is the
+ROS message preceded by a header of the client's 64-bit id and a sequence number
+(:class:`PlanTrajectory_Request_` and :class:`PlanTrajectory_Response_` spell them
+out as the first two fields).
+"""
+
+# No "from __future__ import annotations": cyclonedds reads the annotations as types.
+
+from dataclasses import dataclass
+
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.types import array, float64, int32, int64, sequence, uint8, uint32, uint64
+
+__all__ = ["IDL_TYPES", "SERVICE_HEADER_FIELDS"]
+
+SERVICE_HEADER_FIELDS = ("client_guid", "sequence_number")
+"""Fields ``rmw_cyclonedds_cpp`` puts in front of a service request or reply."""
+
+
+# ---------------------------------------------------------------------- builtin_interfaces, std_msgs
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: int32
+    nanosec: uint32
+
+
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time
+    frame_id: str
+
+
+# ---------------------------------------------------------------------- geometry_msgs
+@dataclass
+class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    x: float64
+    y: float64
+    z: float64
+    w: float64
+
+
+@dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: float64
+    y: float64
+    z: float64
+
+
+@dataclass
+class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
+    position: Point
+    orientation: Quaternion
+
+
+@dataclass
+class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
+    header: Header
+    pose: Pose
+
+
+@dataclass
+class PoseWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovariance_"):
+    pose: Pose
+    covariance: array[float64, 36]
+
+
+@dataclass
+class Twist(IdlStruct, typename="geometry_msgs::msg::dds_::Twist_"):
+    linear: Vector3
+    angular: Vector3
+
+
+@dataclass
+class TwistStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TwistStamped_"):
+    header: Header
+    twist: Twist
+
+
+@dataclass
+class TwistWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::TwistWithCovariance_"):
+    twist: Twist
+    covariance: array[float64, 36]
+
+
+@dataclass
+class Wrench(IdlStruct, typename="geometry_msgs::msg::dds_::Wrench_"):
+    force: Vector3
+    torque: Vector3
+
+
+@dataclass
+class WrenchStamped(IdlStruct, typename="geometry_msgs::msg::dds_::WrenchStamped_"):
+    header: Header
+    wrench: Wrench
+
+
+# ---------------------------------------------------------------------- sensor_msgs, nav_msgs, rosgraph, rcl
+@dataclass
+class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
+    header: Header
+    name: sequence[str]
+    position: sequence[float64]
+    velocity: sequence[float64]
+    effort: sequence[float64]
+
+
+@dataclass
+class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
+    header: Header
+    child_frame_id: str
+    pose: PoseWithCovariance
+    twist: TwistWithCovariance
+
+
+@dataclass
+class Path(IdlStruct, typename="nav_msgs::msg::dds_::Path_"):
+    header: Header
+    poses: sequence[PoseStamped]
+
+
+@dataclass
+class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
+    clock: Time
+
+
+@dataclass
+class Log(IdlStruct, typename="rcl_interfaces::msg::dds_::Log_"):
+    stamp: Time
+    level: uint8
+    name: str
+    msg: str
+    file: str
+    function: str
+    line: uint32
+
+
+# ---------------------------------------------------------------------- flatfloor_msgs
+@dataclass
+class ThrusterCommand(IdlStruct, typename="flatfloor_msgs::msg::dds_::ThrusterCommand_"):
+    header: Header
+    valves: sequence[bool]
+
+
+@dataclass
+class ContinuousCommand(IdlStruct, typename="flatfloor_msgs::msg::dds_::ContinuousCommand_"):
+    header: Header
+    wheel_torque: float64
+    thrust: sequence[float64]
+
+
+@dataclass
+class Estimate(IdlStruct, typename="flatfloor_msgs::msg::dds_::Estimate_"):
+    header: Header
+    state: array[float64, 7]
+    covariance: array[float64, 49]
+    disturbance: array[float64, 3]
+
+
+@dataclass
+class Trajectory(IdlStruct, typename="flatfloor_msgs::msg::dds_::Trajectory_"):
+    header: Header
+    name: str
+    nu: uint32
+    t: sequence[float64]
+    x: sequence[float64]
+    u: sequence[float64]
+    xdot: sequence[float64]
+
+
+@dataclass
+class PlanTrajectory_Request_(IdlStruct, typename="flatfloor_msgs::srv::dds_::PlanTrajectory_Request_"):
+    client_guid: uint64
+    sequence_number: int64
+    name: str
+    times: sequence[float64]
+    states: sequence[float64]
+
+
+@dataclass
+class PlanTrajectory_Response_(IdlStruct, typename="flatfloor_msgs::srv::dds_::PlanTrajectory_Response_"):
+    client_guid: uint64
+    sequence_number: int64
+    success: bool
+    message: str
+    trajectory: Trajectory
+    cost: float64
+    solve_time: float64
+
+
+IDL_TYPES: dict[str, type] = {
+    "builtin_interfaces/msg/Time": Time,
+    "std_msgs/msg/Header": Header,
+    "geometry_msgs/msg/Point": Point,
+    "geometry_msgs/msg/Quaternion": Quaternion,
+    "geometry_msgs/msg/Vector3": Vector3,
+    "geometry_msgs/msg/Pose": Pose,
+    "geometry_msgs/msg/PoseStamped": PoseStamped,
+    "geometry_msgs/msg/PoseWithCovariance": PoseWithCovariance,
+    "geometry_msgs/msg/Twist": Twist,
+    "geometry_msgs/msg/TwistStamped": TwistStamped,
+    "geometry_msgs/msg/TwistWithCovariance": TwistWithCovariance,
+    "geometry_msgs/msg/Wrench": Wrench,
+    "geometry_msgs/msg/WrenchStamped": WrenchStamped,
+    "sensor_msgs/msg/JointState": JointState,
+    "nav_msgs/msg/Odometry": Odometry,
+    "nav_msgs/msg/Path": Path,
+    "rosgraph_msgs/msg/Clock": Clock,
+    "rcl_interfaces/msg/Log": Log,
+    "flatfloor_msgs/msg/ThrusterCommand": ThrusterCommand,
+    "flatfloor_msgs/msg/ContinuousCommand": ContinuousCommand,
+    "flatfloor_msgs/msg/Estimate": Estimate,
+    "flatfloor_msgs/msg/Trajectory": Trajectory,
+    "flatfloor_msgs/srv/PlanTrajectory_Request": PlanTrajectory_Request_,
+    "flatfloor_msgs/srv/PlanTrajectory_Response": PlanTrajectory_Response_,
+}
+"""ROS type name -> Cyclone DDS type (the service types include the request header)."""

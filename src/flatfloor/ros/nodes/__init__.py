@@ -1,0 +1,48 @@
+"""The nodes: one process per component, each built from the run config.
+
+========== ============================== =====================================
+role       runs                           publishes
+========== ============================== =====================================
+sim        plant + sensors (+ fail-safe)  /clock, pose, twist, joint_states,
+                                          ground_truth/odom, wrench/floor
+observer   the ``observer:`` component    estimate, odom
+controller ``controller:`` + ``allocator:`` control
+modulator  the ``modulator:`` component   thrusters_command, wrench/reaction_wheel
+planner    the ``planner:`` component     planned_trajectory, planned_path;
+                                          serves plan_trajectory
+recorder   a ROS 2 bag of all topics      (writes RUN_DIR/bag)
+========== ============================== =====================================
+"""
+
+from __future__ import annotations
+
+from .base import NodeError, RosNode
+from .controller import ControllerNode
+from .modulator import ModulatorNode
+from .observer import ObserverNode
+from .planner import PlannerNode
+from .recorder import RecorderNode
+from .sim import SimNode
+
+__all__ = ["ROLES", "NodeError", "RosNode", "make_node"]
+
+ROLES: dict[str, type[RosNode]] = {
+    "sim": SimNode,
+    "observer": ObserverNode,
+    "controller": ControllerNode,
+    "modulator": ModulatorNode,
+    "planner": PlannerNode,
+    "recorder": RecorderNode,
+}
+"""Node role -> class."""
+
+
+def make_node(role: str, config: dict, settings, **kwargs) -> RosNode:
+    """Build the node of ``role`` (see :data:`ROLES`)."""
+    from ...errors import ConfigError
+
+    try:
+        cls = ROLES[role]
+    except KeyError:
+        raise ConfigError(f"unknown node role {role!r}; roles: {sorted(ROLES)}") from None
+    return cls(config, settings, **kwargs)

@@ -1,0 +1,83 @@
+"""The controller node: estimates in, the continuous input out.
+
+Subscribes ``estimate`` and the plan; publishes ``control`` at every controller tick.
+The configured controller (``controller:`` section) is reset on the plan once, at
+start (its offline work, timed into ``controller_setup_s``); the allocator, if the
+config names one, runs in the same node right after it, as in the in-process loop.
+An estimate stamped with a controller tick is answered with that tick's input; an
+estimate repeated for the last tick is answered again with the same input.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ...runtime.registry import build_component
+from .. import codec
+from ..interfaces import topic
+from .base import RosNode, block_rates, loop_schedule
+
+__all__ = ["ControllerNode"]
+
+
+class ControllerNode(RosNode):
+    """Runs the configured controller and allocator as a node."""
+
+    role = "controller"
+
+    def __init__(self, config, settings, **kwargs) -> None:
+        super().__init__(config, settings, **kwargs)
+        ctx = self.setup.context
+        self.controller = build_component("controller", config.get("controller"), ctx)
+        allocator = config.get("allocator")
+        self.allocator = build_component("allocator", allocator, ctx) if allocator else None
+        self._rates = block_rates(config, ctx)
+        self._plan = self.plan_subscription()
+        self.setup_s = 0.0
+        self._last: int | None = None
+        self._u = None
+
+    def run(self) -> int:
+        if self.wait_for_plan(self._plan) is None:
+            return 0
+        start = time.perf_counter()
+        self.controller.reset(self.trajectory)
+        self.setup_s = time.perf_counter() - start
+        if self.allocator is not None:
+            self.allocator.reset()
+        self.write_sidecar({"controller_setup_s": self.setup_s})
+        self.schedule = loop_schedule(self.setup, self.trajectory, self._rates)
+        self._estimates = self.participant.subscription(topic("estimate"))
+        self._control_pub = self.participant.publisher(topic("control"))
+        self.ready()
+        realtime = self.settings.mode == "realtime"
+        while not self.stopping:
+            msgs = self._estimates.take()
+            if realtime and len(msgs) > 1:
+                msgs = self._newest_control_tick(msgs)
+            for msg in msgs:
+                self._handle(msg)
+            self.spin(0.1)
+        return 0
+
+    def _newest_control_tick(self, msgs: list) -> list:
+        ticks = [(self.clock.tick(codec.stamp_ns(m.header.stamp)), m) for m in msgs]
+        wanted = [m for k, m in ticks if k is not None and self.schedule.controls(k)]
+        return wanted[-1:]
+
+    def _handle(self, msg) -> None:
+        ns = codec.stamp_ns(msg.header.stamp)
+        tick = self.clock.tick(ns)
+        if tick is None or not self.schedule.controls(tick):
+            return
+        if self._last is not None and tick <= self._last:
+            if tick == self._last:
+                self._control_pub.publish(codec.control_message(self._u, ns))
+            return
+        t = self.clock.time(tick)
+        estimate = codec.estimate_from(msg, t)
+        u = self.controller.command(t, estimate)
+        if self.allocator is not None:
+            u = self.allocator.allocate(u, estimate)
+        self._u, self._last, self.sim_ns = u, tick, ns
+        self._control_pub.publish(codec.control_message(u, ns))

@@ -1,0 +1,191 @@
+"""The observer node: measurements and the commands applied in, estimates out.
+
+Subscribes ``pose``, ``twist``, ``joint_states``, ``thrusters_command``,
+``wrench/reaction_wheel``, the plan and, when some event ticks of the schedule are not
+measurement ticks, ``/clock`` (otherwise the samples announce every tick); publishes
+``estimate`` at every event tick and ``odom`` at every measurement tick (when someone
+listens).
+
+Each announced tick ``k`` is handled as :func:`flatfloor.runtime.loop.run_closed_loop`
+handles it: predict over every interval since the last handled tick (split at the
+schedule's event ticks) with the command of the latest modulator tick at the start of
+the interval, then fuse the measurement of tick ``k`` if it is a measurement tick. In
+lockstep the node waits until those inputs have arrived, so its estimates are the
+in-process loop's, bit for bit. In real-time mode it waits only while tick ``k`` is
+the newest announced; after that it goes on with what it has (the newest command, no
+update). A command from before the node (re)started is taken as all valves closed.
+"""
+
+from __future__ import annotations
+
+import bisect
+
+import numpy as np
+
+from ...control.protocols import ValveCommand
+from ...runtime.registry import build_component
+from ...sensors import Measurement
+from .. import codec
+from ..interfaces import topic
+from .base import RosNode, StampedInbox, block_rates, loop_schedule
+
+__all__ = ["ObserverNode"]
+
+
+class ObserverNode(RosNode):
+    """Runs the configured observer (``observer:`` section) as a node."""
+
+    role = "observer"
+
+    def __init__(self, config, settings, **kwargs) -> None:
+        super().__init__(config, settings, **kwargs)
+        ctx = self.setup.context
+        self.observer = build_component("observer", config.get("observer"), ctx)
+        self._rates = block_rates(config, ctx)
+        self._plan = self.plan_subscription()
+        self._pending: list[int] = []
+        self._last: int | None = None      # last tick handled
+        self._start: int | None = None     # tick of the reset
+        self._estimate = None
+        n = self.setup.platform.n_thrusters
+        self._closed = ValveCommand(np.zeros(n, dtype=bool), 0.0)
+
+    def run(self) -> int:
+        if self.wait_for_plan(self._plan) is None:
+            return 0
+        self.schedule = sched = loop_schedule(self.setup, self.trajectory, self._rates)
+        self._warm_up()
+        # When every event tick is a measurement tick, the samples announce the ticks and
+        # the clock is not needed; the node wakes on the last sample of a tick.
+        self._use_clock = sched.control % sched.measure != 0 or sched.modulate % sched.measure != 0
+        p = self.participant
+        self._clock_sub = p.subscription(topic("clock")) if self._use_clock else None
+        self._subs = {key: p.subscription(topic(key), wake=key == "joint_states" and not self._use_clock)
+                      for key in ("pose", "twist", "joint_states", "thrusters_command", "wheel_command")}
+        self._inbox = {key: StampedInbox() for key in self._subs}
+        self._estimate_pub = p.publisher(topic("estimate"))
+        self._odom_pub = p.publisher(topic("odom"))
+        self.ready()
+        while not self.stopping:
+            self._drain()
+            self._handle_pending()
+            self.spin(0.1, everything=bool(self._pending))
+        return 0
+
+    def _warm_up(self) -> None:
+        """Step a spare observer once, so that compiled kernels are loaded before the
+        first tick rather than during it (the first call of a cached numba kernel
+        takes ~0.1 s)."""
+        spare = build_component("observer", self.config.get("observer"), self.setup.context)
+        t0, dt = self.clock.t0, self.clock.dt
+        x0 = self.trajectory.state_at(t0)
+        spare.reset(Measurement(t0, x0))
+        spare.predict(dt, self._closed)
+        spare.update(Measurement(t0 + dt, x0))
+
+    # ------------------------------------------------------------------ inputs
+    def _announce(self, ns: int) -> None:
+        """Tick of stamp ``ns`` announced (by the clock or by a sample)."""
+        tick = self.clock.tick(ns)
+        if tick is None:
+            return
+        if self._last is not None and tick <= self._last:
+            if tick == self._last and self._estimate is not None:
+                self._publish(tick)  # a repeated announcement: answer again
+            return
+        i = bisect.bisect_left(self._pending, tick)
+        if i == len(self._pending) or self._pending[i] != tick:
+            self._pending.insert(i, tick)
+
+    def _drain(self) -> None:
+        if self._clock_sub is not None:
+            for msg in self._clock_sub.take():
+                self._announce(codec.stamp_ns(msg.clock))
+        for key, sub in self._subs.items():
+            announces = key in ("pose", "twist", "joint_states") and not self._use_clock
+            for msg in sub.take():
+                ns = codec.stamp_ns(msg.header.stamp)
+                fresh = self._inbox[key].put(ns, msg)
+                if announces and (fresh or key == "joint_states"):
+                    self._announce(ns)
+
+    def _measurement(self, tick: int):
+        ns = self.clock.ns(tick)
+        parts = [self._inbox[key].get(ns) for key in ("pose", "twist", "joint_states")]
+        if any(part is None for part in parts):
+            return None
+        return codec.measurement_from(*parts, self.clock.time(tick))
+
+    def _command(self, tick: int, may_skip: bool):
+        """Command applied from the modulator tick at or before ``tick``; None to wait."""
+        m = self.schedule.last_modulation(tick)
+        ns = self.clock.ns(m)
+        valves, wheel = self._inbox["thrusters_command"].get(ns), self._inbox["wheel_command"].get(ns)
+        if valves is not None and wheel is not None:
+            return codec.command_from(valves, wheel)
+        if self._start is not None and m < self._start:
+            return self._closed
+        if may_skip:
+            valves = self._inbox["thrusters_command"].latest(ns)
+            wheel = self._inbox["wheel_command"].latest(ns)
+            return codec.command_from(valves, wheel) if valves is not None and wheel is not None else self._closed
+        return None
+
+    # ------------------------------------------------------------------ ticks
+    def _handle_pending(self) -> None:
+        realtime = self.settings.mode == "realtime"
+        while self._pending:
+            tick = self._pending[0]
+            may_skip = realtime and len(self._pending) > 1
+            if not self._handle(tick, may_skip):
+                return
+            self._pending.pop(0)
+
+    def _handle(self, tick: int, may_skip: bool) -> bool:
+        """Handle tick ``tick``; False to wait for inputs."""
+        sched, dt = self.schedule, self.clock.dt
+        if self._last is None:  # start on the first measurement
+            if not sched.measures(tick):
+                return True
+            meas = self._measurement(tick)
+            if meas is None:
+                return may_skip
+            self._estimate = self.observer.reset(meas)
+            self._start = self._last = tick
+            self._publish(tick)
+            return True
+        meas = None
+        if sched.measures(tick):
+            meas = self._measurement(tick)
+            if meas is None and not may_skip:
+                return False
+        intervals = []
+        j = self._last
+        while j < tick:
+            nxt = min(sched.next_tick(j), tick)
+            command = self._command(j, may_skip)
+            if command is None:
+                return False
+            intervals.append((nxt - j, command))
+            j = nxt
+        for steps, command in intervals:
+            self._estimate = self.observer.predict(steps * dt, command)
+        if meas is not None:
+            self._estimate = self.observer.update(meas)
+        self._last = tick
+        self.sim_ns = self.clock.ns(tick)
+        self._publish(tick)
+        self._prune(tick)
+        return True
+
+    def _publish(self, tick: int) -> None:
+        ns = self.clock.ns(tick)
+        est = self._estimate
+        self._estimate_pub.publish(codec.estimate_message(est, ns))
+        if self.schedule.measures(tick) and self._odom_pub.has_readers:
+            self._odom_pub.publish(codec.odometry(est.x, ns, est.covariance))
+
+    def _prune(self, tick: int) -> None:
+        below = self.clock.ns(self.schedule.last_modulation(tick))
+        for inbox in self._inbox.values():
+            inbox.prune(below)

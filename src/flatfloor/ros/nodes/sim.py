@@ -1,0 +1,439 @@
+"""The simulator node: the plant and the sensors, the clock, the fail-safe, the series.
+
+Publishes ``/clock`` at every event tick of the loop's schedule, the mocap and encoder
+samples (``pose``, ``twist``, ``joint_states``) and ``ground_truth/odom`` and
+``wrench/floor`` at every measurement tick; takes ``thrusters_command`` and
+``wrench/reaction_wheel`` and applies them to the plant.
+
+Lockstep (the default): at a modulator tick the simulator waits for the command
+stamped with that tick, then integrates to the next event tick; nothing else paces
+it, so a run is deterministic and equals the in-process run with the same seed. At
+the first tick it re-announces the tick every :data:`REPEAT_S` until the first
+command comes (nodes answer a repeated tick with the same answer), so a node whose
+discovery was slow cannot stall the start.
+
+Real-time mode: ticks are paced by the wall clock (``realtime_factor``); each
+interval is integrated with the newest command that arrived by its end.
+
+Fail-safe: if no command arrives for ``command_timeout_s`` of wall time, the
+simulator closes every valve and zeroes the wheel torque, publishes that command on
+the command topics (so observers and recorders see what is applied), logs a warning
+on ``/rosout`` and in ``RUN_DIR/events.jsonl``, and keeps running at real-time pace
+(``realtime_factor``), recording. When commands come again (a restarted node), it
+logs that and goes on.
+
+With a run folder it writes ``config.yaml``, ``timeseries.npz``, ``metrics.json`` and
+``events.jsonl`` at the end (or when stopped): the same series as the in-process loop,
+with the estimate and the controller's input taken from ``estimate`` and ``control``
+(NaN where none arrived, e.g. while the controller was down).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ...analysis.metrics import actuation_metrics, tracking_errors
+from ...analysis.runfolder import write_run
+from ...control.protocols import ValveCommand
+from ...experiments.run import make_plant
+from ...sensors import Sensors
+from ...signals import NX
+from .. import codec
+from ..interfaces import topic
+from .base import NodeError, RosNode, StampedInbox, block_rates, loop_schedule
+
+__all__ = ["SimNode", "REPEAT_S", "run_folder_config"]
+
+REPEAT_S = 0.25
+"""Wall seconds between re-announcements of a tick whose command is awaited at start."""
+SETTLE_S = 0.3
+"""Wall seconds the matched-reader counts must stay unchanged before the first tick."""
+
+
+def run_folder_config(setup) -> dict:
+    """The config a run folder records (as :func:`flatfloor.experiments.run_experiment`
+    writes it): the platform's parameters, the floor's name, the waypoints."""
+    resolved = dict(setup.config)
+    resolved["platform"] = setup.platform.to_dict()
+    resolved["platform_source"] = setup.platform.source
+    resolved["floor"] = setup.floor.name if not setup.floor.is_flat else "flat"
+    resolved.setdefault("waypoints", setup.waypoints.to_dict()["waypoints"])
+    return resolved
+
+
+class SimNode(RosNode):
+    """The simulated platform as a node (plant backend, sensors and seed from the config)."""
+
+    role = "sim"
+
+    def __init__(self, config, settings, **kwargs) -> None:
+        super().__init__(config, settings, **kwargs)
+        ctx = self.setup.context
+        self._rates = block_rates(config, ctx)
+        rng = np.random.default_rng(int(config.get("seed", 0)))  # one generator, as in run_experiment
+        self.sensors = Sensors(self.setup.sensor_config, rng)
+        self.plant = make_plant(self.setup, rng)
+        p = self.participant
+        self._plan = self.plan_subscription()
+        self._pubs = {key: p.publisher(topic(key)) for key in
+                      ("clock", "pose", "twist", "joint_states", "ground_truth", "floor_wrench",
+                       "thrusters_command", "wheel_command")}
+        # The sim's own fail-safe commands must not count as commands received.
+        # The modulator sends the valves, then the wheel torque: the latter completes a
+        # command and wakes the simulator.
+        self._cmd_subs = {key: p.subscription(topic(key), ignore_local=True, wake=key == "wheel_command")
+                          for key in ("thrusters_command", "wheel_command")}
+        self._log_subs = {key: p.subscription(topic(key), wake=False) for key in ("estimate", "control")}
+        self._inbox = {key: StampedInbox() for key in ("thrusters_command", "wheel_command")}
+        self._rows: _Rows | None = None
+        self.events: list[dict] = []
+        self.latencies: list[float] = []
+        self.failsafe = False
+        self.failsafe_trips = 0
+        self.failsafe_ticks = 0
+        self._newest_command_ns: int | None = None
+        self._last_command_wall = 0.0
+        self._announced: dict[int, float] = {}
+        self._wall0: float | None = None
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> int:
+        if self.wait_for_plan(self._plan) is None:
+            return 0
+        self.ready()
+        traj, clock = self.trajectory, self.clock
+        self.schedule = sched = loop_schedule(self.setup, traj, self._rates)
+        n = self.setup.platform.n_thrusters
+        self._closed = ValveCommand(np.zeros(n, dtype=bool), 0.0)
+        self._settle()
+        spare = make_plant(self.setup, np.random.default_rng(0))  # compiled kernels load now, not at the first tick
+        spare.reset(traj.state_at(clock.t0))
+        spare.advance(self._closed.valves, 0.0, 1)
+        x = self.plant.reset(traj.state_at(clock.t0))
+        meas = self.sensors.measure(clock.t0, x)
+        self._rows = rows = _Rows(sched, clock, n, self.setup.platform.nu)
+        command = self._closed
+        self.event("info", "run started", tick=0)
+        wall0 = time.perf_counter()
+        report_every = max(1, sched.n_total // 100)
+        next_report = 0
+        tick = 0
+        finished = True
+        while True:
+            t, ns = clock.time(tick), clock.ns(tick)
+            self.sim_ns = ns
+            if tick > 0 and sched.measures(tick):
+                meas = self.sensors.measure(t, x)
+            self._announce(tick, x, meas)
+            if sched.modulates(tick):
+                got = self._await_command(tick, x, meas)
+                if got is None:  # stopped
+                    finished = False
+                    break
+                command = got
+                for inbox in self._inbox.values():
+                    inbox.prune(ns)
+            if sched.measures(tick):
+                rows.add(tick, t, x, meas.y, command, self.plant.floor_wrench)
+            if tick == sched.n_total or self.stopping:
+                finished = tick == sched.n_total
+                break
+            nxt = sched.next_tick(tick)
+            if self.settings.mode == "realtime":
+                command = self._pace(nxt, command)
+            x = self.plant.advance(command.valves, command.tau, nxt - tick)
+            if self.failsafe:
+                self.failsafe_ticks += nxt - tick
+            tick = nxt
+            if tick >= next_report:
+                self.report("progress", f"{tick * clock.dt:.3f} {sched.n_total * clock.dt:.3f}")
+                next_report = tick + report_every
+        wall = time.perf_counter() - (self._wall0 if self._wall0 is not None else wall0)
+        self.event("info", "run finished" if finished else f"run stopped at t = {clock.time(tick):.3f} s", tick=tick)
+        self._collect(rows, finish_wait_s=1.0 if finished else 0.2)
+        if self.out is not None and rows.n > 0:
+            self._write(rows, wall, tick)
+        for pub in self._pubs.values():
+            pub.wait_for_acks(1.0)
+        self._rosout.wait_for_acks(1.0)
+        return 0
+
+    # ------------------------------------------------------------------ start
+    def _settle(self) -> None:
+        """Wait (briefly) until discovery of the other nodes' readers has settled."""
+        deadline = time.monotonic() + 5.0
+        last, since = None, time.monotonic()
+        while time.monotonic() < deadline and not self.stopping:
+            counts = tuple(pub.matched for pub in self._pubs.values())
+            if counts != last:
+                last, since = counts, time.monotonic()
+            elif sum(counts) > 0 and time.monotonic() - since >= SETTLE_S:
+                return
+            self.spin(0.05)
+
+    # ------------------------------------------------------------------ ticks
+    def _announce(self, tick: int, x: np.ndarray, meas, repeat: bool = False) -> None:
+        """Publish tick ``tick``: the samples, then the clock (which completes the tick
+        for the nodes that follow it), then the simulation-only topics."""
+        ns = self.clock.ns(tick)
+        measures = self.schedule.measures(tick)
+        if measures:
+            pose, twist, joint = codec.measurement_messages(meas, ns)
+            self._pubs["pose"].publish(pose)
+            self._pubs["twist"].publish(twist)
+            self._pubs["joint_states"].publish(joint)
+        if self._pubs["clock"].has_readers:
+            self._pubs["clock"].publish(codec.clock(ns))
+        if not repeat and tick > 0 and self.schedule.modulates(tick):
+            self._announced[ns] = time.perf_counter()
+        if measures:
+            if self._pubs["ground_truth"].has_readers:
+                self._pubs["ground_truth"].publish(codec.ground_truth(x, ns))
+            if self._pubs["floor_wrench"].has_readers:
+                self._pubs["floor_wrench"].publish(codec.floor_wrench(self.plant.floor_wrench, ns))
+
+    def _drain(self) -> None:
+        for key, sub in self._cmd_subs.items():
+            for msg in sub.take():
+                ns = codec.stamp_ns(msg.header.stamp)
+                if self._inbox[key].put(ns, msg) and ns in self._inbox["thrusters_command"] \
+                        and ns in self._inbox["wheel_command"]:
+                    self._on_command(ns)
+        if self._rows is not None:
+            for msg in self._log_subs["estimate"].take():
+                self._rows.put_estimate(codec.stamp_ns(msg.header.stamp), msg)
+            for msg in self._log_subs["control"].take():
+                self._rows.put_control(codec.stamp_ns(msg.header.stamp), msg)
+
+    def _on_command(self, ns: int) -> None:
+        """A complete command (valves and wheel) for stamp ``ns`` arrived."""
+        now = time.perf_counter()
+        announced = self._announced.pop(ns, None)
+        if announced is not None:
+            self.latencies.append(now - announced)
+        if self._newest_command_ns is None or ns > self._newest_command_ns:
+            self._newest_command_ns = ns
+            self._last_command_wall = now
+
+    def _command_at(self, ns: int) -> ValveCommand | None:
+        valves, wheel = self._inbox["thrusters_command"].get(ns), self._inbox["wheel_command"].get(ns)
+        if valves is None or wheel is None:
+            return None
+        return codec.command_from(valves, wheel)
+
+    def _await_command(self, tick: int, x, meas) -> ValveCommand | None:
+        """The command for modulator tick ``tick`` (lockstep: wait for it; real-time:
+        the newest so far), or the fail-safe's; None if stopped. The first tick waits
+        for its command in both modes (with re-announcements)."""
+        ns = self.clock.ns(tick)
+        first = self._wall0 is None
+        if self.settings.mode == "realtime" and not first:
+            return self._realtime_command(tick)
+        now = time.perf_counter()
+        if first:
+            deadline = now + self.settings.startup_timeout_s
+        elif self.failsafe:
+            paced = (tick - self._failsafe_tick) * self.clock.dt / self.settings.realtime_factor
+            deadline = self._failsafe_wall + paced
+        else:
+            deadline = now + self.settings.command_timeout_s
+        repeat_at = now + REPEAT_S
+        while not self.stopping:
+            self._drain()
+            command = self._command_at(ns)
+            if command is not None:
+                if first:
+                    self._wall0 = time.perf_counter()
+                if self.failsafe:
+                    self._clear_failsafe(tick)
+                return command
+            now = time.perf_counter()
+            if now >= deadline:
+                if first:
+                    raise NodeError(
+                        f"sim: no command for the first tick within ros.startup_timeout_s = "
+                        f"{self.settings.startup_timeout_s:g} s; are the observer, controller and modulator "
+                        f"running on domain {self.settings.domain_id}?"
+                    )
+                return self._trip(tick)
+            if first and now >= repeat_at:
+                self._announce(tick, x, meas, repeat=True)
+                repeat_at = now + REPEAT_S
+            partial = ns in self._inbox["thrusters_command"] or ns in self._inbox["wheel_command"]
+            self.spin(min(deadline, repeat_at) - now if first else deadline - now, everything=partial)
+        return None
+
+    def _realtime_command(self, tick: int) -> ValveCommand:
+        """Real time, at a modulator tick: the newest command, or the fail-safe's if
+        none came for ``command_timeout_s``."""
+        self._drain()
+        now = time.perf_counter()
+        if self.failsafe and self._newest_command_ns is not None and self._last_command_wall > self._failsafe_wall:
+            self._clear_failsafe(tick)
+        if self.failsafe or now - self._last_command_wall > self.settings.command_timeout_s:
+            return self._trip(tick)
+        return self._command_at(self._newest_command_ns)
+
+    def _pace(self, nxt: int, command: ValveCommand) -> ValveCommand:
+        """Real time: wait for the wall time of tick ``nxt``, taking commands as they
+        come; the newest one integrates the interval up to ``nxt``."""
+        target = self._wall0 + (nxt * self.clock.dt) / self.settings.realtime_factor
+        while not self.stopping:
+            self._drain()
+            now = time.perf_counter()
+            if now >= target:
+                break
+            self.spin(target - now)
+        if self.failsafe or self._newest_command_ns is None:
+            return command
+        return self._command_at(self._newest_command_ns)
+
+    # ------------------------------------------------------------------ fail-safe
+    def _trip(self, tick: int) -> ValveCommand:
+        ns = self.clock.ns(tick)
+        self._announced.pop(ns, None)
+        valves, wheel = codec.command_messages(self._closed, ns)
+        self._pubs["thrusters_command"].publish(valves)
+        self._pubs["wheel_command"].publish(wheel)
+        if not self.failsafe:
+            self.failsafe = True
+            self.failsafe_trips += 1
+            self._failsafe_wall = time.perf_counter()
+            self._failsafe_tick = tick
+            self.event("warn", f"fail-safe: no command for {self.settings.command_timeout_s:g} s at t = "
+                               f"{self.clock.time(tick):.3f} s; all valves closed, wheel torque zero", tick=tick)
+        return self._closed
+
+    def _clear_failsafe(self, tick: int) -> None:
+        self.failsafe = False
+        self.event("info", f"commands resumed at t = {self.clock.time(tick):.3f} s; fail-safe cleared", tick=tick)
+
+    def event(self, level: str, text: str, tick: int) -> None:
+        """Log ``text`` on /rosout and keep it for ``events.jsonl``."""
+        self.sim_ns = self.clock.ns(tick)
+        self.log(level, text)
+        self.events.append({"t": self.clock.time(tick), "level": level, "node": self.name, "message": text,
+                            "wall": time.time()})
+
+    # ------------------------------------------------------------------ series
+    def _collect(self, rows: "_Rows", finish_wait_s: float) -> None:
+        """Wait briefly for the estimates of the last rows."""
+        deadline = time.monotonic() + finish_wait_s
+        while True:
+            self._drain()
+            if not rows.missing_tail() or time.monotonic() >= deadline:
+                return
+            self.spin(0.02, everything=True)
+
+    def _write(self, rows: "_Rows", wall: float, tick: int) -> None:
+        series = rows.series(self.trajectory)
+        duration = tick * self.clock.dt
+        traj = self.trajectory
+        metrics = {
+            **tracking_errors(series["t"], series["x_true"], series["x_ref"], traj.t0, traj.tf),
+            **actuation_metrics(self.plant.stats, duration),
+            "duration_s": duration,
+            "plan_s": None,  # the planner's and the controller's, merged by finalize_run
+            "controller_setup_s": None,
+            "wall_s": wall,
+            "real_time_factor": duration / wall if wall > 0 else float("inf"),
+            "seed": int(self.config.get("seed", 0)),
+            "preset": self.config.get("preset"),
+            "scenario": self.config.get("scenario"),
+            "floor": str(self.config.get("floor")),
+            "plan_cost": None,
+            "nodes": True,
+            "ros_mode": self.settings.mode,
+            "failsafe_trips": self.failsafe_trips,
+            "failsafe_s": self.failsafe_ticks * self.clock.dt,
+            **latency_figures(self.latencies),
+        }
+        write_run(self.out, run_folder_config(self.setup), series, metrics)
+        write_events(self.out, self.events)
+
+
+def latency_figures(latencies: list[float]) -> dict:
+    """Median and 99th percentile (ms) of measurement-to-command latencies (s)."""
+    if not latencies:
+        return {"command_latency_median_ms": None, "command_latency_p99_ms": None}
+    lat = np.asarray(latencies) * 1e3
+    return {"command_latency_median_ms": float(np.median(lat)), "command_latency_p99_ms": float(np.percentile(lat, 99))}
+
+
+def write_events(out: Path, events: list[dict]) -> None:
+    """``RUN_DIR/events.jsonl``: one JSON object per event (t, level, node, message, wall)."""
+    with open(Path(out) / "events.jsonl", "w") as fh:
+        for event in events:
+            fh.write(json.dumps(event) + "\n")
+
+
+class _Rows:
+    """The series of a run, a row per measurement tick (as the in-process loop logs);
+    the estimate and the controller's input are filled in as their messages arrive."""
+
+    def __init__(self, schedule, clock, n_thrusters: int, nu: int) -> None:
+        n = schedule.n_samples
+        self.schedule, self.clock = schedule, clock
+        self.n = 0
+        self.tick = np.empty(n, dtype=np.int64)
+        self.t = np.empty(n)
+        self.x = np.empty((n, NX))
+        self.y = np.empty((n, NX))
+        self.est = np.full((n, NX), np.nan)
+        self.d = np.full((n, 3), np.nan)
+        self.valves = np.empty((n, n_thrusters), dtype=bool)
+        self.tau = np.empty(n)
+        self.floor = np.empty((n, 3))
+        self.nu = nu
+        self.controls: dict[int, np.ndarray] = {}
+
+    def add(self, tick: int, t: float, x, y, command: ValveCommand, floor) -> None:
+        i = self.n
+        self.tick[i], self.t[i] = tick, t
+        self.x[i], self.y[i] = x, y
+        self.valves[i], self.tau[i] = command.valves, command.tau
+        self.floor[i] = floor
+        self.n += 1
+
+    def put_estimate(self, ns: int, msg) -> None:
+        tick = self.clock.tick(ns)
+        if tick is None or tick % self.schedule.measure:
+            return
+        row = tick // self.schedule.measure
+        if 0 <= row < len(self.est) and np.isnan(self.est[row, 0]):
+            self.est[row] = msg.state
+            self.d[row] = msg.disturbance
+
+    def put_control(self, ns: int, msg) -> None:
+        tick = self.clock.tick(ns)
+        if tick is not None and tick not in self.controls:
+            self.controls[tick] = codec.control_from(msg)
+
+    def missing_tail(self) -> int:
+        """How many of the last 5 rows have no estimate yet."""
+        return int(np.sum(np.isnan(self.est[max(0, self.n - 5): self.n, 0])))
+
+    def series(self, trajectory) -> dict[str, np.ndarray]:
+        n = self.n
+        t = self.t[:n]
+        u = np.full((n, self.nu), np.nan)
+        for i in range(n):
+            c = self.controls.get(self.schedule.last_control(int(self.tick[i])))
+            if c is not None:
+                u[i] = c
+        return {
+            "t": t,
+            "x_true": self.x[:n],
+            "y_meas": self.y[:n],
+            "x_est": self.est[:n],
+            "disturbance_est": self.d[:n],
+            "x_ref": trajectory.state_at(np.clip(t, trajectory.t0, trajectory.tf)),
+            "u_cmd": u,
+            "valves": self.valves[:n],
+            "tau": self.tau[:n],
+            "floor_wrench": self.floor[:n],
+        }

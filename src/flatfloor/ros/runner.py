@@ -1,0 +1,117 @@
+"""``flatfloor run --nodes``: the experiment of :func:`flatfloor.experiments.run_experiment`
+with every component in its own process, writing the same run folder.
+
+The run folder gets, besides the in-process layout (``config.yaml``,
+``timeseries.npz``, ``metrics.json``, ``plan.json``, ``figures/``, ``bag/``; the bag
+recorded live by the recorder node in real-time mode, else made from the folder):
+``events.jsonl`` (the simulator's events: start, fail-safe tripped or cleared, end)
+and ``nodes/`` (the config every node read, the Cyclone DDS XML, one log per node,
+and the figures each node contributed to the metrics).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..analysis.runfolder import read_run, write_metrics
+from ..errors import FlatfloorError
+from .bag import BAG_DIR, write_run_bag
+from .dds import RosSettings
+from .launch import DEFAULT_NODES, EventCallback, LaunchSpec, Launcher, NodeSpec
+
+__all__ = ["NodesRunResult", "run_nodes", "finalize_run", "default_nodes"]
+
+DETERMINISTIC_METRICS = (
+    "e_x", "e_y", "e_xy", "e_theta_deg", "e_xy_max", "e_theta_max_deg", "e_xy_final", "firings_per_s", "openings",
+    "impulse_Ns", "wheel_saturated_s", "wheel_torque_clipped_s", "valve_violations", "duration_s", "plan_cost",
+)
+"""Metrics a lockstep run over nodes shares with the in-process run of the same config
+(the others are wall times)."""
+
+
+class NodesRunError(FlatfloorError, RuntimeError):
+    """A run over nodes did not complete."""
+
+
+@dataclass
+class NodesRunResult:
+    """A finished run over nodes: its folder, metrics and the launcher's last states."""
+
+    path: Path
+    metrics: dict
+    exit_code: int
+    states: list
+
+
+def default_nodes(mode: str = "lockstep", respawn: tuple[str, ...] = ()) -> list[NodeSpec]:
+    """The nodes of a run in start order; the simulator is required. In real-time mode
+    the recorder records the wire; in lockstep the bag is made from the run folder
+    afterwards (as for an in-process run: same messages, and no DDS traffic to a
+    recorder slowing the loop)."""
+    roles = [r for r in DEFAULT_NODES if r != "recorder" or mode == "realtime"]
+    return [NodeSpec(role, role, required=role == "sim", respawn=role in respawn) for role in roles]
+
+
+def finalize_run(out: str | Path, *, figures: bool = True) -> dict:
+    """Complete a run folder the nodes wrote: merge their figures (plan and controller
+    set-up times, plan cost) into ``metrics.json``, make ``bag/`` from the run folder
+    unless a recorder node wrote one, draw the figures; returns the metrics."""
+    out = Path(out)
+    if not (out / "metrics.json").is_file():
+        raise NodesRunError(f"{out}: the simulator wrote no metrics.json; see {out / 'nodes' / 'sim.log'}")
+    metrics = json.loads((out / "metrics.json").read_text())
+    for name, keys in (("planner", ("plan_s", "plan_cost")), ("controller", ("controller_setup_s",))):
+        sidecar = out / "nodes" / f"{name}.json"
+        if sidecar.is_file():
+            data = json.loads(sidecar.read_text())
+            metrics.update({k: data[k] for k in keys if k in data})
+    write_metrics(out, metrics)
+    if not (out / BAG_DIR / "metadata.yaml").is_file():
+        write_run_bag(out)
+    if figures:
+        from ..analysis.figures import plot_run
+
+        plot_run(read_run(out))
+    return metrics
+
+
+def run_nodes(
+    config: dict,
+    out: str | Path,
+    *,
+    settings: RosSettings | None = None,
+    nodes: list[NodeSpec] | None = None,
+    on_event: EventCallback | None = None,
+    figures: bool = True,
+    launcher_hook=None,
+) -> NodesRunResult:
+    """Run ``config`` (resolved) over ROS 2 nodes into run folder ``out``.
+
+    Parameters
+    ----------
+    settings : RosSettings, optional
+        Domain, interface, mode, timeouts (default: lockstep on loopback, domain 0).
+    nodes : list of NodeSpec, optional
+        Default: :func:`default_nodes`.
+    on_event : callable, optional
+        The launcher's events (see :data:`flatfloor.ros.launch.EventCallback`).
+    launcher_hook : callable, optional
+        ``hook(launcher)`` called after every node started (tests kill nodes there).
+    """
+    settings = settings or RosSettings()
+    spec = LaunchSpec(config, nodes or default_nodes(settings.mode), settings, Path(out))
+    launcher = Launcher(spec, on_event=on_event)
+    try:
+        launcher.start()
+        if launcher_hook is not None:
+            launcher_hook(launcher)
+        code = launcher.wait()
+    finally:
+        launcher.stop()
+        launcher.close()
+    if code != 0:
+        raise NodesRunError(f"the simulator exited with code {code}; see {Path(out) / 'nodes' / 'sim.log'}")
+    metrics = finalize_run(out, figures=figures)
+    return NodesRunResult(Path(out), metrics, code, launcher.states())
