@@ -27,7 +27,10 @@ from ..runtime.loop import LoopResult, run_closed_loop
 from ..runtime.registry import build_component
 from ..sensors import SensorConfig, Sensors
 
-__all__ = ["RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "PLANT_BACKENDS"]
+__all__ = [
+    "RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "run_metrics",
+    "run_folder_config", "PLANT_BACKENDS",
+]
 
 PLANT_BACKENDS = ("native", "mujoco")
 
@@ -91,6 +94,36 @@ def make_plant(setup: Setup, rng: np.random.Generator | None = None):
     raise ConfigError(f"plant.backend must be one of {PLANT_BACKENDS}, got {backend!r}")
 
 
+def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, duration_s: float) -> dict:
+    """The metrics of a tracking run: Table 2 errors over the trajectory, actuation
+    counts, times, and what was run (seed, preset, scenario, floor)."""
+    return {
+        **tracking_errors(series["t"], series["x_true"], series["x_ref"], trajectory.t0, trajectory.tf),
+        **actuation_metrics(stats, duration_s),
+        "duration_s": duration_s,
+        "plan_s": None,
+        "controller_setup_s": None,
+        "wall_s": wall_s,
+        "real_time_factor": duration_s / wall_s if wall_s > 0 else float("inf"),
+        "seed": int(config.get("seed", 0)),
+        "preset": config.get("preset"),
+        "scenario": config.get("scenario"),
+        "floor": str(config.get("floor")),
+        "plan_cost": None,
+    }
+
+
+def run_folder_config(setup: Setup) -> dict:
+    """The config a run folder records: the resolved config with the platform's
+    parameters, the floor's name and the waypoints written out."""
+    resolved = dict(setup.config)
+    resolved["platform"] = setup.platform.to_dict()
+    resolved["platform_source"] = setup.platform.source
+    resolved["floor"] = setup.floor.name if not setup.floor.is_flat else "flat"
+    resolved.setdefault("waypoints", setup.waypoints.to_dict()["waypoints"])
+    return resolved
+
+
 def plan_waypoints(setup: Setup, progress: Callable | None = None) -> tuple[Plan, float]:
     """Plan with the configured planner; returns the plan and its wall time (s)."""
     planner = build_component("planner", setup.config.get("planner"), setup.context)
@@ -143,29 +176,12 @@ def run_experiment(
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory,
                            allocator=allocator, progress=progress)
     s = loop.series
-    metrics = {
-        **tracking_errors(s["t"], s["x_true"], s["x_ref"], trajectory.t0, trajectory.tf),
-        **actuation_metrics(loop.stats, loop.duration_s),
-        "duration_s": loop.duration_s,
-        "plan_s": plan_s,
-        "controller_setup_s": controller_s,
-        "wall_s": loop.wall_s,
-        "real_time_factor": loop.duration_s / loop.wall_s if loop.wall_s > 0 else float("inf"),
-        "seed": int(config.get("seed", 0)),
-        "preset": config.get("preset"),
-        "scenario": config.get("scenario"),
-        "floor": str(config.get("floor")),
-        "plan_cost": plan.total_cost,
-    }
+    metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s)
+    metrics.update(plan_s=plan_s, controller_setup_s=controller_s, plan_cost=plan.total_cost)
     path = None
     if out is not None:
         path = Path(out)
-        resolved = dict(config)
-        resolved["platform"] = setup.platform.to_dict()
-        resolved["platform_source"] = setup.platform.source
-        resolved["floor"] = setup.floor.name if not setup.floor.is_flat else "flat"
-        resolved.setdefault("waypoints", setup.waypoints.to_dict()["waypoints"])
-        write_run(path, resolved, s, metrics)
+        write_run(path, run_folder_config(setup), s, metrics)
         plan.save(path / "plan.json")
         try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
             from ..ros.bag import write_run_bag

@@ -36,33 +36,21 @@ from pathlib import Path
 
 import numpy as np
 
-from ...analysis.metrics import actuation_metrics, tracking_errors
 from ...analysis.runfolder import write_run
 from ...control.protocols import ValveCommand
-from ...experiments.run import make_plant
+from ...experiments.run import make_plant, run_folder_config, run_metrics
 from ...sensors import Sensors
 from ...signals import NX
 from .. import codec
 from ..interfaces import topic
 from .base import NodeError, RosNode, StampedInbox, block_rates, loop_schedule
 
-__all__ = ["SimNode", "REPEAT_S", "run_folder_config"]
+__all__ = ["SimNode", "REPEAT_S"]
 
 REPEAT_S = 0.25
 """Wall seconds between re-announcements of a tick whose command is awaited at start."""
 SETTLE_S = 0.3
 """Wall seconds the matched-reader counts must stay unchanged before the first tick."""
-
-
-def run_folder_config(setup) -> dict:
-    """The config a run folder records (as :func:`flatfloor.experiments.run_experiment`
-    writes it): the platform's parameters, the floor's name, the waypoints."""
-    resolved = dict(setup.config)
-    resolved["platform"] = setup.platform.to_dict()
-    resolved["platform_source"] = setup.platform.source
-    resolved["floor"] = setup.floor.name if not setup.floor.is_flat else "flat"
-    resolved.setdefault("waypoints", setup.waypoints.to_dict()["waypoints"])
-    return resolved
 
 
 class SimNode(RosNode):
@@ -333,19 +321,9 @@ class SimNode(RosNode):
         series = rows.series(self.trajectory)
         duration = tick * self.clock.dt
         traj = self.trajectory
+        # plan_s, controller_setup_s and plan_cost are merged in by finalize_run.
         metrics = {
-            **tracking_errors(series["t"], series["x_true"], series["x_ref"], traj.t0, traj.tf),
-            **actuation_metrics(self.plant.stats, duration),
-            "duration_s": duration,
-            "plan_s": None,  # the planner's and the controller's, merged by finalize_run
-            "controller_setup_s": None,
-            "wall_s": wall,
-            "real_time_factor": duration / wall if wall > 0 else float("inf"),
-            "seed": int(self.config.get("seed", 0)),
-            "preset": self.config.get("preset"),
-            "scenario": self.config.get("scenario"),
-            "floor": str(self.config.get("floor")),
-            "plan_cost": None,
+            **run_metrics(self.config, series, self.plant.stats, traj, wall, duration),
             "nodes": True,
             "ros_mode": self.settings.mode,
             "failsafe_trips": self.failsafe_trips,
