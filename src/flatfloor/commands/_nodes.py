@@ -58,18 +58,10 @@ def run_over_nodes(args: argparse.Namespace) -> int:
         from ..ros.runner import run_nodes
     except ImportError as exc:
         raise ConfigError(f"--nodes needs the 'ros' extra (pip install flatfloor[ros]): {exc}") from exc
-    from ..experiments import resolve_config
     from .node import ros_settings
-    from .run import parse_set
+    from .run import config_from_args
 
-    overrides = parse_set(args.set)
-    if args.floor is not None:
-        overrides["floor"] = args.floor
-    if args.seed is not None:
-        overrides["seed"] = args.seed
-    if args.plant is not None:
-        overrides.setdefault("plant", {})["backend"] = args.plant
-    config = resolve_config(args.scenario, preset=args.preset, overrides=overrides)
+    config = config_from_args(args)
     settings = ros_settings(args)
     reporter = NodeReporter(quiet=True)
     try:

@@ -24,6 +24,21 @@ def parse_set(items: list[str]) -> dict:
     return out
 
 
+def config_from_args(args: argparse.Namespace) -> dict:
+    """The resolved run config of ``flatfloor run``'s arguments (scenario, preset,
+    --floor, --seed, --plant, --set)."""
+    from ..experiments import resolve_config
+
+    overrides = parse_set(args.set)
+    if args.floor is not None:
+        overrides["floor"] = args.floor
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    if args.plant is not None:
+        overrides.setdefault("plant", {})["backend"] = args.plant
+    return resolve_config(args.scenario, preset=args.preset, overrides=overrides)
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "run",
@@ -53,18 +68,11 @@ def _run(args: argparse.Namespace) -> int:
         from ._nodes import run_over_nodes
 
         return run_over_nodes(args)
-    from ..experiments import resolve_config, run_experiment
+    from ..experiments import run_experiment
+    from ..experiments.run import build_setup, plan_waypoints
     from ._progress import segment_progress, sim_progress
 
-    overrides = parse_set(args.set)
-    if args.floor is not None:
-        overrides["floor"] = args.floor
-    if args.seed is not None:
-        overrides["seed"] = args.seed
-    if args.plant is not None:
-        overrides.setdefault("plant", {})["backend"] = args.plant
-    config = resolve_config(args.scenario, preset=args.preset, overrides=overrides)
-    from ..experiments.run import build_setup, plan_waypoints
+    config = config_from_args(args)
 
     setup = build_setup(config)
     with segment_progress() as seg:
