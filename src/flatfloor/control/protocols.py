@@ -14,6 +14,8 @@ Every component is built as ``cls(context, **options)``, where ``context`` is a
 ``options`` are the keys of its config section. A user's own component implements the
 same methods (structural typing, no base class needed) and is named in the config by
 entry point or dotted path; see :mod:`flatfloor.runtime.registry`.
+:func:`flatfloor.control.checks.check_component` (``flatfloor check``) runs the
+conformance checks every built-in passes on any implementation.
 """
 
 from __future__ import annotations
