@@ -46,7 +46,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .floor import Floor, floor_wrench_at
-from .plant import PlantConfig, PlantStats
+from .plant import PlantConfig, PlantStats, TickClock
 from .platform import Platform
 from .signals import NX
 
@@ -136,7 +136,7 @@ def platform_mjcf(platform: Platform, dt: float, *, visual: str = "", rotor_visu
 """
 
 
-class MujocoPlant:
+class MujocoPlant(TickClock):
     """True-state simulation of a platform on a floor, integrated by MuJoCo.
 
     Same interface and semantics as :class:`flatfloor.plant.Plant` (valve dwell times,
@@ -184,20 +184,6 @@ class MujocoPlant:
         self.reset(np.zeros(NX))
 
     # ------------------------------------------------------------------ read-outs
-    @property
-    def dt(self) -> float:
-        return self.config.dt
-
-    @property
-    def tick(self) -> int:
-        """Base steps since reset."""
-        return self._tick
-
-    @property
-    def time(self) -> float:
-        """Simulated time since reset (s), from the integer tick count."""
-        return self._tick * self.config.dt
-
     @property
     def state(self) -> np.ndarray:
         """Copy of the true state (7,) ``[x, y, theta, xdot, ydot, thetadot, omega_rw]``."""

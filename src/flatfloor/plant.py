@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numba
 import numpy as np
@@ -33,7 +34,7 @@ from ._compiled import rk4_step
 from .platform import Platform
 from .signals import NX
 
-__all__ = ["PlantConfig", "PlantStats", "Plant"]
+__all__ = ["PlantConfig", "PlantStats", "PlantBackend", "TickClock", "Plant"]
 
 
 
@@ -197,7 +198,49 @@ def _scaled(platform: Platform, mass_scale: float, inertia_scale: float) -> Plat
     return replace(platform, mass=platform.mass * mass_scale, inertia=inertia)
 
 
-class Plant:
+class PlantBackend(Protocol):
+    """What the loop needs of a plant (:class:`Plant`, :class:`flatfloor.mujoco_plant.MujocoPlant`)."""
+
+    platform: Platform
+    config: PlantConfig
+
+    def reset(self, x0: np.ndarray) -> np.ndarray: ...
+
+    def advance(self, valves: np.ndarray, tau: float, n_steps: int = 1) -> np.ndarray: ...
+
+    @property
+    def state(self) -> np.ndarray: ...
+
+    @property
+    def floor_wrench(self) -> np.ndarray: ...
+
+    @property
+    def stats(self) -> PlantStats: ...
+
+
+class TickClock:
+    """Plant time read-outs from an integer tick count ``_tick`` and ``config.dt``."""
+
+    config: PlantConfig
+    _tick: int
+
+    @property
+    def dt(self) -> float:
+        """Base step (s)."""
+        return self.config.dt
+
+    @property
+    def tick(self) -> int:
+        """Base steps since reset."""
+        return self._tick
+
+    @property
+    def time(self) -> float:
+        """Simulated time since reset (s), from the integer tick count."""
+        return self._tick * self.config.dt
+
+
+class Plant(TickClock):
     """True-state simulation of a platform on a floor.
 
     Parameters
@@ -245,20 +288,6 @@ class Plant:
         self._delay_ticks = int(round(self.config.latency / dt))
         self._bearings = np.ascontiguousarray(platform.bearing_positions)
         self._x = None  # set by reset()
-
-    @property
-    def dt(self) -> float:
-        return self.config.dt
-
-    @property
-    def tick(self) -> int:
-        """Base steps since reset."""
-        return self._tick
-
-    @property
-    def time(self) -> float:
-        """Simulated time since reset (s), from the integer tick count."""
-        return self._tick * self.config.dt
 
     @property
     def state(self) -> np.ndarray:

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..control.protocols import Allocator, Controller, Modulator, Observer, ValveCommand
 from ..errors import ConfigError
-from ..plant import PlantStats
+from ..plant import PlantBackend, PlantStats
 from ..sensors import Sensors
 from ..signals import NX
 
@@ -124,7 +124,7 @@ class Schedule:
 
 
 def run_closed_loop(
-    plant,
+    plant: PlantBackend,
     sensors: Sensors,
     observer: Observer,
     controller: Controller,
