@@ -46,7 +46,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .floor import Floor, floor_wrench_at
-from .plant import PlantConfig, PlantStats, TickClock
+from .plant import PlantConfig, PlantStats, PlantReadouts
 from .platform import Platform
 from .signals import NX
 
@@ -136,7 +136,7 @@ def platform_mjcf(platform: Platform, dt: float, *, visual: str = "", rotor_visu
 """
 
 
-class MujocoPlant(TickClock):
+class MujocoPlant(PlantReadouts):
     """True-state simulation of a platform on a floor, integrated by MuJoCo.
 
     Same interface and semantics as :class:`flatfloor.plant.Plant` (valve dwell times,
@@ -194,16 +194,6 @@ class MujocoPlant(TickClock):
     def rotor_angle(self) -> float:
         """Rotor angle relative to the body (rad), the integral of ``omega_rw``."""
         return float(self.data.qpos[3])
-
-    @property
-    def valves(self) -> np.ndarray:
-        """Copy of the valve states actually applied (n bools)."""
-        return self._valve_on.copy()
-
-    @property
-    def floor_wrench(self) -> np.ndarray:
-        """Floor wrench ``[F_x, F_y, M_z]`` (N, N, N m) at the current state."""
-        return self._floor_wrench.copy()
 
     @property
     def stats(self) -> PlantStats:

@@ -34,7 +34,7 @@ from ._compiled import rk4_step
 from .platform import Platform
 from .signals import NX
 
-__all__ = ["PlantConfig", "PlantStats", "PlantBackend", "TickClock", "Plant"]
+__all__ = ["PlantConfig", "PlantStats", "PlantBackend", "PlantReadouts", "Plant"]
 
 
 
@@ -218,11 +218,14 @@ class PlantBackend(Protocol):
     def stats(self) -> PlantStats: ...
 
 
-class TickClock:
-    """Plant time read-outs from an integer tick count ``_tick`` and ``config.dt``."""
+class PlantReadouts:
+    """Read-outs both plant backends share: time from the integer tick count ``_tick``
+    and ``config.dt``, and copies of the applied valves and the floor wrench."""
 
     config: PlantConfig
     _tick: int
+    _valve_on: np.ndarray
+    _floor_wrench: np.ndarray
 
     @property
     def dt(self) -> float:
@@ -239,8 +242,18 @@ class TickClock:
         """Simulated time since reset (s), from the integer tick count."""
         return self._tick * self.config.dt
 
+    @property
+    def valves(self) -> np.ndarray:
+        """Copy of the valve states actually applied (n bools)."""
+        return self._valve_on.copy()
 
-class Plant(TickClock):
+    @property
+    def floor_wrench(self) -> np.ndarray:
+        """Floor wrench ``[F_x, F_y, M_z]`` (N, N, N m) at the current state."""
+        return self._floor_wrench.copy()
+
+
+class Plant(PlantReadouts):
     """True-state simulation of a platform on a floor.
 
     Parameters
@@ -293,16 +306,6 @@ class Plant(TickClock):
     def state(self) -> np.ndarray:
         """Copy of the true state (7,)."""
         return self._x.copy()
-
-    @property
-    def valves(self) -> np.ndarray:
-        """Copy of the valve states actually applied (n bools)."""
-        return self._valve_on.copy()
-
-    @property
-    def floor_wrench(self) -> np.ndarray:
-        """Floor wrench ``[F_x, F_y, M_z]`` (N, N, N m) at the current state."""
-        return self._floor_wrench.copy()
 
     def reset(self, x0: np.ndarray) -> np.ndarray:
         """Start from state ``x0`` (7,) at tick 0 with all valves closed; returns the state.
