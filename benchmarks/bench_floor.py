@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from flatfloor import Platform
-from flatfloor.floor import Floor, floor_wrench_at
+from flatfloor.model.floor import Floor, floor_wrench_at
 
 
 @numba.njit(cache=True)

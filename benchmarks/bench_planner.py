@@ -20,8 +20,8 @@ import time
 import numpy as np
 
 from flatfloor import Platform
+from flatfloor.model.platform import rigid_body_rhs
 from flatfloor.planning import CollocationPlanner, circle
-from flatfloor.platform import rigid_body_rhs
 
 KNOTS = 21
 

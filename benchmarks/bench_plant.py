@@ -14,9 +14,9 @@ import time
 import numpy as np
 
 from flatfloor import Platform
-from flatfloor.floor import Floor
-from flatfloor.plant import Plant
-from flatfloor.sensors import SensorConfig, Sensors
+from flatfloor.model.floor import Floor
+from flatfloor.sim.plant import Plant
+from flatfloor.sim.sensors import SensorConfig, Sensors
 
 SIM_SECONDS = 60.0
 REPEATS = 5

@@ -2,11 +2,11 @@
 
     python -m benchmarks render [--repeats N] [--frames N] [--width W --height H]
 
-Renders a synthetic circle run on the default map (:func:`flatfloor.analysis.demo.
+Renders a synthetic circle run on the default map (:func:`flatfloor.viz.demo.
 synthetic_circle_run`) with each camera, with and without shadows, and reports the
 median frames per second over ``--repeats`` batches of ``--frames`` frames (scene
 drawing, pixel read-back and text overlay; no encoding). Then one end-to-end
-:func:`flatfloor.render.render_run` (H.264 encoding included) gives the encoder's share.
+:func:`flatfloor.viz.render.render_run` (H.264 encoding included) gives the encoder's share.
 From these it estimates the wall time to render a 200 s run at 10x speed-up and 30 fps
 (600 frames). The OpenGL backend and renderer are printed: with software GL (Mesa
 llvmpipe) expect tens of frames per second, with a GPU hundreds.
@@ -43,16 +43,16 @@ def _gl_renderer() -> str:
 
 def main(argv: list[str]) -> int:
     args = _parse(argv)
-    from flatfloor.render import RenderError, RenderOptions, RunScene, gl_backend, render_run
+    from flatfloor.viz.render import RenderError, RenderOptions, RunScene, gl_backend, render_run
 
     try:
         backend = gl_backend()
     except RenderError as exc:
         print(f"skipped: {exc}")
         return 0
-    from flatfloor.analysis.demo import synthetic_circle_run
-    from flatfloor.analysis.runfolder import read_run
-    from flatfloor.analysis.runmodel import run_floor, run_platform
+    from flatfloor.io.runfolder import read_run
+    from flatfloor.io.runmodel import run_floor, run_platform
+    from flatfloor.viz.demo import synthetic_circle_run
 
     with tempfile.TemporaryDirectory() as tmp:
         run = read_run(synthetic_circle_run(Path(tmp) / "run", duration=60.0, rate=100.0))

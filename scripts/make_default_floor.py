@@ -43,7 +43,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter
 
 from flatfloor import Platform
-from flatfloor.floor import Floor, local_maximum, local_minimum
+from flatfloor.model.floor import Floor, local_maximum, local_minimum
 
 SEED = 20240513
 N_PX = 513                      # image side, px (2^9 + 1)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flatfloor.control import ValveCommand
-from flatfloor.control.checks import check_component
+from flatfloor.core.messages import ValveCommand
+from flatfloor.system.checks import check_component
 
 BUILT_INS = [
     ("controller", {"name": "tvlqr", "rate_hz": 10}),

@@ -8,24 +8,17 @@ import numpy as np
 import pytest
 
 from flatfloor import ConfigError, Platform, PluginError
-from flatfloor.control import (
-    BuildContext,
-    ClipAllocator,
-    Estimate,
-    KalmanObserver,
-    MeasurementObserver,
-    NNLSAllocator,
-    PairAllocator,
-    SigmaDeltaModulator,
-    TVLQRController,
-)
+from flatfloor.control import ClipAllocator, NNLSAllocator, PairAllocator, SigmaDeltaModulator, TVLQRController
 from flatfloor.control.allocation import find_counter_facing_pairs
-from flatfloor.floor import Floor
-from flatfloor.plant import Plant
-from flatfloor.runtime.open_loop import DEMO_SCHEDULE, simulate_schedule
-from flatfloor.runtime.registry import build_component
-from flatfloor.sensors import Measurement, SensorConfig, Sensors
-from flatfloor.trajectory import Trajectory
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import Estimate, Measurement
+from flatfloor.core.trajectory import Trajectory
+from flatfloor.estimation import KalmanObserver, MeasurementObserver
+from flatfloor.model.floor import Floor
+from flatfloor.sim.plant import Plant
+from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.system.open_loop import DEMO_SCHEDULE, simulate_schedule
+from flatfloor.system.registry import build_component
 
 P = Platform.default()
 CTX = BuildContext(P, SensorConfig(), 1e-3, Floor.flat())
@@ -281,7 +274,7 @@ def test_tvlqr_tracks_from_an_offset_with_continuous_thrust():
         t = 0.1 * k
         u = alloc.allocate(ctrl.command(t, _estimate(x)), _estimate(x))
         for _ in range(10):  # RK4 at 10 ms
-            f = lambda z: P.dynamics(z, u)  # noqa: E731
+            f = lambda z, u=u: P.dynamics(z, u)  # noqa: E731
             k1 = f(x); k2 = f(x + 0.005 * k1); k3 = f(x + 0.005 * k2); k4 = f(x + 0.01 * k3)  # noqa: E702
             x = x + 0.01 / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     err = x - traj.state_at(20.0)
@@ -322,7 +315,7 @@ class CountingModulator:
         pass
 
     def modulate(self, t, u):
-        from flatfloor.control import ValveCommand
+        from flatfloor.core.messages import ValveCommand
 
         return ValveCommand(np.asarray(u[1:]) > self.threshold, 0.0)
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from flatfloor import ConfigError
-from flatfloor.analysis.runfolder import read_run
 from flatfloor.cli import main
 from flatfloor.experiments import resolve_config, run_experiment
 from flatfloor.experiments.reproduce import format_table
+from flatfloor.io.runfolder import read_run
 
 SHORT = {
     "scenario": "short-line",

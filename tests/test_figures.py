@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from flatfloor.analysis.demo import synthetic_circle_run
-from flatfloor.analysis.figures import plot_plan, plot_run, valve_intervals
-from flatfloor.analysis.runfolder import read_run, write_run
-from flatfloor.errors import ConfigError
-from flatfloor.platform import Platform
+from flatfloor.core.errors import ConfigError
+from flatfloor.io.runfolder import read_run, write_run
+from flatfloor.model.platform import Platform
+from flatfloor.viz.demo import synthetic_circle_run
+from flatfloor.viz.figures import plot_plan, plot_run, valve_intervals
 
 
 def _png_ok(path):

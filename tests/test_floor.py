@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import importlib.util
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numba
 import numpy as np
@@ -16,14 +16,7 @@ from PIL import Image
 
 from flatfloor import MapError, OutOfMapError, Platform
 from flatfloor.cli import main as cli_main
-from flatfloor.floor import (
-    GRAVITY,
-    Floor,
-    floor_wrench_at,
-    height_gradient_at,
-    local_maximum,
-    local_minimum,
-)
+from flatfloor.model.floor import GRAVITY, Floor, floor_wrench_at, height_gradient_at, local_maximum, local_minimum
 
 REPO = Path(__file__).resolve().parents[1]
 CIRCLE_CENTRE, CIRCLE_RADIUS = (0.5, 2.0), 0.5

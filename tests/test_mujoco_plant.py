@@ -21,10 +21,10 @@ import pytest
 
 pytest.importorskip("mujoco", reason="mujoco is not installed (pip install -e '.[viz]')")
 
-from flatfloor.floor import Floor  # noqa: E402
-from flatfloor.mujoco_plant import MujocoPlant  # noqa: E402
-from flatfloor.plant import Plant, PlantConfig  # noqa: E402
-from flatfloor.platform import Platform  # noqa: E402
+from flatfloor.model.floor import Floor  # noqa: E402
+from flatfloor.model.platform import Platform  # noqa: E402
+from flatfloor.sim.mujoco_plant import MujocoPlant  # noqa: E402
+from flatfloor.sim.plant import Plant, PlantConfig  # noqa: E402
 
 P = Platform.default()
 PERIOD = 100  # ticks of 1 ms: the command changes every 0.1 s
@@ -149,9 +149,9 @@ def test_bad_input_is_refused():
 
 def test_both_plants_count_dwell_violations_the_same_way():
     from flatfloor import Platform
-    from flatfloor.floor import Floor
-    from flatfloor.mujoco_plant import MujocoPlant
-    from flatfloor.plant import Plant
+    from flatfloor.model.floor import Floor
+    from flatfloor.sim.mujoco_plant import MujocoPlant
+    from flatfloor.sim.plant import Plant
 
     platform = Platform.default()
     counts = []

@@ -17,7 +17,8 @@ from scipy.integrate import solve_ivp
 
 from flatfloor import InfeasiblePlanError, Platform, X
 from flatfloor.cli import main as cli_main
-from flatfloor.errors import ConfigError
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.trajectory import Trajectory
 from flatfloor.planning import (
     CollocationPlanner,
     Plan,
@@ -33,7 +34,6 @@ from flatfloor.planning import (
     semicircle,
 )
 from flatfloor.planning.collocation import KAPPA_HERMITE_SIMPSON
-from flatfloor.trajectory import Trajectory
 
 N = 21
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from flatfloor import ConfigError, Platform
-from flatfloor.floor import GRAVITY, Floor
-from flatfloor.plant import Plant, PlantConfig
-from flatfloor.runtime.open_loop import DEMO_SCHEDULE, Pulse, simulate_schedule
-from flatfloor.sensors import SensorConfig, Sensors
+from flatfloor.model.floor import GRAVITY, Floor
+from flatfloor.sim.plant import Plant, PlantConfig
+from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.system.open_loop import DEMO_SCHEDULE, Pulse, simulate_schedule
 
 P = Platform.default()
 CLOSED = np.zeros(8, dtype=bool)

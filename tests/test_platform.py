@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from flatfloor import ConfigError, Platform
-from flatfloor.signals import X
+from flatfloor.core.signals import X
 
 P = Platform.default()
 R = 0.35

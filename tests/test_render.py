@@ -8,12 +8,12 @@ import pytest
 pytest.importorskip("mujoco", reason="mujoco is not installed (pip install -e '.[viz]')")
 imageio = pytest.importorskip("imageio", reason="imageio is not installed (pip install -e '.[viz]')")
 
-from flatfloor.analysis.demo import synthetic_circle_run  # noqa: E402
-from flatfloor.analysis.runfolder import read_run, write_run  # noqa: E402
 from flatfloor.cli import main  # noqa: E402
-from flatfloor.platform import Platform  # noqa: E402
-from flatfloor import render  # noqa: E402
-from flatfloor.render import RenderError, RenderOptions, gl_backend, render_frames, render_run  # noqa: E402
+from flatfloor.io.runfolder import read_run, write_run  # noqa: E402
+from flatfloor.model.platform import Platform  # noqa: E402
+from flatfloor.viz import render  # noqa: E402
+from flatfloor.viz.demo import synthetic_circle_run  # noqa: E402
+from flatfloor.viz.render import RenderError, RenderOptions, gl_backend, render_frames, render_run  # noqa: E402
 
 
 @pytest.fixture(scope="module")

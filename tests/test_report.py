@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flatfloor.analysis.demo import synthetic_circle_run
-from flatfloor.analysis.paper import PAPER_TABLE2
-from flatfloor.analysis.runfolder import read_run
 from flatfloor.cli import main
-from flatfloor.report import paper_case, write_report
+from flatfloor.experiments.paper import PAPER_TABLE2
+from flatfloor.io.runfolder import read_run
+from flatfloor.viz.demo import synthetic_circle_run
+from flatfloor.viz.report import paper_case, write_report
 
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
 needs_chromium = pytest.mark.skipif(

@@ -75,7 +75,7 @@ def test_bag_counts_and_stamps_follow_the_run_series(run_dir):
     assert len(messages["/control"]) == len(mod_rows) == len(messages["/wrench/reaction_wheel"])
     assert [m[0] for m in messages["/planned_trajectory"]] == [0]
     store = typestore()
-    for row, (stamp, schema, data) in zip(mod_rows, messages["/thrusters_command"]):
+    for row, (_stamp, schema, data) in zip(mod_rows, messages["/thrusters_command"]):
         assert np.array_equal(store.deserialize_cdr(data, schema).valves, valves[row])
     wheel = [store.deserialize_cdr(d, s).wrench.torque.z for _, s, d in messages["/wrench/reaction_wheel"]]
     assert np.array_equal(wheel, tau[mod_rows])

@@ -19,7 +19,12 @@ from cyclonedds.idl._type_normalize import get_extended_type_hints  # noqa: E402
 from rosbags.typesys.base import Nodetype  # noqa: E402
 
 from flatfloor import ConfigError  # noqa: E402
-from flatfloor.control.protocols import Estimate, ValveCommand  # noqa: E402
+from flatfloor.core.messages import (  # noqa: E402
+    Estimate,
+    Measurement,  # noqa: E402
+    ValveCommand,
+)
+from flatfloor.core.trajectory import Trajectory  # noqa: E402
 from flatfloor.planning.waypoints import circle  # noqa: E402
 from flatfloor.ros import codec  # noqa: E402
 from flatfloor.ros.dds import RosSettings, cyclonedds_xml  # noqa: E402
@@ -29,8 +34,6 @@ from flatfloor.ros.msgs import IDL_TYPES, SERVICE_HEADER_FIELDS  # noqa: E402
 from flatfloor.ros.nodes.planner import _split_header, encode_request  # noqa: E402
 from flatfloor.ros.nodes.recorder import cdr_stamp_ns  # noqa: E402
 from flatfloor.ros.typestore import CUSTOM_TYPES, msgtype_to_dds, store_name, typestore  # noqa: E402
-from flatfloor.sensors import Measurement  # noqa: E402
-from flatfloor.trajectory import Trajectory  # noqa: E402
 
 STORE = typestore()
 _PRIMITIVES = {idl.int32: "int32", idl.uint32: "uint32", idl.int64: "int64", idl.uint64: "uint64",

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from flatfloor import ConfigError
-from flatfloor.sensors import SensorConfig, Sensors, quaternion_multiply, quaternion_yaw, quaternion_z
+from flatfloor.sim.sensors import SensorConfig, Sensors, quaternion_multiply, quaternion_yaw, quaternion_z
 
 N = 20000
 
 
-def _samples(x, config=SensorConfig(), seed=0):
+def _samples(x, config=None, seed=0):
+    config = SensorConfig() if config is None else config
     sensors = Sensors(config, np.random.default_rng(seed))
     return np.array([sensors.measure(0.0, x).y for _ in range(N)])
 

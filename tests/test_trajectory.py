@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from flatfloor import Platform
-from flatfloor.trajectory import Trajectory, concatenate
+from flatfloor.core.trajectory import Trajectory, concatenate
 
 RNG_SEED = 7
 

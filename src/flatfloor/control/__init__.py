@@ -1,27 +1,17 @@
-"""The tracker's components (paper section 4): TVLQR controller, allocators,
-Sigma-Delta modulator and Kalman filter, behind the interfaces of
-:mod:`flatfloor.control.protocols`."""
+"""The tracker's control components (paper section 4): the TVLQR controller, the
+allocators and the Sigma-Delta modulators, behind the interfaces of
+:mod:`flatfloor.core.interfaces`. Estimators are in :mod:`flatfloor.estimation`."""
 
-from .allocation import ClipAllocator, NNLSAllocator, PairAllocator
-from .kalman import KalmanObserver
-from .observers import MeasurementObserver
-from .protocols import Allocator, BuildContext, Controller, Estimate, Modulator, Observer, ValveCommand
-from .sigma_delta import SigmaDeltaModulator
-from .tvlqr import TVLQRController
+from flatfloor.control.allocation import ClipAllocator, NNLSAllocator, PairAllocator
+from flatfloor.control.sigma_delta import SigmaDeltaModulator
+from flatfloor.control.tvlqr import TVLQRController
+from flatfloor.control.wrench_sigma_delta import WrenchSigmaDeltaModulator
 
 __all__ = [
-    "Allocator",
-    "BuildContext",
     "ClipAllocator",
-    "Controller",
-    "Estimate",
-    "KalmanObserver",
-    "MeasurementObserver",
-    "Modulator",
     "NNLSAllocator",
-    "Observer",
     "PairAllocator",
     "SigmaDeltaModulator",
     "TVLQRController",
-    "ValveCommand",
+    "WrenchSigmaDeltaModulator",
 ]

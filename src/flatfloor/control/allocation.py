@@ -18,10 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
-from ..errors import ConfigError
-from ..platform import Platform
-from ..options import make_config
-from .protocols import BuildContext, Estimate
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import Estimate
+from flatfloor.core.options import make_config
+from flatfloor.model.platform import Platform
 
 __all__ = ["ClipAllocator", "PairAllocator", "NNLSAllocator", "find_counter_facing_pairs"]
 

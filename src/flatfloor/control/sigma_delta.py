@@ -31,10 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError
-from .allocation import find_counter_facing_pairs
-from ..options import make_config
-from .protocols import BuildContext, ValveCommand
+from flatfloor.control.allocation import find_counter_facing_pairs
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import ValveCommand
+from flatfloor.core.options import make_config
 
 __all__ = ["SigmaDeltaConfig", "SigmaDeltaModulator"]
 

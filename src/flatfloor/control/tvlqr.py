@@ -24,10 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ..errors import ConfigError
-from ..signals import NX, X
-from ..options import make_config
-from .protocols import BuildContext, Estimate
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import Estimate
+from flatfloor.core.options import make_config
+from flatfloor.core.signals import NX, X
 
 __all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "discretize_zoh_batch", "riccati_backward"]
 
@@ -103,7 +104,7 @@ def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndar
 
 
 class TVLQRController:
-    """Discrete-time TVLQR tracking a :class:`~flatfloor.trajectory.Trajectory`.
+    """Discrete-time TVLQR tracking a :class:`~flatfloor.core.trajectory.Trajectory`.
 
     Build with ``TVLQRController(context, **options)``; options are the fields of
     :class:`TVLQRConfig`.

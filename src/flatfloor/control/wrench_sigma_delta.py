@@ -28,9 +28,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from ..errors import ConfigError
-from ..options import make_config
-from .protocols import BuildContext, ValveCommand
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import ValveCommand
+from flatfloor.core.options import make_config
 
 __all__ = ["WrenchSigmaDeltaConfig", "WrenchSigmaDeltaModulator"]
 

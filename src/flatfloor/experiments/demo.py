@@ -3,20 +3,20 @@ wheel, drift on the floor; written as a run folder."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from ..analysis.runfolder import write_run
-from ..floor import Floor
-from ..plant import Plant, PlantConfig
-from ..platform import Platform
-from ..runtime.loop import LoopResult
-from ..runtime.open_loop import DEMO_SCHEDULE, simulate_schedule
-from ..sensors import SensorConfig, Sensors
-from ..signals import STATE_NAMES
+from flatfloor.core.signals import STATE_NAMES
+from flatfloor.io.runfolder import write_run
+from flatfloor.model.floor import Floor
+from flatfloor.model.platform import Platform
+from flatfloor.sim.plant import Plant, PlantConfig
+from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.system.executor import LoopResult
+from flatfloor.system.open_loop import DEMO_SCHEDULE, simulate_schedule
 
 __all__ = ["DEMO_START", "run_demo"]
 
@@ -69,8 +69,8 @@ def run_demo(
         }
         path = write_run(out, config, result.series, metrics)
         if figures:
-            from ..analysis.figures import plot_run
-            from ..analysis.runfolder import read_run
+            from flatfloor.io.runfolder import read_run
+            from flatfloor.viz.figures import plot_run
 
             plot_run(read_run(path))
     return result, metrics

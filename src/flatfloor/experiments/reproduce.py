@@ -11,13 +11,13 @@ by all runs that use it.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
-from ..analysis.paper import PAPER_TABLE2
-from .config import resolve_config
-from .run import RunResult, build_setup, plan_waypoints, run_experiment
+from flatfloor.experiments.paper import PAPER_TABLE2
+from flatfloor.experiments.run import RunResult, build_setup, plan_waypoints, run_experiment
+from flatfloor.system.config import resolve_config
 
 __all__ = ["CASES", "Case", "reproduce", "format_table"]
 
@@ -70,7 +70,7 @@ def reproduce(
             result = run_experiment(config, run_dir, plan=plan, progress=tick, figures=figures)
             result.metrics["plan_s"] = plan_s
             if run_dir is not None:
-                from ..analysis.runfolder import write_metrics
+                from flatfloor.io.runfolder import write_metrics
 
                 write_metrics(run_dir, result.metrics)
             table[preset][case.name] = result.metrics

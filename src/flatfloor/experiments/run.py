@@ -8,24 +8,24 @@ same run, bit for bit.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from ..analysis.metrics import actuation_metrics, tracking_errors
-from ..analysis.runfolder import write_metrics, write_run
-from ..control.protocols import BuildContext
-from ..errors import ConfigError
-from ..floor import Floor
-from ..planning.protocol import Plan
-from ..planning.waypoints import Waypoints, scenario_waypoints
-from ..plant import Plant, PlantConfig
-from ..platform import Platform
-from ..runtime.loop import LoopResult, run_closed_loop
-from ..runtime.registry import build_component
-from ..sensors import SensorConfig, Sensors
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.io.runfolder import write_metrics, write_run
+from flatfloor.model.floor import Floor
+from flatfloor.model.platform import Platform
+from flatfloor.planning.protocol import Plan
+from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
+from flatfloor.sim.plant import Plant, PlantConfig
+from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.system.executor import LoopResult, run_closed_loop
+from flatfloor.system.metrics import actuation_metrics, tracking_errors
+from flatfloor.system.registry import build_component
 
 __all__ = [
     "RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "run_metrics",
@@ -87,7 +87,7 @@ def make_plant(setup: Setup, rng: np.random.Generator | None = None):
         return Plant(setup.platform, setup.floor, plant_config, rng=rng)
     if backend == "mujoco":
         try:
-            from ..mujoco_plant import MujocoPlant
+            from flatfloor.sim.mujoco_plant import MujocoPlant
         except ImportError as exc:
             raise ConfigError(f"plant.backend 'mujoco' needs the 'viz' extra (pip install flatfloor[viz]): {exc}") from exc
         return MujocoPlant(setup.platform, setup.floor, plant_config)
@@ -184,7 +184,7 @@ def run_experiment(
         write_run(path, run_folder_config(setup), s, metrics)
         plan.save(path / "plan.json")
         try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
-            from ..ros.bag import write_run_bag
+            from flatfloor.ros.bag import write_run_bag
         except ImportError as exc:
             import warnings
 
@@ -193,8 +193,8 @@ def run_experiment(
         else:
             write_run_bag(path)
         if figures:
-            from ..analysis.figures import plot_run
-            from ..analysis.runfolder import read_run
+            from flatfloor.io.runfolder import read_run
+            from flatfloor.viz.figures import plot_run
 
             plot_run(read_run(path))
         write_metrics(path, metrics)

@@ -27,14 +27,15 @@ import json
 import logging
 import math
 import statistics
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from itertools import product
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any
 
-from ..errors import ConfigError
-from ..planning.protocol import Plan
-from .config import SECTIONS, TOP_LEVEL_KEYS, deep_merge
-from .run import build_setup, make_plant, plan_waypoints, run_experiment
+from flatfloor.core.errors import ConfigError
+from flatfloor.experiments.run import build_setup, make_plant, plan_waypoints, run_experiment
+from flatfloor.planning.protocol import Plan
+from flatfloor.system.config import SECTIONS, TOP_LEVEL_KEYS, deep_merge
 
 __all__ = [
     "SUMMARY_METRICS",
@@ -250,8 +251,8 @@ def _check_seeds(seeds: Any) -> list[int]:
 def _check_buildable(config: dict, planner: bool = False) -> None:
     """Build what a run builds (setup, plant, components; the planner too if asked)
     without planning or running, and check the block rates against the plant step."""
-    from ..runtime.loop import period_ticks
-    from ..runtime.registry import build_component
+    from flatfloor.system.executor import period_ticks
+    from flatfloor.system.registry import build_component
 
     setup = build_setup(config)
     plant = make_plant(setup)

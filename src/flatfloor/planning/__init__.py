@@ -14,9 +14,18 @@ Public parts:
 
 from __future__ import annotations
 
-from .collocation import CollocationPlanner, min_time_double_integrator
-from .protocol import Plan, Planner, ProgressCallback, SegmentFailedError, SegmentResult
-from .waypoints import SCENARIOS, Waypoints, circle, from_yaml, line, scenario_names, scenario_waypoints, semicircle
+from flatfloor.planning.collocation import CollocationPlanner, min_time_double_integrator
+from flatfloor.planning.protocol import Plan, Planner, ProgressCallback, SegmentFailedError, SegmentResult
+from flatfloor.planning.waypoints import (
+    SCENARIOS,
+    Waypoints,
+    circle,
+    from_yaml,
+    line,
+    scenario_names,
+    scenario_waypoints,
+    semicircle,
+)
 
 __all__ = [
     "Planner",

@@ -54,17 +54,18 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from typing import Any, Literal, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import ConfigError, InfeasiblePlanError
-from ..floor import Floor
-from ..platform import Platform
-from ..signals import NX, STATE_NAMES, STATE_UNITS, X
-from ..trajectory import Trajectory, concatenate
-from .protocol import Plan, ProgressCallback, SegmentFailedError, SegmentResult
-from .waypoints import Waypoints
+from flatfloor.core.errors import ConfigError, InfeasiblePlanError
+from flatfloor.core.signals import NX, STATE_NAMES, STATE_UNITS, X
+from flatfloor.core.trajectory import Trajectory, concatenate
+from flatfloor.model.floor import Floor
+from flatfloor.model.platform import Platform
+from flatfloor.planning.protocol import Plan, ProgressCallback, SegmentFailedError, SegmentResult
+from flatfloor.planning.waypoints import Waypoints
 
 __all__ = ["CollocationPlanner", "KAPPA_HERMITE_SIMPSON", "min_time_double_integrator"]
 
@@ -202,7 +203,7 @@ class CollocationPlanner:
         self._last: dict[str, np.ndarray] | None = None
 
     @classmethod
-    def from_config(cls, platform: Platform, config: Mapping[str, Any] | None, **overrides: Any) -> "CollocationPlanner":
+    def from_config(cls, platform: Platform, config: Mapping[str, Any] | None, **overrides: Any) -> CollocationPlanner:
         """Build from a ``planner:`` mapping (keys ``name``, ``knots_per_segment``,
         ``R``, ``cost_quadrature``, ``floor_area``, ``edge_margin``, ``warm_start``,
         ``ipopt_options``); keyword ``overrides`` that are not None win over it."""

@@ -8,15 +8,16 @@ with one :class:`SegmentResult` per consecutive pair of waypoints.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..errors import ConfigError, InfeasiblePlanError
-from ..trajectory import Trajectory
-from .waypoints import Waypoints
+from flatfloor.core.errors import ConfigError, InfeasiblePlanError
+from flatfloor.core.trajectory import Trajectory
+from flatfloor.planning.waypoints import Waypoints
 
 __all__ = ["Planner", "Plan", "SegmentResult", "SegmentFailedError", "ProgressCallback"]
 
@@ -66,7 +67,7 @@ class SegmentResult:
     trajectory: Trajectory
     max_defect: float = float("nan")
 
-    def check(self) -> "SegmentResult":
+    def check(self) -> SegmentResult:
         """Return ``self`` if the solve succeeded, else raise :class:`SegmentFailedError`."""
         if not self.success:
             raise SegmentFailedError(self)
@@ -119,7 +120,7 @@ class Plan:
     Attributes
     ----------
     trajectory : Trajectory
-        All segments joined (:func:`flatfloor.trajectory.concatenate`).
+        All segments joined (:func:`flatfloor.core.trajectory.concatenate`).
     segments : list of SegmentResult
         One per consecutive pair of waypoints, in order.
     total_cost : float
@@ -179,7 +180,7 @@ class Plan:
         return self.trajectory.save(path, extra=self._extra())
 
     @classmethod
-    def load(cls, path: str | Path) -> "Plan":
+    def load(cls, path: str | Path) -> Plan:
         """Read a JSON plan written by :meth:`save`. Segment trajectories are cut from
         the joined one by their times."""
         path = Path(path)

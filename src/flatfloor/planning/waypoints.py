@@ -19,15 +19,16 @@ The paper's sets (section 4.2, "Results"; FACTS.md):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 import numpy as np
 import yaml
 
-from ..errors import ConfigError, InfeasiblePlanError
-from ..signals import NX, STATE_NAMES, X
+from flatfloor.core.errors import ConfigError, InfeasiblePlanError
+from flatfloor.core.signals import NX, STATE_NAMES, X
 
 __all__ = [
     "Waypoints",
@@ -142,7 +143,7 @@ class Waypoints:
         return {"name": self.name, "waypoints": rows}
 
     @classmethod
-    def from_dict(cls, data: Any, *, source: str = "dict") -> "Waypoints":
+    def from_dict(cls, data: Any, *, source: str = "dict") -> Waypoints:
         """Build from a mapping with a ``waypoints`` list (see :func:`from_yaml`)."""
         where = f"waypoint file ({source})"
         if isinstance(data, list):

@@ -24,20 +24,19 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from ..analysis.runfolder import read_run
-from ..control.protocols import Estimate, ValveCommand
-from ..errors import ConfigError
-from ..sensors import Measurement
-from . import codec
-from .interfaces import TOPICS, TopicSpec, resolve_name
-from .typestore import typestore
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from flatfloor.io.runfolder import read_run
+from flatfloor.ros import codec
+from flatfloor.ros.interfaces import TOPICS, TopicSpec, resolve_name
+from flatfloor.ros.typestore import typestore
 
 __all__ = ["BAG_DIR", "BAG_VERSION", "BagWriter", "write_run_bag", "offered_qos"]
 
@@ -109,7 +108,7 @@ class BagWriter:
         self._writer.close()
         return self.path
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -118,8 +117,8 @@ class BagWriter:
 
 def _rates(config: dict) -> tuple[float, float, float]:
     """Sensor, controller and modulator rates of a run's config (Hz)."""
-    from ..experiments.run import build_setup
-    from .schedule import block_rates
+    from flatfloor.experiments.run import build_setup
+    from flatfloor.ros.schedule import block_rates
 
     setup = build_setup(config)
     ctrl, mod = block_rates(config, setup.context)
@@ -136,7 +135,7 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
     t = np.asarray(s["t"], dtype=float)
     trajectory = None
     if run.plan_path.is_file():
-        from ..planning.protocol import Plan
+        from flatfloor.planning.protocol import Plan
 
         trajectory = Plan.load(run.plan_path).trajectory
     t0 = trajectory.t0 if trajectory is not None else (float(t[0]) if t.size else 0.0)

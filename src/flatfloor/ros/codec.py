@@ -19,11 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.protocols import Estimate, ValveCommand
-from ..sensors import Measurement
-from ..signals import NX, X
-from ..trajectory import Trajectory
-from .typestore import typestore
+from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from flatfloor.core.signals import NX, X
+from flatfloor.core.trajectory import Trajectory
+from flatfloor.ros.typestore import typestore
 
 __all__ = [
     "WORLD_FRAME", "BODY_FRAME", "WHEEL_JOINT", "SimClock", "yaw_to_quaternion", "quaternion_to_yaw",
@@ -169,7 +168,7 @@ def measurement_messages(measurement: Measurement, ns: int) -> tuple:
 
 
 def measurement_from(pose, twist, joint, t: float) -> Measurement:
-    """The :class:`~flatfloor.sensors.Measurement` at ``t`` (s) the three messages carry."""
+    """The :class:`~flatfloor.sim.sensors.Measurement` at ``t`` (s) the three messages carry."""
     y = np.empty(NX)
     p, q = pose.pose.position, pose.pose.orientation
     y[X.x], y[X.y], y[X.theta] = p.x, p.y, quaternion_to_yaw(q.z, q.w)
@@ -232,7 +231,7 @@ def floor_wrench(wrench: np.ndarray, ns: int):
 
 # ---------------------------------------------------------------------- estimate
 def estimate_message(estimate: Estimate, ns: int):
-    """:class:`~flatfloor.control.protocols.Estimate` -> ``flatfloor_msgs/Estimate`` (exact)."""
+    """:class:`~flatfloor.core.interfaces.Estimate` -> ``flatfloor_msgs/Estimate`` (exact)."""
     return _t("flatfloor_msgs/msg/Estimate")(
         header(ns, WORLD_FRAME),
         np.array(estimate.x, dtype=float),
@@ -278,7 +277,7 @@ def command_from(valves_msg, wheel_msg) -> ValveCommand:
 
 # ---------------------------------------------------------------------- plans
 def trajectory_message(trajectory: Trajectory, ns: int, name: str = "plan"):
-    """:class:`~flatfloor.trajectory.Trajectory` -> ``flatfloor_msgs/Trajectory`` (exact)."""
+    """:class:`~flatfloor.core.trajectory.Trajectory` -> ``flatfloor_msgs/Trajectory`` (exact)."""
     return _t("flatfloor_msgs/msg/Trajectory")(
         header(ns, WORLD_FRAME), str(name), int(trajectory.nu),
         np.array(trajectory.t), np.array(trajectory.x).reshape(-1), np.array(trajectory.u).reshape(-1),

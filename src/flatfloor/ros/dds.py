@@ -24,18 +24,17 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from cyclonedds._clayer import ddspy_take, ddspy_write
-from cyclonedds.core import DDSException, Policy, Qos, ReadCondition, WaitSet
-from cyclonedds.core import InstanceState, SampleState, ViewState
+from cyclonedds.core import DDSException, InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from ..errors import ConfigError
-from .interfaces import TopicSpec, dds_topic_name
-from .msgs import IDL_TYPES
-from .typestore import store_name, typestore
+from flatfloor.core.errors import ConfigError
+from flatfloor.ros.interfaces import TopicSpec, dds_topic_name
+from flatfloor.ros.msgs import IDL_TYPES
+from flatfloor.ros.typestore import store_name, typestore
 
 __all__ = ["RosSettings", "MODES", "cyclonedds_xml", "Participant", "Publisher", "Subscription", "qos_for"]
 
@@ -105,7 +104,7 @@ class RosSettings:
             raise ConfigError(f"ros.namespace must be a ROS namespace like '/lab' or '', got {self.namespace!r}")
 
     @classmethod
-    def from_dict(cls, data: dict | None) -> "RosSettings":
+    def from_dict(cls, data: dict | None) -> RosSettings:
         """Build from a mapping (a launch file's ``ros:`` section); unknown keys refused."""
         data = dict(data or {})
         allowed = {f.name for f in fields(cls)}
@@ -120,7 +119,7 @@ class RosSettings:
     def to_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
-    def with_(self, **changes) -> "RosSettings":
+    def with_(self, **changes) -> RosSettings:
         """A copy with some fields changed (None values are ignored)."""
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
 
@@ -232,10 +231,10 @@ class Participant:
             self._topics[dds_name] = Topic(self.dp, dds_name, idl)
         return self._topics[dds_name]
 
-    def publisher(self, spec: TopicSpec) -> "Publisher":
+    def publisher(self, spec: TopicSpec) -> Publisher:
         return Publisher(self, self.settings.topic_name(spec), spec.msgtype, spec.qos)
 
-    def subscription(self, spec: TopicSpec, *, ignore_local: bool = False, wake: bool = True) -> "Subscription":
+    def subscription(self, spec: TopicSpec, *, ignore_local: bool = False, wake: bool = True) -> Subscription:
         """A subscription to ``spec``; ``wake=False`` leaves it out of :meth:`wait`
         (but not of ``wait(everything=True)``), so a node wakes once per tick, on the
         topic that completes it, rather than on every input."""
@@ -243,7 +242,7 @@ class Participant:
         self.attach(sub, wake=wake)
         return sub
 
-    def attach(self, sub: "Subscription", *, wake: bool = True) -> None:
+    def attach(self, sub: Subscription, *, wake: bool = True) -> None:
         """Let ``sub`` end :meth:`wait` (for subscriptions made by hand)."""
         if wake:
             self._triggers.attach(sub.condition)

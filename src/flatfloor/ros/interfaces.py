@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..errors import ConfigError
+from flatfloor.core.errors import ConfigError
 
 __all__ = ["TopicSpec", "TOPICS", "SERVICES", "ServiceSpec", "topic", "dds_topic_name", "resolve_name"]
 

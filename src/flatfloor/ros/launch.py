@@ -43,15 +43,15 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import yaml
 
-from ..analysis.runfolder import _to_builtin
-from ..errors import ConfigError
-from .dds import RosSettings, cyclonedds_xml
+from flatfloor.core.errors import ConfigError
+from flatfloor.io.runfolder import _to_builtin
+from flatfloor.ros.dds import RosSettings, cyclonedds_xml
 
 __all__ = ["PROTOCOL_PREFIX", "DEFAULT_NODES", "NodeSpec", "LaunchSpec", "Launcher", "node_command"]
 
@@ -90,7 +90,7 @@ class NodeSpec:
     respawn: bool = False
 
     @classmethod
-    def from_entry(cls, entry, index: int) -> "NodeSpec":
+    def from_entry(cls, entry, index: int) -> NodeSpec:
         where = f"launch file: nodes[{index}]"
         if isinstance(entry, str):
             entry = {"role": entry}
@@ -129,7 +129,7 @@ class LaunchSpec:
             raise ConfigError("launch file: 'nodes' is empty; list at least one role")
 
     @classmethod
-    def from_file(cls, path: str | Path) -> "LaunchSpec":
+    def from_file(cls, path: str | Path) -> LaunchSpec:
         """Read a launch file (see the module docstring)."""
         path = Path(path)
         try:
@@ -141,8 +141,8 @@ class LaunchSpec:
         return cls.from_dict(data, base_dir=path.parent, where=f"launch file {path}")
 
     @classmethod
-    def from_dict(cls, data, *, base_dir: str | Path = ".", where: str = "launch file") -> "LaunchSpec":
-        from ..experiments import resolve_config
+    def from_dict(cls, data, *, base_dir: str | Path = ".", where: str = "launch file") -> LaunchSpec:
+        from flatfloor.experiments import resolve_config
 
         if not isinstance(data, dict):
             raise ConfigError(f"{where}: expected a mapping with 'config', 'nodes', 'ros', 'out'")

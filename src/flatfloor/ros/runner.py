@@ -15,11 +15,11 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..analysis.runfolder import read_run, write_metrics
-from ..errors import FlatfloorError
-from .bag import BAG_DIR, write_run_bag
-from .dds import RosSettings
-from .launch import DEFAULT_NODES, EventCallback, LaunchSpec, Launcher, NodeSpec
+from flatfloor.core.errors import FlatfloorError
+from flatfloor.io.runfolder import read_run, write_metrics
+from flatfloor.ros.bag import BAG_DIR, write_run_bag
+from flatfloor.ros.dds import RosSettings
+from flatfloor.ros.launch import DEFAULT_NODES, EventCallback, Launcher, LaunchSpec, NodeSpec
 
 __all__ = ["NodesRunResult", "run_nodes", "finalize_run", "default_nodes"]
 
@@ -71,7 +71,7 @@ def finalize_run(out: str | Path, *, figures: bool = True) -> dict:
     if not (out / BAG_DIR / "metadata.yaml").is_file():
         write_run_bag(out)
     if figures:
-        from ..analysis.figures import plot_run
+        from flatfloor.viz.figures import plot_run
 
         plot_run(read_run(out))
     return metrics

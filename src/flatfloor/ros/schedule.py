@@ -3,11 +3,11 @@ no DDS here)."""
 
 from __future__ import annotations
 
-from ..control.protocols import BuildContext
-from ..experiments.run import Setup
-from ..runtime.loop import Schedule
-from ..runtime.registry import build_component
-from ..trajectory import Trajectory
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.trajectory import Trajectory
+from flatfloor.experiments.run import Setup
+from flatfloor.system.executor import Schedule
+from flatfloor.system.registry import build_component
 
 __all__ = ["block_rates", "loop_schedule"]
 
@@ -22,6 +22,6 @@ def block_rates(config: dict, context: BuildContext) -> tuple[float, float]:
 
 def loop_schedule(setup: Setup, trajectory: Trajectory, rates: tuple[float, float]) -> Schedule:
     """The loop's schedule for tracking ``trajectory``, as
-    :func:`flatfloor.runtime.loop.run_closed_loop` makes it."""
+    :func:`flatfloor.system.executor.run_closed_loop` makes it."""
     ctx = setup.context
     return Schedule.for_blocks(ctx.plant_dt, setup.sensor_config.rate_hz, rates[0], rates[1], trajectory.duration)

@@ -16,13 +16,13 @@ recorder   a ROS 2 bag of all topics      (writes RUN_DIR/bag)
 
 from __future__ import annotations
 
-from .base import NodeError, RosNode
-from .controller import ControllerNode
-from .modulator import ModulatorNode
-from .observer import ObserverNode
-from .planner import PlannerNode
-from .recorder import RecorderNode
-from .sim import SimNode
+from flatfloor.ros.nodes.base import NodeError, RosNode
+from flatfloor.ros.nodes.controller import ControllerNode
+from flatfloor.ros.nodes.modulator import ModulatorNode
+from flatfloor.ros.nodes.observer import ObserverNode
+from flatfloor.ros.nodes.planner import PlannerNode
+from flatfloor.ros.nodes.recorder import RecorderNode
+from flatfloor.ros.nodes.sim import SimNode
 
 __all__ = ["ROLES", "NodeError", "RosNode", "make_node"]
 
@@ -39,7 +39,7 @@ ROLES: dict[str, type[RosNode]] = {
 
 def make_node(role: str, config: dict, settings, **kwargs) -> RosNode:
     """Build the node of ``role`` (see :data:`ROLES`)."""
-    from ...errors import ConfigError
+    from flatfloor.core.errors import ConfigError
 
     try:
         cls = ROLES[role]

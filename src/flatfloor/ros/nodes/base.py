@@ -11,16 +11,17 @@ from __future__ import annotations
 import gc
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, ClassVar
+from typing import ClassVar
 
-from ...errors import FlatfloorError
-from ...experiments.run import build_setup
-from ...trajectory import Trajectory
-from .. import codec
-from ..dds import Participant, RosSettings
-from ..interfaces import topic
-from ..schedule import block_rates, loop_schedule  # noqa: F401  (re-exported for the nodes)
+from flatfloor.core.errors import FlatfloorError
+from flatfloor.core.trajectory import Trajectory
+from flatfloor.experiments.run import build_setup
+from flatfloor.ros import codec
+from flatfloor.ros.dds import Participant, RosSettings
+from flatfloor.ros.interfaces import topic
+from flatfloor.ros.schedule import block_rates, loop_schedule  # noqa: F401  (re-exported for the nodes)
 
 __all__ = ["RosNode", "Reporter", "NodeError", "StampedInbox", "block_rates", "loop_schedule"]
 

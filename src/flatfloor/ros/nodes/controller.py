@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import time
 
-from ...runtime.registry import build_component
-from .. import codec
-from ..interfaces import topic
-from .base import RosNode, block_rates, loop_schedule
+from flatfloor.ros import codec
+from flatfloor.ros.interfaces import topic
+from flatfloor.ros.nodes.base import RosNode, block_rates, loop_schedule
+from flatfloor.system.registry import build_component
 
 __all__ = ["ControllerNode"]
 

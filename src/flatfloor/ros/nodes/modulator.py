@@ -15,10 +15,10 @@ from collections import deque
 
 import numpy as np
 
-from ...runtime.registry import build_component
-from .. import codec
-from ..interfaces import topic
-from .base import RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.ros import codec
+from flatfloor.ros.interfaces import topic
+from flatfloor.ros.nodes.base import RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.system.registry import build_component
 
 __all__ = ["ModulatorNode"]
 

@@ -6,7 +6,7 @@ measurement ticks, ``/clock`` (otherwise the samples announce every tick); publi
 ``estimate`` at every event tick and ``odom`` at every measurement tick (when someone
 listens).
 
-Each announced tick ``k`` is handled as :func:`flatfloor.runtime.loop.run_closed_loop`
+Each announced tick ``k`` is handled as :func:`flatfloor.system.executor.run_closed_loop`
 handles it: predict over every interval since the last handled tick (split at the
 schedule's event ticks) with the command of the latest modulator tick at the start of
 the interval, then fuse the measurement of tick ``k`` if it is a measurement tick. In
@@ -22,12 +22,11 @@ import bisect
 
 import numpy as np
 
-from ...control.protocols import ValveCommand
-from ...runtime.registry import build_component
-from ...sensors import Measurement
-from .. import codec
-from ..interfaces import topic
-from .base import RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.core.messages import Measurement, ValveCommand
+from flatfloor.ros import codec
+from flatfloor.ros.interfaces import topic
+from flatfloor.ros.nodes.base import RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.system.registry import build_component
 
 __all__ = ["ObserverNode"]
 

@@ -22,16 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...errors import FlatfloorError
-from ...trajectory import Trajectory
-from ...planning.waypoints import Waypoints
-from ...runtime.registry import build_component
-from ...signals import NX
-from .. import codec
-from ..dds import Publisher, Subscription
-from ..interfaces import SERVICES, dds_topic_name, topic
-from ..typestore import store_name, typestore
-from .base import NodeError, RosNode
+from flatfloor.core.errors import FlatfloorError
+from flatfloor.core.signals import NX
+from flatfloor.core.trajectory import Trajectory
+from flatfloor.planning.waypoints import Waypoints
+from flatfloor.ros import codec
+from flatfloor.ros.dds import Publisher, Subscription
+from flatfloor.ros.interfaces import SERVICES, dds_topic_name, topic
+from flatfloor.ros.nodes.base import NodeError, RosNode
+from flatfloor.ros.typestore import store_name, typestore
+from flatfloor.system.registry import build_component
 
 __all__ = ["PlannerNode", "PlanClient", "PlanReply", "service_topics", "encode_request", "decode_reply"]
 

@@ -15,9 +15,9 @@ import hashlib
 import struct
 from pathlib import Path
 
-from ..bag import BAG_DIR, BagWriter
-from ..interfaces import TOPICS
-from .base import RosNode
+from flatfloor.ros.bag import BAG_DIR, BagWriter
+from flatfloor.ros.interfaces import TOPICS
+from flatfloor.ros.nodes.base import RosNode
 
 __all__ = ["RecorderNode", "cdr_stamp_ns"]
 

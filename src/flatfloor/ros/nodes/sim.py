@@ -36,14 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ...analysis.runfolder import write_run
-from ...control.protocols import ValveCommand
-from ...experiments.run import make_plant, run_folder_config, run_metrics
-from ...sensors import Sensors
-from ...signals import NX
-from .. import codec
-from ..interfaces import topic
-from .base import NodeError, RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.core.messages import ValveCommand
+from flatfloor.core.signals import NX
+from flatfloor.experiments.run import make_plant, run_folder_config, run_metrics
+from flatfloor.io.runfolder import write_run
+from flatfloor.ros import codec
+from flatfloor.ros.interfaces import topic
+from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.sim.sensors import Sensors
 
 __all__ = ["SimNode", "REPEAT_S"]
 
@@ -308,7 +308,7 @@ class SimNode(RosNode):
                             "wall": time.time()})
 
     # ------------------------------------------------------------------ series
-    def _collect(self, rows: "_Rows", finish_wait_s: float) -> None:
+    def _collect(self, rows: _Rows, finish_wait_s: float) -> None:
         """Wait briefly for the estimates of the last rows."""
         deadline = time.monotonic() + finish_wait_s
         while True:
@@ -317,7 +317,7 @@ class SimNode(RosNode):
                 return
             self.spin(0.02, everything=True)
 
-    def _write(self, rows: "_Rows", wall: float, tick: int) -> None:
+    def _write(self, rows: _Rows, wall: float, tick: int) -> None:
         series = rows.series(self.trajectory)
         duration = tick * self.clock.dt
         traj = self.trajectory

@@ -1,0 +1,85 @@
+"""What ``flatfloor launch`` and ``flatfloor run --nodes`` share: reporting the nodes'
+states, logs and progress on the terminal."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from tqdm import tqdm
+
+from flatfloor.core.errors import ConfigError
+
+
+class NodeReporter:
+    """Prints node state changes and log lines (stderr) and a progress bar over sim
+    seconds; ``quiet`` keeps only warnings, errors and state changes."""
+
+    def __init__(self, quiet: bool = False) -> None:
+        self.quiet = quiet
+        self.bar: tqdm | None = None
+
+    def __call__(self, kind: str, node: str, text: str) -> None:
+        if kind == "progress":
+            done, total = (float(v) for v in text.split())
+            if self.bar is None:
+                self.bar = tqdm(total=round(total, 3), desc="tracking (nodes)", unit="sim s", file=sys.stderr,
+                                leave=False, bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} sim s "
+                                                        "[{elapsed}<{remaining}]")
+            self.bar.update(round(done, 3) - self.bar.n)
+            return
+        if kind == "state":
+            line = f"[launch] {node}: {text}"
+        else:
+            if self.quiet and not any(w in text for w in ("WARN", "ERROR", "FATAL", "Traceback", "error")):
+                return
+            line = text if text.startswith("[") else f"[{node}] {text}"
+        if self.bar is not None:
+            tqdm.write(line, file=sys.stderr)
+        else:
+            print(line, file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def print_states(states) -> None:
+    """A table of the nodes' final states."""
+    print(f"{'node':<12}{'state':<10}{'pid':>8}  exit")
+    for name, state, pid, code in states:
+        print(f"{name:<12}{state:<10}{pid if pid else '-':>8}  {'' if code is None else code}")
+
+
+def run_over_nodes(args: argparse.Namespace) -> int:
+    """``flatfloor run SCENARIO --nodes --out DIR``."""
+    try:
+        from flatfloor.ros.runner import run_nodes
+    except ImportError as exc:
+        raise ConfigError(f"--nodes needs the 'ros' extra (pip install flatfloor[ros]): {exc}") from exc
+    from flatfloor.cli.node import ros_settings
+    from flatfloor.cli.run import config_from_args
+
+    config = config_from_args(args)
+    settings = ros_settings(args)
+    reporter = NodeReporter(quiet=True)
+    try:
+        result = run_nodes(config, args.out, settings=settings, on_event=reporter, figures=not args.no_figures)
+    finally:
+        reporter.close()
+    m = result.metrics
+    latency = ""
+    if m.get("command_latency_median_ms") is not None:
+        latency = (f"; measurement-to-command latency median {m['command_latency_median_ms']:.2f} ms, "
+                   f"p99 {m['command_latency_p99_ms']:.2f} ms")
+    print(f"tracked {m['duration_s']:.0f} s over ROS 2 nodes ({settings.mode}, domain {settings.domain_id}) in "
+          f"{m['wall_s']:.2f} s wall ({m['real_time_factor']:.0f}x real time){latency}")
+    print(f"e_x {m['e_x'] * 100:.2f} cm  e_y {m['e_y'] * 100:.2f} cm  e_xy {m['e_xy'] * 100:.2f} cm  "
+          f"e_theta {m['e_theta_deg']:.2f} deg")
+    print(f"firings {m['firings_per_s']:.2f}/s  impulse {m['impulse_Ns']:.1f} N s  "
+          f"wheel saturated {m['wheel_saturated_s']:.1f} s  valve violations {m['valve_violations']}")
+    if m.get("failsafe_trips"):
+        print(f"fail-safe tripped {m['failsafe_trips']} time(s), {m['failsafe_s']:.1f} s in total (see events.jsonl)")
+    print(f"run folder: {args.out} (bag: {args.out}/bag)")
+    return 0

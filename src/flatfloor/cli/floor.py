@@ -1,0 +1,80 @@
+"""``flatfloor floor``: look at floor maps.
+
+    flatfloor floor show [MAP] [-o OUT.png] [--circle] [--full]
+    flatfloor floor info [MAP]
+
+``MAP`` is ``default`` (the shipped map), ``flat``, or the path of a map PNG (its YAML
+beside it) or of a map YAML.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from flatfloor.model.floor import Floor
+
+_MAP_HELP = "'default' (shipped map), 'flat', or a map PNG / YAML path (default: %(default)s)"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("floor", help="show or describe a floor elevation map",
+                                   description="Show or describe a floor elevation map.")
+    sub = parser.add_subparsers(dest="floor_command", metavar="ACTION", required=True)
+
+    show = sub.add_parser("show", help="draw a map: height, slope arrows, floor area",
+                          description="Draw a floor map (height in colour, downhill arrows, floor-area outline) "
+                                      "to an image file.")
+    show.add_argument("map", nargs="?", default="default", metavar="MAP", help=_MAP_HELP)
+    show.add_argument("-o", "--output", default="floor.png", metavar="OUT",
+                      help="image to write, format from the suffix (default: %(default)s)")
+    show.add_argument("--circle", action="store_true",
+                      help="draw the paper's test circle (radius 0.5 m about (0.5, 2.0))")
+    show.add_argument("--full", action="store_true", help="show the whole map, not only the floor area")
+    show.add_argument("--dpi", type=int, default=120, help="resolution of the image (default: %(default)s)")
+    show.set_defaults(func=_show)
+
+    info = sub.add_parser("info", help="print a map's grid, extent, floor area and relief",
+                          description="Print a floor map's grid, extent, floor area and relief.")
+    info.add_argument("map", nargs="?", default="default", metavar="MAP", help=_MAP_HELP)
+    info.set_defaults(func=_info)
+
+
+def _show(args: argparse.Namespace) -> int:
+    from flatfloor.model.platform import Platform
+    from flatfloor.viz.floor_plot import PAPER_CIRCLE, save_floor_figure
+
+    floor = Floor.load(args.map)
+    path = save_floor_figure(floor, args.output, dpi=args.dpi, full_extent=args.full,
+                             circle=PAPER_CIRCLE if args.circle else None, mass=Platform.default().mass)
+    print(path)
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    floor = Floor.load(args.map)
+    xa, xb, ya, yb = floor.floor_area
+    print(f"floor: {floor.name}")
+    if floor.is_flat:
+        print("flat: zero height and zero push everywhere")
+        print(f"nominal floor area: x [{xa:g}, {xb:g}] m, y [{ya:g}, {yb:g}] m")
+        return 0
+    ex = floor.extent
+    ny, nx = floor.shape
+    x, y = floor.node_coordinates()
+    inside = np.ix_((y >= ya) & (y <= yb), (x >= xa) & (x <= xb))
+    gy, gx = np.gradient(floor.heights, floor.cell)
+    slope = np.hypot(gx, gy)[inside]
+    print(f"grid: {nx} x {ny} nodes, cell {floor.cell:g} m")
+    print(f"extent: x [{ex[0]:g}, {ex[1]:g}] m, y [{ex[2]:g}, {ex[3]:g}] m")
+    print(f"floor area: x [{xa:g}, {xb:g}] m, y [{ya:g}, {yb:g}] m")
+    print(f"relief on the floor area: {floor.relief() * 1e3:.3f} mm peak-to-peak")
+    print(f"slope on the floor area: rms {math.sqrt(np.mean(slope**2)):.3g}, max {slope.max():.3g} (m/m)")
+    gen = floor.metadata.get("generator")
+    if isinstance(gen, dict):
+        for key in ("seed", "push_rms_N", "push_max_N"):
+            if key in gen:
+                print(f"generator {key}: {gen[key]}")
+    return 0

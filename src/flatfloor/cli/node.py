@@ -1,0 +1,110 @@
+"""``flatfloor node ROLE``: run one component as a ROS 2 node (its own process)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+
+from flatfloor.core.errors import ConfigError
+
+ROLES = ("sim", "observer", "controller", "modulator", "planner", "recorder")
+
+
+def add_ros_arguments(p: argparse.ArgumentParser) -> None:
+    """The DDS options shared by ``node``, ``launch`` and ``run --nodes``."""
+    g = p.add_argument_group("ROS 2 / DDS")
+    g.add_argument("--domain-id", type=int, help="DDS domain (ROS_DOMAIN_ID; default: $ROS_DOMAIN_ID or 0)")
+    g.add_argument("--interface", help="network interface or address to use (default: loopback only)")
+    g.add_argument("--namespace", help="ROS namespace of the topics (default: the root)")
+    g.add_argument("--mode", choices=("lockstep", "realtime"), help="lockstep (default, deterministic) or realtime")
+    g.add_argument("--command-timeout", type=float, metavar="S",
+                   help="wall seconds without a command before the fail-safe trips (default 0.5)")
+    g.add_argument("--startup-timeout", type=float, metavar="S",
+                   help="wall seconds to wait for the plan and the first command (default 120)")
+    g.add_argument("--realtime-factor", type=float, metavar="F",
+                   help="sim seconds per wall second in realtime mode and in fail-safe (default 1)")
+    g.add_argument("--cpus", metavar="LIST", help="pin the node processes to these CPUs, e.g. 0 or 0,1")
+
+
+def ros_settings(args: argparse.Namespace, base=None):
+    """:class:`~flatfloor.ros.dds.RosSettings` from the options (over ``base``)."""
+    from flatfloor.ros.dds import RosSettings, environment_domain
+
+    base = base or RosSettings()
+    domain = args.domain_id if args.domain_id is not None else None
+    if domain is None and base.domain_id == 0:
+        domain = environment_domain()
+    cpus = None
+    if args.cpus:
+        try:
+            cpus = tuple(int(c) for c in args.cpus.split(","))
+        except ValueError:
+            raise ConfigError(f"--cpus {args.cpus!r}: expected CPU numbers separated by commas, e.g. 0 or 0,1") \
+                from None
+    return base.with_(domain_id=domain, interface=args.interface, namespace=args.namespace, mode=args.mode,
+                      command_timeout_s=args.command_timeout, startup_timeout_s=args.startup_timeout,
+                      realtime_factor=args.realtime_factor, cpus=cpus)
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "node",
+        help="run one component as a ROS 2 node over DDS (sim, observer, controller, modulator, planner, recorder)",
+        description="Run one component of the run config as its own process, speaking ROS 2 topics over Cyclone "
+        "DDS (loopback only unless --interface). 'flatfloor launch' starts a whole set; see docs/ros2.md. "
+        "'flatfloor node dds-config' prints the Cyclone DDS XML for a ROS 2 process to join.",
+    )
+    p.add_argument("role", choices=ROLES + ("dds-config",), help="the node to run (or dds-config)")
+    p.add_argument("--config", help="run config: circle, line, semicircle, or a scenario YAML (required for a node)")
+    p.add_argument("--preset", help="default or paper, or a preset YAML")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a config value")
+    p.add_argument("--out", help="run folder (sim: series and metrics; planner: plan.json; recorder: bag/)")
+    p.add_argument("--name", help="node name (default: the role)")
+    p.add_argument("--bag", help="recorder: bag directory (default: OUT/bag, or ./bag)")
+    add_ros_arguments(p)
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        from flatfloor.ros.dds import cyclonedds_xml
+    except ImportError as exc:
+        raise ConfigError(f"flatfloor node needs the 'ros' extra (pip install flatfloor[ros]): {exc}") from exc
+    settings = ros_settings(args)
+    if args.role == "dds-config":
+        sys.stdout.write(cyclonedds_xml(settings))
+        return 0
+    if not args.config:
+        raise ConfigError("flatfloor node: --config is required (a scenario name like circle, or a YAML file)")
+    from flatfloor.cli.run import parse_set
+    from flatfloor.experiments import resolve_config
+    from flatfloor.ros.launch import PROTOCOL_PREFIX
+    from flatfloor.ros.nodes import make_node
+
+    if settings.cpus:
+        available = os.sched_getaffinity(0)
+        if not set(settings.cpus) <= available:
+            raise ConfigError(f"ros.cpus {list(settings.cpus)}: this machine offers CPUs {sorted(available)}")
+        os.sched_setaffinity(0, settings.cpus)  # before DDS starts its threads, which inherit it
+    config = resolve_config(args.config, preset=args.preset, overrides=parse_set(args.set))
+    name = args.name or args.role
+
+    def report(kind: str, text: str) -> None:
+        if kind == "log":
+            print(f"[{name}] {text}", file=sys.stderr, flush=True)
+        else:
+            print(f"{PROTOCOL_PREFIX}{kind} {text}", flush=True)
+
+    kwargs = {"bag_path": args.bag} if args.role == "recorder" and args.bag else {}
+    if args.role == "recorder":
+        os.nice(10)  # the recorder is buffered by DDS: let the loop's nodes have the CPU first
+    node = make_node(args.role, config, settings, out=args.out, name=name, report=report, **kwargs)
+
+    def stop(signum, frame) -> None:
+        node.stop()
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    return node.run()

@@ -1,0 +1,35 @@
+"""``flatfloor simulate``: the simulator demo, written as a run folder."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="run the simulator demo (thrusters, wheel, drift on the floor) into a run folder",
+        description="Fire a couple of thrusters, spin the wheel and drift on the floor, open loop; "
+        "writes the time series, metrics and a ground-track plot.",
+    )
+    p.add_argument("--out", default="runs/simulate", help="run folder to write (default: runs/simulate)")
+    p.add_argument("--floor", default="default", help="flat, default, or a map PNG (default: default)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run's generator (default: 0)")
+    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default: 30)")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from flatfloor.cli._progress import sim_progress
+    from flatfloor.experiments.demo import run_demo
+
+    with sim_progress("simulating", args.duration) as progress:
+        result, m = run_demo(args.out, floor=args.floor, seed=args.seed, duration=args.duration, progress=progress)
+    fs = m["final_state"]
+    print(f"simulated {m['duration_s']:.1f} s in {m['wall_s']:.3f} s wall ({m['real_time_factor']:.0f}x real time)")
+    print(f"final pose: x = {fs['x']:.4f} m, y = {fs['y']:.4f} m, theta = {fs['theta']:.4f} rad; "
+          f"travelled {m['distance_m']:.3f} m")
+    print(f"valve openings {m['openings']}, impulse {m['impulse_Ns']:.2f} N s, "
+          f"angular momentum {m['angular_momentum_start']:.4f} -> {m['angular_momentum_end']:.4f} kg m^2/s")
+    print(f"run folder: {args.out}")
+    return 0

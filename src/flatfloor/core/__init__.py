@@ -1,0 +1,1 @@
+"""What every layer shares: errors, named signals, messages, interfaces, the trajectory type."""

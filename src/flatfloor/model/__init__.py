@@ -1,0 +1,1 @@
+"""The nominal model: platform parameters, dynamics written once, the floor."""

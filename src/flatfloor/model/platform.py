@@ -1,0 +1,494 @@
+"""The floating platform: parameters (from a YAML file) and its rigid-body dynamics.
+
+The platform is data. The default file is the ESA ORGL stack (ACROBAT + SATSIM +
+RECAP, see ``data/platforms/esa_orgl.yaml``); another facility is another file.
+
+Dynamics (the rigid-body form of the paper's eq. (3))
+-----------------------------------------------------
+State ``x = [x, y, theta, xdot, ydot, thetadot, omega_rw]``, input
+``u = [tau, f_0, ..., f_{n-1}]``. ``I`` is the inertia of the whole stack about z
+(rotor included), ``I_w`` the rotor's, ``I_b = I - I_w`` the rest. ``omega_rw`` is
+the rotor speed relative to the body (the encoder's reading). Thruster ``i`` sits at
+body position ``p_i`` and pushes along the body unit vector ``d_i``:
+
+    body force   F_b = sum_i d_i f_i
+    body torque  M_b = sum_i (p_i x d_i) f_i  -  tau        (motor reaction)
+    rotor        I_w (thetaddot + omegadot_rw) = tau
+
+so that, with an external world-frame wrench ``(F_ext, M_ext)`` (the floor's push),
+
+    [xddot, yddot] = (R(theta) F_b + F_ext) / m
+    thetaddot      = (M_b + M_ext) / I_b
+    omegadot_rw    = tau / I_w - thetaddot
+
+The total angular momentum ``H = I thetadot + I_w omega_rw`` then obeys
+``Hdot = I_b thetaddot + tau = M_thrusters + M_ext``: a wheel torque alone leaves it
+unchanged. (The printed eq. (3) instead puts ``-tau/I_w`` on ``thetaddot`` and keeps
+``omega_rw`` constant, which conserves nothing.)
+
+The equations are written once, in :func:`rigid_body_rhs`, as plain arithmetic on
+indexable inputs; the same function is evaluated with numpy floats, traced with
+CasADi symbols (planner, Jacobians) and compiled with numba (the plant).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.signals import NX, input_names
+
+__all__ = [
+    "Thruster",
+    "ReactionWheel",
+    "ValveTiming",
+    "VelocityLimits",
+    "StackModule",
+    "Platform",
+    "rigid_body_rhs",
+]
+
+
+def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, body_inertia, wheel_inertia):
+    """Time derivative of the state, as a tuple of 7 scalars.
+
+    Parameters
+    ----------
+    x, u : indexable
+        State (7) and input (1 + n_thrusters), paper order.
+    fx_ext, fy_ext, mz_ext : scalar
+        External wrench in the world frame (N, N, N m), e.g. the floor's push.
+    sin_th, cos_th : scalar
+        ``sin(theta)``, ``cos(theta)``; passed in so this function needs no maths
+        library and runs unchanged on numpy, CasADi and numba.
+    wrench : array (3, 1 + n_thrusters)
+        Body-frame force (rows 0-1, N) and torque on the body (row 2, N m) per unit of
+        each input; see :attr:`Platform.wrench_matrix`.
+    mass, body_inertia, wheel_inertia : float
+        ``m`` (kg), ``I_b = I - I_w`` and ``I_w`` (kg m^2).
+    """
+    fbx = 0.0
+    fby = 0.0
+    mzb = 0.0
+    for j in range(wrench.shape[1]):
+        fbx = fbx + wrench[0, j] * u[j]
+        fby = fby + wrench[1, j] * u[j]
+        mzb = mzb + wrench[2, j] * u[j]
+    xddot = (cos_th * fbx - sin_th * fby + fx_ext) / mass
+    yddot = (sin_th * fbx + cos_th * fby + fy_ext) / mass
+    thetaddot = (mzb + mz_ext) / body_inertia
+    omegadot = u[0] / wheel_inertia - thetaddot
+    return (x[3], x[4], x[5], xddot, yddot, thetaddot, omegadot)
+
+
+@dataclass(frozen=True)
+class Thruster:
+    """One binary thruster.
+
+    Attributes
+    ----------
+    position : (2,) tuple, m
+        Mount point in the body frame, relative to the centre of mass.
+    direction : (2,) tuple
+        Unit vector of the force on the platform, body frame.
+    force : float, N
+        Thrust while the valve is open.
+    name : str
+        Label used in plots and logs.
+    """
+
+    position: tuple[float, float]
+    direction: tuple[float, float]
+    force: float
+    name: str = ""
+
+    @property
+    def torque_arm(self) -> float:
+        """Torque about the centre of mass per newton, ``p x d`` (m)."""
+        return self.position[0] * self.direction[1] - self.position[1] * self.direction[0]
+
+
+@dataclass(frozen=True)
+class ReactionWheel:
+    """Reaction wheel: rotor inertia ``inertia`` (kg m^2), motor torque limit
+    ``max_torque`` (N m) and speed limit ``max_speed`` (rad/s, relative to the body)."""
+
+    inertia: float
+    max_torque: float
+    max_speed: float
+
+
+@dataclass(frozen=True)
+class ValveTiming:
+    """Solenoid valve dwell times: once opened a valve stays open at least
+    ``min_on_time`` (s); once closed it stays closed at least ``min_off_time`` (s)."""
+
+    min_on_time: float
+    min_off_time: float
+
+
+@dataclass(frozen=True)
+class VelocityLimits:
+    """Bounds the planner puts on the velocities: ``speed`` (m/s, per axis) and
+    ``rate`` (rad/s)."""
+
+    speed: float
+    rate: float
+
+
+@dataclass(frozen=True)
+class StackModule:
+    """One cylinder of the stack, for drawing (paper Table 1, Fig. 1): name, mass (kg),
+    inertia about z (kg m^2), height (m), radius (m) and an RGB colour in [0, 1]."""
+
+    name: str
+    mass: float
+    inertia: float
+    height: float
+    radius: float
+    color: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Platform:
+    """A floating platform: rigid body in the plane, binary thrusters, a reaction wheel.
+
+    Attributes
+    ----------
+    name : str
+    mass : float, kg
+        Whole stack.
+    inertia : float, kg m^2
+        Whole stack about z through the centre of mass, rotor included.
+    thrusters : tuple of Thruster
+        Any number; the input vector has ``1 + len(thrusters)`` entries.
+    wheel : ReactionWheel
+    valves : ValveTiming
+    air_bearings : (n_b, 2) tuple, m
+        Body-frame positions of the air bearings; the floor pushes at each.
+    limits : VelocityLimits
+    modules : tuple of StackModule
+        Geometry for drawing only; the dynamics use ``mass`` and ``inertia``.
+    source : str
+        Where the parameters came from (a path, or ``"default"``).
+    """
+
+    name: str
+    mass: float
+    inertia: float
+    thrusters: tuple[Thruster, ...]
+    wheel: ReactionWheel
+    valves: ValveTiming
+    air_bearings: tuple[tuple[float, float], ...]
+    limits: VelocityLimits
+    modules: tuple[StackModule, ...] = ()
+    source: str = field(default="", compare=False)
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def default(cls) -> Platform:
+        """The ESA ORGL platform of the paper (Table 1, FACTS.md)."""
+        ref = resources.files("flatfloor") / "data" / "platforms" / "esa_orgl.yaml"
+        with resources.as_file(ref) as path:
+            return cls.from_file(path, source="default")
+
+    @classmethod
+    def from_file(cls, path: str | Path, *, source: str | None = None) -> Platform:
+        """Load a platform from a YAML file (see ``data/platforms/esa_orgl.yaml``)."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"platform file {path}: cannot be read ({exc.strerror}); pass an existing YAML file") from exc
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"platform file {path}: not valid YAML ({exc})") from exc
+        return cls.from_dict(data, source=source or str(path))
+
+    @classmethod
+    def from_dict(cls, data: Any, *, source: str = "dict") -> Platform:
+        """Build and validate a platform from a mapping shaped like the YAML file."""
+        where = f"platform ({source})"
+        if not isinstance(data, dict):
+            raise ConfigError(f"{where}: expected a mapping with keys mass, inertia, thrusters, ...")
+        known = {"name", "mass", "inertia", "thrusters", "reaction_wheel", "valves", "air_bearings", "limits", "modules"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(known)}")
+        mass = _positive(data, "mass", where)
+        inertia = _positive(data, "inertia", where)
+        thr_list = data.get("thrusters")
+        if not isinstance(thr_list, list) or not thr_list:
+            raise ConfigError(f"{where}: 'thrusters' must be a non-empty list of {{position, direction, force}}")
+        thrusters = []
+        for i, t in enumerate(thr_list):
+            tw = f"{where}: thrusters[{i}]"
+            if not isinstance(t, dict):
+                raise ConfigError(f"{tw}: expected a mapping with position, direction, force")
+            pos = _vec2(t, "position", tw)
+            d = _vec2(t, "direction", tw)
+            norm = math.hypot(*d)
+            if abs(norm - 1.0) > 1e-6:
+                raise ConfigError(f"{tw}.direction: must be a unit vector, got length {norm:.6g}; normalise it")
+            thrusters.append(Thruster(pos, d, _positive(t, "force", tw), str(t.get("name", f"T{i}"))))
+        rw = _mapping(data, "reaction_wheel", where)
+        wheel = ReactionWheel(
+            _positive(rw, "inertia", where + ": reaction_wheel"),
+            _positive(rw, "max_torque", where + ": reaction_wheel"),
+            _positive(rw, "max_speed", where + ": reaction_wheel"),
+        )
+        if wheel.inertia >= inertia:
+            raise ConfigError(f"{where}: reaction_wheel.inertia ({wheel.inertia}) must be below the stack inertia ({inertia})")
+        va = _mapping(data, "valves", where)
+        valves = ValveTiming(
+            _non_negative(va, "min_on_time", where + ": valves"), _non_negative(va, "min_off_time", where + ": valves")
+        )
+        ab = data.get("air_bearings")
+        if not isinstance(ab, list) or not ab:
+            raise ConfigError(f"{where}: 'air_bearings' must be a non-empty list of [x, y] body positions in m")
+        bearings = tuple(_vec2({"p": p}, "p", f"{where}: air_bearings[{i}]") for i, p in enumerate(ab))
+        lim = _mapping(data, "limits", where)
+        limits = VelocityLimits(_positive(lim, "speed", where + ": limits"), _positive(lim, "rate", where + ": limits"))
+        modules = []
+        for i, m in enumerate(data.get("modules") or []):
+            mw = f"{where}: modules[{i}]"
+            color = m.get("color", [0.5, 0.5, 0.5])
+            modules.append(
+                StackModule(
+                    str(m.get("name", f"module{i}")),
+                    _positive(m, "mass", mw),
+                    _positive(m, "inertia", mw),
+                    _positive(m, "height", mw),
+                    _positive(m, "radius", mw),
+                    tuple(float(c) for c in color),
+                )
+            )
+        return cls(
+            name=str(data.get("name", "platform")),
+            mass=mass,
+            inertia=inertia,
+            thrusters=tuple(thrusters),
+            wheel=wheel,
+            valves=valves,
+            air_bearings=bearings,
+            limits=limits,
+            modules=tuple(modules),
+            source=source,
+        )
+
+    def to_dict(self) -> dict:
+        """The parameters as a mapping shaped like the YAML file (for run folders)."""
+        return {
+            "name": self.name,
+            "mass": self.mass,
+            "inertia": self.inertia,
+            "thrusters": [
+                {"name": t.name, "position": list(t.position), "direction": list(t.direction), "force": t.force}
+                for t in self.thrusters
+            ],
+            "reaction_wheel": {
+                "inertia": self.wheel.inertia,
+                "max_torque": self.wheel.max_torque,
+                "max_speed": self.wheel.max_speed,
+            },
+            "valves": {"min_on_time": self.valves.min_on_time, "min_off_time": self.valves.min_off_time},
+            "air_bearings": [list(p) for p in self.air_bearings],
+            "limits": {"speed": self.limits.speed, "rate": self.limits.rate},
+            "modules": [
+                {"name": m.name, "mass": m.mass, "inertia": m.inertia, "height": m.height, "radius": m.radius,
+                 "color": list(m.color)}
+                for m in self.modules
+            ],
+        }
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_thrusters(self) -> int:
+        return len(self.thrusters)
+
+    @property
+    def nx(self) -> int:
+        """State dimension (7)."""
+        return NX
+
+    @property
+    def nu(self) -> int:
+        """Input dimension, ``1 + n_thrusters``."""
+        return 1 + self.n_thrusters
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return input_names(self.n_thrusters)
+
+    @property
+    def body_inertia(self) -> float:
+        """Inertia of everything but the rotor, ``I_b = I - I_w`` (kg m^2)."""
+        return self.inertia - self.wheel.inertia
+
+    @cached_property
+    def thrust(self) -> np.ndarray:
+        """Open-valve thrust per thruster, shape (n,), N."""
+        return np.array([t.force for t in self.thrusters])
+
+    @cached_property
+    def wrench_matrix(self) -> np.ndarray:
+        """Body-frame wrench per unit input, shape (3, nu).
+
+        Rows: body force x, body force y (N), torque on the body without the rotor
+        (N m). Column 0 is the wheel motor (its reaction, -1 N m per N m); column
+        ``1 + i`` is thruster ``i`` (direction and ``p x d``).
+        """
+        w = np.zeros((3, self.nu))
+        w[2, 0] = -1.0
+        for i, t in enumerate(self.thrusters):
+            w[0, 1 + i] = t.direction[0]
+            w[1, 1 + i] = t.direction[1]
+            w[2, 1 + i] = t.torque_arm
+        w.setflags(write=False)
+        return w
+
+    @cached_property
+    def bearing_positions(self) -> np.ndarray:
+        """Air-bearing positions in the body frame, shape (n_b, 2), m."""
+        p = np.array(self.air_bearings, dtype=float).reshape(-1, 2)
+        p.setflags(write=False)
+        return p
+
+    @property
+    def u_min(self) -> np.ndarray:
+        """Lower input bounds of the continuous (relaxed) model, shape (nu,)."""
+        return np.concatenate([[-self.wheel.max_torque], np.zeros(self.n_thrusters)])
+
+    @property
+    def u_max(self) -> np.ndarray:
+        """Upper input bounds of the continuous (relaxed) model, shape (nu,)."""
+        return np.concatenate([[self.wheel.max_torque], self.thrust])
+
+    def _params(self) -> tuple:
+        return (self.wrench_matrix, self.mass, self.body_inertia, self.wheel.inertia)
+
+    # ------------------------------------------------------------------ dynamics
+    def dynamics(self, x: np.ndarray, u: np.ndarray, wrench: np.ndarray | None = None) -> np.ndarray:
+        """Continuous dynamics ``xdot = f(x, u, w)``, numpy.
+
+        Parameters
+        ----------
+        x : (7,) state; u : (nu,) input; wrench : (3,) optional external world-frame
+        wrench ``[F_x, F_y, M_z]`` (N, N, N m), zero if omitted.
+
+        Returns
+        -------
+        (7,) array, the state derivative.
+        """
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        if x.shape != (NX,):
+            raise ValueError(f"x must have shape ({NX},), got {x.shape}")
+        if u.shape != (self.nu,):
+            raise ValueError(f"u must have shape ({self.nu},) = [tau, f_0..f_{self.n_thrusters - 1}], got {u.shape}")
+        w = np.zeros(3) if wrench is None else np.asarray(wrench, dtype=float)
+        th = x[2]
+        return np.array(rigid_body_rhs(x, u, w[0], w[1], w[2], math.sin(th), math.cos(th), *self._params()))
+
+    @cached_property
+    def casadi_dynamics(self):
+        """CasADi function ``f(x[7], u[nu], w[3]) -> xdot[7]`` (SX), from :func:`rigid_body_rhs`."""
+        import casadi as ca
+
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", self.nu)
+        w = ca.SX.sym("w", 3)
+        rhs = rigid_body_rhs(x, u, w[0], w[1], w[2], ca.sin(x[2]), ca.cos(x[2]), *self._params())
+        return ca.Function("f", [x, u, w], [ca.vertcat(*rhs)], ["x", "u", "w"], ["xdot"])
+
+    @cached_property
+    def _casadi_jacobians(self):
+        import casadi as ca
+
+        f = self.casadi_dynamics
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", self.nu)
+        w = ca.SX.sym("w", 3)
+        xdot = f(x, u, w)
+        return ca.Function(
+            "platform_jacobians", [x, u, w], [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w)]
+        )
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray, wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Linearisation ``(A, B) = (df/dx, df/du)`` at ``(x, u)``; shapes (7, 7), (7, nu)."""
+        a, b, _ = self.full_jacobians(x, u, wrench)
+        return a, b
+
+    def jacobians_along(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Linearisations at many points at once (no external wrench): ``xs`` (N, 7),
+        ``us`` (N, nu) -> ``A`` (N, 7, 7), ``B`` (N, 7, nu). One CasADi call, not N."""
+        xs = np.atleast_2d(np.asarray(xs, dtype=float))
+        us = np.atleast_2d(np.asarray(us, dtype=float))
+        n = xs.shape[0]
+        a, b, _ = self._casadi_jacobians.map(n)(xs.T, us.T, np.zeros((3, n)))
+        a = np.array(a).reshape(NX, n, NX).transpose(1, 0, 2)
+        b = np.array(b).reshape(NX, n, self.nu).transpose(1, 0, 2)
+        return a, b
+
+    def full_jacobians(self, x, u, wrench=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(df/dx, df/du, df/dw)``, the last (7, 3) for an external world wrench."""
+        w = np.zeros(3) if wrench is None else np.asarray(wrench, dtype=float)
+        a, b, g = self._casadi_jacobians(np.asarray(x, float), np.asarray(u, float), w)
+        return np.array(a), np.array(b), np.array(g)
+
+    def angular_momentum(self, x: np.ndarray) -> np.ndarray:
+        """Total angular momentum about z, ``I thetadot + I_w omega_rw`` (kg m^2/s);
+        works on one state (7,) or a series (..., 7)."""
+        x = np.asarray(x, dtype=float)
+        return self.inertia * x[..., 5] + self.wheel.inertia * x[..., 6]
+
+
+# ---------------------------------------------------------------------- validation helpers
+def _mapping(data: dict, key: str, where: str) -> dict:
+    value = data.get(key)
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where}: '{key}' is missing or not a mapping")
+    return value
+
+
+def _number(data: dict, key: str, where: str) -> float:
+    if key not in data:
+        raise ConfigError(f"{where}: '{key}' is missing")
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{where}: '{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _positive(data: dict, key: str, where: str) -> float:
+    value = _number(data, key, where)
+    if value <= 0:
+        raise ConfigError(f"{where}: '{key}' must be positive, got {value}")
+    return value
+
+
+def _non_negative(data: dict, key: str, where: str) -> float:
+    value = _number(data, key, where)
+    if value < 0:
+        raise ConfigError(f"{where}: '{key}' must be zero or positive, got {value}")
+    return value
+
+
+def _vec2(data: dict, key: str, where: str) -> tuple[float, float]:
+    value = data.get(key)
+    if (
+        not isinstance(value, (list, tuple))
+        or len(value) != 2
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+    ):
+        raise ConfigError(f"{where}.{key}: must be a list of two finite numbers [x, y], got {value!r}")
+    return (float(value[0]), float(value[1]))

@@ -1,0 +1,1 @@
+"""The simulated world: plant backends, actuators and sensors."""

@@ -1,0 +1,1 @@
+"""The system described once: config, component registry, schedule, executor, metrics."""

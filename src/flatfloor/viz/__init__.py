@@ -1,0 +1,1 @@
+"""Figures, the HTML report and video, all made from run folders."""
