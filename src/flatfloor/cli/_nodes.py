@@ -58,8 +58,8 @@ def run_over_nodes(args: argparse.Namespace) -> int:
         from flatfloor.ros.runner import run_nodes
     except ImportError as exc:
         raise ConfigError(f"--nodes needs the 'ros' extra (pip install flatfloor[ros]): {exc}") from exc
-    from flatfloor.cli.node import ros_settings
-    from flatfloor.cli.run import config_from_args
+    from flatfloor.cli._config import config_from_args
+    from flatfloor.cli._ros import ros_settings
 
     config = config_from_args(args)
     settings = ros_settings(args)

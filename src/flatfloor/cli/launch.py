@@ -19,7 +19,7 @@ def register(sub) -> None:
     p.add_argument("launch_file", help="launch YAML (config, nodes, ros, out)")
     p.add_argument("--quiet", action="store_true", help="print only state changes, warnings and errors")
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures of the run folder")
-    from flatfloor.cli.node import add_ros_arguments
+    from flatfloor.cli._ros import add_ros_arguments
 
     add_ros_arguments(p)
     p.set_defaults(func=_run)
@@ -32,7 +32,7 @@ def _run(args: argparse.Namespace) -> int:
     except ImportError as exc:
         raise ConfigError(f"flatfloor launch needs the 'ros' extra (pip install flatfloor[ros]): {exc}") from exc
     from flatfloor.cli._nodes import NodeReporter, print_states
-    from flatfloor.cli.node import ros_settings
+    from flatfloor.cli._ros import ros_settings
 
     spec = LaunchSpec.from_file(args.launch_file)
     spec.settings = ros_settings(args, spec.settings)

@@ -4,39 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-import yaml
-
-from flatfloor.core.errors import ConfigError
-
-
-def parse_set(items: list[str]) -> dict:
-    """``--set section.key=value`` pairs (values parsed as YAML) into nested overrides."""
-    out: dict = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--set {item!r}: expected section.key=value, e.g. --set controller.rate_hz=20")
-        node = out
-        parts = key.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = yaml.safe_load(value)
-    return out
-
-
-def config_from_args(args: argparse.Namespace) -> dict:
-    """The resolved run config of ``flatfloor run``'s arguments (scenario, preset,
-    --floor, --seed, --plant, --set)."""
-    from flatfloor.experiments import resolve_config
-
-    overrides = parse_set(args.set)
-    if args.floor is not None:
-        overrides["floor"] = args.floor
-    if args.seed is not None:
-        overrides["seed"] = args.seed
-    if args.plant is not None:
-        overrides.setdefault("plant", {})["backend"] = args.plant
-    return resolve_config(args.scenario, preset=args.preset, overrides=overrides)
+from flatfloor.cli._config import config_from_args
 
 
 def register(sub) -> None:
@@ -57,7 +25,7 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
     p.add_argument("--nodes", action="store_true",
                    help="run each component as its own ROS 2 node process over DDS (see docs/ros2.md)")
-    from flatfloor.cli.node import add_ros_arguments
+    from flatfloor.cli._ros import add_ros_arguments
 
     add_ros_arguments(p)
     p.set_defaults(func=_run)

@@ -100,7 +100,7 @@ def register(sub) -> None:
 def _run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from flatfloor.cli.run import parse_set
+    from flatfloor.cli._config import parse_set
     from flatfloor.experiments import resolve_config
     from flatfloor.experiments.sweep import expand_grid, summarize, sweep
 
