@@ -305,6 +305,27 @@ def test_shipped_map_is_what_the_generator_makes(tmp_path, default_floor):
     assert not np.array_equal(module.build_heights(module.SEED + 1), heights)
 
 
+def test_paperlike_map_is_the_default_shape_at_the_papers_push(tmp_path, default_floor, platform):
+    """The paper-like map: the generator's default map scaled to 0.29 mm relief, so its
+    push along the test circle falls to the ~0.2 N rms the paper's pair of results fits."""
+    spec = importlib.util.spec_from_file_location("make_default_floor", REPO / "scripts" / "make_default_floor.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    paper = Floor.load("paperlike")
+    assert paper.name == "paperlike" and paper.floor_area == default_floor.floor_area
+    relief = module.VARIANTS["paperlike"]
+    np.testing.assert_allclose(paper.heights, module.build_heights(module.SEED, relief), rtol=0, atol=relief / 65535)
+    # same shape: heights on the floor are the default's scaled by the relief ratio
+    on = np.isfinite(paper.heights)
+    np.testing.assert_allclose(paper.heights[on], default_floor.heights[on] * relief / module.RELIEF,
+                               rtol=0, atol=2 * 0.8e-3 / 65535)
+    figures = module.measure(paper, platform)
+    assert 0.18 <= figures["push_rms_N"] <= 0.22
+    assert figures["relief_mm"] == pytest.approx(0.29, abs=1e-3)
+    assert all(pos is not None for pos in figures["landmarks"].values())
+    assert module.measure(default_floor, platform)["push_rms_N"] > 2.5 * figures["push_rms_N"]
+
+
 # ---------------------------------------------------------------------- map files
 def test_save_and_load_round_trip(tmp_path):
     floor, _, _ = quadratic_floor(n=17, cell=0.1)
@@ -420,7 +441,7 @@ def test_bad_yaml_is_refused(tmp_path, meta, match):
 
 def test_load_spec_errors(tmp_path):
     assert Floor.load("flat").is_flat
-    with pytest.raises(MapError, match=r"'nowhere\.png': not 'flat', 'default' or an existing map file"):
+    with pytest.raises(MapError, match=r"'nowhere\.png': not 'flat', a shipped map \['default', 'paperlike'\] or an existing map file"):
         Floor.load("nowhere.png")
     with pytest.raises(MapError, match=r"cannot be read"):
         Floor.load(str(tmp_path / "nowhere.yaml"))

@@ -346,22 +346,33 @@ class Floor:
     def default(cls) -> Floor:
         """The shipped synthetic map of the ESA ORGL floor (``data/floors/default_floor``,
         made by ``scripts/make_default_floor.py``)."""
-        return _default_floor()
+        return _shipped_floor("default")
+
+    @classmethod
+    def shipped(cls, name: str) -> Floor:
+        """A map shipped with flatfloor by name (:data:`SHIPPED_FLOORS`): ``default``
+        (0.8 mm relief, 0.55 N rms push on the test circle) or ``paperlike`` (the same
+        map at 0.29 mm relief, 0.20 N rms: the level the paper's simulated results fit)."""
+        if name not in SHIPPED_FLOORS:
+            raise MapError(f"floor {name!r}: not a shipped map {list(SHIPPED_FLOORS)}")
+        return _shipped_floor(name)
 
     @classmethod
     def load(cls, spec: str) -> Floor:
-        """A floor from a command-line style spec: ``"flat"``, ``"default"``, or the path
-        of a map PNG (its YAML beside it) or of a map YAML (its ``image`` beside it)."""
+        """A floor from a command-line style spec: ``"flat"``, a shipped map's name
+        (``"default"``, ``"paperlike"``), or the path of a map PNG (its YAML beside it)
+        or of a map YAML (its ``image`` beside it)."""
         spec = str(spec)
         if spec == "flat":
             return cls.flat()
-        if spec == "default":
-            return cls.default()
+        if spec in SHIPPED_FLOORS:
+            return cls.shipped(spec)
         path = Path(spec)
         if path.suffix.lower() in (".yaml", ".yml"):
             return cls.from_yaml(path)
         if not path.exists():
-            raise MapError(f"floor {spec!r}: not 'flat', 'default' or an existing map file; pass one of those")
+            raise MapError(f"floor {spec!r}: not 'flat', a shipped map {list(SHIPPED_FLOORS)} or an existing map "
+                           "file; pass one of those")
         return cls.from_file(path)
 
     @classmethod
@@ -697,12 +708,16 @@ def _extremum(floor: Floor, centre: tuple[float, float], radius: float, sign: fl
 
 
 # ---------------------------------------------------------------------- file helpers
-@functools.lru_cache(maxsize=1)
-def _default_floor() -> Floor:
-    ref = resources.files("flatfloor") / "data" / "floors" / "default_floor.png"
+SHIPPED_FLOORS = ("default", "paperlike")
+"""Names of the maps in ``data/floors`` (made by ``scripts/make_default_floor.py``)."""
+
+
+@functools.lru_cache(maxsize=len(SHIPPED_FLOORS))
+def _shipped_floor(name: str) -> Floor:
+    ref = resources.files("flatfloor") / "data" / "floors" / f"{name}_floor.png"
     with resources.as_file(ref) as png:
         loaded = Floor.from_file(png)
-    return Floor("default", loaded.heights, loaded.x0, loaded.y0, loaded.cell, loaded.floor_area,
+    return Floor(name, loaded.heights, loaded.x0, loaded.y0, loaded.cell, loaded.floor_area,
                  metadata=loaded.metadata)
 
 

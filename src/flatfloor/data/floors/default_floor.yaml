@@ -12,6 +12,7 @@ description: 'Synthetic ORGL floor: paper landmarks (max near (1.75, 1.5), minim
 generator:
   script: scripts/make_default_floor.py
   seed: 20240513
+  variant: default
   relief_mm: 0.8
   circle:
     centre: [0.5, 2.0]
