@@ -429,19 +429,19 @@ class Floor:
     @classmethod
     def _from_parts(cls, png_path: Path, yaml_path: Path, data: dict, *, name: str) -> Floor:
         where = f"map YAML {yaml_path}"
-        size = _pair(data, "size", where, required=True)
+        size = _required_pair(data, "size", where)
         if size[0] <= 0 or size[1] <= 0:
             raise MapError(f"{where}: 'size' must be positive [sx, sy] in m, got {list(size)}")
         if not math.isclose(size[0], size[1], rel_tol=1e-9):
             raise MapError(
                 f"{where}: 'size' must be equal in x and y (square pixels on a square image), got {list(size)}"
             )
-        hr = _pair(data, "height_range", where, required=True)
+        hr = _required_pair(data, "height_range", where)
         if not hr[1] > hr[0]:
             raise MapError(
                 f"{where}: 'height_range' must be [h_black, h_white] with h_white > h_black (m), got {list(hr)}"
             )
-        origin = _pair(data, "origin", where, required=False)
+        origin = _pair(data, "origin", where)
         if origin is None:
             origin = (-size[0] / 2.0, -size[1] / 2.0)
         levels, full_scale = _read_png(png_path)
@@ -789,15 +789,22 @@ def _number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def _pair(data: dict, key: str, where: str, *, required: bool) -> tuple[float, float] | None:
+def _pair(data: dict, key: str, where: str) -> tuple[float, float] | None:
+    """``data[key]`` as two finite numbers, or None when absent."""
     if key not in data or data[key] is None:
-        if required:
-            raise MapError(f"{where}: '{key}' is missing; add '{key}: [a, b]' (m)")
         return None
     value = data[key]
     if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(_number(v) for v in value):
         raise MapError(f"{where}: '{key}' must be a list of two finite numbers (m), got {value!r}")
     return float(value[0]), float(value[1])
+
+
+def _required_pair(data: dict, key: str, where: str) -> tuple[float, float]:
+    """``data[key]`` as two finite numbers; refuses a missing key."""
+    pair = _pair(data, key, where)
+    if pair is None:
+        raise MapError(f"{where}: '{key}' is missing; add '{key}: [a, b]' (m)")
+    return pair
 
 
 def _floor_area(data: dict, extent: tuple, where: str) -> tuple[float, float, float, float]:

@@ -531,7 +531,7 @@ class CollocationPlanner:
 # ---------------------------------------------------------------------- validation helpers
 def _weights(R: Any, nu: int) -> np.ndarray:
     if R is None:
-        w = np.eye(nu)
+        w: np.ndarray = np.eye(nu)
     else:
         try:
             w = np.array(R, dtype=float)
