@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 STATE_NAMES: tuple[str, ...] = ("x", "y", "theta", "xdot", "ydot", "thetadot", "omega_rw")
 """State ``x = [x, y, theta, xdot, ydot, thetadot, omega_rw]`` (m, m, rad, m/s, m/s,
 rad/s, rad/s). ``omega_rw`` is the wheel speed relative to the body (what the encoder
@@ -47,8 +50,6 @@ def input_names(n_thrusters: int) -> tuple[str, ...]:
     return ("tau",) + tuple(f"f_{i}" for i in range(n_thrusters))
 
 
-def wrap_angle(angle):
+def wrap_angle(angle: ArrayLike) -> np.ndarray:
     """Wrap an angle (rad, scalar or array) to ``[-pi, pi)``."""
-    import numpy as np
-
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+    return np.asarray((np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi)

@@ -207,7 +207,7 @@ class Trajectory:
         h01 = (-2 * s3 + 3 * s2)[:, None]
         h11 = ((s3 - s2) * h)[:, None]
         out = h00 * self.x[i] + h10 * self.xdot[i] + h01 * self.x[i + 1] + h11 * self.xdot[i + 1]
-        return out[0] if scalar else out
+        return np.asarray(out[0] if scalar else out)
 
     def state_derivative_at(self, t: float | np.ndarray) -> np.ndarray:
         """Time derivative of the interpolating cubic (7,) or (M, 7): the reference
@@ -219,14 +219,14 @@ class Trajectory:
         d01 = ((-6 * s2 + 6 * s) / h)[:, None]
         d11 = (3 * s2 - 2 * s)[:, None]
         out = d00 * self.x[i] + d10 * self.xdot[i] + d01 * self.x[i + 1] + d11 * self.xdot[i + 1]
-        return out[0] if scalar else out
+        return np.asarray(out[0] if scalar else out)
 
     def control_at(self, t: float | np.ndarray) -> np.ndarray:
         """Control, linear between knots; shape (nu,) for a scalar time, (M, nu) for M."""
         i, _, s, scalar = self._locate(t)
         s = s[:, None]
         out = (1.0 - s) * self.u[i] + s * self.u[i + 1]
-        return out[0] if scalar else out
+        return np.asarray(out[0] if scalar else out)
 
     def sample(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(state_at(t), control_at(t))``: shapes ``(7,), (nu,)`` or ``(M, 7), (M, nu)``."""
