@@ -11,6 +11,7 @@ from pathlib import Path
 import yaml
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.yamlio import safe_load
 
 
 def parse_grid(items: list[str]) -> dict[str, list]:
@@ -24,7 +25,7 @@ def parse_grid(items: list[str]) -> dict[str, list]:
         if key in grid:
             raise ConfigError(f"--grid {key}: given twice; list all its values in one --grid {key}=[...]")
         try:
-            values = yaml.safe_load(text)
+            values = safe_load(text)
         except yaml.YAMLError as exc:
             raise ConfigError(f"--grid {key}: {text!r} is not valid YAML ({exc}); "
                               f"e.g. --grid {key}=[0.7,0.8]") from exc

@@ -23,6 +23,7 @@ from flatfloor.planning.protocol import Plan
 from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
 from flatfloor.sim.plant import Plant, PlantConfig
 from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.system.config import PLANT_BACKENDS, platform_of, validate_config
 from flatfloor.system.executor import LoopResult, run_closed_loop
 from flatfloor.system.metrics import actuation_metrics, tracking_errors
 from flatfloor.system.registry import build_component
@@ -31,9 +32,6 @@ __all__ = [
     "RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "run_metrics",
     "run_folder_config", "PLANT_BACKENDS",
 ]
-
-PLANT_BACKENDS = ("native", "mujoco")
-
 
 @dataclass
 class Setup:
@@ -58,30 +56,28 @@ class RunResult:
 
 
 def build_setup(config: dict) -> Setup:
-    """Load the platform, the floor, the waypoints and the sensor config of a run."""
-    spec = config.get("platform", "default")
-    if isinstance(spec, dict):  # a run folder's config.yaml holds the parameters themselves
-        platform = Platform.from_dict(spec, source=str(config.get("platform_source", "config")))
-    elif spec == "default":
-        platform = Platform.default()
-    else:
-        platform = Platform.from_file(spec)
-    floor = Floor.load(str(config.get("floor", "default")))
-    if "waypoints" in config:
+    """Load the platform, the floor, the waypoints and the sensor config of a run.
+
+    ``config`` is validated first (:func:`~flatfloor.system.config.validate_config`;
+    a resolved config passes unchanged), so ``setup.config`` holds every block's rate.
+    """
+    config = validate_config(config)
+    platform = platform_of(config)
+    floor = Floor.load(str(config["floor"]))
+    if config.get("waypoints") is not None:
         waypoints = Waypoints.from_dict({"waypoints": config["waypoints"]}, source="config")
     else:
-        waypoints = scenario_waypoints(str(config.get("scenario", "circle")))
-    sensor_config = SensorConfig.from_dict(config.get("sensors"))
-    plant_dt = float(config.get("plant", {}).get("dt", 1e-3))
-    context = BuildContext(platform, sensor_config, plant_dt, floor)
+        waypoints = scenario_waypoints(str(config["scenario"]))
+    sensor_config = SensorConfig.from_dict(config["sensors"])
+    context = BuildContext(platform, sensor_config, float(config["plant"]["dt"]), floor)
     return Setup(config, platform, floor, waypoints, sensor_config, context)
 
 
 def make_plant(setup: Setup, rng: np.random.Generator | None = None):
     """The plant backend the config names (``plant.backend``: native | mujoco);
     ``rng`` is the run's generator (for per-pulse thrust noise)."""
-    options = dict(setup.config.get("plant", {}))
-    backend = options.pop("backend", "native")
+    options = dict(setup.config["plant"])
+    backend = options.pop("backend")
     plant_config = PlantConfig.from_dict(options)
     if backend == "native":
         return Plant(setup.platform, setup.floor, plant_config, rng=rng)

@@ -40,6 +40,7 @@ import yaml
 
 from flatfloor import __version__
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.yamlio import safe_load
 
 __all__ = ["RUN_FORMAT", "REQUIRED_SERIES", "RunFolder", "write_run", "read_run"]
 
@@ -115,8 +116,8 @@ def read_run(path: str | Path) -> RunFolder:
         if not (path / name).is_file():
             raise RunFolderError(f"run folder {path}: {name} is missing; the run is incomplete, run it again")
     try:
-        config = yaml.safe_load((path / "config.yaml").read_text()) or {}
-    except yaml.YAMLError as exc:
+        config = safe_load((path / "config.yaml").read_text(encoding="utf-8")) or {}
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise RunFolderError(f"run folder {path}: config.yaml is not valid YAML ({exc})") from exc
     fmt = config.get("run_format")
     if fmt != RUN_FORMAT:

@@ -66,6 +66,7 @@ import numpy as np
 import yaml
 
 from flatfloor.core.errors import MapError, OutOfMapError
+from flatfloor.core.yamlio import safe_load
 
 if TYPE_CHECKING:
     from flatfloor.model.platform import Platform
@@ -708,13 +709,15 @@ def _default_floor() -> Floor:
 
 def _read_yaml(yaml_path: Path) -> dict:
     try:
-        text = yaml_path.read_text()
+        text = yaml_path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise MapError(f"map YAML {yaml_path}: not a text (UTF-8) YAML file ({exc.reason}); give the map's YAML") from exc
     except OSError as exc:
         raise MapError(
             f"map YAML {yaml_path}: cannot be read ({exc.strerror}); write one with 'size' and 'height_range'"
         ) from exc
     try:
-        data = yaml.safe_load(text)
+        data = safe_load(text)
     except yaml.YAMLError as exc:
         raise MapError(f"map YAML {yaml_path}: not valid YAML ({exc})") from exc
     if not isinstance(data, dict):

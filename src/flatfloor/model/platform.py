@@ -41,10 +41,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.signals import NX, input_names
+from flatfloor.core.yamlio import read_yaml
 
 __all__ = [
     "Thruster",
@@ -204,15 +204,9 @@ class Platform:
     def from_file(cls, path: str | Path, *, source: str | None = None) -> Platform:
         """Load a platform from a YAML file (see ``data/platforms/esa_orgl.yaml``)."""
         path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ConfigError(f"platform file {path}: cannot be read ({exc.strerror}); pass an existing YAML file") from exc
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"platform file {path}: not valid YAML ({exc})") from exc
-        return cls.from_dict(data, source=source or str(path))
+        if not path.is_file():
+            raise ConfigError(f"platform file {path}: cannot be read (no such file); pass an existing YAML file")
+        return cls.from_dict(read_yaml(path, "platform"), source=source or str(path))
 
     @classmethod
     def from_dict(cls, data: Any, *, source: str = "dict") -> Platform:

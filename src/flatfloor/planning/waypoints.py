@@ -25,10 +25,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import yaml
 
 from flatfloor.core.errors import ConfigError, InfeasiblePlanError
 from flatfloor.core.signals import NX, STATE_NAMES, X
+from flatfloor.core.yamlio import read_yaml
 
 __all__ = [
     "Waypoints",
@@ -191,14 +191,7 @@ def from_yaml(path: str | Path) -> Waypoints:
     default to 0. Other top-level keys (e.g. ``planner:``) are left to their readers.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"waypoint file {path}: cannot be read ({exc.strerror}); pass an existing YAML file") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"waypoint file {path}: not valid YAML ({exc})") from exc
+    data = read_yaml(path, "waypoint")
     return Waypoints.from_dict(data, source=str(path))
 
 

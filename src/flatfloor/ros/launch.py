@@ -50,6 +50,7 @@ from pathlib import Path
 import yaml
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.yamlio import read_yaml
 from flatfloor.io.runfolder import _to_builtin
 from flatfloor.ros.dds import RosSettings, cyclonedds_xml
 
@@ -132,12 +133,7 @@ class LaunchSpec:
     def from_file(cls, path: str | Path) -> LaunchSpec:
         """Read a launch file (see the module docstring)."""
         path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise ConfigError(f"launch file {path}: cannot be read ({exc.strerror})") from exc
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"launch file {path}: not valid YAML ({exc})") from exc
+        data = read_yaml(path, "launch")
         return cls.from_dict(data, base_dir=path.parent, where=f"launch file {path}")
 
     @classmethod

@@ -1,5 +1,5 @@
-"""Run configs: built-in defaults, a preset, a scenario file and command-line
-overrides, merged in that order into one fully resolved mapping.
+"""Run configs: a preset, a scenario file and command-line overrides, merged in that
+order and validated into one fully resolved mapping (:func:`resolve_config`).
 
 A run config (YAML)::
 
@@ -8,46 +8,94 @@ A run config (YAML)::
     floor: default            # flat | default | path/to/map.png
     seed: 0
     platform: default         # or a path to a platform YAML
-    plant: {dt: 0.001, backend: native}     # backend: native | mujoco
-    sensors: {rate_hz: 100, sigma_position: 0.001, ...}
+    plant: {dt: 0.001, backend: native}     # PlantConfig's keys; backend: native | mujoco
+    sensors: {rate_hz: 100, sigma_position: 0.001, ...}   # SensorConfig's keys
     planner: {name: collocation, knots_per_segment: 21, R: 1.0}
     controller: {name: tvlqr, ...}          # from the preset unless given
-    allocator: {name: pairs}
+    allocator: {name: pairs}                # optional
     modulator: {name: sigma_delta, ...}
     observer: {name: kalman, ...}
+
+Every default has one home: the plant's and the sensors' in their settings
+dataclasses (:class:`~flatfloor.sim.plant.PlantConfig`,
+:class:`~flatfloor.sim.sensors.SensorConfig`), a component's in its options model
+(:mod:`flatfloor.system.registry`), the tracker's choice of components in the presets
+(``data/presets/*.yaml``), the rest in :class:`RunConfig`. After resolution the config
+holds every block's rate (``plant.dt``, ``sensors.rate_hz``, ``controller.rate_hz``,
+``modulator.rate_hz``), each checked to divide the plant rate.
 """
 
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.yamlio import load_yaml, read_yaml
+from flatfloor.system.config_model import config_error, field_names, model_from_dataclass, validate_options
+from flatfloor.system.registry import BUILTINS, KINDS, RATED_KINDS, check_rate, validate_section
 
-__all__ = ["PRESETS", "BASE_CONFIG", "TOP_LEVEL_KEYS", "load_preset", "resolve_config", "deep_merge"]
+__all__ = ["PRESETS", "PLANT_BACKENDS", "SECTIONS", "TOP_LEVEL_KEYS", "RunConfig", "load_preset",
+           "resolve_config", "validate_config", "deep_merge", "platform_of"]
 
 PRESETS = ("default", "paper")
+PLANT_BACKENDS = ("native", "mujoco")
+SECTIONS = ("plant", "sensors", *KINDS)
+"""Top-level keys that are mappings of options."""
+REQUIRED_KINDS = ("planner", "controller", "modulator", "observer")
+"""Component kinds every run names (the allocator is optional)."""
 
-BASE_CONFIG: dict[str, Any] = {
-    "scenario": "circle",
-    "floor": "default",
-    "seed": 0,
-    "platform": "default",
-    "plant": {"dt": 0.001, "backend": "native"},
-    "sensors": {},
-    "planner": {"name": "collocation", "knots_per_segment": 21},
-}
 
-TOP_LEVEL_KEYS = frozenset(
-    {"scenario", "waypoints", "floor", "seed", "platform", "plant", "sensors", "planner", "controller",
-     "allocator", "modulator", "observer", "preset", "description", "case",
-     "platform_source", "flatfloor_version", "run_format"}
-)
-SECTIONS = ("plant", "sensors", "planner", "controller", "allocator", "modulator", "observer")
+class RunConfig(BaseModel):
+    """The top level of a run config: what to run, where, with which seed. The
+    sections (plant, sensors, components) are checked by their own models."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    scenario: str = "circle"
+    """A built-in waypoint set (circle | line | semicircle), a file's name, or a label."""
+    waypoints: list[Any] | None = None
+    """Waypoints given in the config itself (``[{t, x, y, ...}, ...]``)."""
+    floor: str = "default"
+    """``flat``, ``default`` or the path of a map PNG/YAML."""
+    seed: int = 0
+    """Seed of the run's one generator (non-negative)."""
+    platform: str | dict[str, Any] = "default"
+    """``default`` (the ESA platform), a platform YAML path, or its parameters (run folders)."""
+    plant: dict[str, Any] = Field(default_factory=dict)
+    sensors: dict[str, Any] = Field(default_factory=dict)
+    planner: dict[str, Any] = Field(default_factory=lambda: {"name": "collocation"})
+    controller: dict[str, Any] | None = None
+    allocator: dict[str, Any] | None = None
+    modulator: dict[str, Any] | None = None
+    observer: dict[str, Any] | None = None
+    preset: str | None = None
+    description: str | None = None
+    case: str | None = None
+    platform_source: str | None = None
+    flatfloor_version: str | None = None
+    run_format: int | str | None = None
+
+    @field_validator("seed", mode="before")
+    @classmethod
+    def _seed(cls, value: Any) -> Any:
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {value!r}")
+        return value
+
+
+TOP_LEVEL_KEYS = frozenset(RunConfig.model_fields)
+
+
+def _base_config() -> dict[str, Any]:
+    """The defaults of the top level (RunConfig's), before a preset."""
+    defaults = RunConfig().model_dump(exclude_none=True)
+    return {k: v for k, v in defaults.items() if not (isinstance(v, dict) and not v)}
 
 
 def deep_merge(base: dict, override: dict) -> dict:
@@ -69,32 +117,130 @@ def load_preset(name: str) -> dict:
     """A shipped preset (``default`` or ``paper``) or a YAML file of sections."""
     if name in PRESETS:
         ref = resources.files("flatfloor") / "data" / "presets" / f"{name}.yaml"
-        return yaml.safe_load(ref.read_text())
+        return load_yaml(ref.read_text(encoding="utf-8"), f"preset {name!r}")
     path = Path(name)
     if not path.is_file():
         raise ConfigError(f"preset {name!r}: not a shipped preset {list(PRESETS)} nor a YAML file")
-    return _read_yaml(path, "preset")
+    return _read_mapping(path, "preset")
 
 
-def _read_yaml(path: Path, what: str) -> dict:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"{what} file {path}: cannot be read ({exc.strerror})") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{what} file {path}: not valid YAML ({exc})") from exc
+def _read_mapping(path: Path, what: str) -> dict:
+    data = read_yaml(path, what)
     if not isinstance(data, dict):
         raise ConfigError(f"{what} file {path}: expected a mapping of config sections")
     return data
 
 
-def _check(config: dict, where: str) -> None:
+def _check(config: Mapping[str, Any], where: str) -> None:
+    """Top-level keys known, sections mappings (before merging)."""
     unknown = sorted(set(config) - TOP_LEVEL_KEYS)
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(TOP_LEVEL_KEYS)}")
     for section in SECTIONS:
-        if section in config and not isinstance(config[section], dict):
+        if section in config and config[section] is not None and not isinstance(config[section], dict):
             raise ConfigError(f"{where}: '{section}' must be a mapping of options, got {config[section]!r}")
+
+
+# --------------------------------------------------------------------------- sections
+
+
+def _plant_model():
+    from flatfloor.sim.plant import PlantConfig
+
+    return PlantConfig, model_from_dataclass(PlantConfig, "PlantOptions")
+
+
+def _sensors_model():
+    from flatfloor.sim.sensors import SensorConfig
+
+    return SensorConfig, model_from_dataclass(SensorConfig, "SensorOptions")
+
+
+def _settings_section(section: Mapping[str, Any] | None, name: str, models, extra: dict[str, Any]) -> dict:
+    """A plant or sensors section: types by the model derived from the settings
+    dataclass, ranges by the dataclass's own ``from_dict``; ``extra`` are keys
+    the section adds to the dataclass's (name -> allowed values)."""
+    settings_cls, model = models
+    options = dict(section or {})
+    own = {k: options.pop(k) for k in list(options) if k in extra}
+    unknown = sorted(set(options) - set(model.model_fields))
+    if unknown:
+        raise ConfigError(f"{name}: unknown key(s) {unknown}; allowed: {sorted([*model.model_fields, *extra])}")
+    checked = validate_options(model, options, name)
+    settings_cls.from_dict(checked)  # the dataclass's range checks, with its messages
+    for key, allowed in extra.items():
+        value = own.get(key, allowed[0])
+        if value not in allowed:
+            raise ConfigError(f"{name}.{key}: must be one of {list(allowed)}, got {value!r}")
+        own[key] = value
+    return {**checked, **own}
+
+
+def _fill(section: dict, model, key: str) -> None:
+    if key not in section:
+        section[key] = model.model_fields[key].get_default(call_default_factory=True)
+
+
+def _check_floor(floor: str) -> None:
+    if floor not in ("flat", "default") and not Path(floor).exists():
+        raise ConfigError(f"floor {floor!r}: not 'flat', 'default' or an existing map file; pass one of those")
+
+
+def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[str, Any]:
+    """``config`` checked without building anything (no numba kernel compiled, no NLP
+    made), with every block's rate filled in; raises ConfigError (PluginError for an
+    unknown component) naming each bad field and the fix.
+
+    Checks the top-level keys and their types (:class:`RunConfig`), the plant and
+    sensors sections (their settings dataclasses), each component section against
+    its options model (:func:`flatfloor.system.registry.validate_section`), the
+    platform file, and that every rate divides the plant rate.
+    """
+    from flatfloor.system.executor import period_ticks
+
+    if not isinstance(config, Mapping):
+        raise ConfigError(f"{where}: expected a mapping of config keys, got {type(config).__name__}")
+    _check(config, where)
+    try:
+        top = RunConfig.model_validate(dict(config))
+    except ValidationError as exc:
+        raise config_error(exc, where, sorted(TOP_LEVEL_KEYS)) from None
+    out = {k: copy.deepcopy(v) for k, v in config.items()}
+    plant_models = _plant_model()
+    out["plant"] = _settings_section(config.get("plant"), "plant", plant_models, {"backend": PLANT_BACKENDS})
+    _fill(out["plant"], plant_models[1], "dt")
+    sensor_models = _sensors_model()
+    out["sensors"] = _settings_section(config.get("sensors"), "sensors", sensor_models, {})
+    _fill(out["sensors"], sensor_models[1], "rate_hz")
+    for kind in KINDS:
+        section = config.get(kind, out.get(kind) if kind != "planner" else top.planner)
+        if not section:
+            if kind in REQUIRED_KINDS:
+                raise ConfigError(f"{kind}: missing; name one in the preset or the config, e.g. "
+                                  f"{kind}: {{name: {sorted(BUILTINS[kind])[0]}}} (built-ins: {sorted(BUILTINS[kind])})")
+            out.pop(kind, None)
+            continue
+        out[kind] = validate_section(kind, section)
+    dt = float(out["plant"]["dt"])
+    for kind in ("sensors", *RATED_KINDS):
+        rate = check_rate(out[kind]["rate_hz"], f"{kind}.rate_hz")
+        period_ticks(rate, dt, kind)
+    _check_floor(top.floor)
+    platform_of(out)
+    return out
+
+
+def platform_of(config: Mapping[str, Any]):
+    """The platform a config names: ``default``, a YAML path, or its parameters
+    (a run folder's config)."""
+    from flatfloor.model.platform import Platform
+
+    spec = config.get("platform", "default")
+    if isinstance(spec, dict):
+        return Platform.from_dict(spec, source=str(config.get("platform_source", "config")))
+    if spec == "default":
+        return Platform.default()
+    return Platform.from_file(spec)
 
 
 def resolve_config(
@@ -103,14 +249,15 @@ def resolve_config(
     preset: str | None = None,
     overrides: dict | None = None,
 ) -> dict:
-    """Merge defaults, the preset, the scenario (a built-in name, a YAML path or a
-    mapping) and ``overrides`` (e.g. ``{"floor": "flat", "seed": 3}``)."""
+    """Merge the defaults, the preset, the scenario (a built-in name, a YAML path or a
+    mapping) and ``overrides`` (e.g. ``{"floor": "flat", "seed": 3}``), then validate
+    (:func:`validate_config`): the result holds every block's rate."""
     if isinstance(scenario, dict):
         scen = dict(scenario)
         where = "scenario"
     elif str(scenario).endswith((".yaml", ".yml")) or Path(str(scenario)).is_file():
         path = Path(scenario)
-        scen = _read_yaml(path, "scenario")
+        scen = _read_mapping(path, "scenario")
         scen.setdefault("scenario", str(path))
         where = f"scenario file {path}"
     else:
@@ -121,15 +268,26 @@ def resolve_config(
     _check(overrides, "overrides")
     preset_name = overrides.get("preset") or preset or scen.get("preset") or "default"
     preset_data = load_preset(preset_name)
+    if not isinstance(preset_data, dict):
+        raise ConfigError(f"preset {preset_name!r}: expected a mapping of config sections")
     preset_data.pop("description", None)
     _check(preset_data, f"preset {preset_name!r}")
-    config = deep_merge(BASE_CONFIG, preset_data)
+    config = deep_merge(_base_config(), preset_data)
     config = deep_merge(config, scen)
     config = deep_merge(config, overrides)
     config["preset"] = preset_name
     if "waypoints" in config:
         config["scenario"] = scen.get("scenario", "custom")
-    seed = config["seed"]
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
-    return config
+    return validate_config(config)
+
+
+def allowed_keys(section: str) -> list[str]:
+    """The keys a plant or sensors section accepts."""
+    if section == "plant":
+        return sorted([*field_names(_plant_model()[1]), "backend"])
+    if section == "sensors":
+        return field_names(_sensors_model()[1])
+    raise ConfigError(f"allowed_keys: {section!r} is not 'plant' or 'sensors'")
+
+
+

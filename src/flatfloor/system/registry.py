@@ -1,4 +1,5 @@
-"""Find components by name: built-ins, Python entry points, or a dotted path.
+"""Find components by name: built-ins, Python entry points, or a dotted path; and
+each component's options model, so a config is validated without building anything.
 
 A config section names its component and gives its options::
 
@@ -9,21 +10,54 @@ A config section names its component and gives its options::
 points of group ``flatfloor.<kind>s`` (e.g. ``flatfloor.observers``, declared in a
 user's own ``pyproject.toml``), and finally as ``module:attr`` or ``module.attr``.
 The class (or factory) is called as ``factory(context, **options)``.
+
+Options models (:func:`options_model`), one source of truth per component:
+
+- a built-in names its settings dataclass (or the class whose signature holds the
+  options) in :data:`BUILTIN_OPTIONS`;
+- a plug-in may declare ``Options``: a pydantic model or a settings dataclass;
+- otherwise the model is derived from the constructor's signature after ``context``
+  (type hints and defaults); a ``**options`` catch-all leaves the keys to the plug-in.
+
+Importing a component's module is all validation does: nothing is built, no numba
+kernel compiled, no NLP made.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
-from collections.abc import Callable
+import inspect
+import math
+from collections.abc import Callable, Mapping
+from functools import cache
 from importlib.metadata import entry_points
 from typing import Any
 
-from flatfloor.core.errors import PluginError
-from flatfloor.core.interfaces import Allocator, BuildContext, Controller, Modulator, Observer
+from pydantic import BaseModel
 
-__all__ = ["KINDS", "BUILTINS", "resolve_component", "build_component"]
+from flatfloor.core.errors import ConfigError, FlatfloorError, PluginError
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.signals import NX
+from flatfloor.system.config_model import (
+    OptionsModel,
+    field_names,
+    model_from_dataclass,
+    model_from_signature,
+    validate_options,
+)
+
+__all__ = ["KINDS", "TRACKER_KINDS", "RATED_KINDS", "BUILTINS", "BUILTIN_OPTIONS", "resolve_component",
+           "options_model", "validate_section", "build_component", "check_rate", "allowed_options"]
 
 KINDS = ("planner", "controller", "allocator", "modulator", "observer")
+"""Every kind of component a config names (the sections with a ``name``)."""
+
+TRACKER_KINDS = KINDS[1:]
+"""The kinds of the tracker (closed loop), the ones ``flatfloor check`` checks."""
+
+RATED_KINDS = ("controller", "modulator")
+"""Component kinds that run at their own rate (``rate_hz``, Hz)."""
 
 BUILTINS: dict[str, dict[str, str]] = {
     "planner": {"collocation": "flatfloor.system.factories:collocation_planner"},
@@ -43,7 +77,18 @@ BUILTINS: dict[str, dict[str, str]] = {
     },
 }
 
-_PROTOCOLS = {"controller": Controller, "allocator": Allocator, "modulator": Modulator, "observer": Observer}
+BUILTIN_OPTIONS: dict[str, dict[str, str | None]] = {
+    "planner": {"collocation": "flatfloor.planning.collocation:CollocationPlanner"},  # its signature after platform
+    "controller": {"tvlqr": "flatfloor.control.tvlqr:TVLQRConfig"},
+    "allocator": {"clip": None, "pairs": "flatfloor.control.allocation:WheelShareConfig",
+                  "nnls": "flatfloor.control.allocation:WheelShareConfig"},
+    "modulator": {"sigma_delta": "flatfloor.control.sigma_delta:SigmaDeltaConfig",
+                  "wrench_sigma_delta": "flatfloor.control.wrench_sigma_delta:WrenchSigmaDeltaConfig"},
+    "observer": {"kalman": "flatfloor.estimation.kalman:KalmanConfig", "raw": None},
+}
+"""Where each built-in's options are declared: a settings dataclass, a class whose
+signature (after its first parameter) holds them, or None (no options)."""
+
 _METHODS = {
     "planner": ("plan",),
     "controller": ("reset", "command"),
@@ -51,6 +96,27 @@ _METHODS = {
     "modulator": ("reset", "modulate"),
     "observer": ("reset", "predict", "update"),
 }
+
+
+def _positive_weights(value: Any, where: str) -> None:
+    weights = value if isinstance(value, list) else [value]
+    bad = [w for w in weights if not (isinstance(w, (int, float)) and w > 0 and math.isfinite(w))]
+    if bad:
+        raise ConfigError(f"{where}: every weight must be > 0 (a zero or negative input weight lets opposing "
+                          f"thrusters fire for free), got {value!r}")
+
+
+def _state_weights(value: Any, where: str) -> None:
+    if not isinstance(value, list) or len(value) != NX or any(w < 0 or not math.isfinite(w) for w in value):
+        raise ConfigError(f"{where}: must list {NX} non-negative weights (state order x, y, theta, xdot, ydot, "
+                          f"thetadot, omega_rw), got {value!r}")
+
+
+_BUILD_TIME_RULES: dict[tuple[str, str], dict[str, Callable[[Any, str], None]]] = {
+    ("controller", "tvlqr"): {"R": _positive_weights, "Q": _state_weights},
+}
+"""Checks a built-in makes only in its constructor, made here too so that they are
+found when the config is validated, before anything is built."""
 
 
 def _import(target: str, kind: str, name: str) -> Any:
@@ -63,16 +129,23 @@ def _import(target: str, kind: str, name: str) -> Any:
         module = importlib.import_module(module_name)
     except ImportError as exc:
         raise PluginError(f"{kind} '{name}': cannot import module '{module_name}' ({exc}); is it installed?") from exc
+    except Exception as exc:  # a plug-in module that fails on import is a finding, not a traceback
+        raise PluginError(f"{kind} '{name}': importing module '{module_name}' failed "
+                          f"({type(exc).__name__}: {exc})") from exc
     try:
         return getattr(module, attr)
     except AttributeError as exc:
         raise PluginError(f"{kind} '{name}': module '{module_name}' has no '{attr}'") from exc
 
 
+def _check_kind(kind: str) -> None:
+    if kind not in KINDS:
+        raise PluginError(f"unknown component kind '{kind}'; kinds: {list(KINDS)}")
+
+
 def resolve_component(kind: str, name: str) -> Callable[..., Any]:
     """The factory for component ``name`` of ``kind`` (see the module docstring)."""
-    if kind not in KINDS:
-        raise PluginError(f"unknown component kind '{kind}'; kinds: {KINDS}")
+    _check_kind(kind)
     if not isinstance(name, str) or not name:
         raise PluginError(f"{kind}.name must be a string: a built-in {sorted(BUILTINS[kind])}, an entry point or 'module:Class'")
     builtin = BUILTINS[kind].get(name)
@@ -92,19 +165,127 @@ def resolve_component(kind: str, name: str) -> Callable[..., Any]:
     return _import(name, kind, name)
 
 
-def build_component(kind: str, section: dict | None, context: BuildContext) -> Any:
-    """Build the component a config section names; ``section`` is ``{name: ..., **options}``."""
-    section = dict(section or {})
-    name = section.pop("name", None)
+def _model_of(source: Any, name: str) -> OptionsModel:
+    if isinstance(source, type) and issubclass(source, BaseModel):
+        return source
+    if dataclasses.is_dataclass(source) and isinstance(source, type):
+        return model_from_dataclass(source)
+    return model_from_signature(source, skip=1, name=f"{name}Options")
+
+
+@cache
+def options_model(kind: str, name: str) -> OptionsModel:
+    """The pydantic model of the options of component ``name`` of ``kind``."""
+    _check_kind(kind)
+    if name in BUILTIN_OPTIONS.get(kind, {}):
+        target = BUILTIN_OPTIONS[kind][name]
+        if target is None:
+            return _model_of(lambda context: None, f"{kind}_{name}")
+        return _model_of(_import(target, kind, name), f"{kind}_{name}")
+    factory = resolve_component(kind, name)
+    declared = getattr(factory, "Options", None)
+    if declared is not None and (dataclasses.is_dataclass(declared) or
+                                 (isinstance(declared, type) and issubclass(declared, BaseModel))):
+        return _model_of(declared, name)
+    return _model_of(factory, name)
+
+
+def _class_rate(kind: str, name: str) -> float | None:
+    """A plug-in's rate declared as a class attribute (``rate_hz = 10.0``)."""
+    if name in BUILTINS[kind]:
+        return None
+    rate = getattr(resolve_component(kind, name), "rate_hz", None)
+    return float(rate) if isinstance(rate, (int, float)) and not isinstance(rate, bool) else None
+
+
+def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate: bool = True) -> dict[str, Any]:
+    """Section ``{name, **options}`` checked against the component's options model,
+    without building it: the options converted to their types, ``name`` first, and
+    for :data:`RATED_KINDS` a ``rate_hz`` (the model's default when not given; with
+    ``need_rate`` a component whose rate is unknown before it is built is refused).
+
+    Raises PluginError (unknown component) or ConfigError (a bad option, by field)."""
+    _check_kind(kind)
+    if section is not None and not isinstance(section, Mapping):
+        raise ConfigError(f"'{kind}' must be a mapping of options, got {section!r}")
+    options = dict(section or {})
+    name = options.pop("name", None)
     if name is None:
         raise PluginError(f"{kind}: the config section needs a 'name' (built-ins: {sorted(BUILTINS[kind])})")
+    where = kind if name in BUILTINS[kind] else f"{kind} '{name}'"
+    model = options_model(kind, name)
+    given_rate = options.get("rate_hz")
+    class_rate = _class_rate(kind, name) if kind in RATED_KINDS and "rate_hz" not in model.model_fields else None
+    if class_rate is not None:
+        options.pop("rate_hz", None)
+    checked = validate_options(model, options, where)
+    for key, rule in _BUILD_TIME_RULES.get((kind, name), {}).items():
+        if key in checked:
+            rule(checked[key], f"{kind}.{key}")
+    out: dict[str, Any] = {"name": name, **checked}
+    if kind in RATED_KINDS:
+        if class_rate is not None:
+            if given_rate is not None and given_rate != class_rate:
+                raise ConfigError(f"{kind}.rate_hz: {where} runs at its fixed {class_rate:g} Hz, got {given_rate!r}; "
+                                  "leave rate_hz out or give that rate")
+            out["rate_hz"] = class_rate
+        elif "rate_hz" not in out:
+            info = model.model_fields.get("rate_hz")
+            if (info is None or info.is_required()) and not need_rate:
+                return out
+            if info is None or info.is_required():
+                raise ConfigError(f"{kind}.rate_hz: {where} declares no rate; give {kind}.rate_hz (Hz), or declare "
+                                  "rate_hz as a constructor option with a default or a class attribute")
+            out["rate_hz"] = float(info.get_default(call_default_factory=True))
+        check_rate(out["rate_hz"], f"{kind}.rate_hz")
+    return out
+
+
+def check_rate(rate: Any, where: str) -> float:
+    """A block rate (Hz): a positive, finite number."""
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not (rate > 0 and math.isfinite(rate)):
+        raise ConfigError(f"{where}: must be > 0 (a rate in Hz that divides the plant rate, e.g. 10, 50, 100), "
+                          f"got {rate!r}")
+    return float(rate)
+
+
+def _factory_options(kind: str, name: str, section: dict[str, Any]) -> dict[str, Any]:
+    """The keyword options the factory is called with (a class-attribute rate is not one)."""
+    options = {k: v for k, v in section.items() if k != "name"}
+    model = options_model(kind, name)
+    if kind in RATED_KINDS and "rate_hz" not in model.model_fields and _class_rate(kind, name) is not None:
+        options.pop("rate_hz", None)
+    return options
+
+
+def build_component(kind: str, section: dict | None, context: BuildContext) -> Any:
+    """Build the component a config section names; ``section`` is ``{name: ..., **options}``,
+    validated first (:func:`validate_section`)."""
+    checked = validate_section(kind, section, need_rate=False)
+    name = checked["name"]
     factory = resolve_component(kind, name)
-    component = factory(context, **section)
+    try:
+        component = factory(context, **_factory_options(kind, name, checked))
+    except FlatfloorError:
+        raise
+    except Exception as exc:  # a plug-in's constructor failing is reported, not a traceback
+        raise PluginError(f"{kind} '{name}': its constructor raised {type(exc).__name__}: {exc}") from exc
+    if inspect.isclass(component) or component is None:
+        raise PluginError(f"{kind} '{name}': the factory returned {component!r}, not a {kind}")
     missing = [m for m in _METHODS[kind] if not callable(getattr(component, m, None))]
     if missing:
-        raise PluginError(f"{kind} '{name}' lacks method(s) {missing} of the {kind} interface")
-    if kind in ("controller", "modulator"):
+        raise PluginError(f"{kind} '{name}' lacks method(s) {missing} of the {kind} interface "
+                          f"(has {sorted(m for m in dir(component) if not m.startswith('_'))})")
+    if kind in RATED_KINDS:
         rate = getattr(component, "rate_hz", None)
         if not isinstance(rate, (int, float)) or rate <= 0:
             raise PluginError(f"{kind} '{name}' must have a positive 'rate_hz' attribute (Hz)")
+        if "rate_hz" in checked and abs(rate - checked["rate_hz"]) > 1e-9 * checked["rate_hz"]:
+            raise PluginError(f"{kind} '{name}' runs at {rate:g} Hz but its config says rate_hz = "
+                              f"{checked['rate_hz']:g}; make the component honour its rate_hz option")
     return component
+
+
+def allowed_options(kind: str, name: str) -> list[str]:
+    """The option names component ``name`` of ``kind`` accepts (for messages and help)."""
+    return field_names(options_model(kind, name))
