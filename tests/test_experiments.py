@@ -32,7 +32,9 @@ def test_presets_and_overrides_merge_in_order():
     assert config["floor"] == "flat" and config["seed"] == 4
     assert config["planner"]["knots_per_segment"] == 21
     default = _short()
-    assert default["allocator"] == {"name": "pairs"}
+    # The resolved config is complete: each section holds every option of its class.
+    assert default["allocator"] == {"name": "pairs", "speed_margin": 0.9}
+    assert default["plant"]["dt"] == 0.001 and default["sensors"]["rate_hz"] == 100.0
     # A component section naming another class replaces the preset's options.
     changed = resolve_config(dict(SHORT), overrides={"observer": {"name": "raw"}})
     assert changed["observer"] == {"name": "raw"}

@@ -66,7 +66,7 @@ def test_grid_expands_to_the_cartesian_product_first_key_outermost():
         ({"floor": [3]}, {}, r"grid 'floor': floors are named by strings"),
         ({"modulator.thresh": [0.7]}, {}, r"grid 'modulator.thresh' = 0.7: modulator: unknown option\(s\) \['thresh'\]"),
         ({"modulator.threshold": [0.8, -1]}, {}, r"grid 'modulator.threshold' = -1: .*must be in \[0.5, 1\]"),
-        ({"modulator.threshold": ["high"]}, {}, r"grid 'modulator.threshold' = \"high\": .*give values of the type"),
+        ({"modulator.threshold": ["high"]}, {}, r"grid 'modulator.threshold' = \"high\": modulator.threshold: must be a number, got 'high'"),
         ({"controller.rate_hz": [33]}, {}, r"grid 'controller.rate_hz' = 33: .*controller"),
         ({"floor": ["nowhere.png"]}, {}, r"grid 'floor' = \"nowhere.png\""),
         ({}, {"seeds": []}, r"seeds: expected a non-empty list"),

@@ -35,7 +35,8 @@ from typing import Any
 from flatfloor.core.errors import ConfigError
 from flatfloor.experiments.run import build_setup, make_plant, plan_waypoints, run_experiment
 from flatfloor.planning.protocol import Plan
-from flatfloor.system.config import SECTIONS, TOP_LEVEL_KEYS, deep_merge
+from flatfloor.system.config import SECTIONS, TOP_LEVEL_KEYS, deep_merge, validate_config
+from flatfloor.system.registry import TRACKER_KINDS
 
 __all__ = [
     "SUMMARY_METRICS",
@@ -69,7 +70,6 @@ _NOT_SWEEPABLE = {
     "flatfloor_version": "it is written by run folders, not a parameter",
     "run_format": "it is written by run folders, not a parameter",
 }
-_COMPONENTS = ("controller", "allocator", "modulator", "observer")
 
 
 # --------------------------------------------------------------------------- grid
@@ -250,23 +250,24 @@ def _check_seeds(seeds: Any) -> list[int]:
 
 def _check_buildable(config: dict, planner: bool = False) -> None:
     """Build what a run builds (setup, plant, components; the planner too if asked)
-    without planning or running, and check the block rates against the plant step."""
-    from flatfloor.system.executor import period_ticks
+    without planning or running: the checks components make only in their
+    constructors (e.g. a modulator's threshold range). Types, unknown keys and rates
+    are found earlier, without building, by :func:`validate_config`."""
     from flatfloor.system.registry import build_component
 
     setup = build_setup(config)
-    plant = make_plant(setup)
-    setup.sensor_config.period_ticks(plant.dt)
+    make_plant(setup)
     if planner:
-        build_component("planner", config.get("planner"), setup.context)
-    for kind in _COMPONENTS:
-        section = config.get(kind)
+        build_component("planner", setup.config.get("planner"), setup.context)
+    for kind in TRACKER_KINDS:
+        section = setup.config.get(kind)
         if kind == "allocator" and not section:
             continue
-        component = build_component(kind, section, setup.context)
-        rate = getattr(component, "rate_hz", None)
-        if rate is not None:
-            period_ticks(rate, plant.dt, kind)
+        build_component(kind, section, setup.context)
+
+
+def _where(point: Mapping[str, Any]) -> str:
+    return "sweep point " + (", ".join(f"{k}={format_value(v)}" for k, v in point.items()) or "(base config)")
 
 
 def _refuse(where: str, exc: Exception) -> ConfigError:
@@ -466,6 +467,20 @@ def sweep(
     seeds = _check_seeds(seeds)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise ConfigError(f"workers must be a non-negative integer (0 or 1: in this process), got {workers!r}")
+    # Every value, then every point, validated (keys, types, rates) before anything is built.
+    for key, fragments in checked.items():
+        for fragment in fragments:
+            value = next(iter(fragment.values())) if len(fragment) == 1 else list(fragment.values())
+            try:
+                validate_config(_apply(base_config, fragment))
+            except ConfigError as exc:
+                raise _refuse(f"grid {key!r} = {format_value(value)}", exc) from exc
+    points = _points(checked)
+    for point in points:
+        try:
+            validate_config(_apply(base_config, point))
+        except ConfigError as exc:
+            raise _refuse(_where(point), exc) from exc
     for key, fragments in checked.items():
         for fragment in fragments:
             value = next(iter(fragment.values())) if len(fragment) == 1 else list(fragment.values())
@@ -473,10 +488,9 @@ def sweep(
                 _check_buildable(_apply(base_config, fragment), planner=any(k.startswith("planner") for k in fragment))
             except Exception as exc:  # noqa: BLE001 - any failure to build is the value's fault
                 raise _refuse(f"grid {key!r} = {format_value(value)}", exc) from exc
-    points = _points(checked)
     configs, labels, params = [], [], []
     for point in points:
-        where = "sweep point " + (", ".join(f"{k}={format_value(v)}" for k, v in point.items()) or "(base config)")
+        where = _where(point)
         try:
             _check_buildable(_apply(base_config, point))
         except Exception as exc:  # noqa: BLE001

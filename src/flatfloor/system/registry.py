@@ -222,6 +222,13 @@ def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate:
     for key, rule in _BUILD_TIME_RULES.get((kind, name), {}).items():
         if key in checked:
             rule(checked[key], f"{kind}.{key}")
+    source = BUILTIN_OPTIONS[kind].get(name) if name in BUILTINS[kind] else None
+    if source is not None:
+        settings = _import(source, kind, name)
+        if dataclasses.is_dataclass(settings):
+            from flatfloor.core.options import make_config
+
+            make_config(settings, checked, kind)  # the dataclass's own range checks, if it has any
     out: dict[str, Any] = {"name": name, **checked}
     if kind in RATED_KINDS:
         if class_rate is not None:
