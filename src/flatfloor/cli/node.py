@@ -7,10 +7,10 @@ import os
 import signal
 import sys
 
+from flatfloor.cli._config import add_config_arguments, config_from_args
 from flatfloor.cli._ros import add_ros_arguments, ros_settings
 from flatfloor.core.errors import ConfigError
-
-ROLES = ("sim", "observer", "controller", "modulator", "planner", "recorder")
+from flatfloor.ros.roles import ROLES
 
 
 def register(sub) -> None:
@@ -23,8 +23,7 @@ def register(sub) -> None:
     )
     p.add_argument("role", choices=ROLES + ("dds-config",), help="the node to run (or dds-config)")
     p.add_argument("--config", help="run config: circle, line, semicircle, or a scenario YAML (required for a node)")
-    p.add_argument("--preset", help="default or paper, or a preset YAML")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a config value")
+    add_config_arguments(p)
     p.add_argument("--out", help="run folder (sim: series and metrics; planner: plan.json; recorder: bag/)")
     p.add_argument("--name", help="node name (default: the role)")
     p.add_argument("--bag", help="recorder: bag directory (default: OUT/bag, or ./bag)")
@@ -43,8 +42,6 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if not args.config:
         raise ConfigError("flatfloor node: --config is required (a scenario name like circle, or a YAML file)")
-    from flatfloor.cli._config import parse_set
-    from flatfloor.experiments import resolve_config
     from flatfloor.ros.launch import PROTOCOL_PREFIX
     from flatfloor.ros.nodes import make_node
 
@@ -53,7 +50,7 @@ def _run(args: argparse.Namespace) -> int:
         if not set(settings.cpus) <= available:
             raise ConfigError(f"ros.cpus {list(settings.cpus)}: this machine offers CPUs {sorted(available)}")
         os.sched_setaffinity(0, settings.cpus)  # before DDS starts its threads, which inherit it
-    config = resolve_config(args.config, preset=args.preset, overrides=parse_set(args.set))
+    config = config_from_args(args, scenario=args.config)
     name = args.name or args.role
 
     def report(kind: str, text: str) -> None:

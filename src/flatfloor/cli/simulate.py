@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import argparse
 
+from flatfloor.cli._config import add_config_arguments, config_from_args
+
 
 def register(sub) -> None:
     p = sub.add_parser(
         "simulate",
         help="run the simulator demo (thrusters, wheel, drift on the floor) into a run folder",
-        description="Fire a couple of thrusters, spin the wheel and drift on the floor, open loop; "
-        "writes the time series, metrics and a ground-track plot.",
+        description="Fire a couple of thrusters, spin the wheel and drift on the floor, open loop, on the "
+        "config's platform, floor, plant and sensors; writes the time series, metrics and a ground-track plot.",
     )
     p.add_argument("--out", default="runs/simulate", help="run folder to write (default: runs/simulate)")
-    p.add_argument("--floor", default="default", help="flat, default, or a map PNG (default: default)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the run's generator (default: 0)")
+    p.add_argument("--config", dest="scenario", default="circle", metavar="SCENARIO",
+                   help="a scenario YAML whose platform, floor, plant and sensors to use (default: the defaults)")
+    add_config_arguments(p, plant=True)
     p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default: 30)")
     p.set_defaults(func=_run)
 
@@ -23,8 +26,9 @@ def _run(args: argparse.Namespace) -> int:
     from flatfloor.cli._progress import sim_progress
     from flatfloor.experiments.demo import run_demo
 
+    config = config_from_args(args)
     with sim_progress("simulating", args.duration) as progress:
-        result, m = run_demo(args.out, floor=args.floor, seed=args.seed, duration=args.duration, progress=progress)
+        result, m = run_demo(args.out, config=config, duration=args.duration, progress=progress)
     fs = m["final_state"]
     print(f"simulated {m['duration_s']:.1f} s in {m['wall_s']:.3f} s wall ({m['real_time_factor']:.0f}x real time)")
     print(f"final pose: x = {fs['x']:.4f} m, y = {fs['y']:.4f} m, theta = {fs['theta']:.4f} rad; "

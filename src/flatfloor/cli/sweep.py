@@ -94,6 +94,7 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=2, help="worker processes; 0 or 1 runs in-process (default: 2)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value of every run, e.g. --set controller.rate_hz=20 (repeatable)")
+    p.add_argument("--platform", metavar="FILE", help="platform YAML (default: the config's, else the ESA platform)")
     p.add_argument("--out", help="folder for sweep.json and summary.json (default: write nothing)")
     p.set_defaults(func=_run)
 
@@ -101,8 +102,7 @@ def register(sub) -> None:
 def _run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from flatfloor.cli._config import parse_set
-    from flatfloor.experiments import resolve_config
+    from flatfloor.cli._config import config_from_args
     from flatfloor.experiments.sweep import expand_grid, summarize, sweep
 
     grid = parse_grid(args.grid)
@@ -114,7 +114,7 @@ def _run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--floors {args.floors!r}: expected comma-separated floors, e.g. flat,default")
     if args.workers < 0:
         raise ConfigError(f"--workers {args.workers}: expected 0 or more (0 or 1: in-process)")
-    base = resolve_config(args.scenario, preset=args.preset, overrides=parse_set(args.set))
+    base = config_from_args(args)
     points = expand_grid(grid, floors)
     keys = list(points[0]) + (["floor"] if "floor" not in points[0] else [])
     start = time.perf_counter()

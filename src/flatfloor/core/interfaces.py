@@ -31,7 +31,12 @@ if TYPE_CHECKING:  # annotations only: core sits below model and sim
     from flatfloor.model.platform import Platform
     from flatfloor.sim.sensors import SensorConfig
 
-__all__ = ["BuildContext", "Estimate", "ValveCommand", "Controller", "Allocator", "Modulator", "Observer"]
+__all__ = ["DEFAULT_PLANT_DT", "BuildContext", "Estimate", "ValveCommand", "Controller", "Allocator", "Modulator", "Observer"]
+
+
+DEFAULT_PLANT_DT = 1e-3
+"""The plant's base step (s) when a config does not give ``plant.dt``: 1 kHz. The one
+home of this default (``PlantConfig.dt`` and :class:`BuildContext` use it)."""
 
 
 @dataclass(frozen=True)
@@ -42,7 +47,7 @@ class BuildContext:
 
     platform: Platform
     sensors: SensorConfig
-    plant_dt: float = 1e-3
+    plant_dt: float = DEFAULT_PLANT_DT
     floor: Any = None
 
 

@@ -10,11 +10,10 @@ from pathlib import Path
 import numpy as np
 
 from flatfloor.core.signals import STATE_NAMES
+from flatfloor.experiments.run import build_setup, make_plant
 from flatfloor.io.runfolder import write_run
-from flatfloor.model.floor import Floor
-from flatfloor.model.platform import Platform
-from flatfloor.sim.plant import Plant, PlantConfig
-from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.sim.sensors import Sensors
+from flatfloor.system.config import resolve_config
 from flatfloor.system.executor import LoopResult
 from flatfloor.system.open_loop import DEMO_SCHEDULE, simulate_schedule
 
@@ -27,18 +26,24 @@ DEMO_START = (0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 def run_demo(
     out: str | Path | None,
     *,
-    floor: str = "default",
-    seed: int = 0,
+    config: dict | None = None,
+    floor: str | None = None,
+    seed: int | None = None,
     duration: float = 30.0,
     figures: bool = True,
     progress: Callable[[float, float], None] | None = None,
 ) -> tuple[LoopResult, dict]:
-    """Run the demo schedule; returns the logged run and its metrics (and writes ``out``)."""
-    platform = Platform.default()
-    the_floor = Floor.load(floor)
-    plant = Plant(platform, the_floor, PlantConfig())
-    sensor_config = SensorConfig()
-    sensors = Sensors(sensor_config, np.random.default_rng(seed))
+    """Run the demo schedule on the platform, floor, plant and sensors of ``config``
+    (a resolved config; default: the default one), ``floor`` and ``seed`` overriding
+    it; returns the logged run and its metrics (and writes ``out``)."""
+    overrides = {k: v for k, v in (("floor", floor), ("seed", seed)) if v is not None}
+    config = resolve_config(overrides=overrides) if config is None else {**config, **overrides}
+    setup = build_setup(config)
+    seed = int(setup.config["seed"])
+    rng = np.random.default_rng(seed)
+    platform, the_floor = setup.platform, setup.floor
+    plant = make_plant(setup, rng)
+    sensors = Sensors(setup.sensor_config, rng)
     result = simulate_schedule(plant, sensors, np.array(DEMO_START), duration, DEMO_SCHEDULE, progress)
     x = result.series["x_true"]
     h = platform.angular_momentum(x)
@@ -63,8 +68,9 @@ def run_demo(
             "floor": the_floor.name if not the_floor.is_flat else "flat",
             "seed": seed,
             "platform": platform.to_dict(),
-            "sensors": asdict(sensor_config),
-            "plant": asdict(plant.config),
+            "platform_source": platform.source,
+            "sensors": asdict(setup.sensor_config),
+            "plant": setup.config["plant"],
             "schedule": [asdict(p) for p in DEMO_SCHEDULE],
         }
         path = write_run(out, config, result.series, metrics)

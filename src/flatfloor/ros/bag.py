@@ -32,6 +32,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.interfaces import DEFAULT_PLANT_DT
 from flatfloor.core.messages import Estimate, Measurement, ValveCommand
 from flatfloor.io.runfolder import read_run
 from flatfloor.ros import codec
@@ -131,7 +132,7 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
     then."""
     run = read_run(run_dir)
     s, config = run.series, run.config
-    dt = float(config.get("plant", {}).get("dt", 1e-3))
+    dt = float(config.get("plant", {}).get("dt", DEFAULT_PLANT_DT))  # run folders before the typed config
     t = np.asarray(s["t"], dtype=float)
     trajectory = None
     if run.plan_path.is_file():

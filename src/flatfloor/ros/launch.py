@@ -53,6 +53,7 @@ from flatfloor.core.errors import ConfigError
 from flatfloor.core.yamlio import read_yaml
 from flatfloor.io.runfolder import _to_builtin
 from flatfloor.ros.dds import RosSettings, cyclonedds_xml
+from flatfloor.ros.roles import ROLES, STOP_ORDER
 
 __all__ = ["PROTOCOL_PREFIX", "DEFAULT_NODES", "NodeSpec", "LaunchSpec", "Launcher", "node_command"]
 
@@ -60,9 +61,8 @@ PROTOCOL_PREFIX = "@flatfloor-node "
 """Lines a node prints for its supervisor: ``@flatfloor-node ready NAME`` and
 ``@flatfloor-node progress SIM_S TOTAL_S``."""
 
-DEFAULT_NODES = ("planner", "recorder", "observer", "controller", "modulator", "sim")
-ROLES = DEFAULT_NODES
-STOP_ORDER = ("sim", "controller", "modulator", "observer", "planner", "recorder")
+DEFAULT_NODES = ROLES
+"""The nodes a launch file without ``nodes:`` starts: every role, in start order."""
 
 EventCallback = Callable[[str, str, str], None]
 """``on_event(kind, node, text)``: kind ``state`` (text: the new state), ``log`` (a

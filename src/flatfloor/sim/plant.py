@@ -28,6 +28,7 @@ import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.interfaces import DEFAULT_PLANT_DT
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX
 from flatfloor.model.floor import Floor, floor_wrench_at
@@ -64,7 +65,7 @@ class PlantConfig:
         on it (bus and driver latency); rounded to whole base steps.
     """
 
-    dt: float = 1e-3
+    dt: float = DEFAULT_PLANT_DT
     enforce_valve_timing: bool = True
     thrust_scale: tuple[float, ...] | None = None
     thrust_noise: float = 0.0

@@ -4,6 +4,7 @@ user's plug-in included, before trusting it in a run.
     from flatfloor.system.checks import check_component
     problems = check_component("modulator", {"name": "mypkg.mod:MyModulator"})
     assert not problems, problems
+    problems = check_component("modulator", {"name": "sigma_delta"}, check_context(my_platform))
 
 Each check builds the component twice from the same section and drives both with the
 same seeded inputs: the outputs must have the interface's shapes and types, respect
@@ -19,22 +20,25 @@ import math
 import numpy as np
 
 from flatfloor.core.errors import FlatfloorError
-from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.interfaces import DEFAULT_PLANT_DT, BuildContext
 from flatfloor.core.messages import Estimate, Measurement, ValveCommand
 from flatfloor.core.signals import NX
 from flatfloor.core.trajectory import Trajectory
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
 from flatfloor.sim.sensors import SensorConfig
+from flatfloor.system.registry import TRACKER_KINDS, build_component
 
-__all__ = ["check_component", "CHECKED_KINDS"]
+__all__ = ["check_component", "check_context", "CHECKED_KINDS"]
 
-CHECKED_KINDS = ("controller", "allocator", "modulator", "observer")
+CHECKED_KINDS = TRACKER_KINDS
 _STEPS = 300
 
 
-def _context() -> BuildContext:
-    return BuildContext(Platform.default(), SensorConfig(), 1e-3, Floor.flat())
+def check_context(platform: Platform | None = None) -> BuildContext:
+    """What a checked component is built with: ``platform`` (default: the ESA one),
+    the default sensors and plant step, a flat floor."""
+    return BuildContext(platform or Platform.default(), SensorConfig(), DEFAULT_PLANT_DT, Floor.flat())
 
 
 def _trajectory(platform: Platform) -> Trajectory:
@@ -140,13 +144,12 @@ def _same(a, b) -> bool:
 def check_component(kind: str, section: dict, context: BuildContext | None = None) -> list[str]:
     """Problems found with the component a config section names (empty: it conforms).
 
-    ``kind`` is one of :data:`CHECKED_KINDS`; ``section`` is ``{name: ..., **options}``.
+    ``kind`` is one of :data:`CHECKED_KINDS`; ``section`` is ``{name: ..., **options}``;
+    ``context`` (default :func:`check_context`) holds the platform it is checked on.
     """
-    from flatfloor.system.registry import build_component
-
     if kind not in CHECKED_KINDS:
-        raise ValueError(f"kind must be one of {CHECKED_KINDS}, got {kind!r}")
-    context = context or _context()
+        raise ValueError(f"kind must be one of {list(CHECKED_KINDS)}, got {kind!r}")
+    context = context or check_context()
     try:
         first = build_component(kind, section, context)
         second = build_component(kind, section, context)

@@ -23,10 +23,11 @@ from flatfloor.ros.nodes.observer import ObserverNode
 from flatfloor.ros.nodes.planner import PlannerNode
 from flatfloor.ros.nodes.recorder import RecorderNode
 from flatfloor.ros.nodes.sim import SimNode
+from flatfloor.ros.roles import ROLES
 
-__all__ = ["ROLES", "NodeError", "RosNode", "make_node"]
+__all__ = ["ROLES", "NODE_CLASSES", "NodeError", "RosNode", "make_node"]
 
-ROLES: dict[str, type[RosNode]] = {
+NODE_CLASSES: dict[str, type[RosNode]] = {
     "sim": SimNode,
     "observer": ObserverNode,
     "controller": ControllerNode,
@@ -34,15 +35,15 @@ ROLES: dict[str, type[RosNode]] = {
     "planner": PlannerNode,
     "recorder": RecorderNode,
 }
-"""Node role -> class."""
+"""Node role (one of :data:`flatfloor.ros.roles.ROLES`) -> class."""
 
 
 def make_node(role: str, config: dict, settings, **kwargs) -> RosNode:
-    """Build the node of ``role`` (see :data:`ROLES`)."""
+    """Build the node of ``role`` (one of :data:`ROLES`)."""
     from flatfloor.core.errors import ConfigError
 
     try:
-        cls = ROLES[role]
+        cls = NODE_CLASSES[role]
     except KeyError:
-        raise ConfigError(f"unknown node role {role!r}; roles: {sorted(ROLES)}") from None
+        raise ConfigError(f"unknown node role {role!r}; roles: {list(ROLES)}") from None
     return cls(config, settings, **kwargs)
