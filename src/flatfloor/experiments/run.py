@@ -65,7 +65,8 @@ def build_setup(config: dict) -> Setup:
     platform = platform_of(config)
     floor = Floor.load(str(config["floor"]))
     if config.get("waypoints") is not None:
-        waypoints = Waypoints.from_dict({"waypoints": config["waypoints"]}, source="config")
+        waypoints = Waypoints.from_dict({"name": config["scenario"], "waypoints": config["waypoints"]},
+                                        source="config")
     else:
         waypoints = scenario_waypoints(str(config["scenario"]))
     sensor_config = SensorConfig.from_dict(config["sensors"])

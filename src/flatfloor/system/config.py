@@ -258,6 +258,8 @@ def resolve_config(
     elif str(scenario).endswith((".yaml", ".yml")) or Path(str(scenario)).is_file():
         path = Path(scenario)
         scen = _read_mapping(path, "scenario")
+        if "name" in scen and "waypoints" in scen:  # a waypoint file's own label
+            scen.setdefault("scenario", str(scen.pop("name")))
         scen.setdefault("scenario", str(path))
         where = f"scenario file {path}"
     else:
