@@ -50,8 +50,10 @@ from pathlib import Path
 import yaml
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.yamlio import read_yaml
 from flatfloor.io.runfolder import _to_builtin
 from flatfloor.ros.dds import RosSettings, cyclonedds_xml
+from flatfloor.ros.roles import ROLES, STOP_ORDER
 
 __all__ = ["PROTOCOL_PREFIX", "DEFAULT_NODES", "NodeSpec", "LaunchSpec", "Launcher", "node_command"]
 
@@ -59,9 +61,8 @@ PROTOCOL_PREFIX = "@flatfloor-node "
 """Lines a node prints for its supervisor: ``@flatfloor-node ready NAME`` and
 ``@flatfloor-node progress SIM_S TOTAL_S``."""
 
-DEFAULT_NODES = ("planner", "recorder", "observer", "controller", "modulator", "sim")
-ROLES = DEFAULT_NODES
-STOP_ORDER = ("sim", "controller", "modulator", "observer", "planner", "recorder")
+DEFAULT_NODES = ROLES
+"""The nodes a launch file without ``nodes:`` starts: every role, in start order."""
 
 EventCallback = Callable[[str, str, str], None]
 """``on_event(kind, node, text)``: kind ``state`` (text: the new state), ``log`` (a
@@ -132,12 +133,7 @@ class LaunchSpec:
     def from_file(cls, path: str | Path) -> LaunchSpec:
         """Read a launch file (see the module docstring)."""
         path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise ConfigError(f"launch file {path}: cannot be read ({exc.strerror})") from exc
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"launch file {path}: not valid YAML ({exc})") from exc
+        data = read_yaml(path, "launch")
         return cls.from_dict(data, base_dir=path.parent, where=f"launch file {path}")
 
     @classmethod
