@@ -16,7 +16,7 @@ from flatfloor.model.platform import Platform
 from flatfloor.sim.plant import Plant, PlantConfig
 from flatfloor.sim.sensors import SensorConfig, Sensors
 from flatfloor.system.executor import LoopResult
-from flatfloor.system.open_loop import DEMO_SCHEDULE, simulate_schedule
+from flatfloor.system.open_loop import DEMO_SCHEDULE, open_loop_schedule, simulate_schedule
 
 __all__ = ["DEMO_START", "run_demo"]
 
@@ -65,7 +65,9 @@ def run_demo(
             "platform": platform.to_dict(),
             "sensors": asdict(sensor_config),
             "plant": asdict(plant.config),
-            "schedule": [asdict(p) for p in DEMO_SCHEDULE],
+            "pulses": [asdict(p) for p in DEMO_SCHEDULE],
+            # No controller or modulator: the pulse table's command is sampled at the sensor rate.
+            "schedule": open_loop_schedule(plant.dt, sensor_config.rate_hz, duration).to_dict(),
         }
         path = write_run(out, config, result.series, metrics)
         if figures:
@@ -74,3 +76,4 @@ def run_demo(
 
             plot_run(read_run(path))
     return result, metrics
+

@@ -26,6 +26,7 @@ from flatfloor.sim.sensors import SensorConfig, Sensors
 from flatfloor.system.executor import LoopResult, run_closed_loop
 from flatfloor.system.metrics import actuation_metrics, tracking_errors
 from flatfloor.system.registry import build_component
+from flatfloor.system.schedule import Schedule
 
 __all__ = [
     "RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "run_metrics",
@@ -113,10 +114,12 @@ def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, du
     }
 
 
-def run_folder_config(setup: Setup) -> dict:
+def run_folder_config(setup: Setup, schedule: Schedule) -> dict:
     """The config a run folder records: the resolved config with the platform's
-    parameters, the floor's name and the waypoints written out."""
+    parameters, the floor's name, the waypoints and the loop's ``schedule`` (every
+    block's rate and period in ticks) written out."""
     resolved = dict(setup.config)
+    resolved["schedule"] = schedule.to_dict()
     resolved["platform"] = setup.platform.to_dict()
     resolved["platform_source"] = setup.platform.source
     resolved["floor"] = setup.floor.name if not setup.floor.is_flat else "flat"
@@ -157,6 +160,7 @@ def run_experiment(
         Draw the figures into ``out/figures``.
     """
     setup = build_setup(config)
+    Schedule.from_config(config, 0.0)  # refuse bad rates before planning
     plan_s = 0.0
     if plan is None:
         plan, plan_s = plan_waypoints(setup, plan_progress)
@@ -170,10 +174,11 @@ def run_experiment(
     controller.reset(trajectory)
     controller_s = time.perf_counter() - start
 
+    schedule = Schedule.from_config(config, trajectory.duration)
     rng = np.random.default_rng(int(config.get("seed", 0)))
     sensors = Sensors(setup.sensor_config, rng)
     plant = make_plant(setup, rng)
-    loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory,
+    loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory, schedule,
                            allocator=allocator, progress=progress)
     s = loop.series
     metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s)
@@ -181,7 +186,7 @@ def run_experiment(
     path = None
     if out is not None:
         path = Path(out)
-        write_run(path, run_folder_config(setup), s, metrics)
+        write_run(path, run_folder_config(setup, schedule), s, metrics)
         plan.save(path / "plan.json")
         try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
             from flatfloor.ros.bag import write_run_bag

@@ -251,8 +251,8 @@ def _check_seeds(seeds: Any) -> list[int]:
 def _check_buildable(config: dict, planner: bool = False) -> None:
     """Build what a run builds (setup, plant, components; the planner too if asked)
     without planning or running, and check the block rates against the plant step."""
-    from flatfloor.system.executor import period_ticks
     from flatfloor.system.registry import build_component
+    from flatfloor.system.schedule import period_ticks
 
     setup = build_setup(config)
     plant = make_plant(setup)

@@ -37,8 +37,9 @@ from flatfloor.io.runfolder import read_run
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import TOPICS, TopicSpec, resolve_name
 from flatfloor.ros.typestore import typestore
+from flatfloor.system.schedule import Schedule
 
-__all__ = ["BAG_DIR", "BAG_VERSION", "BagWriter", "write_run_bag", "offered_qos"]
+__all__ = ["BAG_DIR", "BAG_VERSION", "BagWriter", "run_schedule", "write_run_bag", "offered_qos"]
 
 BAG_DIR = "bag"
 BAG_VERSION = 8
@@ -115,14 +116,12 @@ class BagWriter:
         self.close()
 
 
-def _rates(config: dict) -> tuple[float, float, float]:
-    """Sensor, controller and modulator rates of a run's config (Hz)."""
-    from flatfloor.experiments.run import build_setup
-    from flatfloor.ros.schedule import block_rates
-
-    setup = build_setup(config)
-    ctrl, mod = block_rates(config, setup.context)
-    return setup.sensor_config.rate_hz, ctrl, mod
+def run_schedule(config: dict, duration: float) -> Schedule:
+    """The loop's schedule of a run folder's config: its ``schedule`` section, or (a
+    folder written before runs recorded it) the one its block rates declare."""
+    if "schedule" in config:
+        return Schedule.from_dict(config["schedule"])
+    return Schedule.from_config(config, duration)
 
 
 def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], None] | None = None) -> Path:
@@ -131,7 +130,6 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
     then."""
     run = read_run(run_dir)
     s, config = run.series, run.config
-    dt = float(config.get("plant", {}).get("dt", 1e-3))
     t = np.asarray(s["t"], dtype=float)
     trajectory = None
     if run.plan_path.is_file():
@@ -139,10 +137,10 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
 
         trajectory = Plan.load(run.plan_path).trajectory
     t0 = trajectory.t0 if trajectory is not None else (float(t[0]) if t.size else 0.0)
+    schedule = run_schedule(config, float(t[-1] - t0) if t.size else 0.0)
+    dt = schedule.dt
     clock = codec.SimClock(t0, dt)
-    meas_hz, ctrl_hz, mod_hz = _rates(config)
-    p_ctrl, p_mod = round(1.0 / (ctrl_hz * dt)), round(1.0 / (mod_hz * dt))
-    p_meas = round(1.0 / (meas_hz * dt))
+    p_meas, p_ctrl, p_mod = schedule.measure, schedule.control, schedule.modulate
     ctrl_aligned, mod_aligned = p_ctrl % p_meas == 0, p_mod % p_meas == 0
     ticks = np.rint((t - t0) / dt).astype(np.int64)
     has_est, has_u = "x_est" in s, "u_cmd" in s

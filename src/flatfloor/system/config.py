@@ -38,14 +38,14 @@ BASE_CONFIG: dict[str, Any] = {
     "seed": 0,
     "platform": "default",
     "plant": {"dt": 0.001, "backend": "native"},
-    "sensors": {},
+    "sensors": {"rate_hz": 100.0},
     "planner": {"name": "collocation", "knots_per_segment": 21},
 }
 
 TOP_LEVEL_KEYS = frozenset(
     {"scenario", "waypoints", "floor", "seed", "platform", "plant", "sensors", "planner", "controller",
      "allocator", "modulator", "observer", "preset", "description", "case",
-     "platform_source", "flatfloor_version", "run_format"}
+     "platform_source", "flatfloor_version", "run_format", "schedule"}
 )
 SECTIONS = ("plant", "sensors", "planner", "controller", "allocator", "modulator", "observer")
 

@@ -11,11 +11,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
-from flatfloor.core.signals import NX
+from flatfloor.core.messages import ValveCommand
 from flatfloor.sim.sensors import Sensors
+from flatfloor.system import ticks
 from flatfloor.system.executor import LoopResult
+from flatfloor.system.log import SeriesLog
+from flatfloor.system.schedule import Schedule
 
-__all__ = ["Pulse", "DEMO_SCHEDULE", "simulate_schedule"]
+__all__ = ["Pulse", "DEMO_SCHEDULE", "open_loop_schedule", "simulate_schedule"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,12 @@ DEMO_SCHEDULE: tuple[Pulse, ...] = (
 """The demo: a push, a spin, the wheel, one lone thruster, then drift."""
 
 
+def open_loop_schedule(dt: float, sensors_hz: float, duration: float) -> Schedule:
+    """The schedule of an open-loop run: only the sensors run (the command table
+    stands in for controller and modulator, at the sensor rate)."""
+    return Schedule.for_rates(dt, sensors_hz, sensors_hz, sensors_hz, duration)
+
+
 def simulate_schedule(
     plant,
     sensors: Sensors,
@@ -46,20 +55,20 @@ def simulate_schedule(
     schedule: Sequence[Pulse] = DEMO_SCHEDULE,
     progress: Callable[[float, float], None] | None = None,
 ) -> LoopResult:
-    """Run the plant from ``x0`` for ``duration`` s under ``schedule``; samples logged
-    at the sensor rate (keys of :mod:`flatfloor.io.runfolder`)."""
+    """Run the plant from ``x0`` for ``duration`` s under ``schedule`` (pulses);
+    samples logged at the sensor rate (keys of :mod:`flatfloor.io.runfolder`)."""
     dt = plant.dt
     n = plant.platform.n_thrusters
     for k, pulse in enumerate(schedule):
         bad = [i for i in pulse.thrusters if not 0 <= i < n]
         if bad or pulse.stop <= pulse.start:
             raise ConfigError(f"schedule[{k}]: needs start < stop and thrusters in 0..{n - 1}, got {pulse}")
-    p_meas = sensors.config.period_ticks(dt)
-    n_total = int(round(duration / dt))
-    # Ticks at which the commands change, plus every measurement tick.
+    clock = open_loop_schedule(dt, sensors.config.rate_hz, duration)
+    n_total = clock.n_total
+    # Ticks at which the commands change: extra event ticks beside the measurement ticks.
     edges = sorted({int(round(p.start / dt)) for p in schedule} | {int(round(p.stop / dt)) for p in schedule})
 
-    def command_at(tick: int) -> tuple[np.ndarray, float]:
+    def command_at(tick: int) -> ValveCommand:
         t = tick * dt
         valves = np.zeros(n, dtype=bool)
         tau = 0.0
@@ -67,33 +76,23 @@ def simulate_schedule(
             if p.start <= t + 1e-12 < p.stop:
                 valves[list(p.thrusters)] = True
                 tau += p.tau
-        return valves, tau
+        return ValveCommand(valves, tau)
 
     x = plant.reset(np.asarray(x0, float))
-    rows = n_total // p_meas + 1
-    log = {
-        "t": np.empty(rows), "x_true": np.empty((rows, NX)), "y_meas": np.empty((rows, NX)),
-        "valves": np.empty((rows, n), dtype=bool), "tau": np.empty(rows), "floor_wrench": np.empty((rows, 3)),
-    }
+    log = SeriesLog(clock, n, plant.platform.nu, closed_loop=False)
     wall0 = _time.perf_counter()
-    tick, row = 0, 0
+    tick = 0
     while True:
-        valves, tau = command_at(tick)
-        if tick % p_meas == 0:
-            log["t"][row] = tick * dt
-            log["x_true"][row] = x
-            log["y_meas"][row] = sensors.measure(tick * dt, x).y
-            log["valves"][row] = valves
-            log["tau"][row] = tau
-            log["floor_wrench"][row] = plant.floor_wrench
-            row += 1
+        command = command_at(tick)
+        if clock.measures(tick):
+            meas = ticks.sense(sensors, tick * dt, x)
+            ticks.log(log, plant, tick, tick * dt, x, meas, command)
         if tick >= n_total:
             break
-        nxt = tick + p_meas - tick % p_meas
-        nxt = min([nxt, n_total] + [e for e in edges if e > tick])
-        x = plant.advance(valves, tau, nxt - tick)
+        nxt = min([clock.next_tick(tick)] + [e for e in edges if e > tick])
+        x = ticks.actuate(plant, command, nxt - tick)
         tick = nxt
         if progress is not None:
             progress(tick * dt, duration)
     wall = _time.perf_counter() - wall0
-    return LoopResult({k: v[:row] for k, v in log.items()}, plant.stats, wall, n_total * dt)
+    return LoopResult(log.series(), plant.stats, wall, n_total * dt)

@@ -21,9 +21,9 @@ from flatfloor.experiments.run import build_setup
 from flatfloor.ros import codec
 from flatfloor.ros.dds import Participant, RosSettings
 from flatfloor.ros.interfaces import topic
-from flatfloor.ros.schedule import block_rates, loop_schedule  # noqa: F401  (re-exported for the nodes)
+from flatfloor.system.schedule import Schedule
 
-__all__ = ["RosNode", "Reporter", "NodeError", "StampedInbox", "block_rates", "loop_schedule"]
+__all__ = ["RosNode", "Reporter", "NodeError", "StampedInbox"]
 
 Reporter = Callable[[str, str], None]
 """``report(kind, text)``: ``kind`` is ``log`` (text: ``LEVEL: message``), ``ready``
@@ -99,12 +99,14 @@ class RosNode:
         self.name = name or self.role
         self.report = report or _silent
         self.setup = build_setup(config)
+        Schedule.from_config(config, 0.0)  # refuse bad rates at start, not at the plan
         self.participant = Participant(self.name, settings)
         self._rosout = self.participant.publisher(topic("rosout"))
         self._stopping = False
         self.sim_ns = 0
         self.trajectory: Trajectory | None = None
         self.clock: codec.SimClock | None = None
+        self.schedule: Schedule | None = None
 
     # ------------------------------------------------------------------ lifecycle
     def run(self) -> int:  # pragma: no cover - overridden
@@ -148,7 +150,8 @@ class RosNode:
         return self.participant.subscription(topic("planned_trajectory"))
 
     def wait_for_plan(self, sub, timeout_s: float | None = None) -> Trajectory | None:
-        """Wait for the planner's trajectory; sets :attr:`trajectory` and :attr:`clock`.
+        """Wait for the planner's trajectory; sets :attr:`trajectory`, :attr:`clock`
+        and :attr:`schedule`.
         None if stopped first; :class:`NodeError` after ``timeout_s`` (default: the
         startup timeout)."""
         timeout_s = self.settings.startup_timeout_s if timeout_s is None else timeout_s
@@ -176,6 +179,7 @@ class RosNode:
         except ValueError as exc:
             raise NodeError(f"{self.name}: the plan on planned_trajectory is malformed ({exc})") from exc
         self.clock = codec.SimClock(self.trajectory.t0, self.setup.context.plant_dt)
+        self.schedule = Schedule.from_config(self.config, self.trajectory.duration)
 
     # ------------------------------------------------------------------ run folder
     def write_sidecar(self, data: dict) -> None:

@@ -2,8 +2,9 @@
 
 Subscribes ``estimate`` and the plan; publishes ``control`` at every controller tick.
 The configured controller (``controller:`` section) is reset on the plan once, at
-start (its offline work, timed into ``controller_setup_s``); the allocator, if the
-config names one, runs in the same node right after it, as in the in-process loop.
+start (its offline work, timed into ``controller_setup_s``); at a controller tick it
+runs :func:`flatfloor.system.ticks.control` (the controller, then the allocator if the
+config names one), as the in-process loop does.
 An estimate stamped with a controller tick is answered with that tick's input; an
 estimate repeated for the last tick is answered again with the same input.
 """
@@ -14,7 +15,8 @@ import time
 
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
-from flatfloor.ros.nodes.base import RosNode, block_rates, loop_schedule
+from flatfloor.ros.nodes.base import RosNode
+from flatfloor.system import ticks
 from flatfloor.system.registry import build_component
 
 __all__ = ["ControllerNode"]
@@ -31,7 +33,6 @@ class ControllerNode(RosNode):
         self.controller = build_component("controller", config.get("controller"), ctx)
         allocator = config.get("allocator")
         self.allocator = build_component("allocator", allocator, ctx) if allocator else None
-        self._rates = block_rates(config, ctx)
         self._plan = self.plan_subscription()
         self.setup_s = 0.0
         self._last: int | None = None
@@ -46,7 +47,6 @@ class ControllerNode(RosNode):
         if self.allocator is not None:
             self.allocator.reset()
         self.write_sidecar({"controller_setup_s": self.setup_s})
-        self.schedule = loop_schedule(self.setup, self.trajectory, self._rates)
         self._estimates = self.participant.subscription(topic("estimate"))
         self._control_pub = self.participant.publisher(topic("control"))
         self.ready()
@@ -76,8 +76,6 @@ class ControllerNode(RosNode):
             return
         t = self.clock.time(tick)
         estimate = codec.estimate_from(msg, t)
-        u = self.controller.command(t, estimate)
-        if self.allocator is not None:
-            u = self.allocator.allocate(u, estimate)
+        u = ticks.control(self.controller, self.allocator, t, estimate)
         self._u, self._last, self.sim_ns = u, tick, ns
         self._control_pub.publish(codec.control_message(u, ns))

@@ -2,7 +2,8 @@
 
 Subscribes ``control``, the plan and, when some modulator ticks are not controller
 ticks, ``/clock`` (otherwise the input of a tick announces it); at every modulator tick
-it modulates the input of the latest controller tick at or before it and publishes
+it modulates (:func:`flatfloor.system.ticks.modulate`) the input of the latest
+controller tick at or before it and publishes
 ``thrusters_command`` then ``wrench/reaction_wheel``, stamped with the tick.
 In lockstep it waits for that input. A tick whose input never came is given up once
 a later tick is announced (the simulator has moved on: it tripped its fail-safe), and
@@ -17,7 +18,8 @@ import numpy as np
 
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
-from flatfloor.ros.nodes.base import RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.ros.nodes.base import RosNode, StampedInbox
+from flatfloor.system import ticks
 from flatfloor.system.registry import build_component
 
 __all__ = ["ModulatorNode"]
@@ -32,7 +34,6 @@ class ModulatorNode(RosNode):
         super().__init__(config, settings, **kwargs)
         ctx = self.setup.context
         self.modulator = build_component("modulator", config.get("modulator"), ctx)
-        self._rates = block_rates(config, ctx)
         self._plan = self.plan_subscription()
         self._controls = StampedInbox()
         self._pending: deque[int] = deque()
@@ -44,7 +45,7 @@ class ModulatorNode(RosNode):
         self.modulator.reset()
         if self.wait_for_plan(self._plan) is None:
             return 0
-        self.schedule = sched = loop_schedule(self.setup, self.trajectory, self._rates)
+        sched = self.schedule
         # Step a spare modulator once: compiled kernels load now, not at the first tick.
         spare = build_component("modulator", self.config.get("modulator"), self.setup.context)
         spare.reset()
@@ -110,7 +111,7 @@ class ModulatorNode(RosNode):
 
     def _modulate(self, tick: int, u) -> None:
         ns = self.clock.ns(tick)
-        command = self.modulator.modulate(self.clock.time(tick), u)
+        command = ticks.modulate(self.modulator, self.clock.time(tick), u)
         self._sent = codec.command_messages(command, ns)
         self._valves_pub.publish(self._sent[0])
         self._wheel_pub.publish(self._sent[1])

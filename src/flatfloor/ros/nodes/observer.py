@@ -6,10 +6,11 @@ measurement ticks, ``/clock`` (otherwise the samples announce every tick); publi
 ``estimate`` at every event tick and ``odom`` at every measurement tick (when someone
 listens).
 
-Each announced tick ``k`` is handled as :func:`flatfloor.system.executor.run_closed_loop`
-handles it: predict over every interval since the last handled tick (split at the
-schedule's event ticks) with the command of the latest modulator tick at the start of
-the interval, then fuse the measurement of tick ``k`` if it is a measurement tick. In
+Each announced tick ``k`` is handled by the tick function the in-process loop calls,
+:func:`flatfloor.system.ticks.estimate`: predict over every interval since the last
+handled tick (:func:`flatfloor.system.ticks.predict_intervals`: split at the
+schedule's event ticks, each with the command of the latest modulator tick at its
+start), then fuse the measurement of tick ``k`` if it is a measurement tick. In
 lockstep the node waits until those inputs have arrived, so its estimates are the
 in-process loop's, bit for bit. In real-time mode it waits only while tick ``k`` is
 the newest announced; after that it goes on with what it has (the newest command, no
@@ -25,7 +26,8 @@ import numpy as np
 from flatfloor.core.messages import Measurement, ValveCommand
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
-from flatfloor.ros.nodes.base import RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.ros.nodes.base import RosNode, StampedInbox
+from flatfloor.system import ticks
 from flatfloor.system.registry import build_component
 
 __all__ = ["ObserverNode"]
@@ -40,7 +42,6 @@ class ObserverNode(RosNode):
         super().__init__(config, settings, **kwargs)
         ctx = self.setup.context
         self.observer = build_component("observer", config.get("observer"), ctx)
-        self._rates = block_rates(config, ctx)
         self._plan = self.plan_subscription()
         self._pending: list[int] = []
         self._last: int | None = None      # last tick handled
@@ -52,7 +53,7 @@ class ObserverNode(RosNode):
     def run(self) -> int:
         if self.wait_for_plan(self._plan) is None:
             return 0
-        self.schedule = sched = loop_schedule(self.setup, self.trajectory, self._rates)
+        sched = self.schedule
         self._warm_up()
         # When every event tick is a measurement tick, the samples announce the ticks and
         # the clock is not needed; the node wakes on the last sample of a tick.
@@ -115,9 +116,8 @@ class ObserverNode(RosNode):
             return None
         return codec.measurement_from(*parts, self.clock.time(tick))
 
-    def _command(self, tick: int, may_skip: bool):
-        """Command applied from the modulator tick at or before ``tick``; None to wait."""
-        m = self.schedule.last_modulation(tick)
+    def _command(self, m: int, may_skip: bool):
+        """Command of modulator tick ``m`` (applied until the next); None to wait."""
         ns = self.clock.ns(m)
         valves, wheel = self._inbox["thrusters_command"].get(ns), self._inbox["wheel_command"].get(ns)
         if valves is not None and wheel is not None:
@@ -159,18 +159,12 @@ class ObserverNode(RosNode):
             if meas is None and not may_skip:
                 return False
         intervals = []
-        j = self._last
-        while j < tick:
-            nxt = min(sched.next_tick(j), tick)
-            command = self._command(j, may_skip)
+        for steps, modulation in ticks.predict_intervals(sched, self._last, tick):
+            command = self._command(modulation, may_skip)
             if command is None:
                 return False
-            intervals.append((nxt - j, command))
-            j = nxt
-        for steps, command in intervals:
-            self._estimate = self.observer.predict(steps * dt, command)
-        if meas is not None:
-            self._estimate = self.observer.update(meas)
+            intervals.append((steps, command))
+        self._estimate = ticks.estimate(self.observer, dt, intervals, meas) or self._estimate
         self._last = tick
         self.sim_ns = self.clock.ns(tick)
         self._publish(tick)

@@ -37,13 +37,14 @@ from pathlib import Path
 import numpy as np
 
 from flatfloor.core.messages import ValveCommand
-from flatfloor.core.signals import NX
 from flatfloor.experiments.run import make_plant, run_folder_config, run_metrics
 from flatfloor.io.runfolder import write_run
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
-from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox
 from flatfloor.sim.sensors import Sensors
+from flatfloor.system import ticks
+from flatfloor.system.log import SeriesLog
 
 __all__ = ["SimNode", "REPEAT_S"]
 
@@ -60,8 +61,6 @@ class SimNode(RosNode):
 
     def __init__(self, config, settings, **kwargs) -> None:
         super().__init__(config, settings, **kwargs)
-        ctx = self.setup.context
-        self._rates = block_rates(config, ctx)
         rng = np.random.default_rng(int(config.get("seed", 0)))  # one generator, as in run_experiment
         self.sensors = Sensors(self.setup.sensor_config, rng)
         self.plant = make_plant(self.setup, rng)
@@ -77,7 +76,7 @@ class SimNode(RosNode):
                           for key in ("thrusters_command", "wheel_command")}
         self._log_subs = {key: p.subscription(topic(key), wake=False) for key in ("estimate", "control")}
         self._inbox = {key: StampedInbox() for key in ("thrusters_command", "wheel_command")}
-        self._rows: _Rows | None = None
+        self.series_log: SeriesLog | None = None
         self.events: list[dict] = []
         self.latencies: list[float] = []
         self.failsafe = False
@@ -94,7 +93,7 @@ class SimNode(RosNode):
             return 0
         self.ready()
         traj, clock = self.trajectory, self.clock
-        self.schedule = sched = loop_schedule(self.setup, traj, self._rates)
+        sched = self.schedule
         n = self.setup.platform.n_thrusters
         self._closed = ValveCommand(np.zeros(n, dtype=bool), 0.0)
         self._settle()
@@ -102,8 +101,8 @@ class SimNode(RosNode):
         spare.reset(traj.state_at(clock.t0))
         spare.advance(self._closed.valves, 0.0, 1)
         x = self.plant.reset(traj.state_at(clock.t0))
-        meas = self.sensors.measure(clock.t0, x)
-        self._rows = rows = _Rows(sched, clock, n, self.setup.platform.nu)
+        meas = ticks.sense(self.sensors, clock.t0, x)
+        self.series_log = rows = SeriesLog(sched, n, self.setup.platform.nu)
         command = self._closed
         self.event("info", "run started", tick=0)
         wall0 = time.perf_counter()
@@ -115,7 +114,7 @@ class SimNode(RosNode):
             t, ns = clock.time(tick), clock.ns(tick)
             self.sim_ns = ns
             if tick > 0 and sched.measures(tick):
-                meas = self.sensors.measure(t, x)
+                meas = ticks.sense(self.sensors, t, x)
             self._announce(tick, x, meas)
             if sched.modulates(tick):
                 got = self._await_command(tick, x, meas)
@@ -126,14 +125,14 @@ class SimNode(RosNode):
                 for inbox in self._inbox.values():
                     inbox.prune(ns)
             if sched.measures(tick):
-                rows.add(tick, t, x, meas.y, command, self.plant.floor_wrench)
+                ticks.log(rows, self.plant, tick, t, x, meas, command)
             if tick == sched.n_total or self.stopping:
                 finished = tick == sched.n_total
                 break
             nxt = sched.next_tick(tick)
             if self.settings.mode == "realtime":
                 command = self._pace(nxt, command)
-            x = self.plant.advance(command.valves, command.tau, nxt - tick)
+            x = ticks.actuate(self.plant, command, nxt - tick)
             if self.failsafe:
                 self.failsafe_ticks += nxt - tick
             tick = nxt
@@ -191,11 +190,15 @@ class SimNode(RosNode):
                 if self._inbox[key].put(ns, msg) and ns in self._inbox["thrusters_command"] \
                         and ns in self._inbox["wheel_command"]:
                     self._on_command(ns)
-        if self._rows is not None:
+        if self.series_log is not None:
             for msg in self._log_subs["estimate"].take():
-                self._rows.put_estimate(codec.stamp_ns(msg.header.stamp), msg)
+                tick = self.clock.tick(codec.stamp_ns(msg.header.stamp))
+                if tick is not None:
+                    self.series_log.put_estimate(tick, msg.state, msg.disturbance)
             for msg in self._log_subs["control"].take():
-                self._rows.put_control(codec.stamp_ns(msg.header.stamp), msg)
+                tick = self.clock.tick(codec.stamp_ns(msg.header.stamp))
+                if tick is not None:
+                    self.series_log.put_control(tick, codec.control_from(msg))
 
     def _on_command(self, ns: int) -> None:
         """A complete command (valves and wheel) for stamp ``ns`` arrived."""
@@ -308,16 +311,16 @@ class SimNode(RosNode):
                             "wall": time.time()})
 
     # ------------------------------------------------------------------ series
-    def _collect(self, rows: _Rows, finish_wait_s: float) -> None:
+    def _collect(self, rows: SeriesLog, finish_wait_s: float) -> None:
         """Wait briefly for the estimates of the last rows."""
         deadline = time.monotonic() + finish_wait_s
         while True:
             self._drain()
-            if not rows.missing_tail() or time.monotonic() >= deadline:
+            if not rows.missing_estimates() or time.monotonic() >= deadline:
                 return
             self.spin(0.02, everything=True)
 
-    def _write(self, rows: _Rows, wall: float, tick: int) -> None:
+    def _write(self, rows: SeriesLog, wall: float, tick: int) -> None:
         series = rows.series(self.trajectory)
         duration = tick * self.clock.dt
         traj = self.trajectory
@@ -330,7 +333,7 @@ class SimNode(RosNode):
             "failsafe_s": self.failsafe_ticks * self.clock.dt,
             **latency_figures(self.latencies),
         }
-        write_run(self.out, run_folder_config(self.setup), series, metrics)
+        write_run(self.out, run_folder_config(self.setup, self.schedule), series, metrics)
         write_events(self.out, self.events)
 
 
@@ -348,70 +351,3 @@ def write_events(out: Path, events: list[dict]) -> None:
         for event in events:
             fh.write(json.dumps(event) + "\n")
 
-
-class _Rows:
-    """The series of a run, a row per measurement tick (as the in-process loop logs);
-    the estimate and the controller's input are filled in as their messages arrive."""
-
-    def __init__(self, schedule, clock, n_thrusters: int, nu: int) -> None:
-        n = schedule.n_samples
-        self.schedule, self.clock = schedule, clock
-        self.n = 0
-        self.tick = np.empty(n, dtype=np.int64)
-        self.t = np.empty(n)
-        self.x = np.empty((n, NX))
-        self.y = np.empty((n, NX))
-        self.est = np.full((n, NX), np.nan)
-        self.d = np.full((n, 3), np.nan)
-        self.valves = np.empty((n, n_thrusters), dtype=bool)
-        self.tau = np.empty(n)
-        self.floor = np.empty((n, 3))
-        self.nu = nu
-        self.controls: dict[int, np.ndarray] = {}
-
-    def add(self, tick: int, t: float, x, y, command: ValveCommand, floor) -> None:
-        i = self.n
-        self.tick[i], self.t[i] = tick, t
-        self.x[i], self.y[i] = x, y
-        self.valves[i], self.tau[i] = command.valves, command.tau
-        self.floor[i] = floor
-        self.n += 1
-
-    def put_estimate(self, ns: int, msg) -> None:
-        tick = self.clock.tick(ns)
-        if tick is None or tick % self.schedule.measure:
-            return
-        row = tick // self.schedule.measure
-        if 0 <= row < len(self.est) and np.isnan(self.est[row, 0]):
-            self.est[row] = msg.state
-            self.d[row] = msg.disturbance
-
-    def put_control(self, ns: int, msg) -> None:
-        tick = self.clock.tick(ns)
-        if tick is not None and tick not in self.controls:
-            self.controls[tick] = codec.control_from(msg)
-
-    def missing_tail(self) -> int:
-        """How many of the last 5 rows have no estimate yet."""
-        return int(np.sum(np.isnan(self.est[max(0, self.n - 5): self.n, 0])))
-
-    def series(self, trajectory) -> dict[str, np.ndarray]:
-        n = self.n
-        t = self.t[:n]
-        u = np.full((n, self.nu), np.nan)
-        for i in range(n):
-            c = self.controls.get(self.schedule.last_control(int(self.tick[i])))
-            if c is not None:
-                u[i] = c
-        return {
-            "t": t,
-            "x_true": self.x[:n],
-            "y_meas": self.y[:n],
-            "x_est": self.est[:n],
-            "disturbance_est": self.d[:n],
-            "x_ref": trajectory.state_at(np.clip(t, trajectory.t0, trajectory.tf)),
-            "u_cmd": u,
-            "valves": self.valves[:n],
-            "tau": self.tau[:n],
-            "floor_wrench": self.floor[:n],
-        }

@@ -1,0 +1,88 @@
+"""What each block does at a tick, written once.
+
+The in-process loop (:func:`flatfloor.system.executor.run_closed_loop`), the open-loop
+run (:mod:`flatfloor.system.open_loop`) and every ROS 2 node call these functions; a
+node only moves their inputs and outputs between DDS and them. At an event tick the
+blocks run in the order of the block diagram:
+
+1. :func:`sense` (measurement ticks): the sensors sample the true state;
+2. :func:`estimate`: the observer predicts over the intervals since the tick it last
+   handled, each with the command applied over it (:func:`predict_intervals`), then
+   fuses the measurement if this is a measurement tick;
+3. :func:`control` (controller ticks): the controller, then the allocator;
+4. :func:`modulate` (modulator ticks): valve states and wheel torque;
+5. :func:`log` (measurement ticks): a series row;
+6. :func:`actuate`: the plant integrates to the next event tick, inputs held.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from flatfloor.core.interfaces import Allocator, Controller, Modulator, Observer
+from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from flatfloor.sim.plant import PlantBackend
+from flatfloor.sim.sensors import Sensors
+from flatfloor.system.log import SeriesLog
+from flatfloor.system.schedule import Schedule
+
+__all__ = ["sense", "predict_intervals", "estimate", "control", "modulate", "actuate", "log"]
+
+
+def sense(sensors: Sensors, t: float, x_true: np.ndarray) -> Measurement:
+    """The sensors' sample of the true state ``x_true`` (7,) at time ``t`` (s)."""
+    return sensors.measure(t, x_true)
+
+
+def predict_intervals(schedule: Schedule, last: int, tick: int) -> list[tuple[int, int]]:
+    """The intervals the observer predicts over from tick ``last`` to ``tick``: one per
+    stretch between event ticks, as ``(steps, modulator tick)`` where the command of
+    that modulator tick (the latest at the interval's start) is the one applied."""
+    out = []
+    j = last
+    while j < tick:
+        nxt = min(schedule.next_tick(j), tick)
+        out.append((nxt - j, schedule.last_modulation(j)))
+        j = nxt
+    return out
+
+
+def estimate(observer: Observer, dt: float, intervals: Iterable[tuple[int, ValveCommand]],
+             meas: Measurement | None) -> Estimate | None:
+    """Predict over ``intervals`` (``(steps, command applied)``, steps of ``dt`` s),
+    then fuse ``meas`` if given; returns the observer's newest estimate (None when
+    there was nothing to do)."""
+    est = None
+    for steps, command in intervals:
+        est = observer.predict(steps * dt, command)
+    if meas is not None:
+        est = observer.update(meas)
+    return est
+
+
+def control(controller: Controller, allocator: Allocator | None, t: float, est: Estimate) -> np.ndarray:
+    """The continuous input (nu,) at time ``t`` (s): the controller's, made
+    realisable by the allocator if there is one."""
+    u = controller.command(t, est)
+    if allocator is not None:
+        u = allocator.allocate(u, est)
+    return u
+
+
+def modulate(modulator: Modulator, t: float, u: np.ndarray) -> ValveCommand:
+    """Valve states and wheel torque for the input ``u`` at time ``t`` (s)."""
+    return modulator.modulate(t, u)
+
+
+def actuate(plant: PlantBackend, command: ValveCommand, steps: int) -> np.ndarray:
+    """Integrate the plant ``steps`` ticks with ``command`` held; the new true state."""
+    return plant.advance(command.valves, command.tau, steps)
+
+
+def log(series: SeriesLog, plant: PlantBackend, tick: int, t: float, x_true: np.ndarray, meas: Measurement,
+        command: ValveCommand, est: Estimate | None = None, u: np.ndarray | None = None) -> int:
+    """Log a series row for measurement tick ``tick`` (with the plant's floor push);
+    returns the row (a per-sample check, e.g. a divergence guard, reads it there)."""
+    return series.record(tick, t, x_true, meas, command, plant.floor_wrench, est, u)
