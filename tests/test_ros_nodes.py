@@ -85,6 +85,40 @@ def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
         == ["run started", "run finished"]
 
 
+MULTI_RATE = ["controller.rate_hz=25", "modulator.rate_hz=50", "sensors.rate_hz=125"]
+"""A rate per block: controller ticks every 40, modulator every 20, mocap every 8 ticks,
+so some event ticks are modulator-only and some rows fall between controller ticks."""
+
+
+def test_multi_rate_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
+    scenario = tmp_path / "arc.yaml"
+    scenario.write_text(yaml.safe_dump(_scenario(2, seed=5)))
+    sets = [arg for item in MULTI_RATE for arg in ("--set", item)]
+    assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == 0
+    code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN + 2),
+                 "--no-figures", *sets])
+    assert code == 0, capsys.readouterr().err
+    inproc = yaml.safe_load((tmp_path / "inproc" / "config.yaml").read_text())["schedule"]
+    assert inproc == yaml.safe_load((tmp_path / "nodes" / "config.yaml").read_text())["schedule"]
+    assert (inproc["controller"]["period_ticks"], inproc["modulator"]["period_ticks"],
+            inproc["sensors"]["period_ticks"]) == (40, 20, 8)
+    with np.load(tmp_path / "inproc" / "timeseries.npz") as a, np.load(tmp_path / "nodes" / "timeseries.npz") as b:
+        assert set(a.files) == set(b.files)
+        assert len(a["t"]) == int(round(a["t"][-1] - a["t"][0], 9) * 125) + 1  # a row per mocap tick
+        for key in a.files:
+            assert np.array_equal(a[key], b[key]), key
+        assert np.all(np.isfinite(b["x_est"])) and np.all(np.isfinite(b["u_cmd"]))
+    reference = json.loads((tmp_path / "inproc" / "metrics.json").read_text())
+    nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
+    for key in DETERMINISTIC_METRICS:
+        assert nodes[key] == reference[key], key
+    a, b = _read_bag(tmp_path / "inproc" / "bag" / "bag.mcap"), _read_bag(tmp_path / "nodes" / "bag" / "bag.mcap")
+    for name in a:
+        assert a[name] == b[name], name
+    # controller ticks (every 40) are mocap ticks (every 8): /control at 25 Hz, not at every row
+    assert len(a["/control"]) == (len(a["/clock"]) - 1) // 5 + 1
+
+
 def test_killing_the_controller_trips_the_failsafe_and_a_restarted_one_resumes(tmp_path):
     timeout = 0.3
     settings = RosSettings(domain_id=DOMAIN + 1, command_timeout_s=timeout, realtime_factor=2.0)
