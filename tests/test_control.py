@@ -17,8 +17,12 @@ from flatfloor.estimation import KalmanObserver, MeasurementObserver
 from flatfloor.model.floor import Floor
 from flatfloor.sim.plant import Plant
 from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.system.executor import run_closed_loop
+from flatfloor.system.log import SeriesLog
 from flatfloor.system.open_loop import DEMO_SCHEDULE, simulate_schedule
 from flatfloor.system.registry import build_component
+from flatfloor.system.schedule import Schedule
+from flatfloor.system.ticks import predict_intervals
 
 P = Platform.default()
 CTX = BuildContext(P, SensorConfig(), 1e-3, Floor.flat())
@@ -334,3 +338,81 @@ def test_registry_errors_name_the_fix():
         build_component("controller", {"rate_hz": 5}, CTX)
     with pytest.raises(PluginError, match=r"lacks method\(s\) \['predict', 'update'\]"):
         build_component("observer", {"name": "tests.test_control:CountingModulator"}, CTX)
+
+
+# ---------------------------------------------------------------------- the loop
+MULTI = Schedule.for_rates(1e-3, 125.0, 25.0, 50.0, 20.0)
+"""Mocap every 8 ticks, controller every 40, modulator every 20, over 20 s."""
+
+
+def test_schedule_comes_from_the_config_and_names_what_is_missing_or_wrong():
+    config = {"plant": {"dt": 1e-3}, "sensors": {"rate_hz": 125}, "controller": {"rate_hz": 25},
+              "modulator": {"rate_hz": 50}}
+    assert Schedule.from_config(config, 20.0) == MULTI
+    assert Schedule.from_dict(MULTI.to_dict()) == MULTI
+    assert MULTI.to_dict()["controller"] == {"rate_hz": 25.0, "period_ticks": 40}
+    with pytest.raises(ConfigError, match=r"no modulator\.rate_hz; set it"):
+        Schedule.from_config({**config, "modulator": {"name": "sigma_delta"}}, 1.0)
+    with pytest.raises(ConfigError, match=r"controller\.rate_hz = 300 Hz does not divide the plant rate 1000 Hz"):
+        Schedule.from_config({**config, "controller": {"rate_hz": 300}}, 1.0)
+    with pytest.raises(ConfigError, match=r"sensors\.rate_hz must be a positive number"):
+        Schedule.from_config({**config, "sensors": {"rate_hz": "fast"}}, 1.0)
+    with pytest.raises(ConfigError, match=r"plant\.dt must be a positive number"):
+        Schedule.from_config({**config, "plant": {"dt": 0}}, 1.0)
+
+
+def test_the_observer_predicts_between_event_ticks_with_the_command_applied_there():
+    # event ticks 16, 20 (modulator), 24, 32 (mocap), 40 (all): each stretch with the
+    # command of the latest modulator tick at its start
+    assert predict_intervals(MULTI, 16, 40) == [(4, 0), (4, 20), (8, 20), (8, 20)]
+    assert predict_intervals(MULTI, 40, 40) == []
+
+
+def test_a_control_fills_the_rows_up_to_the_next_controller_tick():
+    log = SeriesLog(MULTI, P.n_thrusters, P.nu)
+    log.put_control(40, np.ones(P.nu))
+    log.put_control(40, np.full(P.nu, 2.0))  # a repeated tick: the first message wins
+    log.put_control(44, np.full(P.nu, 3.0))  # not a controller tick
+    filled = ~np.isnan(log.u_cmd[:, 0])
+    assert np.flatnonzero(filled).tolist() == [5, 6, 7, 8, 9]  # ticks 40, 48, ..., 72
+    assert np.all(log.u_cmd[filled] == 1.0)
+    log.put_estimate(44, np.ones(7), np.zeros(3))  # not a mocap tick: no row
+    log.put_estimate(48, np.ones(7), np.zeros(3))
+    assert np.flatnonzero(~np.isnan(log.x_est[:, 0])).tolist() == [6]
+
+
+def _tracker():
+    traj = _line_trajectory()
+    ctrl = TVLQRController(CTX, rate_hz=25.0, Q=[100, 100, 100, 10, 10, 10, 0.01], R=1.0)
+    ctrl.reset(traj)
+    mod = SigmaDeltaModulator(CTX, rate_hz=50.0)
+    obs = build_component("observer", {"name": "kalman"}, CTX)
+    sensors = Sensors(SensorConfig(rate_hz=125.0), np.random.default_rng(2))
+    return Plant(P, Floor.flat()), sensors, obs, ctrl, mod, traj
+
+
+def test_multi_rate_loop_holds_each_block_output_until_its_next_tick():
+    run = run_closed_loop(*_tracker(), MULTI)
+    s = run.series
+    ticks_ = np.rint(s["t"] / 1e-3).astype(int)
+    assert len(ticks_) == MULTI.n_samples and np.array_equal(ticks_, np.arange(0, 20001, 8))
+    for period, key in ((40, "u_cmd"), (20, "valves")):
+        held = ticks_ // period
+        for k in np.unique(held)[:100]:
+            rows = s[key][held == k]
+            assert np.all(rows == rows[0]), (key, k)
+    assert np.any(s["valves"][1:] != s["valves"][:-1])  # the modulator did switch
+    assert np.abs(s["x_true"][-1, 0] - 0.5) < 0.02  # and the line was tracked
+    assert not run.stopped and run.duration_s == pytest.approx(20.0)
+
+
+def test_a_stop_check_ends_the_run_at_the_row_it_saw():
+    seen = []
+
+    def stop(log, row):
+        seen.append(row)
+        return log.t[row] >= 1.0
+
+    run = run_closed_loop(*_tracker(), MULTI, stop=stop)
+    assert run.stopped and seen == list(range(126))  # 1.0 s = tick 1000 = row 125
+    assert len(run.series["t"]) == 126 and run.duration_s == pytest.approx(1.0)
