@@ -21,7 +21,7 @@ from flatfloor.system.executor import run_closed_loop
 from flatfloor.system.log import SeriesLog
 from flatfloor.system.open_loop import DEMO_SCHEDULE, simulate_schedule
 from flatfloor.system.registry import build_component
-from flatfloor.system.schedule import Schedule
+from flatfloor.system.schedule import Schedule, check_block_rate
 from flatfloor.system.ticks import predict_intervals
 
 P = Platform.default()
@@ -416,3 +416,11 @@ def test_a_stop_check_ends_the_run_at_the_row_it_saw():
     run = run_closed_loop(*_tracker(), MULTI, stop=stop)
     assert run.stopped and seen == list(range(126))  # 1.0 s = tick 1000 = row 125
     assert len(run.series["t"]) == 126 and run.duration_s == pytest.approx(1.0)
+
+
+def test_a_component_running_at_another_rate_than_scheduled_is_refused():
+    ctrl = TVLQRController(CTX, rate_hz=10.0)
+    with pytest.raises(ConfigError, match=r"controller TVLQRController runs at rate_hz = 10 Hz but the config "
+                                          r"schedules it at controller\.rate_hz = 25 Hz"):
+        check_block_rate(MULTI, "controller", ctrl)
+    check_block_rate(MULTI, "modulator", SigmaDeltaModulator(CTX, rate_hz=50.0))

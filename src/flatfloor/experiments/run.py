@@ -26,7 +26,7 @@ from flatfloor.sim.sensors import SensorConfig, Sensors
 from flatfloor.system.executor import LoopResult, run_closed_loop
 from flatfloor.system.metrics import actuation_metrics, tracking_errors
 from flatfloor.system.registry import build_component
-from flatfloor.system.schedule import Schedule
+from flatfloor.system.schedule import Schedule, check_block_rate
 
 __all__ = [
     "RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "run_metrics",
@@ -175,6 +175,8 @@ def run_experiment(
     controller_s = time.perf_counter() - start
 
     schedule = Schedule.from_config(config, trajectory.duration)
+    check_block_rate(schedule, "controller", controller)
+    check_block_rate(schedule, "modulator", modulator)
     rng = np.random.default_rng(int(config.get("seed", 0)))
     sensors = Sensors(setup.sensor_config, rng)
     plant = make_plant(setup, rng)

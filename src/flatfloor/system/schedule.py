@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from flatfloor.core.errors import ConfigError
 
-__all__ = ["Schedule", "period_ticks", "BLOCK_RATE_KEYS"]
+__all__ = ["Schedule", "period_ticks", "check_block_rate", "BLOCK_RATE_KEYS"]
 
 BLOCK_RATE_KEYS = (("sensors", "measure"), ("controller", "control"), ("modulator", "modulate"))
 """Config section of each block's ``rate_hz`` and the :class:`Schedule` field it sets."""
@@ -144,3 +144,15 @@ class Schedule:
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError(f"schedule section of a run folder is malformed ({exc!r}); "
                               "expected plant_dt, n_ticks and sensors/controller/modulator.period_ticks") from exc
+
+
+def check_block_rate(schedule: Schedule, section: str, component) -> None:
+    """Refuse a built component whose own ``rate_hz`` is not the one the schedule runs
+    its block at (e.g. a plug-in that ignores the ``rate_hz`` option it is given)."""
+    field = dict(BLOCK_RATE_KEYS)[section]
+    rate = getattr(component, "rate_hz", None)
+    scheduled = 1.0 / (getattr(schedule, field) * schedule.dt)
+    if rate is not None and abs(float(rate) - scheduled) > 1e-9 * scheduled:
+        raise ConfigError(f"{section} {type(component).__name__} runs at rate_hz = {float(rate):g} Hz but the "
+                          f"config schedules it at {section}.rate_hz = {scheduled:g} Hz; make the component take "
+                          "its rate from the rate_hz option")

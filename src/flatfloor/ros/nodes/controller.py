@@ -18,6 +18,7 @@ from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import RosNode
 from flatfloor.system import ticks
 from flatfloor.system.registry import build_component
+from flatfloor.system.schedule import check_block_rate
 
 __all__ = ["ControllerNode"]
 
@@ -41,6 +42,7 @@ class ControllerNode(RosNode):
     def run(self) -> int:
         if self.wait_for_plan(self._plan) is None:
             return 0
+        check_block_rate(self.schedule, "controller", self.controller)
         start = time.perf_counter()
         self.controller.reset(self.trajectory)
         self.setup_s = time.perf_counter() - start
@@ -61,8 +63,8 @@ class ControllerNode(RosNode):
         return 0
 
     def _newest_control_tick(self, msgs: list) -> list:
-        ticks = [(self.clock.tick(codec.stamp_ns(m.header.stamp)), m) for m in msgs]
-        wanted = [m for k, m in ticks if k is not None and self.schedule.controls(k)]
+        stamped = [(self.clock.tick(codec.stamp_ns(m.header.stamp)), m) for m in msgs]
+        wanted = [m for k, m in stamped if k is not None and self.schedule.controls(k)]
         return wanted[-1:]
 
     def _handle(self, msg) -> None:

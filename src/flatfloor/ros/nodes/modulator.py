@@ -21,6 +21,7 @@ from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import RosNode, StampedInbox
 from flatfloor.system import ticks
 from flatfloor.system.registry import build_component
+from flatfloor.system.schedule import check_block_rate
 
 __all__ = ["ModulatorNode"]
 
@@ -46,6 +47,7 @@ class ModulatorNode(RosNode):
         if self.wait_for_plan(self._plan) is None:
             return 0
         sched = self.schedule
+        check_block_rate(sched, "modulator", self.modulator)
         # Step a spare modulator once: compiled kernels load now, not at the first tick.
         spare = build_component("modulator", self.config.get("modulator"), self.setup.context)
         spare.reset()
