@@ -15,7 +15,7 @@ from flatfloor.io.runfolder import write_run
 from flatfloor.sim.sensors import Sensors
 from flatfloor.system.config import resolve_config
 from flatfloor.system.executor import LoopResult
-from flatfloor.system.open_loop import DEMO_SCHEDULE, simulate_schedule
+from flatfloor.system.open_loop import DEMO_SCHEDULE, open_loop_schedule, simulate_schedule
 
 __all__ = ["DEMO_START", "run_demo"]
 
@@ -71,7 +71,9 @@ def run_demo(
             "platform_source": platform.source,
             "sensors": asdict(setup.sensor_config),
             "plant": setup.config["plant"],
-            "schedule": [asdict(p) for p in DEMO_SCHEDULE],
+            "pulses": [asdict(p) for p in DEMO_SCHEDULE],
+            # No controller or modulator: the pulse table's command is sampled at the sensor rate.
+            "schedule": open_loop_schedule(plant.dt, setup.sensor_config.rate_hz, duration).to_dict(),
         }
         path = write_run(out, config, result.series, metrics)
         if figures:
@@ -80,3 +82,4 @@ def run_demo(
 
             plot_run(read_run(path))
     return result, metrics
+

@@ -80,6 +80,10 @@ class RunConfig(BaseModel):
     platform_source: str | None = None
     flatfloor_version: str | None = None
     run_format: int | str | None = None
+    schedule: dict[str, Any] | None = None
+    """Every block's rate and period, as a run folder records it (derived, never an input)."""
+    pulses: list[Any] | None = None
+    """The open-loop pulse table a ``simulate`` run folder records."""
 
     @field_validator("seed", mode="before")
     @classmethod
