@@ -200,7 +200,7 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
     its options model (:func:`flatfloor.system.registry.validate_section`), the
     platform file, and that every rate divides the plant rate.
     """
-    from flatfloor.system.executor import period_ticks
+    from flatfloor.system.schedule import period_ticks
 
     if not isinstance(config, Mapping):
         raise ConfigError(f"{where}: expected a mapping of config keys, got {type(config).__name__}")
