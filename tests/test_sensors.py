@@ -69,3 +69,174 @@ def test_bad_sensor_config():
     with pytest.raises(ConfigError, match="does not divide the plant rate"):
         SensorConfig(rate_hz=300.0).period_ticks(1e-3)
     assert SensorConfig(rate_hz=100.0).period_ticks(1e-3) == 10
+
+
+# ---------------------------------------------------------------- the sensor seam
+from flatfloor.core.interfaces import Sensor  # noqa: E402
+from flatfloor.core.messages import Measurement  # noqa: E402
+from flatfloor.model.floor import Floor  # noqa: E402
+from flatfloor.model.platform import Platform  # noqa: E402
+from flatfloor.sim.plant import Plant, PlantConfig  # noqa: E402
+from flatfloor.sim.sensors import Encoder, Imu, ImuConfig, Mocap  # noqa: E402
+from flatfloor.sim.sensors.imu import floor_gravity  # noqa: E402
+from flatfloor.sim.streams import STREAM_INDEX, RandomStreams  # noqa: E402
+
+QUIET_IMU = ImuConfig(enabled=True, gyro_sigma=0.0, gyro_bias_sigma=0.0, accel_sigma=0.0, accel_bias_sigma=0.0)
+
+
+def test_built_in_sensors_satisfy_the_protocol():
+    rng = np.random.default_rng(0)
+    for sensor in (Mocap(SensorConfig(), rng), Encoder(SensorConfig(), rng), Imu(ImuConfig(), rng, 100.0)):
+        assert isinstance(sensor, Sensor)
+        values = sensor.measure(0.0, np.zeros(7))
+        assert set(values) <= {c.name for c in sensor.channels}
+        for c in sensor.channels:
+            if c.name in values:
+                assert values[c.name].shape == (c.size,)
+
+
+def test_old_sensor_sections_still_load_and_imu_section_is_validated():
+    old = SensorConfig.from_dict({"rate_hz": 50.0, "sigma_position": 2e-3})
+    assert old.rate_hz == 50.0 and old.sigma_position == 2e-3 and not old.imu.enabled
+    cfg = SensorConfig.from_dict({"imu": {"enabled": True, "rate_hz": 50.0, "gyro_sigma": 1e-4}})
+    assert cfg.imu.enabled and cfg.imu.gyro_sigma == 1e-4 and cfg.imu_decimation == 2
+    with pytest.raises(ConfigError, match=r"sensors.imu: unknown key\(s\) \['gyro_noise'\]"):
+        SensorConfig.from_dict({"imu": {"gyro_noise": 1.0}})
+    with pytest.raises(ConfigError, match="sensors.imu.accel_sigma must be zero or a positive"):
+        SensorConfig.from_dict({"imu": {"accel_sigma": -1.0}})
+    with pytest.raises(ConfigError, match=r"sensors.mocap_rate_hz = 30 Hz must be the suite's rate .* divided"):
+        SensorConfig(mocap_rate_hz=30.0)
+    with pytest.raises(ConfigError, match="sensors.imu.rate_hz = 200 Hz must be the suite's rate"):
+        SensorConfig(imu=ImuConfig(rate_hz=200.0))
+
+
+def test_slow_mocap_is_fresh_every_kth_call_and_held_between():
+    cfg = SensorConfig(mocap_rate_hz=20.0, imu=ImuConfig(enabled=True))
+    sensors = Sensors(cfg, RandomStreams(1))
+    x = np.array([0.5, 1.0, 0.2, 0.0, 0.0, 0.0, 3.0])
+    ms = [sensors.measure(0.01 * k, x) for k in range(11)]
+    for k, m in enumerate(ms):
+        assert m.fresh("pose") == (k % 5 == 0) and m.fresh("velocity") == (k % 5 == 0)
+        assert m.fresh("wheel_speed")
+        assert m.fresh("gyro") == (k > 0)  # the IMU's first call has no increment
+        if k % 5:
+            np.testing.assert_array_equal(m.y[:6], ms[5 * (k // 5)].y[:6])
+    assert ms[1].y[6] != ms[0].y[6]
+    assert Measurement(0.0, x).fresh("pose") and not Measurement(0.0, x).fresh("gyro")
+
+
+def _drift_states(floor, thrusters=(), tau=0.0, seconds=2.0, x0=(0.5, 1.5, 0.3, 0.02, -0.01, 0.15, 2.0)):
+    platform = Platform.default()
+    plant = Plant(platform, floor, PlantConfig(enforce_valve_timing=False))
+    x = plant.reset(np.array(x0))
+    valves = np.zeros(platform.n_thrusters, dtype=bool)
+    valves[list(thrusters)] = True
+    out = [x]
+    for _ in range(int(seconds * 100)):
+        out.append(plant.advance(valves, tau, 10))
+    return platform, np.array(out)
+
+
+def test_imu_is_the_mean_rate_and_body_frame_specific_force():
+    platform, xs = _drift_states(Floor.flat(), thrusters=(3, 6), tau=0.2)  # +x body push, wheel torque
+    imu = Imu(QUIET_IMU, np.random.default_rng(0), 100.0)
+    assert imu.measure(0.0, xs[0]) == {}
+    f_body = platform.wrench_matrix[:2, 1:] @ (platform.thrust * np.isin(np.arange(8), (3, 6))) / platform.mass
+    for k in range(1, len(xs)):
+        out = imu.measure(0.01 * k, xs[k])
+        assert out["gyro"][0] == pytest.approx((xs[k, 2] - xs[k - 1, 2]) / 0.01, rel=1e-12)
+        # Exact for a constant turn rate; the wheel torque changes it by 2e-4 rad/s per
+        # period, which leaves ~1e-8 m/s^2 (the increment's curvature, second order).
+        np.testing.assert_allclose(out["accel"], f_body, atol=3e-8)
+
+
+def test_imu_does_not_sense_the_floor_push():
+    floor = Floor.load("default")
+    platform, xs = _drift_states(floor, seconds=3.0)
+    gravity = floor_gravity(floor, platform)
+    assert np.max(np.abs(gravity(xs[0]))) > 1e-4  # the map does push
+    imu = Imu(QUIET_IMU, np.random.default_rng(0), 100.0, gravity)
+    naive = Imu(QUIET_IMU, np.random.default_rng(0), 100.0)
+    imu.measure(0.0, xs[0]), naive.measure(0.0, xs[0])
+    sensed = np.array([imu.measure(0.01 * k, xs[k])["accel"] for k in range(1, len(xs))])
+    kinematic = np.array([naive.measure(0.01 * k, xs[k])["accel"] for k in range(1, len(xs))])
+    assert np.max(np.abs(sensed)) < 1e-3 * np.max(np.abs(kinematic))
+
+
+def test_imu_noise_and_bias_statistics():
+    cfg = ImuConfig(enabled=True)
+    biases = np.array([[Imu(cfg, np.random.default_rng(s), 100.0).gyro_bias,
+                        *Imu(cfg, np.random.default_rng(s), 100.0).accel_bias] for s in range(4000)])
+    np.testing.assert_allclose(biases.std(axis=0), [cfg.gyro_bias_sigma, cfg.accel_bias_sigma, cfg.accel_bias_sigma],
+                               rtol=0.05)
+    imu = Imu(cfg, np.random.default_rng(3), 50.0)
+    x = np.zeros(7)
+    imu.measure(0.0, x)
+    out = np.array([np.r_[imu.measure(0.02 * k, x)["gyro"], imu.measure(0.02 * k + 0.02, x)["accel"]]
+                    for k in range(1, 2 * N, 2)])  # alternate calls: gyro from one, accel from the next
+    np.testing.assert_allclose(out.mean(axis=0), [imu.gyro_bias, *imu.accel_bias], atol=5 * cfg.accel_sigma)
+    np.testing.assert_allclose(out.std(axis=0), np.array([cfg.gyro_sigma, cfg.accel_sigma, cfg.accel_sigma])
+                               * math.sqrt(50.0), rtol=0.03)
+
+
+def test_imu_bias_walks_when_asked():
+    cfg = replace_imu(gyro_bias_walk=1e-3, gyro_sigma=0.0, gyro_bias_sigma=0.0)
+    finals = []
+    for s in range(400):
+        imu = Imu(cfg, np.random.default_rng(s), 100.0)
+        imu.measure(0.0, np.zeros(7))
+        for k in range(1, 101):
+            g = imu.measure(0.01 * k, np.zeros(7))["gyro"][0]
+        finals.append(g)
+    assert np.std(finals) == pytest.approx(1e-3 * 1.0, rel=0.1)  # walk * sqrt(1 s)
+
+
+def replace_imu(**kw):
+    from dataclasses import replace
+
+    return replace(ImuConfig(enabled=True), **kw)
+
+
+def test_streams_are_stable_per_name():
+    assert len(set(STREAM_INDEX.values())) == len(STREAM_INDEX)
+    a = RandomStreams(11).generator("encoder").standard_normal(3)
+    kids = np.random.SeedSequence(11).spawn(STREAM_INDEX["encoder"] + 1)
+    np.testing.assert_array_equal(a, np.random.default_rng(kids[-1]).standard_normal(3))
+    with pytest.raises(ConfigError, match="no random stream named 'lidar'"):
+        RandomStreams(0).generator("lidar")
+
+
+def _noise_draws(thrust_noise, seed=4):
+    from flatfloor.experiments.run import build_setup, make_plant, make_sensors
+
+    config = {"floor": "default", "scenario": "line", "seed": seed, "sensors": {"imu": {"enabled": True}},
+              "plant": {"thrust_noise": thrust_noise}}
+    setup = build_setup(config)
+    streams = RandomStreams(seed)
+    sensors = make_sensors(setup, streams)
+    plant = make_plant(setup, streams.generator("plant"))
+    x = plant.reset(np.array([0.5, 1.5, 0.1, 0.0, 0.0, 0.0, 0.0]))
+    valves = np.zeros(8, dtype=bool)
+    draws, states = [], []
+    for k in range(60):
+        valves[:] = False
+        valves[k % 8] = k % 3 == 0
+        m = sensors.measure(0.01 * k, x)
+        err = m.y - x
+        err[2] = (err[2] + np.pi) % (2 * np.pi) - np.pi
+        draws.append(err)
+        states.append(x)
+        x = plant.advance(valves, 0.1, 10)
+    imu = sensors.sensors["imu"]
+    return np.array(draws), np.array(states), (imu.gyro_bias, *imu.accel_bias)
+
+
+def test_plant_thrust_noise_leaves_every_sensor_draw_unchanged():
+    quiet, x_quiet, bias_quiet = _noise_draws(0.0)
+    noisy, x_noisy, bias_noisy = _noise_draws(0.2)
+    assert np.max(np.abs(x_quiet - x_noisy)) > 1e-4  # the thrust noise does act on the plant
+    np.testing.assert_allclose(noisy, quiet, rtol=0, atol=1e-12)
+    assert bias_noisy == bias_quiet
+    again, x_again, _ = _noise_draws(0.2)
+    np.testing.assert_array_equal(again, noisy)
+    np.testing.assert_array_equal(x_again, x_noisy)

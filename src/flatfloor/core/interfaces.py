@@ -14,6 +14,10 @@ Every component is built as ``cls(context, **options)``, where ``context`` is a
 ``options`` are the keys of its config section. A user's own component implements the
 same methods (structural typing, no base class needed) and is named in the config by
 entry point or dotted path; see :mod:`flatfloor.system.registry`.
+
+Sensors are blocks too (:class:`Sensor`): each declares its rate and named channels and
+draws from its own generator; :class:`flatfloor.sim.sensors.Sensors` composes them into
+the :class:`~flatfloor.core.messages.Measurement` the loop hands the observer.
 :func:`flatfloor.system.checks.check_component` (``flatfloor check``) runs the
 conformance checks every built-in passes on any implementation.
 """
@@ -31,7 +35,7 @@ if TYPE_CHECKING:  # annotations only: core sits below model and sim
     from flatfloor.model.platform import Platform
     from flatfloor.sim.sensors import SensorConfig
 
-__all__ = ["BuildContext", "Estimate", "ValveCommand", "Controller", "Allocator", "Modulator", "Observer"]
+__all__ = ["BuildContext", "Channel", "Sensor", "Estimate", "ValveCommand", "Controller", "Allocator", "Modulator", "Observer"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,35 @@ class BuildContext:
     sensors: SensorConfig
     plant_dt: float = 1e-3
     floor: Any = None
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One named output of a sensor: ``name``, ``unit`` (SI, e.g. ``"rad/s"``) and
+    ``size`` (entries per sample)."""
+
+    name: str
+    unit: str
+    size: int
+
+
+@runtime_checkable
+class Sensor(Protocol):
+    """A sensor: noisy samples of the true state at its own rate.
+
+    Built as ``cls(config, rng)`` with its own :class:`numpy.random.Generator`
+    (:class:`flatfloor.sim.streams.RandomStreams` hands each one a separate stream), so
+    one sensor's draws never shift another's. ``rate_hz`` must divide the suite's rate
+    (``sensors.rate_hz``); the suite calls :meth:`measure` at every multiple of its period.
+    """
+
+    rate_hz: float
+    channels: tuple[Channel, ...]
+
+    def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Sample at time ``t`` (s) given the true state ``x`` (7,): a value of shape
+        ``(channel.size,)`` per channel, or an empty dict when there is none yet (an
+        IMU's first call)."""
 
 
 @runtime_checkable

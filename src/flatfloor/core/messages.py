@@ -5,22 +5,50 @@ Each has an obvious ROS 2 counterpart (see :mod:`flatfloor.ros.codec`).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Measurement", "Estimate", "ValveCommand"]
+__all__ = ["Measurement", "Estimate", "ValveCommand", "Y_CHANNELS"]
 
 
 @dataclass(frozen=True)
 class Measurement:
-    """One sample of the sensors: ``y = x + v`` (paper eq. (4)), at time ``t`` (s).
+    """One sample of the sensor suite at time ``t`` (s).
 
-    ``y`` has the state's order and units, shape (7,); its angle is wrapped.
+    Attributes
+    ----------
+    t : float
+        Sample time (s).
+    y : (7,) array
+        Mocap pose and velocity and the encoder's wheel speed, ``y = x + v`` (paper
+        eq. (4)) in the state's order and units; the angle is wrapped. Each entry holds
+        its sensor's latest sample, so with a sensor slower than the suite an entry may
+        be held from an earlier call: ``channels`` says which are fresh.
+    channels : mapping of str to array, or None
+        The channels sampled *at this call* (fresh), by name: ``"pose"`` (3,) and
+        ``"velocity"`` (3,) from mocap, ``"wheel_speed"`` (1,) from the encoder,
+        ``"gyro"`` (1,) and ``"accel"`` (2,) from the IMU, and any plug-in sensor's.
+        A channel absent here was not sampled now (a slower sensor, or an IMU's first
+        call, which has no increment yet). None (the default, for producers that only
+        know ``y``, such as a ROS subscriber) means every entry of ``y`` is fresh.
     """
 
     t: float
     y: np.ndarray
+    channels: Mapping[str, np.ndarray] | None = None
+
+    def fresh(self, name: str) -> bool:
+        """True when channel ``name`` was sampled at this call (``y``'s channels always,
+        when ``channels`` is None)."""
+        if self.channels is None:
+            return name in Y_CHANNELS
+        return name in self.channels
+
+
+#: The channels that make up ``Measurement.y``, with the state entries each fills.
+Y_CHANNELS: dict[str, tuple[int, ...]] = {"pose": (0, 1, 2), "velocity": (3, 4, 5), "wheel_speed": (6,)}
 
 
 @dataclass(frozen=True)

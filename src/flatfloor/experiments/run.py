@@ -1,8 +1,9 @@
 """One experiment: plan the waypoints, track the plan in closed loop, write the run folder.
 
 Everything is built from the resolved config (:func:`flatfloor.experiments.resolve_config`);
-one seeded generator per run feeds every random draw, so a config and a seed give the
-same run, bit for bit.
+the run's seed is split into one random stream per component
+(:class:`flatfloor.sim.streams.RandomStreams`), so a config and a seed give the same
+run, bit for bit, and one component's noise never shifts another's draws.
 """
 
 from __future__ import annotations
@@ -23,12 +24,14 @@ from flatfloor.planning.protocol import Plan
 from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
 from flatfloor.sim.plant import Plant, PlantConfig
 from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.sim.sensors.imu import floor_gravity
+from flatfloor.sim.streams import RandomStreams
 from flatfloor.system.executor import LoopResult, run_closed_loop
 from flatfloor.system.metrics import actuation_metrics, tracking_errors
 from flatfloor.system.registry import build_component
 
 __all__ = [
-    "RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "run_metrics",
+    "RunResult", "Setup", "build_setup", "make_plant", "make_sensors", "plan_waypoints", "run_experiment", "run_metrics",
     "run_folder_config", "PLANT_BACKENDS",
 ]
 
@@ -92,6 +95,13 @@ def make_plant(setup: Setup, rng: np.random.Generator | None = None):
             raise ConfigError(f"plant.backend 'mujoco' needs the 'viz' extra (pip install flatfloor[viz]): {exc}") from exc
         return MujocoPlant(setup.platform, setup.floor, plant_config)
     raise ConfigError(f"plant.backend must be one of {PLANT_BACKENDS}, got {backend!r}")
+
+
+def make_sensors(setup: Setup, streams: RandomStreams) -> Sensors:
+    """The run's sensor suite, each sensor on its own stream of ``streams``; the IMU's
+    accelerometer does not sense the floor's push (gravity along the slope)."""
+    floor_scale = float(setup.config.get("plant", {}).get("floor_scale", 1.0))
+    return Sensors(setup.sensor_config, streams, gravity=floor_gravity(setup.floor, setup.platform, floor_scale))
 
 
 def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, duration_s: float) -> dict:
@@ -170,9 +180,9 @@ def run_experiment(
     controller.reset(trajectory)
     controller_s = time.perf_counter() - start
 
-    rng = np.random.default_rng(int(config.get("seed", 0)))
-    sensors = Sensors(setup.sensor_config, rng)
-    plant = make_plant(setup, rng)
+    streams = RandomStreams(int(config.get("seed", 0)))
+    sensors = make_sensors(setup, streams)
+    plant = make_plant(setup, streams.generator("plant"))
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory,
                            allocator=allocator, progress=progress)
     s = loop.series

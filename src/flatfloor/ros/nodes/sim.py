@@ -38,12 +38,12 @@ import numpy as np
 
 from flatfloor.core.messages import ValveCommand
 from flatfloor.core.signals import NX
-from flatfloor.experiments.run import make_plant, run_folder_config, run_metrics
+from flatfloor.experiments.run import make_plant, make_sensors, run_folder_config, run_metrics
 from flatfloor.io.runfolder import write_run
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox, block_rates, loop_schedule
-from flatfloor.sim.sensors import Sensors
+from flatfloor.sim.streams import RandomStreams
 
 __all__ = ["SimNode", "REPEAT_S"]
 
@@ -62,9 +62,9 @@ class SimNode(RosNode):
         super().__init__(config, settings, **kwargs)
         ctx = self.setup.context
         self._rates = block_rates(config, ctx)
-        rng = np.random.default_rng(int(config.get("seed", 0)))  # one generator, as in run_experiment
-        self.sensors = Sensors(self.setup.sensor_config, rng)
-        self.plant = make_plant(self.setup, rng)
+        streams = RandomStreams(int(config.get("seed", 0)))  # one stream per component, as in run_experiment
+        self.sensors = make_sensors(self.setup, streams)
+        self.plant = make_plant(self.setup, streams.generator("plant"))
         p = self.participant
         self._plan = self.plan_subscription()
         self._pubs = {key: p.publisher(topic(key)) for key in

@@ -1,0 +1,34 @@
+"""The wheel motor's encoder: rotor speed relative to the body, with AWGN."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flatfloor.core.interfaces import Channel
+from flatfloor.core.signals import X
+from flatfloor.sim.sensors.config import SensorConfig
+
+__all__ = ["Encoder"]
+
+
+class Encoder:
+    """Wheel speed ``omega_rw`` (rad/s) plus ``N(0, sigma_wheel^2)``.
+
+    Parameters
+    ----------
+    config : SensorConfig
+        ``sigma_wheel`` and ``encoder_rate_hz`` (None = the suite's rate).
+    rng : numpy.random.Generator
+        This sensor's own stream (one normal per sample).
+    """
+
+    channels = (Channel("wheel_speed", "rad/s", 1),)
+
+    def __init__(self, config: SensorConfig, rng: np.random.Generator) -> None:
+        self.rate_hz = config.encoder_rate_hz or config.rate_hz
+        self.rng = rng
+        self._sigma = config.sigma_wheel
+
+    def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Noisy wheel speed of the true state ``x`` (7,)."""
+        return {"wheel_speed": np.array([float(x[X.omega_rw]) + self._sigma * self.rng.standard_normal()])}

@@ -1,0 +1,102 @@
+"""The sensor suite: the sensors of a run composed into one :class:`Measurement` per call."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.interfaces import Sensor
+from flatfloor.core.messages import Y_CHANNELS, Measurement
+from flatfloor.core.signals import NX
+from flatfloor.sim.sensors.config import SensorConfig, decimation
+from flatfloor.sim.sensors.encoder import Encoder
+from flatfloor.sim.sensors.imu import GravityField, Imu
+from flatfloor.sim.sensors.mocap import Mocap
+from flatfloor.sim.streams import RandomStreams
+
+__all__ = ["Sensors"]
+
+
+class Sensors:
+    """Mocap, encoder, the IMU when enabled, and any plug-in sensors, sampled together.
+
+    The loop calls :meth:`measure` once per suite period (``config.rate_hz``), the
+    first time at the run's start. A sensor whose rate is the suite's divided by ``k``
+    samples at calls ``0, k, 2k, ...``.
+
+    Parameters
+    ----------
+    config : SensorConfig
+    rng : RandomStreams or numpy.random.Generator
+        The run's random streams: each sensor draws from its own named stream
+        (``mocap``, ``encoder``, ``imu``). A generator stands for the streams of the
+        seed it was made from (``default_rng(s)`` = ``RandomStreams(s)``).
+    gravity : callable, optional
+        In-plane gravity at a true state, for the IMU's accelerometer
+        (:data:`flatfloor.sim.sensors.imu.GravityField`); None = level floor.
+    extra : sequence of (name, Sensor)
+        Plug-in sensors (:class:`flatfloor.core.interfaces.Sensor`), built by the
+        caller with their own generators; their channels appear in
+        ``Measurement.channels`` under their names.
+    """
+
+    def __init__(
+        self,
+        config: SensorConfig,
+        rng: RandomStreams | np.random.Generator,
+        *,
+        gravity: GravityField | None = None,
+        extra: Sequence[tuple[str, Sensor]] = (),
+    ) -> None:
+        self.config = config
+        self.streams = rng if isinstance(rng, RandomStreams) else RandomStreams.from_generator(rng)
+        parts: list[tuple[str, Sensor]] = [
+            ("mocap", Mocap(config, self.streams.generator("mocap"))),
+            ("encoder", Encoder(config, self.streams.generator("encoder"))),
+        ]
+        if config.imu.enabled:
+            rate = config.imu.rate_hz or config.rate_hz
+            parts.append(("imu", Imu(config.imu, self.streams.generator("imu"), rate, gravity)))
+        parts.extend(extra)
+        self.sensors: dict[str, Sensor] = {}
+        self._every: dict[str, int] = {}
+        names: set[str] = set()
+        for name, sensor in parts:
+            if name in self.sensors:
+                raise ConfigError(f"two sensors are named {name!r}; give each plug-in sensor its own name")
+            for channel in sensor.channels:
+                if channel.name in names:
+                    raise ConfigError(f"sensor {name!r}: channel {channel.name!r} is already produced by another sensor")
+                names.add(channel.name)
+            self.sensors[name] = sensor
+            self._every[name] = decimation(f"sensor {name!r} rate_hz", sensor.rate_hz, config.rate_hz)
+        self._y = np.zeros(NX)
+        self._calls = 0
+
+    @property
+    def rate_hz(self) -> float:
+        """The suite's rate (Hz), the loop's measure period."""
+        return self.config.rate_hz
+
+    @property
+    def channels(self) -> dict[str, tuple]:
+        """Every channel of the suite: name -> (sensor name, unit, size)."""
+        return {c.name: (name, c.unit, c.size) for name, s in self.sensors.items() for c in s.channels}
+
+    def measure(self, t: float, x: np.ndarray) -> Measurement:
+        """Sample every sensor due at this call from the true state ``x`` (7,) at ``t`` (s).
+
+        ``Measurement.channels`` holds the channels sampled now; ``Measurement.y`` the
+        latest mocap and encoder values (held between their samples).
+        """
+        fresh: dict[str, np.ndarray] = {}
+        for name, sensor in self.sensors.items():
+            if self._calls % self._every[name] == 0:
+                fresh.update(sensor.measure(t, x))
+        self._calls += 1
+        for name, rows in Y_CHANNELS.items():
+            if name in fresh:
+                self._y[list(rows)] = fresh[name]
+        return Measurement(t, self._y.copy(), fresh)
