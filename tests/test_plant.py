@@ -230,3 +230,25 @@ def test_latency_delays_commands_by_whole_steps():
     x_now = undelayed.advance(CLOSED, 0.0, 120)
     assert x_late[3] == pytest.approx(x_now[3])
     assert x_late[0] == pytest.approx(x_now[0] - x_now[3] * 0.02, rel=1e-9)
+
+
+def test_shared_actuator_rules_switch_at_the_first_allowed_tick():
+    from flatfloor.sim.actuators import NEVER, ValveBank, apply_valve_switches, clip_torque, limit_wheel_speed
+    from flatfloor.sim.actuators import plan_valve_switches as plan
+
+    bank = ValveBank.closed(2)
+    on = np.array([True, False])
+    plan(on, bank.valve_on, bank.last_cmd, bank.last_switch, bank.violations, 0, 100, 200, True, bank.switch_at)
+    assert bank.switch_at.tolist() == [0, NEVER]
+    assert apply_valve_switches(0, on, bank.switch_at, bank.valve_on, bank.last_switch, bank.openings, bank.opened) == 1
+    assert bank.opened.tolist() == [True, False] and bank.openings.tolist() == [1, 0]
+    off = np.array([False, False])
+    for tick in (30, 60):  # an early close, then the same command again: one violation
+        plan(off, bank.valve_on, bank.last_cmd, bank.last_switch, bank.violations, tick, 100, 200, True, bank.switch_at)
+        assert bank.switch_at[0] == 100
+    assert bank.violations.tolist() == [1, 0]
+    plan(off, bank.valve_on, bank.last_cmd, bank.last_switch, bank.violations, 40, 100, 200, False, bank.switch_at)
+    assert bank.switch_at[0] == 40  # dwell off: at once
+    assert clip_torque(2.0, 1.44) == (1.44, True) and clip_torque(-0.5, 1.44) == (-0.5, False)
+    assert limit_wheel_speed(0.3, 62.9, 62.8) == (0.0, True)
+    assert limit_wheel_speed(-0.3, 62.9, 62.8) == (-0.3, False)  # braking a saturated wheel is allowed

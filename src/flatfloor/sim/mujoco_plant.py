@@ -35,7 +35,7 @@ leaves an error of order ``dt^2`` per step. Measured against :class:`Plant`: rou
 (1e-15 m) on a flat floor; 2.3e-8 m after 60 s of open-loop pulses on the default map
 (``tests/test_mujoco_plant.py``); 2e-9 m and the same valve sequence over the 40 s
 closed-loop line run. Valve timing, torque clipping, the speed cut and all counters
-follow :class:`Plant` tick for tick. Speed: about 60 000 steps/s (``Plant``: ~10x that).
+are :mod:`flatfloor.sim.actuators`, the same compiled functions :class:`Plant` runs. Speed: about 60 000 steps/s (``Plant``: ~10x that).
 """
 
 from __future__ import annotations
@@ -48,6 +48,7 @@ from flatfloor.core.errors import ConfigError
 from flatfloor.core.signals import NX
 from flatfloor.model.floor import Floor, floor_wrench_at
 from flatfloor.model.platform import Platform
+from flatfloor.sim.actuators import ValveBank, apply_valve_switches, clip_torque, limit_wheel_speed, plan_valve_switches
 from flatfloor.sim.plant import PlantConfig, PlantReadouts, PlantStats
 
 __all__ = ["MujocoPlant", "platform_mjcf", "ROTOR_MASS_FRACTION"]
@@ -200,9 +201,9 @@ class MujocoPlant(PlantReadouts):
         """Counters since reset (copies)."""
         dt = self.config.dt
         return PlantStats(
-            openings=self._openings.copy(),
+            openings=self._bank.openings.copy(),
             impulse=float(self._impulse),
-            valve_violations=self._violations.copy(),
+            valve_violations=self._bank.violations.copy(),
             wheel_saturated_s=float(self._sat_ticks * dt),
             wheel_torque_clipped_s=float(self._clip_ticks * dt),
         )
@@ -219,11 +220,7 @@ class MujocoPlant(PlantReadouts):
         self.data.qpos[3] = 0.0
         self.data.qvel[:] = (x0[3], x0[4], x0[5], x0[6])
         self._tick = 0
-        self._valve_on = np.zeros(n, dtype=np.bool_)
-        self._last_switch = np.full(n, -(10**9), dtype=np.int64)
-        self._openings = np.zeros(n, dtype=np.int64)
-        self._violations = np.zeros(n, dtype=np.int64)
-        self._last_cmd = np.zeros(n, dtype=np.bool_)
+        self._bank = ValveBank.closed(n)
         self._impulse = 0.0
         self._sat_ticks = 0
         self._clip_ticks = 0
@@ -247,36 +244,23 @@ class MujocoPlant(PlantReadouts):
         wheel = self.platform.wheel
         dt = self.config.dt
         enforce = self.config.enforce_valve_timing
-        tau = float(tau)
-        clipped = abs(tau) > wheel.max_torque
-        tau = min(max(tau, -wheel.max_torque), wheel.max_torque)
-        # The command is held over the call, so each valve switches at most once: at the
-        # first tick its dwell time allows (the same rule as Plant's kernel).
-        switch_at = np.full(n, -1, dtype=np.int64)
-        for i in range(n):
-            if cmd[i] != self._valve_on[i]:
-                need = self._min_on_ticks if self._valve_on[i] else self._min_off_ticks
-                elapsed = self._tick - self._last_switch[i]
-                if enforce and elapsed < need and cmd[i] != self._last_cmd[i]:
-                    self._violations[i] += 1  # once per new command, as Plant counts
-                switch_at[i] = self._tick if not enforce else max(self._tick, self._last_switch[i] + need)
-        self._last_cmd = cmd.copy()
+        tau, clipped = clip_torque(float(tau), wheel.max_torque)
+        bank = self._bank
+        plan_valve_switches(cmd, bank.valve_on, bank.last_cmd, bank.last_switch, bank.violations, self._tick,
+                            self._min_on_ticks, self._min_off_ticks, enforce, bank.switch_at)
+        end = self._tick + int(n_steps)
+        pending = bool(np.any((bank.switch_at >= self._tick) & (bank.switch_at < end)))
         flat = self.floor.is_flat
         half = 0.5 * dt
         qpos, qvel, ctrl, xfrc = d.qpos, d.qvel, d.ctrl, d.xfrc_applied[self._body]
         for s in range(n_steps):
             tick = self._tick + s
-            for i in np.flatnonzero(switch_at == tick):
-                self._valve_on[i] = cmd[i]
-                self._last_switch[i] = tick
-                if cmd[i]:
-                    self._openings[i] += 1
-                ctrl[self._thr_act[i]] = self._thrust[i] if cmd[i] else 0.0
-            self._impulse += float(self._thrust[self._valve_on].sum()) * dt
-            omega = qvel[3]
-            t_eff = tau
-            if (omega >= wheel.max_speed and tau > 0.0) or (omega <= -wheel.max_speed and tau < 0.0):
-                t_eff = 0.0
+            if pending and apply_valve_switches(tick, cmd, bank.switch_at, bank.valve_on, bank.last_switch,
+                                                bank.openings, bank.opened):
+                ctrl[self._thr_act] = np.where(bank.valve_on, self._thrust, 0.0)
+            self._impulse += float(self._thrust[bank.valve_on].sum()) * dt
+            t_eff, saturated = limit_wheel_speed(tau, qvel[3], wheel.max_speed)
+            if saturated:
                 self._sat_ticks += 1
             if clipped:
                 self._clip_ticks += 1

@@ -10,6 +10,7 @@ The plant
   too early is held until the switch is allowed, and counted as a violation;
 - clips the wheel torque to the motor's limit, and cuts it when the wheel is at its
   speed limit and the torque would spin it further (a saturated wheel cannot spin up);
+  valves and motor are :mod:`flatfloor.sim.actuators`, shared with the MuJoCo plant;
 - counts valve openings, impulse, and the time the wheel spent clipped or saturated.
 
 Time is counted in integer ticks of ``dt``. The loop over base steps runs in one
@@ -33,6 +34,7 @@ from flatfloor.core.signals import NX
 from flatfloor.model.floor import Floor, floor_wrench_at
 from flatfloor.model.kernels import rk4_step
 from flatfloor.model.platform import Platform
+from flatfloor.sim.actuators import ValveBank, apply_valve_switches, clip_torque, limit_wheel_speed, plan_valve_switches
 
 __all__ = ["PlantConfig", "PlantStats", "PlantBackend", "PlantReadouts", "Plant"]
 
@@ -136,48 +138,30 @@ _S_IMPULSE, _S_SAT_TICKS, _S_CLIP_TICKS = 0, 1, 2
 
 @numba.njit(cache=True)
 def _advance_kernel(
-    x, valve_on, last_switch, last_cmd, openings, violations, counters, pulse_factor, fresh_factor,
-    cmd, tau_cmd, n_steps, tick0, dt, min_on_ticks, min_off_ticks, enforce,
+    x, valve_on, last_switch, last_cmd, openings, violations, switch_at, opened, counters, pulse_factor,
+    fresh_factor, cmd, tau_cmd, n_steps, tick0, dt, min_on_ticks, min_off_ticks, enforce,
     thrust, wrench, mass, body_inertia, wheel_inertia, max_torque, max_speed, floor_scale,
     flat, heights, gx0, gy0, cell, bearings,
 ):  # pragma: no cover - compiled
-    """Integrate ``n_steps`` RK4 steps in place; returns the floor wrench at the end."""
+    """Integrate ``n_steps`` RK4 steps in place; returns the floor wrench at the end.
+
+    Valves and wheel motor follow :mod:`flatfloor.sim.actuators` (the rules both plants share)."""
     n = thrust.shape[0]
     u = np.zeros(n + 1)
-    # Torque limit: clip once per call (the command is held over the call).
-    tau = tau_cmd
-    clipped = False
-    if tau > max_torque:
-        tau = max_torque
-        clipped = True
-    elif tau < -max_torque:
-        tau = -max_torque
-        clipped = True
-    # A new command that conflicts with the dwell times counts as one violation.
-    for i in range(n):
-        if cmd[i] != last_cmd[i] and cmd[i] != valve_on[i]:
-            elapsed = tick0 - last_switch[i]
-            need = min_on_ticks if valve_on[i] else min_off_ticks
-            if enforce and elapsed < need:
-                violations[i] += 1
-        last_cmd[i] = cmd[i]
+    tau, clipped = clip_torque(tau_cmd, max_torque)  # the command is held over the call
+    plan_valve_switches(cmd, valve_on, last_cmd, last_switch, violations, tick0, min_on_ticks, min_off_ticks,
+                        enforce, switch_at)
     for s in range(n_steps):
         tick = tick0 + s
+        if apply_valve_switches(tick, cmd, switch_at, valve_on, last_switch, openings, opened):
+            for i in range(n):
+                if opened[i]:
+                    pulse_factor[i] = fresh_factor[i]
         for i in range(n):
-            if cmd[i] != valve_on[i]:
-                need = min_on_ticks if valve_on[i] else min_off_ticks
-                if (not enforce) or tick - last_switch[i] >= need:
-                    valve_on[i] = cmd[i]
-                    last_switch[i] = tick
-                    if valve_on[i]:
-                        openings[i] += 1
-                        pulse_factor[i] = fresh_factor[i]
             u[1 + i] = thrust[i] * pulse_factor[i] if valve_on[i] else 0.0
             counters[_S_IMPULSE] += u[1 + i] * dt
-        # A wheel at its speed limit cannot be spun further.
-        t_eff = tau
-        if (x[6] >= max_speed and tau > 0.0) or (x[6] <= -max_speed and tau < 0.0):
-            t_eff = 0.0
+        t_eff, saturated = limit_wheel_speed(tau, x[6], max_speed)
+        if saturated:
             counters[_S_SAT_TICKS] += 1.0
         if clipped:
             counters[_S_CLIP_TICKS] += 1.0
@@ -224,7 +208,7 @@ class PlantReadouts:
 
     config: PlantConfig
     _tick: int
-    _valve_on: np.ndarray
+    _bank: ValveBank
     _floor_wrench: np.ndarray
 
     @property
@@ -245,7 +229,7 @@ class PlantReadouts:
     @property
     def valves(self) -> np.ndarray:
         """Copy of the valve states actually applied (n bools)."""
-        return self._valve_on.copy()
+        return self._bank.valve_on.copy()
 
     @property
     def floor_wrench(self) -> np.ndarray:
@@ -318,12 +302,7 @@ class Plant(PlantReadouts):
         n = self.platform.n_thrusters
         self._x = x0.copy()
         self._tick = 0
-        self._valve_on = np.zeros(n, dtype=np.bool_)
-        # Valves start as if closed long ago: they may open at once.
-        self._last_switch = np.full(n, -(10**9), dtype=np.int64)
-        self._last_cmd = np.zeros(n, dtype=np.bool_)
-        self._openings = np.zeros(n, dtype=np.int64)
-        self._violations = np.zeros(n, dtype=np.int64)
+        self._bank = ValveBank.closed(n)
         self._counters = np.zeros(3)
         self._pulse_factor = np.ones(n)
         self._pending: deque = deque()  # (apply_tick, valves, tau) not yet acting
@@ -362,9 +341,10 @@ class Plant(PlantReadouts):
         p = self.true_platform
         if self.config.thrust_noise > 0:  # factors for pulses that start during this call
             self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(p.n_thrusters)
+        b = self._bank
         fw = _advance_kernel(
-            self._x, self._valve_on, self._last_switch, self._last_cmd, self._openings, self._violations, self._counters,
-            self._pulse_factor, self._fresh,
+            self._x, b.valve_on, b.last_switch, b.last_cmd, b.openings, b.violations, b.switch_at, b.opened,
+            self._counters, self._pulse_factor, self._fresh,
             cmd, tau, n_steps, self._tick, self.config.dt, self._min_on_ticks, self._min_off_ticks,
             self.config.enforce_valve_timing,
             self._thrust, self._wrench, p.mass, p.body_inertia, p.wheel.inertia, p.wheel.max_torque,
@@ -382,9 +362,9 @@ class Plant(PlantReadouts):
         """Counters since reset (copies)."""
         dt = self.config.dt
         return PlantStats(
-            openings=self._openings.copy(),
+            openings=self._bank.openings.copy(),
             impulse=float(self._counters[_S_IMPULSE]),
-            valve_violations=self._violations.copy(),
+            valve_violations=self._bank.violations.copy(),
             wheel_saturated_s=float(self._counters[_S_SAT_TICKS] * dt),
             wheel_torque_clipped_s=float(self._counters[_S_CLIP_TICKS] * dt),
         )
