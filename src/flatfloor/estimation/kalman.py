@@ -11,6 +11,23 @@ same step. The filter runs at the mocap rate inside the closed loop, so predict 
 update are compiled (numba) rather than CasADi calls, whose Python overhead alone
 would halve the loop's speed. The angle innovation is wrapped, so the estimate
 crosses +-pi without a jump.
+
+Each update fuses the channels that are fresh in the measurement
+(:meth:`flatfloor.core.messages.Measurement.fresh`), so mocap and encoder may run
+slower than the loop's measure rate. With ``use_imu`` the filter adds the IMU's biases
+``[b_g, b_ax, b_ay]`` as states (random walks) and fuses its two channels:
+
+- gyro, the mean rate over the IMU period ``T``: ``h = thetadot + b_g + delta``, where
+  ``delta`` = (the filter's predicted heading increment over the period) / T minus its
+  predicted ``thetadot`` now. ``delta`` depends on the inputs and the disturbance torque
+  only (the rotational dynamics are linear in ``thetadot``), so ``dh/dthetadot = 1``,
+  ``dh/db_g = 1`` and ``dh/dM_z = -T / (2 I_b)``.
+- accelerometer, the mean body-frame specific force: ``h = F_b / m + b_a``, with
+  ``F_b`` the thrusters' mean body force over the period from the commands. The floor's
+  push is gravity along the slope, which an accelerometer does not sense, so on this
+  platform the accelerometer carries no information about the 7 states: it calibrates
+  its own bias, and its innovation is a thrust residual (a thruster that under- or
+  over-delivers shows there first).
 """
 
 from __future__ import annotations
@@ -23,7 +40,7 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ValveCommand
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
 from flatfloor.model.kernels import NO_FLOOR, rk4_step
@@ -53,6 +70,9 @@ class KalmanConfig:
         Random-walk rate of the disturbance torque, N m/sqrt(s).
     initial_force_sigma, initial_torque_sigma : float
         Prior sigma of the disturbance (N, N m).
+    use_imu : bool
+        Fuse the IMU (needs ``sensors.imu.enabled``); adds its three bias states, whose
+        priors and walks are the IMU's configured bias sigmas and walks.
     """
 
     estimate_disturbance: bool = False
@@ -64,13 +84,17 @@ class KalmanConfig:
     torque_walk: float = 0.02
     initial_force_sigma: float = 1.0
     initial_torque_sigma: float = 0.2
+    use_imu: bool = False
 
 
 @numba.njit(cache=True)
-def _predict(z, p, u, dt, q_rate, wrench, mass, body_inertia, wheel_inertia):  # pragma: no cover - compiled
-    """In place: ``z <- step(z)``, ``P <- Phi P Phi' + Q dt`` with ``Phi = d step / dz``."""
+def _predict(z, p, u, dt, q_rate, has_d, wrench, mass, body_inertia, wheel_inertia):  # pragma: no cover - compiled
+    """In place: ``z <- step(z)``, ``P <- Phi P Phi' + Q dt`` with ``Phi = d step / dz``.
+
+    The first 7 entries of ``z`` are the platform state, the next 3 the disturbance when
+    ``has_d``; any further entries (IMU biases) are random walks (identity rows)."""
     nz = z.shape[0]
-    has_d = nz > 7
+    n_dyn = 10 if has_d else 7
 
     def step(zz):
         if has_d:
@@ -80,7 +104,7 @@ def _predict(z, p, u, dt, q_rate, wrench, mass, body_inertia, wheel_inertia):  #
     x_next = step(z)
     phi = np.eye(nz)
     zz = z.copy()
-    for j in range(nz):
+    for j in range(n_dyn):
         eps = 1e-6 * max(1.0, abs(z[j]))
         zz[j] = z[j] + eps
         plus = step(zz)
@@ -95,14 +119,29 @@ def _predict(z, p, u, dt, q_rate, wrench, mass, body_inertia, wheel_inertia):  #
 
 
 @numba.njit(cache=True)
+def _update_linear(z, p, innovation, h, r):  # pragma: no cover - compiled
+    """In place: Kalman update with innovation (m,), measurement matrix ``h`` (m, nz)
+    and noise ``r`` (m, m) (Joseph form)."""
+    nz = z.shape[0]
+    ph = p @ h.T
+    s = h @ ph + r
+    gain = np.linalg.solve(s, ph.T).T
+    z += gain @ innovation
+    i_kh = np.eye(nz) - gain @ h
+    p[:, :] = i_kh @ p @ i_kh.T + gain @ r @ gain.T
+
+
+@numba.njit(cache=True)
 def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
-    """In place: Kalman update with ``H`` selecting ``measured`` states (Joseph form)."""
+    """In place: Kalman update with ``H`` selecting ``measured`` states (Joseph form);
+    the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi)."""
     nz = z.shape[0]
     m = measured.shape[0]
     innovation = np.empty(m)
     for a in range(m):
         innovation[a] = y[measured[a]] - z[measured[a]]
-    innovation[angle_row] = (innovation[angle_row] + math.pi) % (2.0 * math.pi) - math.pi
+    if angle_row >= 0:
+        innovation[angle_row] = (innovation[angle_row] + math.pi) % (2.0 * math.pi) - math.pi
     ph = np.empty((nz, m))
     for a in range(m):
         ph[:, a] = p[:, measured[a]]
@@ -119,15 +158,25 @@ def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
 
 
 class KalmanObserver:
-    """Extended Kalman filter; build with ``KalmanObserver(context, **options)``."""
+    """Extended Kalman filter; build with ``KalmanObserver(context, **options)``.
+
+    State ``z``: the platform state (7), then the disturbance ``[F_x, F_y, M_z]`` (3)
+    with ``estimate_disturbance``, then the IMU biases ``[b_g, b_ax, b_ay]`` (3) with
+    ``use_imu``.
+    """
 
     def __init__(self, context: BuildContext, **options) -> None:
         self.config = cfg = make_config(KalmanConfig, options, "observer")
         for name in ("accel_noise", "angular_accel_noise", "wheel_accel_noise", "force_walk", "torque_walk"):
             if not getattr(cfg, name) >= 0:
                 raise ConfigError(f"observer.{name} must be zero or positive, got {getattr(cfg, name)}")
+        imu = context.sensors.imu
+        if cfg.use_imu and not imu.enabled:
+            raise ConfigError("observer.use_imu needs an IMU: set sensors: {imu: {enabled: true}}")
         self.platform = context.platform
-        self._nz = NX + (3 if cfg.estimate_disturbance else 0)
+        self._has_d = bool(cfg.estimate_disturbance)
+        self._ib = NX + (3 if self._has_d else 0)  # first IMU bias index
+        self._nz = self._ib + (3 if cfg.use_imu else 0)
         self._model = (
             np.ascontiguousarray(self.platform.wrench_matrix),
             self.platform.mass,
@@ -135,10 +184,15 @@ class KalmanObserver:
             self.platform.wheel.inertia,
         )
         self._thrust = self.platform.thrust
+        self._force_per_input = np.ascontiguousarray(self.platform.wrench_matrix[:2])
         measured = list(range(NX)) if cfg.use_velocity else [X.x, X.y, X.theta, X.omega_rw]
         self._measured = np.array(measured, dtype=np.int64)
-        self._r = np.diag(context.sensors.sigmas[self._measured] ** 2)
+        self._r_diag = context.sensors.sigmas**2
+        self._r = np.diag(self._r_diag[self._measured])
         self._angle_row = measured.index(X.theta)
+        # Which measured entries each y channel carries (subsets fused when only some are fresh).
+        self._channel_rows = {name: [i for i in rows if i in measured] for name, rows in Y_CHANNELS.items()}
+        self._imu = imu
         q = np.zeros(self._nz)
         q[X.xdot] = q[X.ydot] = cfg.accel_noise**2
         q[X.thetadot] = cfg.angular_accel_noise**2
@@ -146,39 +200,100 @@ class KalmanObserver:
         if cfg.estimate_disturbance:
             q[NX:NX + 2] = cfg.force_walk**2
             q[NX + 2] = cfg.torque_walk**2
+        if cfg.use_imu:
+            q[self._ib] = imu.gyro_bias_walk**2
+            q[self._ib + 1:self._ib + 3] = imu.accel_bias_walk**2
         self._q_rate = np.diag(q)
         self._z = np.zeros(self._nz)
         self._p = np.eye(self._nz)
         self._t = 0.0
+        self._reset_imu_window()
+
+    def _reset_imu_window(self) -> None:
+        """Start a new IMU period: predicted heading increment, thrust impulse, duration."""
+        self._imu_dtheta = 0.0
+        self._imu_impulse = np.zeros(2)
+        self._imu_dt = 0.0
 
     def _estimate(self) -> Estimate:
-        d = self._z[NX:].copy() if self._nz > NX else np.zeros(3)
+        d = self._z[NX:NX + 3].copy() if self._has_d else np.zeros(3)
         return Estimate(self._t, self._z[:NX].copy(), self._p[:NX, :NX].copy(), d)
 
+    @property
+    def imu_bias(self) -> np.ndarray:
+        """Estimated IMU biases ``[b_g, b_ax, b_ay]`` (rad/s, m/s^2); zeros without ``use_imu``."""
+        return self._z[self._ib:self._ib + 3].copy() if self.config.use_imu else np.zeros(3)
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Covariance of the whole filter state ``z`` (copy)."""
+        return self._p.copy()
+
     def reset(self, measurement: Measurement) -> Estimate:
-        """Start at the first measurement (unmeasured velocities at zero)."""
+        """Start at the first measurement (unmeasured velocities at zero, biases at zero)."""
         cfg = self.config
         self._z = np.zeros(self._nz)
         self._z[self._measured] = measurement.y[self._measured]
         p0 = np.zeros(self._nz)
         p0[:NX] = 1.0  # unmeasured states: broad prior
         p0[self._measured] = np.diag(self._r)
-        if self._nz > NX:
+        if self._has_d:
             p0[NX:NX + 2] = cfg.initial_force_sigma**2
             p0[NX + 2] = cfg.initial_torque_sigma**2
+        if cfg.use_imu:
+            p0[self._ib] = self._imu.gyro_bias_sigma**2
+            p0[self._ib + 1:self._ib + 3] = self._imu.accel_bias_sigma**2
         self._p = np.diag(p0)
         self._t = measurement.t
+        self._reset_imu_window()
         return self._estimate()
 
     def predict(self, dt: float, command: ValveCommand) -> Estimate:
         u = np.empty(self.platform.nu)
         u[0] = command.tau
         u[1:] = self._thrust * command.valves
-        _predict(self._z, self._p, u, dt, self._q_rate, *self._model)
+        theta0 = self._z[X.theta]
+        _predict(self._z, self._p, u, dt, self._q_rate, self._has_d, *self._model)
         self._t += dt
+        self._imu_dtheta += self._z[X.theta] - theta0
+        self._imu_impulse += (self._force_per_input @ u) * dt
+        self._imu_dt += dt
         return self._estimate()
 
     def update(self, measurement: Measurement) -> Estimate:
-        _update(self._z, self._p, measurement.y, self._measured, self._r, self._angle_row)
+        """Fuse the fresh channels of ``measurement`` (all of ``y`` for a measurement
+        without channels)."""
+        rate_predicted = self._z[X.thetadot]  # before this update: the IMU's delta is the prediction's
+        if measurement.channels is None or all(measurement.fresh(name) for name in Y_CHANNELS):
+            _update(self._z, self._p, measurement.y, self._measured, self._r, self._angle_row)
+        else:
+            rows = [i for name, part in self._channel_rows.items() if measurement.fresh(name) for i in part]
+            if rows:
+                measured = np.array(rows, dtype=np.int64)
+                angle_row = rows.index(X.theta) if X.theta in rows else -1
+                _update(self._z, self._p, measurement.y, measured, np.diag(self._r_diag[measured]),
+                        angle_row)
+        if self.config.use_imu and measurement.fresh("gyro"):
+            self._fuse_imu(measurement, rate_predicted)
         self._t = measurement.t
         return self._estimate()
+
+    def _fuse_imu(self, measurement: Measurement, rate_predicted: float) -> None:
+        """Fuse gyro and accelerometer means over the IMU period that ends now."""
+        period = self._imu_dt
+        if period <= 0.0:
+            return
+        imu, ib, z = self._imu, self._ib, self._z
+        h = np.zeros((3, self._nz))
+        h[0, X.thetadot] = 1.0
+        h[0, ib] = 1.0
+        delta = self._imu_dtheta / period - rate_predicted  # predicted: the period's mean rate minus the rate now
+        if self._has_d:
+            h[0, NX + 2] = -0.5 * period / self.platform.body_inertia
+        h[1, ib + 1] = h[2, ib + 2] = 1.0
+        predicted = np.array([z[X.thetadot] + z[ib] + delta,
+                              *(self._imu_impulse / (self.platform.mass * period) + z[ib + 1:ib + 3])])
+        observed = np.array([measurement.channels["gyro"][0], *measurement.channels["accel"]])
+        r = np.diag([imu.gyro_sigma**2, imu.accel_sigma**2, imu.accel_sigma**2]) / period
+        _update_linear(z, self._p, observed - predicted, h, r)
+        self._reset_imu_window()

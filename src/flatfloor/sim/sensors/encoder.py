@@ -31,4 +31,7 @@ class Encoder:
 
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """Noisy wheel speed of the true state ``x`` (7,)."""
-        return {"wheel_speed": np.array([float(x[X.omega_rw]) + self._sigma * self.rng.standard_normal()])}
+        sample = self.rng.standard_normal(1)
+        sample *= self._sigma
+        sample += x[X.omega_rw]
+        return {"wheel_speed": sample}

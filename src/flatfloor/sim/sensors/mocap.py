@@ -38,7 +38,8 @@ class Mocap:
 
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """Noisy pose and velocity of the true state ``x`` (7,)."""
-        noise = self.rng.standard_normal(6) * self._sigmas
-        sample = np.asarray(x[:6], dtype=float) + noise
+        noise = self.rng.standard_normal(6)
+        noise *= self._sigmas
+        sample = noise + x[:6]
         sample[2] = compose_yaw(float(x[2]), float(noise[2]))
         return {"pose": sample[:3], "velocity": sample[3:]}

@@ -74,6 +74,9 @@ class Sensors:
             self._every[name] = decimation(f"sensor {name!r} rate_hz", sensor.rate_hz, config.rate_hz)
         self._y = np.zeros(NX)
         self._calls = 0
+        # Y_CHANNELS' rows are contiguous: slices, not index lists, on the hot path.
+        self._y_slices = [(name, slice(rows[0], rows[-1] + 1)) for name, rows in Y_CHANNELS.items()]
+        self._schedule = [(sensor, self._every[name]) for name, sensor in self.sensors.items()]
 
     @property
     def rate_hz(self) -> float:
@@ -92,11 +95,13 @@ class Sensors:
         latest mocap and encoder values (held between their samples).
         """
         fresh: dict[str, np.ndarray] = {}
-        for name, sensor in self.sensors.items():
-            if self._calls % self._every[name] == 0:
+        calls = self._calls
+        for sensor, every in self._schedule:
+            if calls % every == 0:
                 fresh.update(sensor.measure(t, x))
-        self._calls += 1
-        for name, rows in Y_CHANNELS.items():
+        self._calls = calls + 1
+        y = self._y
+        for name, rows in self._y_slices:
             if name in fresh:
-                self._y[list(rows)] = fresh[name]
-        return Measurement(t, self._y.copy(), fresh)
+                y[rows] = fresh[name]
+        return Measurement(t, y.copy(), fresh)

@@ -1,0 +1,106 @@
+"""The Kalman filter against simulated truth: consistency (NEES) and what the IMU adds.
+
+The harness drives the native plant open loop with seeded random valve and wheel
+commands that respect the valves' dwell times (so the commands the filter is fed are
+the inputs the plant applies), samples the sensor suite each 10 ms, and runs the filter
+as the closed loop does (update, then predict over the period with the command held).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from flatfloor import ConfigError
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import ValveCommand
+from flatfloor.estimation import KalmanObserver
+from flatfloor.model.floor import Floor
+from flatfloor.model.platform import Platform
+from flatfloor.sim.plant import Plant, PlantConfig
+from flatfloor.sim.sensors import ImuConfig, SensorConfig, Sensors
+from flatfloor.sim.sensors.imu import floor_gravity
+from flatfloor.sim.streams import RandomStreams
+
+PERIOD = 10  # base steps of 1 ms per measurement
+X0 = np.array([0.5, 1.5, 0.4, 0.01, -0.02, 0.05, 3.0])
+#: Process noise for a truth that has none (a nominal plant on a flat floor).
+TIGHT = {"accel_noise": 1e-6, "angular_accel_noise": 1e-6, "wheel_accel_noise": 1e-6}
+
+
+def _run(seed, sensor_config, options, seconds=6.0, floor=None, plant_config=None):
+    """Errors ``x_est - x_true`` (K, 7), covariances (K, 7, 7), the observer and the sensors."""
+    platform = Platform.default()
+    floor = Floor.flat() if floor is None else floor
+    plant_config = plant_config or PlantConfig()
+    streams = RandomStreams(seed)
+    plant = Plant(platform, floor, plant_config, rng=streams.generator("plant"))
+    sensors = Sensors(sensor_config, streams, gravity=floor_gravity(floor, platform, plant_config.floor_scale))
+    observer = KalmanObserver(BuildContext(platform, sensor_config, plant_config.dt, floor), **options)
+    commands = np.random.default_rng(10_000 + seed)
+    x = plant.reset(X0)
+    est = observer.reset(sensors.measure(0.0, x))
+    command = ValveCommand(np.zeros(8, dtype=bool), 0.0)
+    errors, covariances = [], []
+    for k in range(1, int(seconds * 100) + 1):
+        if k % 30 == 1:  # a new command every 0.3 s: longer than both dwell times
+            command = ValveCommand(commands.random(8) < 0.15, float(commands.normal(0.0, 0.1)))
+        x = plant.advance(command.valves, command.tau, PERIOD)
+        observer.predict(PERIOD * 1e-3, command)
+        est = observer.update(sensors.measure(k * PERIOD * 1e-3, x))
+        err = est.x - x
+        err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
+        errors.append(err)
+        covariances.append(est.covariance)
+    return np.array(errors), np.array(covariances), observer, sensors
+
+
+def _mean_final_nees(sensor_config, options, runs=30):
+    nees = []
+    for seed in range(runs):
+        err, cov, _, _ = _run(seed, sensor_config, options, seconds=2.0)
+        nees.append(err[-1] @ np.linalg.solve(cov[-1], err[-1]))
+    return float(np.mean(nees)), runs
+
+
+def _band(runs, dof=7):
+    return chi2.ppf(0.025, dof * runs) / runs, chi2.ppf(0.975, dof * runs) / runs
+
+
+@pytest.mark.parametrize("sensor_config, options", [
+    (SensorConfig(), TIGHT),
+    (SensorConfig(mocap_rate_hz=20.0, imu=ImuConfig(enabled=True)), {**TIGHT, "use_imu": True}),
+], ids=["mocap+encoder", "slow-mocap+imu"])
+def test_filter_is_consistent_nees_in_its_chi_square_band(sensor_config, options):
+    """Mean NEES of the 7-state estimate at the end of 30 seeded runs (independent)
+    lies in the 95 % band of chi^2(7 * 30) / 30. A filter that over- or under-corrects
+    leaves it: applying half the gain to the state gives a mean NEES of 18.7 (band 5.7-8.4)."""
+    mean, runs = _mean_final_nees(sensor_config, options)
+    lo, hi = _band(runs)
+    assert lo < mean < hi, f"mean NEES {mean:.2f} outside [{lo:.2f}, {hi:.2f}]"
+
+
+def test_imu_beats_slow_mocap_on_the_rate():
+    """Mocap at 10 Hz on the default map with thrust noise: the gyro cuts the filter's
+    rate error well below mocap alone (the same mocap draws in both runs)."""
+    config = SensorConfig(mocap_rate_hz=10.0, imu=ImuConfig(enabled=True))
+    kw = dict(seconds=10.0, floor=Floor.load("default"), plant_config=PlantConfig(thrust_noise=0.05))
+    plain, _, _, _ = _run(3, config, {}, **kw)
+    fused, _, observer, sensors = _run(3, config, {"use_imu": True}, **kw)
+    skip = 100  # first second: priors settling
+    rms_plain = float(np.sqrt(np.mean(plain[skip:, 5] ** 2)))
+    rms_fused = float(np.sqrt(np.mean(fused[skip:, 5] ** 2)))
+    assert rms_fused < 0.5 * rms_plain, (rms_fused, rms_plain)
+    # ... and learns the gyro bias to within three of its own sigmas.
+    true_bias = sensors.sensors["imu"].gyro_bias
+    sigma = math.sqrt(observer.covariance[7, 7])
+    assert abs(observer.imu_bias[0] - true_bias) < 3 * sigma < 0.2 * abs(true_bias)
+
+
+def test_use_imu_needs_an_imu():
+    ctx = BuildContext(Platform.default(), SensorConfig(), 1e-3, Floor.flat())
+    with pytest.raises(ConfigError, match=r"observer.use_imu needs an IMU: set sensors: \{imu: \{enabled: true\}\}"):
+        KalmanObserver(ctx, use_imu=True)
