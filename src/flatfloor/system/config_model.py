@@ -41,12 +41,14 @@ def _loosen(hint: Any) -> Any:
     """A hint pydantic can check without refusing valid config values: arrays and
     other non-config types (``np.ndarray``, ``Platform``) accept anything, and are
     left to the component's own checks."""
+    if dataclasses.is_dataclass(hint) and isinstance(hint, type):  # a nested settings block, e.g. sensors.imu
+        return model_from_dataclass(hint)
     text = repr(hint)
     if "ndarray" in text or "numpy" in text:
         return Any
     try:
         pydantic.TypeAdapter(hint, config=ConfigDict(arbitrary_types_allowed=True))
-    except (pydantic.PydanticSchemaGenerationError, TypeError, NameError):
+    except (pydantic.PydanticSchemaGenerationError, pydantic.PydanticUserError, TypeError, NameError):
         return Any
     return hint
 
@@ -63,7 +65,10 @@ def model_from_dataclass(cls: type, name: str | None = None) -> OptionsModel:
             default = pydantic.Field(default_factory=f.default_factory)
         else:
             default = ...
-        fields[f.name] = (_loosen(hints.get(f.name, Any)), default)
+        hint = _loosen(hints.get(f.name, Any))
+        if isinstance(hint, type) and issubclass(hint, BaseModel) and default is not ...:
+            default = pydantic.Field(default_factory=hint)  # a nested block's defaults, as its own model fills them
+        fields[f.name] = (hint, default)
     return pydantic.create_model(name or f"{cls.__name__}Options", __config__=_STRICT_FORBID, **fields)
 
 
@@ -111,6 +116,8 @@ def field_default(model: OptionsModel, key: str) -> Any:
 
 def plain(value: Any) -> Any:
     """``value`` as plain config data: tuples become lists, recursively."""
+    if isinstance(value, BaseModel):  # a nested block (e.g. sensors.imu) as its options
+        return plain({k: getattr(value, k) for k in type(value).model_fields})
     if isinstance(value, Mapping):
         return {k: plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
