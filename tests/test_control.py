@@ -175,7 +175,7 @@ def test_pair_allocator_refuses_a_layout_without_pairs():
     data = P.to_dict()
     data["thrusters"] = data["thrusters"][::2]  # one of each pair
     ctx = BuildContext(Platform.from_dict(data), SensorConfig())
-    with pytest.raises(ConfigError, match="use allocator 'nnls'"):
+    with pytest.raises(ConfigError, match="use allocator 'auto'"):
         PairAllocator(ctx)
 
 

@@ -61,7 +61,7 @@ def _load(scenario: str):
 
 def handler(args: argparse.Namespace) -> int:
     waypoints, planner_cfg = _load(args.scenario)
-    platform = Platform.from_file(args.platform) if args.platform else Platform.default()
+    platform = Platform.load(args.platform) if args.platform else Platform.default()
     planner = CollocationPlanner.from_config(platform, planner_cfg, knots_per_segment=args.knots)
     planner.check(waypoints)  # refuse before showing progress
 

@@ -7,7 +7,10 @@ input asks for: it computes that wrench, solves for one signed force per
 counter-facing pair (least norm), and gives each sign to the thruster of the pair that
 pushes that way. When the wheel cannot deliver its share of torque (motor limit, or
 the wheel at its speed limit), the thrusters take it. :class:`NNLSAllocator` does the
-same for any layout, by non-negative least squares.
+same for any layout, by non-negative least squares; :class:`BoundedAllocator` also
+spreads the thrust over redundant thrusters (least thrust, each scaled by its own
+``f_max``). :func:`auto_allocator` (``allocator: {name: auto}``) picks pairs when the
+layout is made of counter-facing pairs and the bounded allocator otherwise.
 """
 
 from __future__ import annotations
@@ -24,7 +27,8 @@ from flatfloor.core.messages import Estimate
 from flatfloor.core.options import make_config
 from flatfloor.model.platform import Platform
 
-__all__ = ["ClipAllocator", "PairAllocator", "NNLSAllocator", "find_counter_facing_pairs"]
+__all__ = ["ClipAllocator", "PairAllocator", "NNLSAllocator", "BoundedAllocator", "auto_allocator",
+           "find_counter_facing_pairs", "pairs_span_wrenches"]
 
 
 class ClipAllocator:
@@ -43,7 +47,9 @@ class ClipAllocator:
 
 
 def find_counter_facing_pairs(platform: Platform, tol: float = 1e-6) -> list[tuple[int, int]]:
-    """Pairs ``(i, j)`` of thrusters at the same mount pushing in opposite directions."""
+    """Pairs ``(i, j)`` of thrusters pushing in opposite directions along one line of
+    action (at the same mount, or facing each other across the platform): their body
+    wrenches are exact opposites, so one signed force per pair says all."""
     pairs: list[tuple[int, int]] = []
     used: set[int] = set()
     for i, ti in enumerate(platform.thrusters):
@@ -53,13 +59,24 @@ def find_counter_facing_pairs(platform: Platform, tol: float = 1e-6) -> list[tup
             tj = platform.thrusters[j]
             if j in used:
                 continue
-            same_mount = math.dist(ti.position, tj.position) < tol
+            offset = (tj.position[0] - ti.position[0], tj.position[1] - ti.position[1])
+            same_line = abs(offset[0] * ti.direction[1] - offset[1] * ti.direction[0]) < tol
             opposite = abs(ti.direction[0] + tj.direction[0]) < tol and abs(ti.direction[1] + tj.direction[1]) < tol
-            if same_mount and opposite:
+            if same_line and opposite:
                 pairs.append((i, j))
                 used.update((i, j))
                 break
     return pairs
+
+
+def pairs_span_wrenches(platform: Platform) -> bool:
+    """Whether every thruster is in a counter-facing pair and the pairs' signed forces
+    reach every body force and torque (what :class:`PairAllocator` needs)."""
+    pairs = find_counter_facing_pairs(platform)
+    if 2 * len(pairs) != platform.n_thrusters:
+        return False
+    cols = platform.wrench_matrix[:, 1 + np.array([i for i, _ in pairs])]
+    return bool(np.linalg.matrix_rank(cols) == 3)
 
 
 @dataclass(frozen=True)
@@ -110,8 +127,9 @@ class PairAllocator(_WrenchAllocator):
         pairs = find_counter_facing_pairs(self.platform)
         if 2 * len(pairs) != self.platform.n_thrusters:
             raise ConfigError(
-                "allocator 'pairs' needs every thruster in a counter-facing pair (same mount, opposite direction); "
-                f"found {len(pairs)} pairs for {self.platform.n_thrusters} thrusters: use allocator 'nnls'"
+                "allocator 'pairs' needs every thruster in a counter-facing pair (one line of action, opposite "
+                f"directions); found {len(pairs)} pairs for {self.platform.n_thrusters} thrusters: use allocator "
+                "'auto', 'bounded' or 'nnls'"
             )
         self._plus = np.array([i for i, _ in pairs])
         self._minus = np.array([j for _, j in pairs])
@@ -142,3 +160,48 @@ class NNLSAllocator(_WrenchAllocator):
         f, _ = scipy.optimize.nnls(self._w_thr, body)
         over = np.max(f / self._f_max)
         return f / over if over > 1.0 else f
+
+
+class BoundedAllocator(_WrenchAllocator):
+    """Bounded least squares for any layout: thrusts ``f`` in ``[0, f_max]`` minimising
+
+        |S (W f - b)|^2 + eps |f / f_max|^2
+
+    with ``b`` the body wrench asked for, ``S`` scaling the torque row by the mean
+    thruster arm (so one newton and one newton-arm weigh alike) and a small ``eps``
+    that picks, among the thrusts that make ``b``, the one with least thrust relative
+    to each thruster's own limit (no two opposing thrusters fire against each other).
+    Solved as a non-negative least-squares problem on the stacked system; a result
+    above ``f_max`` is scaled down whole, keeping the wrench's direction (as
+    :class:`PairAllocator` does).
+    """
+
+    def __init__(self, context: BuildContext, *, regularisation: float = 1e-6, **options) -> None:
+        super().__init__(context, options, "bounded")
+        if isinstance(regularisation, bool) or not isinstance(regularisation, (int, float)) or not regularisation > 0:
+            raise ConfigError(f"allocator 'bounded': regularisation must be a small positive number, got {regularisation!r}")
+        arms = np.abs(self._w_thr[2])
+        arm = float(np.mean(arms[arms > 0])) if np.any(arms > 0) else 1.0
+        self._scale = np.array([1.0, 1.0, 1.0 / arm])
+        n = self.platform.n_thrusters
+        # Unknowns g = f / f_max in [0, 1]: columns scaled by f_max.
+        self._stacked = np.vstack([self._scale[:, None] * self._w_thr * self._f_max,
+                                   math.sqrt(regularisation) * np.eye(n)])
+        self._rhs = np.zeros(3 + n)
+
+    def _thrusts(self, body: np.ndarray) -> np.ndarray:
+        self._rhs[:3] = self._scale * body
+        g, _ = scipy.optimize.nnls(self._stacked, self._rhs)
+        over = float(np.max(g))
+        if over > 1.0:
+            g = g / over
+        return g * self._f_max
+
+
+def auto_allocator(context: BuildContext, **options):
+    """The allocator the layout calls for: :class:`PairAllocator` when every thruster is
+    in a counter-facing pair that together reach every wrench, else
+    :class:`BoundedAllocator`. Options are those of the allocator chosen."""
+    if pairs_span_wrenches(context.platform):
+        return PairAllocator(context, **options)
+    return BoundedAllocator(context, **options)

@@ -9,6 +9,11 @@ Offline, on the controller's grid ``t_k = t0 + k T``:
 3. run the Riccati recursion backwards from the infinite-horizon solution at the end
    of the plan, giving gains ``K_k``.
 
+The weights come from the accuracy wanted (Bryson's rule, :mod:`flatfloor.control.weights`:
+``*_tolerance`` options, scaled to the platform's thrust and wheel), unless ``Q`` and/or
+``R`` are given explicitly. A platform without a reaction wheel drops ``omega_rw`` and
+``tau`` from the Riccati problem (their gains are zero).
+
 Online: ``u = u_ref(t_k) - K_k (x_hat - x_ref(t_k))`` with the angle error wrapped,
 plus (optionally) the input that cancels the observer's estimate of the external
 wrench (the floor's push), distributed with the same input weights ``R``.
@@ -24,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from flatfloor.control.weights import Tolerances, bryson_weights
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.messages import Estimate
@@ -41,11 +47,19 @@ class TVLQRConfig:
     ----------
     rate_hz : float
         Controller rate (Hz); must divide the plant rate.
-    Q : sequence of 7 floats
+    Q : sequence of 7 floats, optional
         Diagonal state weights, ``[x, y, theta, xdot, ydot, thetadot, omega_rw]``
-        in 1/m^2, 1/rad^2, (s/m)^2, ...
-    R : sequence of nu floats, or one float
-        Diagonal input weights on ``[tau, f_0, ...]`` (1/(N m)^2, 1/N^2).
+        in 1/m^2, 1/rad^2, (s/m)^2, ...; replaces the Bryson ``Q`` when given.
+    R : sequence of nu floats, or one float, optional
+        Diagonal input weights on ``[tau, f_0, ...]`` (1/(N m)^2, 1/N^2); replaces the
+        Bryson ``R`` when given.
+    position_tolerance, angle_tolerance, velocity_tolerance, rate_tolerance : float
+        Bryson's rule (:class:`~flatfloor.control.weights.Tolerances`): the error (m,
+        rad, m/s, rad/s) worth one thruster's full thrust.
+    wheel_speed_tolerance : float
+        The same for the wheel speed, as a fraction of its speed limit.
+    wheel_cost : float
+        Cost of the wheel's full torque relative to one thruster's full thrust.
     feedforward : bool
         Add the plan's input ``u_ref`` (the paper does).
     disturbance_feedforward : bool
@@ -55,8 +69,14 @@ class TVLQRConfig:
     """
 
     rate_hz: float = 10.0
-    Q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.001)
-    R: tuple[float, ...] | float = 1.0
+    Q: tuple[float, ...] | None = None
+    R: tuple[float, ...] | float | None = None
+    position_tolerance: float = 0.08165
+    angle_tolerance: float = 0.1414
+    velocity_tolerance: float = 2.236
+    rate_tolerance: float = 0.6325
+    wheel_speed_tolerance: float = 1.592
+    wheel_cost: float = 0.00207
     feedforward: bool = True
     disturbance_feedforward: bool = False
     clip: bool = False
@@ -115,8 +135,12 @@ class TVLQRController:
         self.platform = context.platform
         self.rate_hz = self.config.rate_hz
         nu = self.platform.nu
-        q = np.asarray(self.config.Q, dtype=float)
-        r = np.asarray(self.config.R, dtype=float)
+        cfg = self.config
+        tol = Tolerances(cfg.position_tolerance, cfg.angle_tolerance, cfg.velocity_tolerance, cfg.rate_tolerance,
+                         cfg.wheel_speed_tolerance, cfg.wheel_cost)
+        q_bryson, r_bryson = bryson_weights(self.platform, tol)
+        q = q_bryson if cfg.Q is None else np.asarray(cfg.Q, dtype=float)
+        r = r_bryson if cfg.R is None else np.asarray(cfg.R, dtype=float)
         if q.shape != (NX,) or np.any(q < 0):
             raise ConfigError(f"controller.Q must list {NX} non-negative weights (state order), got {self.config.Q}")
         r = np.full(nu, float(r)) if r.ndim == 0 else r
@@ -124,6 +148,9 @@ class TVLQRController:
             raise ConfigError(f"controller.R must be one positive weight or {nu} (tau, f_0..), got {self.config.R}")
         self._q = np.diag(q)
         self._r = np.diag(r)
+        # Without a wheel, omega_rw and tau are out of the Riccati problem (uncontrollable, fixed at 0).
+        self._states = np.arange(NX) if self.platform.has_wheel else np.arange(NX - 1)
+        self._inputs = np.arange(nu) if self.platform.has_wheel else np.arange(1, nu)
         # Weighted least-norm input for a wanted body wrench: u = W_R w, W_R = R^-1 W' (W R^-1 W')^-1.
         w = self.platform.wrench_matrix
         r_inv = np.diag(1.0 / r)
@@ -146,12 +173,19 @@ class TVLQRController:
         times = trajectory.t0 + period * np.arange(steps + 1)
         x_ref, u_ref = trajectory.sample(times)
         a, b = self.platform.jacobians_along(x_ref, u_ref)
+        xs, us = self._states, self._inputs
+        a = a[:, xs][:, :, xs]
+        b = b[:, xs][:, :, us]
+        q = self._q[np.ix_(xs, xs)]
+        r = self._r[np.ix_(us, us)]
         a_d, b_d = discretize_zoh_batch(a, b, period)
         try:
-            p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], self._q, self._r)
+            p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], q, r)
         except (np.linalg.LinAlgError, ValueError) as exc:
             raise ConfigError(f"controller: no stabilising LQR at the end of the plan ({exc}); check Q and R") from exc
-        self._gains = riccati_backward(a_d, b_d, self._q, self._r, p_final)
+        gains = np.zeros((len(times), self.platform.nu, NX))
+        gains[np.ix_(np.arange(len(times)), us, xs)] = riccati_backward(a_d, b_d, q, r, p_final)
+        self._gains = gains
         self._t0 = trajectory.t0
         self._x_ref = x_ref
         self._u_ref = u_ref

@@ -62,10 +62,8 @@ def build_setup(config: dict) -> Setup:
     spec = config.get("platform", "default")
     if isinstance(spec, dict):  # a run folder's config.yaml holds the parameters themselves
         platform = Platform.from_dict(spec, source=str(config.get("platform_source", "config")))
-    elif spec == "default":
-        platform = Platform.default()
-    else:
-        platform = Platform.from_file(spec)
+    else:  # a short name (default, freeflyer, ...) or a path
+        platform = Platform.load(spec)
     floor = Floor.load(str(config.get("floor", "default")))
     if "waypoints" in config:
         waypoints = Waypoints.from_dict({"waypoints": config["waypoints"]}, source="config")

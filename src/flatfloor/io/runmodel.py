@@ -24,7 +24,7 @@ def run_platform(run: RunFolder) -> Platform:
     if data is None or data == "default":
         return Platform.default()
     if isinstance(data, str):
-        return Platform.from_file(data)
+        return Platform.load(data)
     return Platform.from_dict(data, source=f"{run.path / 'config.yaml'}: platform")
 
 

@@ -26,6 +26,14 @@ The total angular momentum ``H = I thetadot + I_w omega_rw`` then obeys
 unchanged. (The printed eq. (3) instead puts ``-tau/I_w`` on ``thetaddot`` and keeps
 ``omega_rw`` constant, which conserves nothing.)
 
+A platform without a reaction wheel keeps the same state and input layout: its wheel
+is :data:`NO_WHEEL` (zero inertia, torque and speed), so ``tau`` is bounded to 0,
+``I_b = I`` and ``omega_rw`` stays 0 (``omegadot_rw = 0`` when ``I_w = 0``).
+
+A layout is refused at load unless its thrusters (with the wheel, for torque) can make
+every body wrench: each of ``+-F_x, +-F_y, +-M_z`` alone must be a non-negative
+combination of the thrusters' wrench columns (:func:`missing_wrenches`).
+
 The equations are written once, in :func:`rigid_body_rhs`, as plain arithmetic on
 indexable inputs; the same function is evaluated with numpy floats, traced with
 CasADi symbols (planner, Jacobians) and compiled with numba (the plant).
@@ -53,6 +61,9 @@ __all__ = [
     "VelocityLimits",
     "StackModule",
     "Platform",
+    "NO_WHEEL",
+    "platform_names",
+    "missing_wrenches",
     "rigid_body_rhs",
 ]
 
@@ -73,7 +84,8 @@ def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, b
         Body-frame force (rows 0-1, N) and torque on the body (row 2, N m) per unit of
         each input; see :attr:`Platform.wrench_matrix`.
     mass, body_inertia, wheel_inertia : float
-        ``m`` (kg), ``I_b = I - I_w`` and ``I_w`` (kg m^2).
+        ``m`` (kg), ``I_b = I - I_w`` and ``I_w`` (kg m^2); ``I_w = 0`` means no wheel
+        (``omega_rw`` then stays constant).
     """
     fbx = 0.0
     fby = 0.0
@@ -85,7 +97,7 @@ def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, b
     xddot = (cos_th * fbx - sin_th * fby + fx_ext) / mass
     yddot = (sin_th * fbx + cos_th * fby + fy_ext) / mass
     thetaddot = (mzb + mz_ext) / body_inertia
-    omegadot = u[0] / wheel_inertia - thetaddot
+    omegadot = u[0] / wheel_inertia - thetaddot if wheel_inertia > 0.0 else 0.0
     return (x[3], x[4], x[5], xddot, yddot, thetaddot, omegadot)
 
 
@@ -119,11 +131,21 @@ class Thruster:
 @dataclass(frozen=True)
 class ReactionWheel:
     """Reaction wheel: rotor inertia ``inertia`` (kg m^2), motor torque limit
-    ``max_torque`` (N m) and speed limit ``max_speed`` (rad/s, relative to the body)."""
+    ``max_torque`` (N m) and speed limit ``max_speed`` (rad/s, relative to the body).
+    All three zero (:data:`NO_WHEEL`) stands for a platform without a wheel."""
 
     inertia: float
     max_torque: float
     max_speed: float
+
+    @property
+    def present(self) -> bool:
+        """False for :data:`NO_WHEEL`."""
+        return self.inertia > 0.0
+
+
+#: The wheel of a platform that has none: no inertia, no torque, no speed.
+NO_WHEEL = ReactionWheel(0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -171,6 +193,7 @@ class Platform:
     thrusters : tuple of Thruster
         Any number; the input vector has ``1 + len(thrusters)`` entries.
     wheel : ReactionWheel
+        :data:`NO_WHEEL` when the platform file has no ``reaction_wheel``.
     valves : ValveTiming
     air_bearings : (n_b, 2) tuple, m
         Body-frame positions of the air bearings; the floor pushes at each.
@@ -196,9 +219,23 @@ class Platform:
     @classmethod
     def default(cls) -> Platform:
         """The ESA ORGL platform of the paper (Table 1, FACTS.md)."""
-        ref = resources.files("flatfloor") / "data" / "platforms" / "esa_orgl.yaml"
-        with resources.as_file(ref) as path:
-            return cls.from_file(path, source="default")
+        return cls.load("default")
+
+    @classmethod
+    def load(cls, spec: str | Path) -> Platform:
+        """A shipped platform by short name (``default`` = ``esa_orgl``, or any of
+        :func:`platform_names`) or a platform YAML file by path."""
+        name = str(spec)
+        stem = _DEFAULT_NAME if name == "default" else name
+        if stem in platform_names():
+            ref = resources.files("flatfloor") / "data" / "platforms" / f"{stem}.yaml"
+            with resources.as_file(ref) as path:
+                return cls.from_file(path, source=name)
+        path = Path(spec)
+        if not path.suffix and not path.exists():
+            raise ConfigError(f"platform {name!r}: not a shipped platform {list(platform_names())} nor a file; "
+                              "pass a short name or the path of a platform YAML file")
+        return cls.from_file(path)
 
     @classmethod
     def from_file(cls, path: str | Path, *, source: str | None = None) -> Platform:
@@ -240,12 +277,15 @@ class Platform:
             if abs(norm - 1.0) > 1e-6:
                 raise ConfigError(f"{tw}.direction: must be a unit vector, got length {norm:.6g}; normalise it")
             thrusters.append(Thruster(pos, d, _positive(t, "force", tw), str(t.get("name", f"T{i}"))))
-        rw = _mapping(data, "reaction_wheel", where)
-        wheel = ReactionWheel(
-            _positive(rw, "inertia", where + ": reaction_wheel"),
-            _positive(rw, "max_torque", where + ": reaction_wheel"),
-            _positive(rw, "max_speed", where + ": reaction_wheel"),
-        )
+        if data.get("reaction_wheel") is None:
+            wheel = NO_WHEEL
+        else:
+            rw = _mapping(data, "reaction_wheel", where)
+            wheel = ReactionWheel(
+                _positive(rw, "inertia", where + ": reaction_wheel"),
+                _positive(rw, "max_torque", where + ": reaction_wheel"),
+                _positive(rw, "max_speed", where + ": reaction_wheel"),
+            )
         if wheel.inertia >= inertia:
             raise ConfigError(f"{where}: reaction_wheel.inertia ({wheel.inertia}) must be below the stack inertia ({inertia})")
         va = _mapping(data, "valves", where)
@@ -272,6 +312,12 @@ class Platform:
                     tuple(float(c) for c in color),
                 )
             )
+        missing = missing_wrenches(
+            [(t.position, t.direction) for t in thrusters], wheel_torque=wheel.present
+        )
+        if missing:
+            fix = "add thrusters (or a reaction_wheel, for torque) that can make them"
+            raise ConfigError(f"{where}: the thrusters cannot make {' or '.join(missing)}; {fix}")
         return cls(
             name=str(data.get("name", "platform")),
             mass=mass,
@@ -299,7 +345,7 @@ class Platform:
                 "inertia": self.wheel.inertia,
                 "max_torque": self.wheel.max_torque,
                 "max_speed": self.wheel.max_speed,
-            },
+            } if self.wheel.present else None,
             "valves": {"min_on_time": self.valves.min_on_time, "min_off_time": self.valves.min_off_time},
             "air_bearings": [list(p) for p in self.air_bearings],
             "limits": {"speed": self.limits.speed, "rate": self.limits.rate},
@@ -334,6 +380,11 @@ class Platform:
         """Inertia of everything but the rotor, ``I_b = I - I_w`` (kg m^2)."""
         return self.inertia - self.wheel.inertia
 
+    @property
+    def has_wheel(self) -> bool:
+        """Whether the platform has a reaction wheel (else ``wheel`` is :data:`NO_WHEEL`)."""
+        return self.wheel.present
+
     @cached_property
     def thrust(self) -> np.ndarray:
         """Open-valve thrust per thruster, shape (n,), N."""
@@ -344,11 +395,12 @@ class Platform:
         """Body-frame wrench per unit input, shape (3, nu).
 
         Rows: body force x, body force y (N), torque on the body without the rotor
-        (N m). Column 0 is the wheel motor (its reaction, -1 N m per N m); column
+        (N m). Column 0 is the wheel motor (its reaction, -1 N m per N m; 0 without a
+        wheel); column
         ``1 + i`` is thruster ``i`` (direction and ``p x d``).
         """
         w = np.zeros((3, self.nu))
-        w[2, 0] = -1.0
+        w[2, 0] = -1.0 if self.wheel.present else 0.0
         for i, t in enumerate(self.thrusters):
             w[0, 1 + i] = t.direction[0]
             w[1, 1 + i] = t.direction[1]
@@ -492,3 +544,46 @@ def _vec2(data: dict, key: str, where: str) -> tuple[float, float]:
     ):
         raise ConfigError(f"{where}.{key}: must be a list of two finite numbers [x, y], got {value!r}")
     return (float(value[0]), float(value[1]))
+
+
+_DEFAULT_NAME = "esa_orgl"
+
+_AXES = ("a +x force", "a -x force", "a +y force", "a -y force",
+         "a positive (counter-clockwise) torque", "a negative (clockwise) torque")
+
+
+def platform_names() -> tuple[str, ...]:
+    """Short names of the shipped platform files (``data/platforms/*.yaml``)."""
+    folder = resources.files("flatfloor") / "data" / "platforms"
+    return tuple(sorted(f.name[:-5] for f in folder.iterdir() if f.name.endswith(".yaml")))
+
+
+def missing_wrenches(
+    thrusters: list[tuple[tuple[float, float], tuple[float, float]]], *, wheel_torque: bool, tol: float = 1e-6
+) -> list[str]:
+    """The pure body wrenches (of ``+-F_x, +-F_y, +-M_z``) a layout cannot make.
+
+    ``thrusters`` lists ``(position, direction)`` pairs (body frame, m and unit
+    vectors). A wrench is made when it is a non-negative combination of the thrusters'
+    wrench columns ``(d_x, d_y, p x d)`` (and, with ``wheel_torque``, of pure torques of
+    either sign). All six made means the columns positively span the wrench space, so
+    every body force and torque is possible. Checked by non-negative least squares,
+    with the torque row scaled by the mean arm so that the tolerance is relative.
+    """
+    import scipy.optimize
+
+    cols = [(d[0], d[1], p[0] * d[1] - p[1] * d[0]) for p, d in thrusters]
+    arms = [abs(c[2]) for c in cols if abs(c[2]) > tol]
+    arm = float(np.mean(arms)) if arms else 1.0
+    w = np.array(cols, dtype=float).T.reshape(3, -1)
+    w[2] /= arm
+    if wheel_torque:
+        w = np.hstack([w, [[0.0, 0.0], [0.0, 0.0], [1.0, -1.0]]])
+    missing = []
+    for k, label in enumerate(_AXES):
+        target = np.zeros(3)
+        target[k // 2] = 1.0 if k % 2 == 0 else -1.0
+        _, residual = scipy.optimize.nnls(w, target)
+        if residual > 1e-6:
+            missing.append(label)
+    return missing

@@ -14,6 +14,12 @@ The paper's sets (section 4.2, "Results"; FACTS.md):
 - :func:`semicircle`: the first half of the circle, states 0 to 20 of the 40 (21
   waypoints, 20 segments), from the start point to the diametrically opposite one.
 - :func:`line`: a straight line between two zero-velocity states, one segment.
+
+Beyond the paper:
+
+- :func:`square`: the sides of a square, each from rest to rest facing the way it goes,
+  with a 90 degree turn on the spot at every corner (8 segments): straight moves and
+  pure rotations, which exercise force and torque apart.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ __all__ = [
     "circle",
     "semicircle",
     "line",
+    "square",
     "from_yaml",
     "SCENARIOS",
     "scenario_names",
@@ -334,11 +341,70 @@ def line(
     return Waypoints(np.array([t0, t0 + duration]), states, name="line")
 
 
+def square(
+    centre: tuple[float, float] = DEFAULT_CIRCLE_CENTRE,
+    side: float = 1.0,
+    side_duration: float = 20.0,
+    turn_duration: float = 10.0,
+    direction: Literal[1, -1] = 1,
+    t0: float = 0.0,
+) -> Waypoints:
+    """The sides of a square with a 90 degree turn on the spot at each corner.
+
+    From the corner ``centre - (side/2, side/2)`` the platform moves along +x facing
+    +x (``theta = 0``), stops at the next corner, turns by ``direction * 90`` degrees
+    there, and so on; the fourth turn brings it back to the start facing its first way
+    one full turn on (theta is not wrapped). Every waypoint is at rest. 4 sides + 4
+    turns = 8 segments, ``4 (side_duration + turn_duration)`` seconds.
+
+    Parameters
+    ----------
+    centre : (2,) m
+        Default (0.5, 2.0): the square circumscribes the default circle.
+    side : m
+    side_duration, turn_duration : s
+        Time per side and per turn (default 20 s and 10 s: about twice the minimum for
+        the ESA platform's thrusters alone, so the tracker has authority to spare).
+    direction : {1, -1}
+        1 counter-clockwise (default), -1 clockwise.
+    t0 : s
+    """
+    if not side > 0:
+        raise ConfigError(f"square: side must be positive (m), got {side}")
+    if not (side_duration > 0 and turn_duration > 0):
+        raise ConfigError(f"square: side_duration and turn_duration must be positive (s), got "
+                          f"{side_duration}, {turn_duration}")
+    if direction not in (1, -1):
+        raise ConfigError(f"square: direction must be 1 (counter-clockwise) or -1 (clockwise), got {direction!r}")
+    h = side / 2.0
+    corners = [(-h, -h), (h, -h), (h, h), (-h, h)]
+    if direction == -1:
+        corners = [(-h, -h), (-h, h), (h, h), (h, -h)]
+    states, times = [], []
+    t = t0
+    for k in range(4):
+        heading = direction * k * math.pi / 2.0
+        start, end = corners[k], corners[(k + 1) % 4]
+        if k == 0:
+            states.append((centre[0] + start[0], centre[1] + start[1], heading))
+            times.append(t)
+        t += side_duration
+        states.append((centre[0] + end[0], centre[1] + end[1], heading))
+        times.append(t)
+        t += turn_duration
+        states.append((centre[0] + end[0], centre[1] + end[1], heading + direction * math.pi / 2.0))
+        times.append(t)
+    full = np.zeros((len(states), NX))
+    full[:, [X.x, X.y, X.theta]] = states
+    return Waypoints(np.array(times), full, name="square")
+
+
 # ---------------------------------------------------------------------- built-in scenarios
 SCENARIOS: dict[str, Callable[[], Waypoints]] = {
     "circle": circle,
     "line": line,
     "semicircle": semicircle,
+    "square": square,
 }
 """Built-in waypoint sets by name, each a builder with its defaults (FACTS.md)."""
 
@@ -349,8 +415,8 @@ def scenario_names() -> tuple[str, ...]:
 
 
 def scenario_waypoints(name: str) -> Waypoints:
-    """The built-in waypoint set ``name`` ("circle", "line" or "semicircle"), with
-    its default parameters."""
+    """The built-in waypoint set ``name`` ("circle", "line", "semicircle" or
+    "square"), with its default parameters."""
     try:
         builder = SCENARIOS[name]
     except KeyError:

@@ -32,6 +32,8 @@ BUILTINS: dict[str, dict[str, str]] = {
         "clip": "flatfloor.control.allocation:ClipAllocator",
         "pairs": "flatfloor.control.allocation:PairAllocator",
         "nnls": "flatfloor.control.allocation:NNLSAllocator",
+        "bounded": "flatfloor.control.allocation:BoundedAllocator",
+        "auto": "flatfloor.control.allocation:auto_allocator",
     },
     "modulator": {
         "sigma_delta": "flatfloor.control.sigma_delta:SigmaDeltaModulator",

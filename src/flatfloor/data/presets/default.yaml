@@ -1,21 +1,30 @@
-# preset "default": flatfloor's own design on the paper's architecture.
-# - TVLQR at 50 Hz with higher gains than the paper's, cancelling the estimated floor
+# preset "default": flatfloor's design on the paper's architecture, for any platform file.
+# - TVLQR at 50 Hz with weights from the accuracy wanted (Bryson's rule, scaled to the
+#   platform's thrust and wheel: control/weights.py), cancelling the estimated floor
 #   push (disturbance feed-forward);
-# - the body-frame force and torque allocated to the counter-facing thruster pairs;
+# - the body-frame force and torque allocated to the thrusters the layout has
+#   (counter-facing pairs where every thruster has one, bounded least squares otherwise);
 # - a wrench-space Sigma-Delta modulator at 50 Hz: one accumulator for the body impulse
-#   owed, lone pulses whose torque the wheel absorbs, dwell times honoured;
+#   owed, lone pulses whose torque the wheel absorbs (when there is one), dwell times honoured;
 # - a Kalman filter that also estimates the floor's push (force and torque).
-# Tuned on the 40-state circle, flat floor and default map, seed 0 (docs/tuning.md).
-description: flatfloor's design - TVLQR 50 Hz with floor-push feed-forward, pair allocation, wrench-space Sigma-Delta, Kalman filter with disturbance states
+# Tuned on the ESA platform, 40-state circle, flat floor and default map, seed 0
+# (docs/tuning.md); checked on other platforms in docs/platforms.md.
+description: flatfloor's design - TVLQR 50 Hz (Bryson weights) with floor-push feed-forward, layout-chosen allocation, wrench-space Sigma-Delta, Kalman filter with disturbance states
 controller:
   name: tvlqr
   rate_hz: 50
-  # Q on [x, y, theta, xdot, ydot, thetadot, omega_rw]; R on [tau, f_0..f_7]
-  Q: [15000.0, 15000.0, 5000.0, 20.0, 20.0, 250.0, 0.01]
-  R: [0.1, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+  # Bryson's rule: the error worth one thruster's full thrust. Q_i = 1/tol_i^2,
+  # R_j = 1/f_max_j^2 per thruster; on the ESA platform these are the weights of
+  # docs/tuning.md (Q = [15000, 15000, 5000, 20, 20, 250, 0.01], R = [0.1, 1 x 8]) up to scale.
+  position_tolerance: 0.08165   # m
+  angle_tolerance: 0.1414       # rad (8.1 deg)
+  velocity_tolerance: 2.236     # m/s
+  rate_tolerance: 0.6325        # rad/s
+  wheel_speed_tolerance: 1.592  # fraction of the wheel's speed limit
+  wheel_cost: 0.00207           # full wheel torque vs one thruster's full thrust (no gas)
   disturbance_feedforward: true
 allocator:
-  name: pairs
+  name: auto
 modulator:
   name: wrench_sigma_delta
   rate_hz: 50

@@ -1,0 +1,80 @@
+"""LQR weights in physical terms (Bryson's rule), scaled to the platform file.
+
+A preset states the accuracy wanted, not numbers tuned for one mass: each state gets
+the error at which it costs as much as one thruster at full thrust, and each input is
+normalised by its own limit::
+
+    Q = diag(1/tol_i^2)                         state order [x, y, theta, xdot, ydot, thetadot, omega_rw]
+    R = diag(wheel_cost / tau_max^2, 1/f_0^2, ..., 1/f_{n-1}^2)
+
+so ``x'Qx + u'Ru`` is dimensionless. On a double integrator ``m xddot = f`` this gives
+the closed-loop bandwidth ``sqrt(a / tol_position)`` with ``a = f / m`` the thruster's
+acceleration: a lighter platform with weaker thrusters gets the gains its own
+authority supports, and pulses of the same size relative to its motion. The wheel
+speed tolerance is a fraction of the wheel's speed limit. A platform without a wheel
+gets no weight on ``omega_rw`` (the controller drops that state and the ``tau`` input).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.signals import NX
+from flatfloor.model.platform import Platform
+
+__all__ = ["Tolerances", "bryson_weights"]
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Errors worth one thruster's full thrust (Bryson's rule).
+
+    Attributes
+    ----------
+    position : float, m
+    angle : float, rad
+    velocity : float, m/s
+    rate : float, rad/s
+    wheel_speed : float
+        Fraction of the wheel's speed limit ``max_speed``.
+    wheel_cost : float
+        Cost of the wheel's full torque relative to one thruster's full thrust (the
+        wheel uses no gas, so well below 1).
+    """
+
+    position: float
+    angle: float
+    velocity: float
+    rate: float
+    wheel_speed: float
+    wheel_cost: float
+
+    def __post_init__(self) -> None:
+        for name in ("position", "angle", "velocity", "rate", "wheel_speed", "wheel_cost"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                option = name if name == "wheel_cost" else f"{name}_tolerance"
+                raise ConfigError(f"controller.{option} must be a positive number, got {value!r}")
+
+
+def bryson_weights(platform: Platform, tol: Tolerances) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal weights ``(Q (7,), R (nu,))`` for ``platform`` from ``tol``.
+
+    Without a wheel, ``Q[omega_rw] = 0`` and ``R[tau] = 1`` (the input is fixed at 0).
+    """
+    q = np.zeros(NX)
+    q[0:2] = 1.0 / tol.position**2
+    q[2] = 1.0 / tol.angle**2
+    q[3:5] = 1.0 / tol.velocity**2
+    q[5] = 1.0 / tol.rate**2
+    r = np.empty(platform.nu)
+    r[1:] = 1.0 / platform.thrust**2
+    if platform.has_wheel:
+        q[6] = 1.0 / (tol.wheel_speed * platform.wheel.max_speed) ** 2
+        r[0] = tol.wheel_cost / platform.wheel.max_torque**2
+    else:
+        r[0] = 1.0
+    return q, r
