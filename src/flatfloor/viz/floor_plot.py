@@ -29,6 +29,7 @@ def plot_floor(
     arrow_spacing: float = 0.2,
     circle: tuple[tuple[float, float], float] | None = None,
     mass: float | None = None,
+    platform_name: str = "",
 ) -> Figure:
     """Draw a floor map.
 
@@ -47,7 +48,8 @@ def plot_floor(
         A circle to draw, e.g. :data:`PAPER_CIRCLE`.
     mass : float, kg, optional
         When given, the title states the largest push ``m g |grad h|`` on the floor
-        area (a single-point estimate, bearings not averaged).
+        area (a single-point estimate, bearings not averaged) for a platform of that
+        mass, named ``platform_name`` in the title.
 
     Returns
     -------
@@ -110,7 +112,8 @@ def plot_floor(
         inside = np.ix_((y >= ya) & (y <= yb), (x >= xa) & (x <= xb))
         gy_, gx_ = np.gradient(floor.heights, floor.cell)
         peak = mass * GRAVITY * float(np.hypot(gx_, gy_)[inside].max())
-        title += f", peak push {peak:.1f} N"
+        who = f" on {platform_name}" if platform_name else ""
+        title += f", peak push {peak:.3g} N{who} ({mass:g} kg)"
     ax.set_title(title + "\narrows: downhill (direction of the floor's push)", fontsize=10)
     ax.legend(loc="upper right", fontsize=8, framealpha=0.6)
     return fig
