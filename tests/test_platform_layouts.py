@@ -4,6 +4,7 @@ Bryson weights, the layout-chosen allocator and the square scenario."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -213,3 +214,19 @@ def test_square_turns_ninety_degrees_at_rest_at_each_corner():
     assert cw.states[-1, 2] == pytest.approx(-2 * math.pi)
     with pytest.raises(ConfigError, match="square: side must be positive"):
         square(side=0.0)
+
+
+# ---------------------------------------------------------------------- paper comparison
+def test_only_the_esa_platform_is_compared_with_table_2():
+    from flatfloor.viz.report import no_paper_case_reason, paper_case
+
+    esa_run = {"scenario": "circle", "floor": "flat", "platform": ESA.to_dict()}  # as a run folder records it
+    assert paper_case(esa_run)[0] == "circle_flat"
+    assert paper_case({"scenario": "line", "platform": "esa_orgl"})[0] == "line_map"
+    ff_run = {"scenario": "circle", "floor": "flat", "platform": Platform.load("freeflyer").to_dict()}
+    assert paper_case(ff_run) is None
+    assert re.search(r"platform 'small free-flyer.*12 kg.*not the paper's ESA platform", no_paper_case_reason(ff_run))
+    heavier = ESA.to_dict()
+    heavier["mass"] = 230.0
+    assert paper_case({"scenario": "circle", "platform": heavier}) is None
+    assert "none of the paper's cases" in no_paper_case_reason({"scenario": "square", "floor": "default"})

@@ -5,8 +5,9 @@ base64 PNG data URIs, the video (``RUN_DIR/run.mp4``, else any ``*.mp4`` in the 
 as a base64 MP4, the metrics as a table and the resolved config as text. When the run
 is one of the paper's cases (``config.paper_case``, ``config.case`` or
 ``config.scenario`` naming one of :data:`flatfloor.experiments.paper.PAPER_TABLE2`, or a
-built-in scenario ``circle`` / ``line`` / ``semicircle`` whose floor makes it one), its
-errors are shown beside the paper's Table 2.
+built-in scenario ``circle`` / ``line`` / ``semicircle`` whose floor makes it one) and ran
+on the paper's ESA platform, its errors are shown beside the paper's Table 2; otherwise
+the report says why there is no comparison.
 
 The page carries a small script that, once loaded, checks that every image decoded
 and writes the result into ``<pre id="selfcheck">`` (``data-status="ok"`` or
@@ -26,10 +27,10 @@ import yaml
 
 from flatfloor import __version__
 from flatfloor.core.errors import ConfigError
-from flatfloor.experiments.paper import PAPER_CASE_LABELS, PAPER_TABLE2
+from flatfloor.experiments.paper import PAPER_CASE_LABELS, PAPER_TABLE2, paper_platform_mismatch
 from flatfloor.io.runfolder import RunFolder
 
-__all__ = ["write_report", "paper_case", "METRIC_ROWS"]
+__all__ = ["write_report", "paper_case", "no_paper_case_reason", "METRIC_ROWS"]
 
 METRIC_ROWS: tuple[tuple[str, str, str], ...] = (
     ("e_x", "mean |x error|", "m"),
@@ -123,8 +124,11 @@ pre { background: #f7f7f7; padding: 0.6rem; overflow-x: auto; font-size: 0.8rem;
 def paper_case(config: dict) -> tuple[str, str] | None:
     """The paper's Table 2 case a run config corresponds to, as ``(case, how)``.
 
-    ``how`` says which key decided it. None when the run is none of the cases.
+    ``how`` says which key decided it. None when the run is none of the cases, or ran
+    on another platform than the paper's (see :func:`no_paper_case_reason`).
     """
+    if paper_platform_mismatch(config) is not None:
+        return None
     for key in ("paper_case", "case", "scenario"):
         value = config.get(key)
         if isinstance(value, str) and value in PAPER_TABLE2:
@@ -136,6 +140,16 @@ def paper_case(config: dict) -> tuple[str, str] | None:
         if name in PAPER_TABLE2:
             return name, f"config.scenario = {scenario!r} on floor {floor!r}"
     return None
+
+
+def no_paper_case_reason(config: dict) -> str:
+    """Why a run is not compared with the paper's Table 2 (when :func:`paper_case` is None)."""
+    mismatch = paper_platform_mismatch(config)
+    if mismatch is not None:
+        return f"This run is not compared with the paper's Table 2: {mismatch}."
+    return (f"This run is not compared with the paper's Table 2: its scenario {config.get('scenario')!r} on floor "
+            f"{config.get('floor', 'default')!r} is none of the paper's cases "
+            f"({', '.join(PAPER_CASE_LABELS.values())}).")
 
 
 def _fmt(value: Any) -> str:
@@ -279,6 +293,9 @@ def write_report(
     case = paper_case(cfg)
     if case is not None:
         parts += ["<h2>Compared with the paper (Table 2)</h2>", _paper_table(*case, run.metrics)]
+    else:
+        parts += ["<h2>Compared with the paper</h2>",
+                  f'<p id="no-paper-table2">{html.escape(no_paper_case_reason(cfg))}</p>']
     if video is not None:
         parts.append("<h2>Video</h2>")
         size_mb = video.stat().st_size / 1e6
