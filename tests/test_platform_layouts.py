@@ -114,6 +114,19 @@ def test_bryson_weights_follow_each_thrusters_own_limit():
 def test_bad_tolerance_is_refused_by_option_name():
     with pytest.raises(ConfigError, match="controller.position_tolerance must be a positive number"):
         TVLQRController(_ctx(ESA), position_tolerance=0.0)
+    with pytest.raises(ConfigError, match="controller.Q is given without controller.R: give both"):
+        TVLQRController(_ctx(ESA), Q=[1.0] * 7)
+
+
+def test_explicit_weights_equal_to_the_bryson_ones_give_the_same_gains():
+    p = Platform.load("freeflyer")
+    q, r = bryson_weights(p, Tolerances(0.08165, 0.1414, 2.236, 0.6325, 1.592, 0.00207))
+    traj = _hold_trajectory(p)
+    bryson = TVLQRController(_ctx(p), rate_hz=50.0)
+    explicit = TVLQRController(_ctx(p), rate_hz=50.0, Q=list(100 * q), R=list(100 * r))  # scale is irrelevant
+    bryson.reset(traj)
+    explicit.reset(traj)
+    np.testing.assert_allclose(explicit.gains, bryson.gains, rtol=1e-6, atol=1e-9)
 
 
 def _hold_trajectory(platform: Platform, seconds: float = 10.0) -> Trajectory:

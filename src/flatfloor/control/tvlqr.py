@@ -10,8 +10,9 @@ Offline, on the controller's grid ``t_k = t0 + k T``:
    of the plan, giving gains ``K_k``.
 
 The weights come from the accuracy wanted (Bryson's rule, :mod:`flatfloor.control.weights`:
-``*_tolerance`` options, scaled to the platform's thrust and wheel), unless ``Q`` and/or
-``R`` are given explicitly. A platform without a reaction wheel drops ``omega_rw`` and
+``*_tolerance`` options, scaled to the platform's thrust and wheel), unless ``Q`` and
+``R`` are both given explicitly (one alone is refused: the two only mean something
+against each other). A platform without a reaction wheel drops ``omega_rw`` and
 ``tau`` from the Riccati problem (their gains are zero).
 
 Online: ``u = u_ref(t_k) - K_k (x_hat - x_ref(t_k))`` with the angle error wrapped,
@@ -49,10 +50,10 @@ class TVLQRConfig:
         Controller rate (Hz); must divide the plant rate.
     Q : sequence of 7 floats, optional
         Diagonal state weights, ``[x, y, theta, xdot, ydot, thetadot, omega_rw]``
-        in 1/m^2, 1/rad^2, (s/m)^2, ...; replaces the Bryson ``Q`` when given.
+        in 1/m^2, 1/rad^2, (s/m)^2, ...; with ``R``, replaces the Bryson weights.
     R : sequence of nu floats, or one float, optional
-        Diagonal input weights on ``[tau, f_0, ...]`` (1/(N m)^2, 1/N^2); replaces the
-        Bryson ``R`` when given.
+        Diagonal input weights on ``[tau, f_0, ...]`` (1/(N m)^2, 1/N^2); with ``Q``,
+        replaces the Bryson weights.
     position_tolerance, angle_tolerance, velocity_tolerance, rate_tolerance : float
         Bryson's rule (:class:`~flatfloor.control.weights.Tolerances`): the error (m,
         rad, m/s, rad/s) worth one thruster's full thrust.
@@ -138,9 +139,14 @@ class TVLQRController:
         cfg = self.config
         tol = Tolerances(cfg.position_tolerance, cfg.angle_tolerance, cfg.velocity_tolerance, cfg.rate_tolerance,
                          cfg.wheel_speed_tolerance, cfg.wheel_cost)
-        q_bryson, r_bryson = bryson_weights(self.platform, tol)
-        q = q_bryson if cfg.Q is None else np.asarray(cfg.Q, dtype=float)
-        r = r_bryson if cfg.R is None else np.asarray(cfg.R, dtype=float)
+        if (cfg.Q is None) != (cfg.R is None):
+            given, other = ("Q", "R") if cfg.R is None else ("R", "Q")
+            raise ConfigError(f"controller.{given} is given without controller.{other}: give both (explicit weights) "
+                              "or neither (Bryson weights from the *_tolerance options)")
+        if cfg.Q is None:
+            q, r = bryson_weights(self.platform, tol)
+        else:
+            q, r = np.asarray(cfg.Q, dtype=float), np.asarray(cfg.R, dtype=float)
         if q.shape != (NX,) or np.any(q < 0):
             raise ConfigError(f"controller.Q must list {NX} non-negative weights (state order), got {self.config.Q}")
         r = np.full(nu, float(r)) if r.ndim == 0 else r
