@@ -12,9 +12,11 @@ behind the demand by more than half a pulse; an open valve stays open while at l
 half a period's impulse is still owed. Dwell times override both decisions: a valve
 stays open for ``min_on`` and closed for ``min_off``. Because the accumulator
 integrates what was actually delivered, the mean force follows the command.
-The wheel torque passes through, clipped to the motor limit.
+The wheel torque passes through, clipped to the motor limit (0 on a platform without
+a wheel).
 
-With ``pairs: true`` each counter-facing pair (same mount, opposite directions) shares
+With ``pairs: true`` each counter-facing pair (one line of action, opposite directions:
+see :func:`~flatfloor.control.allocation.find_counter_facing_pairs`) shares
 one signed accumulator of ``f_plus - f_minus``: the pair is one channel that can push
 either way, never both at once. Zero-mean noise in the command then cancels in the
 accumulator instead of filling both sides and firing them in turn, which saves

@@ -16,8 +16,10 @@ norm ``|E|^2 = J_x^2 + J_y^2 + (w L_z / r)^2`` (``r`` the mean thruster arm, ``w
 ``torque_weight``), repeating while a pulse still helps by at least ``threshold`` of its
 own size; an open valve past its minimum on-time stays open while one more period still
 helps. With ``wheel_absorbs_torque`` the wheel takes the torque the pulses leave over
-(within its torque limit), so a lone thruster can give a pure force. Valve dwell times
-are honoured. It works for any thruster layout.
+(within its torque limit), so a lone thruster can give a pure force; on a platform
+without a wheel that limit is 0 and the thrusters clear the torque too (a
+``torque_weight`` below 1 then only trades heading error for fewer pulses). Valve dwell
+times are honoured. It works for any thruster layout the platform file accepts.
 """
 
 from __future__ import annotations
