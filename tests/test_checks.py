@@ -14,6 +14,8 @@ BUILT_INS = [
     ("allocator", {"name": "clip"}),
     ("allocator", {"name": "pairs"}),
     ("allocator", {"name": "nnls"}),
+    ("allocator", {"name": "bounded"}),
+    ("allocator", {"name": "auto"}),
     ("modulator", {"name": "sigma_delta", "rate_hz": 10}),
     ("modulator", {"name": "sigma_delta", "rate_hz": 50, "pairs": True}),
     ("modulator", {"name": "wrench_sigma_delta", "rate_hz": 50}),

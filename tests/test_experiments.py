@@ -32,7 +32,7 @@ def test_presets_and_overrides_merge_in_order():
     assert config["floor"] == "flat" and config["seed"] == 4
     assert config["planner"]["knots_per_segment"] == 21
     default = _short()
-    assert default["allocator"] == {"name": "pairs"}
+    assert default["allocator"] == {"name": "auto"}
     # A component section naming another class replaces the preset's options.
     changed = resolve_config(dict(SHORT), overrides={"observer": {"name": "raw"}})
     assert changed["observer"] == {"name": "raw"}

@@ -3,16 +3,16 @@ overrides, merged in that order into one fully resolved mapping.
 
 A run config (YAML)::
 
-    scenario: circle          # built-in waypoint set (circle | line | semicircle) ...
+    scenario: circle          # built-in waypoint set (circle | line | semicircle | square) ...
     waypoints: [...]          # ... or the waypoints themselves (see `flatfloor plan`)
     floor: default            # flat | default | path/to/map.png
     seed: 0
-    platform: default         # or a path to a platform YAML
+    platform: default         # a shipped name (freeflyer, hex12, nowheel8) or a platform YAML path
     plant: {dt: 0.001, backend: native}     # backend: native | mujoco
     sensors: {rate_hz: 100, sigma_position: 0.001, ...}
     planner: {name: collocation, knots_per_segment: 21, R: 1.0}
     controller: {name: tvlqr, ...}          # from the preset unless given
-    allocator: {name: pairs}
+    allocator: {name: auto}                 # pairs or bounded, from the thruster layout
     modulator: {name: sigma_delta, ...}
     observer: {name: kalman, ...}
 """
