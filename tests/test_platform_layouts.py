@@ -243,3 +243,31 @@ def test_only_the_esa_platform_is_compared_with_table_2():
     heavier["mass"] = 230.0
     assert paper_case({"scenario": "circle", "platform": heavier}) is None
     assert "none of the paper's cases" in no_paper_case_reason({"scenario": "square", "floor": "default"})
+
+
+# ---------------------------------------------------------------------- floor push for the platform
+def _push_figures(text: str) -> list[float]:
+    line = next(s for s in text.splitlines() if s.startswith("push along the generator's circle"))
+    return [float(v) for v in re.findall(r"(?:rms|max) ([0-9.e+-]+) N\b", line)]
+
+
+def test_floor_info_quotes_the_push_for_the_platform_given(capsys, tmp_path):
+    from flatfloor.cli import main as cli_main
+
+    assert cli_main(["floor", "info"]) == 0
+    esa_text = capsys.readouterr().out
+    assert "(221.67 kg)" in esa_text
+    esa = _push_figures(esa_text)
+    assert esa[0] == pytest.approx(0.553, abs=0.002)  # the map generator's own figure for this platform
+    half = ESA.to_dict()
+    half["mass"] = ESA.mass / 2
+    path = tmp_path / "half.yaml"
+    path.write_text(yaml.safe_dump(half))
+    assert cli_main(["floor", "info", "--platform", str(path)]) == 0
+    half_text = capsys.readouterr().out
+    assert "(110.835 kg)" in half_text and "push_rms_N" not in half_text
+    np.testing.assert_allclose(_push_figures(half_text), np.array(esa) / 2, rtol=0.01)  # m g |slope|
+    assert cli_main(["floor", "info", "--platform", "freeflyer"]) == 0
+    assert "(12 kg)" in capsys.readouterr().out
+    assert cli_main(["floor", "info", "--platform", "nope"]) == 2
+    assert "not a shipped platform" in capsys.readouterr().err
