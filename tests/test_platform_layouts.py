@@ -17,7 +17,7 @@ from flatfloor.control.allocation import (
     auto_allocator,
     find_counter_facing_pairs,
 )
-from flatfloor.control.tvlqr import TVLQRController, discretize_zoh
+from flatfloor.control.tvlqr import TVLQRConfig, TVLQRController, discretize_zoh
 from flatfloor.control.weights import Tolerances, bryson_weights
 from flatfloor.control.wrench_sigma_delta import WrenchSigmaDeltaModulator
 from flatfloor.core.interfaces import BuildContext
@@ -94,11 +94,16 @@ def test_torque_of_one_sign_needs_the_wheel():
 
 # ---------------------------------------------------------------------- Bryson weights
 def test_bryson_weights_reproduce_the_esa_tuning_up_to_scale():
-    q, r = bryson_weights(ESA, Tolerances(0.08165, 0.1414, 2.236, 0.6325, 1.592, 0.00207))
+    from flatfloor.experiments import resolve_config
+
+    options = {k: v for k, v in resolve_config("circle")["controller"].items() if k.endswith(("_tolerance", "_cost"))}
+    tol = Tolerances(**{k.removesuffix("_tolerance"): v for k, v in options.items()})
+    q, r = bryson_weights(ESA, tol)
     tuned_q = np.array([15000.0, 15000.0, 5000.0, 20.0, 20.0, 250.0, 0.01])
     tuned_r = np.array([0.1] + [1.0] * 8)
-    np.testing.assert_allclose(q / tuned_q, 0.01, rtol=2e-3)
-    np.testing.assert_allclose(r / tuned_r, 0.01, rtol=2e-3)
+    np.testing.assert_allclose(q / tuned_q, 0.01, rtol=2e-6)
+    np.testing.assert_allclose(r / tuned_r, 0.01, rtol=2e-6)
+    assert TVLQRConfig().position_tolerance == tol.position  # the class default is the preset's
 
 
 def test_bryson_weights_follow_each_thrusters_own_limit():
@@ -120,9 +125,10 @@ def test_bad_tolerance_is_refused_by_option_name():
 
 def test_explicit_weights_equal_to_the_bryson_ones_give_the_same_gains():
     p = Platform.load("freeflyer")
-    q, r = bryson_weights(p, Tolerances(0.08165, 0.1414, 2.236, 0.6325, 1.592, 0.00207))
+    q, r = bryson_weights(p, Tolerances(0.08, 0.14, 2.2, 0.63, 1.6, 0.002))
     traj = _hold_trajectory(p)
-    bryson = TVLQRController(_ctx(p), rate_hz=50.0)
+    bryson = TVLQRController(_ctx(p), rate_hz=50.0, position_tolerance=0.08, angle_tolerance=0.14,
+                             velocity_tolerance=2.2, rate_tolerance=0.63, wheel_speed_tolerance=1.6, wheel_cost=0.002)
     explicit = TVLQRController(_ctx(p), rate_hz=50.0, Q=list(100 * q), R=list(100 * r))  # scale is irrelevant
     bryson.reset(traj)
     explicit.reset(traj)

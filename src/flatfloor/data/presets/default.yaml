@@ -14,14 +14,15 @@ controller:
   name: tvlqr
   rate_hz: 50
   # Bryson's rule: the error worth one thruster's full thrust. Q_i = 1/tol_i^2,
-  # R_j = 1/f_max_j^2 per thruster; on the ESA platform these are the weights of
-  # docs/tuning.md (Q = [15000, 15000, 5000, 20, 20, 250, 0.01], R = [0.1, 1 x 8]) up to scale.
-  position_tolerance: 0.08165   # m
-  angle_tolerance: 0.1414       # rad (8.1 deg)
-  velocity_tolerance: 2.236     # m/s
-  rate_tolerance: 0.6325        # rad/s
-  wheel_speed_tolerance: 1.592  # fraction of the wheel's speed limit
-  wheel_cost: 0.00207           # full wheel torque vs one thruster's full thrust (no gas)
+  # R_j = 1/f_max_j^2 per thruster (control/weights.py). On the ESA platform these are
+  # the weights of docs/tuning.md, Q = [15000, 15000, 5000, 20, 20, 250, 0.01] and
+  # R = [0.1, 1 x 8], divided by 100 (same gains): hence the digits.
+  position_tolerance: 0.08164966    # m      (1/sqrt(150))
+  angle_tolerance: 0.1414214        # rad    (1/sqrt(50), 8.1 deg)
+  velocity_tolerance: 2.236068      # m/s    (sqrt(5))
+  rate_tolerance: 0.6324555         # rad/s  (1/sqrt(2.5))
+  wheel_speed_tolerance: 1.592357   # fraction of the wheel's speed limit (100 rad/s on ESA's 62.8)
+  wheel_cost: 0.0020736             # full wheel torque vs one thruster's full thrust (1.44^2 / 1000)
   disturbance_feedforward: true
 allocator:
   name: auto
