@@ -33,7 +33,7 @@ def test_presets_and_overrides_merge_in_order():
     assert config["planner"]["knots_per_segment"] == 21
     default = _short()
     # The resolved config is complete: each section holds every option of its class.
-    assert default["allocator"] == {"name": "pairs", "speed_margin": 0.9}
+    assert default["allocator"]["name"] == "auto" and "speed_margin" in default["allocator"]
     assert default["plant"]["dt"] == 0.001 and default["sensors"]["rate_hz"] == 100.0
     # A component section naming another class replaces the preset's options.
     changed = resolve_config(dict(SHORT), overrides={"observer": {"name": "raw"}})

@@ -66,6 +66,8 @@ BUILTINS: dict[str, dict[str, str]] = {
         "clip": "flatfloor.control.allocation:ClipAllocator",
         "pairs": "flatfloor.control.allocation:PairAllocator",
         "nnls": "flatfloor.control.allocation:NNLSAllocator",
+        "bounded": "flatfloor.control.allocation:BoundedAllocator",
+        "auto": "flatfloor.control.allocation:auto_allocator",
     },
     "modulator": {
         "sigma_delta": "flatfloor.control.sigma_delta:SigmaDeltaModulator",
@@ -81,7 +83,9 @@ BUILTIN_OPTIONS: dict[str, dict[str, str | None]] = {
     "planner": {"collocation": "flatfloor.planning.collocation:CollocationPlanner"},  # its signature after platform
     "controller": {"tvlqr": "flatfloor.control.tvlqr:TVLQRConfig"},
     "allocator": {"clip": None, "pairs": "flatfloor.control.allocation:WheelShareConfig",
-                  "nnls": "flatfloor.control.allocation:WheelShareConfig"},
+                  "nnls": "flatfloor.control.allocation:WheelShareConfig",
+                  "bounded": "flatfloor.control.allocation:BoundedAllocator",  # its signature, then WheelShareConfig
+                  "auto": "flatfloor.control.allocation:WheelShareConfig"},  # what pairs and bounded share
     "modulator": {"sigma_delta": "flatfloor.control.sigma_delta:SigmaDeltaConfig",
                   "wrench_sigma_delta": "flatfloor.control.wrench_sigma_delta:WrenchSigmaDeltaConfig"},
     "observer": {"kalman": "flatfloor.estimation.kalman:KalmanConfig", "raw": None},
@@ -220,7 +224,7 @@ def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate:
         options.pop("rate_hz", None)
     checked = validate_options(model, options, where)
     for key, rule in _BUILD_TIME_RULES.get((kind, name), {}).items():
-        if key in checked:
+        if checked.get(key) is not None:  # None: derived from the platform (e.g. Bryson weights)
             rule(checked[key], f"{kind}.{key}")
     source = BUILTIN_OPTIONS[kind].get(name) if name in BUILTINS[kind] else None
     if source is not None:
