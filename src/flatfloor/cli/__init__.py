@@ -32,8 +32,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+RUN_STATUS_EXIT = {"ok": 0, "diverged": 3, "failsafe": 4, "interrupted": 130}
+"""Exit code of a command that ran a run, by the run's ``status`` (metrics.json)."""
+
+
+def exit_for_status(command: str, metrics: dict, where: str | None = None) -> int:
+    """The exit code for a run's ``metrics['status']``; reports any status but ``ok``
+    (with its reason, and where the partial run was saved) on stderr."""
+    status = metrics.get("status", "ok")
+    code = RUN_STATUS_EXIT.get(status, 1)
+    if code:
+        saved = f"; the partial run is in {where}" if where else ""
+        print(f"flatfloor {command}: run {status}: {metrics.get('status_reason') or 'no reason recorded'}{saved}",
+              file=sys.stderr)
+    return code
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the process exit code (2 for a usage or input error)."""
+    """Entry point; returns the process exit code: 0, 2 for a usage or input error,
+    and for a run that did not end ``ok`` :data:`RUN_STATUS_EXIT` (3 diverged, 4
+    fail-safe, 130 interrupted)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

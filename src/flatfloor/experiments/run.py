@@ -8,6 +8,7 @@ same run, bit for bit.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +17,8 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.io.runfolder import write_metrics, write_run
+from flatfloor.io.bagoptions import BagOptions
+from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_metrics, write_run
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
 from flatfloor.planning.protocol import Plan
@@ -24,12 +26,13 @@ from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
 from flatfloor.sim.plant import Plant, PlantConfig
 from flatfloor.sim.sensors import SensorConfig, Sensors
 from flatfloor.system.executor import LoopResult, run_closed_loop
+from flatfloor.system.guards import DivergenceGuard, GuardConfig, check_limits
 from flatfloor.system.metrics import actuation_metrics, tracking_errors
 from flatfloor.system.registry import build_component
 
 __all__ = [
     "RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "run_metrics",
-    "run_folder_config", "PLANT_BACKENDS",
+    "run_folder_config", "preflight", "PLANT_BACKENDS",
 ]
 
 PLANT_BACKENDS = ("native", "mujoco")
@@ -104,7 +107,7 @@ def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, du
         "plan_s": None,
         "controller_setup_s": None,
         "wall_s": wall_s,
-        "real_time_factor": duration_s / wall_s if wall_s > 0 else float("inf"),
+        "real_time_factor": duration_s / wall_s if wall_s > 0 else None,
         "seed": int(config.get("seed", 0)),
         "preset": config.get("preset"),
         "scenario": config.get("scenario"),
@@ -132,16 +135,34 @@ def plan_waypoints(setup: Setup, progress: Callable | None = None) -> tuple[Plan
     return plan, time.perf_counter() - start
 
 
+def preflight(setup: Setup, out: str | Path | None = None, *, overwrite: bool = False) -> None:
+    """Checks made before any planning: the run folder can be written (``out``) and
+    the run is within the limits of ``guards`` (duration, memory)."""
+    if out is not None:
+        check_out_path(out, overwrite=overwrite)
+    guards = GuardConfig.from_config(setup.config)
+    BagOptions.from_config(setup.config)
+    controller_hz = float((setup.config.get("controller") or {}).get("rate_hz", 10.0))
+    check_limits(guards, setup.waypoints.tf - setup.waypoints.t0, setup.sensor_config.rate_hz, controller_hz)
+
+
 def run_experiment(
     config: dict,
     out: str | Path | None = None,
     *,
     plan: Plan | None = None,
+    plan_s: float | None = None,
     plan_progress: Callable | None = None,
     progress: Callable[[float, float], None] | None = None,
     figures: bool = True,
+    overwrite: bool = False,
 ) -> RunResult:
     """Plan (unless ``plan`` is given), track, and write the run folder ``out``.
+
+    The folder is written atomically (:func:`flatfloor.io.runfolder.staged_run`),
+    also when the run ends early: ``metrics['status']`` says how it ended (``ok``,
+    ``diverged``, ``interrupted``; see :data:`flatfloor.system.guards.RUN_STATUSES`)
+    and ``metrics['status_reason']`` why.
 
     Parameters
     ----------
@@ -150,14 +171,18 @@ def run_experiment(
     out : path or None
         Run folder to write; None keeps everything in memory.
     plan : Plan, optional
-        A plan made earlier for the same waypoints (its time is then reported as 0).
+        A plan made earlier for the same waypoints, with its wall time ``plan_s``
+        (default 0).
     plan_progress, progress : callables, optional
         Progress of planning ``(i, n, segment)`` and of tracking ``(sim_s, total_s)``.
     figures : bool
         Draw the figures into ``out/figures``.
+    overwrite : bool
+        Replace an existing non-empty ``out`` whole (else it is refused).
     """
+    started_ns = time.time_ns()
     setup = build_setup(config)
-    plan_s = 0.0
+    preflight(setup, out, overwrite=overwrite)
     if plan is None:
         plan, plan_s = plan_waypoints(setup, plan_progress)
     trajectory = plan.trajectory
@@ -173,29 +198,38 @@ def run_experiment(
     rng = np.random.default_rng(int(config.get("seed", 0)))
     sensors = Sensors(setup.sensor_config, rng)
     plant = make_plant(setup, rng)
+    guard = DivergenceGuard(GuardConfig.from_config(config), trajectory, 1.0 / setup.sensor_config.rate_hz,
+                            setup.floor.floor_area)
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory,
-                           allocator=allocator, progress=progress)
+                           allocator=allocator, progress=progress, guard=guard)
     s = loop.series
     metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s)
-    metrics.update(plan_s=plan_s, controller_setup_s=controller_s, plan_cost=plan.total_cost)
+    metrics.update(plan_s=plan_s or 0.0, controller_setup_s=controller_s, plan_cost=plan.total_cost,
+                   status=loop.status, status_reason=loop.reason, started_unix_ns=started_ns)
     path = None
     if out is not None:
         path = Path(out)
-        write_run(path, run_folder_config(setup), s, metrics)
-        plan.save(path / "plan.json")
-        try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
-            from flatfloor.ros.bag import write_run_bag
-        except ImportError as exc:
-            import warnings
+        write_run_folder(path, setup, plan, s, metrics, figures=figures, overwrite=overwrite)
+    return RunResult(path, metrics, plan, loop)
 
-            warnings.warn(f"{path}: no ROS 2 bag written, the 'ros' extra is missing ({exc}); "
-                          "pip install flatfloor[ros]", stacklevel=2)
-        else:
-            write_run_bag(path)
-        if figures:
-            from flatfloor.io.runfolder import read_run
+
+def write_run_folder(path: Path, setup: Setup, plan: Plan, series: dict, metrics: dict, *,
+                     figures: bool = True, overwrite: bool = False) -> None:
+    """Write a tracking run's folder atomically: series, config, plan, bag (unless
+    ``bag.enabled`` is false), figures and metrics."""
+    bag = BagOptions.from_config(setup.config)
+    with staged_run(path, overwrite=overwrite) as tmp:
+        write_run(tmp, run_folder_config(setup), series, metrics)
+        plan.save(tmp / "plan.json")
+        if bag.enabled and len(series["t"]):
+            try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
+                from flatfloor.ros.bag import write_run_bag
+            except ImportError as exc:
+                warnings.warn(f"{path}: no ROS 2 bag written, the 'ros' extra is missing ({exc}); "
+                              "pip install flatfloor[ros]", stacklevel=3)
+            else:
+                write_run_bag(tmp)
+        if figures and len(series["t"]):
             from flatfloor.viz.figures import plot_run
 
-            plot_run(read_run(path))
-        write_metrics(path, metrics)
-    return RunResult(path, metrics, plan, loop)
+            plot_run(read_run(tmp))

@@ -10,6 +10,16 @@ Layout (``RUN_FORMAT = 1``)::
       plan.json        the planned trajectory, when there is one
       figures/         PNG figures
       bag/             ROS 2 bag (MCAP) of the run, when recorded
+      manifest.json    written last: every file of the run with its size (see below)
+
+Writing is atomic: :func:`staged_run` writes the folder under a hidden temporary
+sibling (``.NAME.partial-*``) and renames it into place only when everything is
+written, with ``manifest.json`` last; an existing non-empty folder is refused unless
+``overwrite`` (then it is replaced whole: nothing of the old run survives).
+:func:`read_run` refuses a folder without a manifest, or whose files are missing or
+differ in size from it (a truncated or interrupted write, a file of another run), so
+``plot``, ``report`` and ``render`` never read half a run. Outputs made later from the
+folder (figures, report, video) are added to the manifest by :func:`record_outputs`.
 
 The series in ``timeseries.npz`` (N samples; n thrusters; nu = 1 + n):
 
@@ -31,6 +41,14 @@ floor_wrench   (N, 3)      floor force x, y (N) and torque (N m), world frame
 from __future__ import annotations
 
 import json
+import math
+import os
+import shutil
+import tempfile
+import zipfile
+import zlib
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,14 +59,21 @@ import yaml
 from flatfloor import __version__
 from flatfloor.core.errors import ConfigError
 
-__all__ = ["RUN_FORMAT", "REQUIRED_SERIES", "RunFolder", "write_run", "read_run"]
+__all__ = [
+    "RUN_FORMAT", "REQUIRED_SERIES", "MANIFEST", "RunFolder", "RunFolderError", "check_out_path", "staged_run",
+    "write_run", "write_run_files", "write_metrics", "read_run", "record_outputs", "dumps_json",
+]
 
 RUN_FORMAT = 1
 REQUIRED_SERIES = ("t", "x_true", "y_meas", "valves", "tau", "floor_wrench")
+MANIFEST = "manifest.json"
+_CORE_FILES = ("config.yaml", "timeseries.npz", "metrics.json")
+_STAGING: set[Path] = set()
+"""Staging folders this process is writing (read_run accepts them before the manifest)."""
 
 
 class RunFolderError(ConfigError):
-    """A run folder is incomplete, damaged or from another format version."""
+    """A run folder is incomplete, damaged, mixed or from another format version."""
 
 
 @dataclass
@@ -82,8 +107,95 @@ def _to_builtin(value: Any) -> Any:
     return value
 
 
-def write_run(path: str | Path, config: dict, series: dict[str, np.ndarray], metrics: dict | None = None) -> Path:
-    """Write a run folder (creating it); returns its path. ``config`` gets the version keys."""
+def _finite_or_null(value: Any, key: str, bad: list[str]) -> Any:
+    """``value`` with non-finite floats replaced by None; their keys appended to ``bad``."""
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v, f"{key}.{k}" if key else k, bad) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite_or_null(v, f"{key}[{i}]", bad) for i, v in enumerate(value)]
+    if isinstance(value, float) and not math.isfinite(value):
+        bad.append(key)
+        return None
+    return value
+
+
+def dumps_json(data: Any) -> str:
+    """Strict JSON (no NaN or Infinity tokens) of ``data``, numpy values included; a
+    non-finite float is refused with its key (use :func:`write_metrics` for metrics,
+    which records such values as null)."""
+    bad: list[str] = []
+    clean = _finite_or_null(_to_builtin(data), "", bad)
+    if bad:
+        raise ValueError(f"not finite, cannot be written as JSON: {bad}")
+    return json.dumps(clean, indent=2, allow_nan=False) + "\n"
+
+
+def check_out_path(path: str | Path, *, overwrite: bool = False, what: str = "--out") -> Path:
+    """Check that a run folder can be written at ``path`` before any work is done:
+    not a file, its parent an existing writable directory, and not an existing
+    non-empty folder unless ``overwrite``. Returns the path."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise RunFolderError(f"{what} {path}: is a file, not a folder; choose a folder path")
+    parent = path.absolute().parent
+    if not parent.is_dir():
+        raise RunFolderError(f"{what} {path}: the parent folder {parent} does not exist; create it first")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise RunFolderError(f"{what} {path}: the parent folder {parent} is not writable; choose another place")
+    if path.is_dir() and any(path.iterdir()) and not overwrite:
+        raise RunFolderError(
+            f"{what} {path}: exists and is not empty; choose a new folder, or pass --overwrite to replace it whole"
+        )
+    return path
+
+
+def _file_sizes(root: Path) -> dict[str, int]:
+    return {p.relative_to(root).as_posix(): p.stat().st_size for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def _write_manifest(root: Path, files: dict[str, int]) -> None:
+    files = {k: v for k, v in files.items() if k != MANIFEST}
+    data = {"run_format": RUN_FORMAT, "flatfloor_version": __version__, "state": "complete", "files": files}
+    tmp = root / f".{MANIFEST}.tmp"
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, root / MANIFEST)
+
+
+@contextmanager
+def staged_run(path: str | Path, *, overwrite: bool = False) -> Iterator[Path]:
+    """Write a run folder atomically: yields a temporary sibling folder to write into;
+    on a clean exit the manifest is written and the folder renamed to ``path``
+    (replacing an old one whole if ``overwrite``); on an exception (Ctrl-C included)
+    the temporary folder is removed and ``path`` is left as it was."""
+    path = check_out_path(path, overwrite=overwrite)
+    parent = path.absolute().parent
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.partial-", dir=parent))
+    _STAGING.add(tmp.resolve())
+    try:
+        yield tmp
+        _write_manifest(tmp, _file_sizes(tmp))
+        old = None
+        if path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=parent))
+            os.replace(path, old / "run")
+        os.replace(tmp, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    finally:
+        _STAGING.discard(tmp.resolve())
+
+
+def _is_staging(path: Path) -> bool:
+    return path.resolve() in _STAGING
+
+
+def write_run_files(path: str | Path, config: dict, series: dict[str, np.ndarray], metrics: dict | None = None) -> Path:
+    """Write a run's config, series and metrics into the folder ``path`` as it is (no
+    manifest, no rename): for a folder being staged by :func:`staged_run` (possibly by
+    another process, e.g. the simulator node)."""
     path = Path(path)
     missing = [k for k in REQUIRED_SERIES if k not in series]
     if missing:
@@ -101,19 +213,101 @@ def write_run(path: str | Path, config: dict, series: dict[str, np.ndarray], met
     return path
 
 
+def write_run(
+    path: str | Path, config: dict, series: dict[str, np.ndarray], metrics: dict | None = None, *,
+    overwrite: bool = False,
+) -> Path:
+    """Write a complete run folder (atomically, see :func:`staged_run`; into the folder
+    itself when it is being staged); returns its path. ``config`` gets the version keys."""
+    path = Path(path)
+    if _is_staging(path):
+        return write_run_files(path, config, series, metrics)
+    with staged_run(path, overwrite=overwrite) as tmp:
+        write_run_files(tmp, config, series, metrics)
+    return path
+
+
 def write_metrics(path: str | Path, metrics: dict) -> None:
-    """(Re)write ``metrics.json`` of a run folder."""
-    Path(path, "metrics.json").write_text(json.dumps(_to_builtin(metrics), indent=2) + "\n")
+    """(Re)write ``metrics.json`` of a run folder as strict JSON: a non-finite value is
+    written as null and its key listed under ``non_finite`` (with ``status_reason``
+    saying so). In a complete folder the manifest is updated."""
+    bad: list[str] = []
+    clean = _finite_or_null(_to_builtin(metrics), "", bad)
+    if bad:
+        clean["non_finite"] = bad
+        note = f"metrics {bad} were not finite (written as null)"
+        clean["status_reason"] = f"{clean['status_reason']}; {note}" if clean.get("status_reason") else note
+    target = Path(path, "metrics.json")
+    tmp = target.with_name(".metrics.json.tmp")
+    tmp.write_text(json.dumps(clean, indent=2, allow_nan=False) + "\n")
+    os.replace(tmp, target)
+    record_outputs(path, [target])
+
+
+def record_outputs(run_dir: str | Path, paths: Iterable[str | Path]) -> None:
+    """Add (or update) files written into a complete run folder after it was made
+    (figures, report, video) to its manifest; a no-op for a folder being staged or
+    for files outside the folder."""
+    root = Path(run_dir)
+    manifest = root / MANIFEST
+    if not manifest.is_file():
+        return
+    data = json.loads(manifest.read_text())
+    files = data.get("files", {})
+    for p in paths:
+        p = Path(p)
+        try:
+            rel = p.resolve().relative_to(root.resolve()).as_posix()
+        except ValueError:
+            continue
+        if p.is_file():
+            files[rel] = p.stat().st_size
+    _write_manifest(root, files)
+
+
+def _check_manifest(path: Path) -> None:
+    """Refuse a folder whose manifest is missing or whose files do not match it."""
+    manifest = path / MANIFEST
+    if not manifest.is_file():
+        raise RunFolderError(
+            f"run folder {path}: {MANIFEST} is missing, so the run was not written to the end (interrupted, or by "
+            "an older flatfloor); run it again"
+        )
+    try:
+        files = json.loads(manifest.read_text())["files"]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise RunFolderError(f"run folder {path}: {MANIFEST} is damaged ({exc}); run it again") from exc
+    for rel, size in files.items():
+        p = path / rel
+        if not p.is_file():
+            raise RunFolderError(f"run folder {path}: {rel} is listed in {MANIFEST} but missing; run it again")
+        if p.stat().st_size != size:
+            raise RunFolderError(
+                f"run folder {path}: {rel} is {p.stat().st_size} bytes, {MANIFEST} says {size} (truncated, or a "
+                "file of another run); run it again with --overwrite"
+            )
+    bag = path / "bag"
+    if bag.is_dir():
+        extra = sorted(p.relative_to(path).as_posix() for p in bag.rglob("*")
+                       if p.is_file() and p.relative_to(path).as_posix() not in files)
+        if extra:
+            raise RunFolderError(
+                f"run folder {path}: {extra} are not part of this run ({MANIFEST}); a mixed folder: remove them, "
+                "or run it again with --overwrite"
+            )
 
 
 def read_run(path: str | Path) -> RunFolder:
-    """Load a run folder; a clear error if it is incomplete or from another format."""
+    """Load a complete run folder; a clear error if it is incomplete, damaged, mixed or
+    from another format."""
     path = Path(path)
     if not path.is_dir():
         raise RunFolderError(f"run folder {path}: not a directory; pass the --out folder of 'flatfloor run' or 'simulate'")
-    for name in ("config.yaml", "timeseries.npz", "metrics.json"):
+    for name in _CORE_FILES:
         if not (path / name).is_file():
             raise RunFolderError(f"run folder {path}: {name} is missing; the run is incomplete, run it again")
+    if not _is_staging(path):
+        _check_manifest(path)
     try:
         config = yaml.safe_load((path / "config.yaml").read_text()) or {}
     except yaml.YAMLError as exc:
@@ -127,8 +321,9 @@ def read_run(path: str | Path) -> RunFolder:
     try:
         with np.load(path / "timeseries.npz") as data:
             series = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as exc:
-        raise RunFolderError(f"run folder {path}: timeseries.npz cannot be read ({exc}); re-run it") from exc
+    except (OSError, ValueError, EOFError, zlib.error, zipfile.BadZipFile) as exc:
+        raise RunFolderError(f"run folder {path}: timeseries.npz cannot be read ({type(exc).__name__}: {exc}); "
+                             "re-run it") from exc
     missing = [k for k in REQUIRED_SERIES if k not in series]
     if missing:
         raise RunFolderError(f"run folder {path}: timeseries.npz lacks {missing}; re-run it with this version")

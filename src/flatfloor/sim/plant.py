@@ -27,7 +27,7 @@ from typing import Protocol
 import numba
 import numpy as np
 
-from flatfloor.core.errors import ConfigError
+from flatfloor.core.errors import ConfigError, OutOfMapError
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX
 from flatfloor.model.floor import Floor, floor_wrench_at
@@ -360,6 +360,7 @@ class Plant(PlantReadouts):
     def _integrate(self, cmd: np.ndarray, tau: float, n_steps: int) -> None:
         """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` applied."""
         p = self.true_platform
+        x_before, t_before = self._x.copy(), self.time
         if self.config.thrust_noise > 0:  # factors for pulses that start during this call
             self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(p.n_thrusters)
         fw = _advance_kernel(
@@ -372,6 +373,12 @@ class Plant(PlantReadouts):
         )
         self._tick += n_steps
         self._floor_wrench = np.array(fw)
+        if not np.all(np.isfinite(self._x)) and not self.floor.is_flat:  # the kernel's floor read-out is NaN off the map
+            raise OutOfMapError(
+                f"an air bearing left the floor map {self.floor.name} between t = {t_before:.3f} s and "
+                f"t = {self.time:.3f} s, from (x = {x_before[0]:.3f} m, y = {x_before[1]:.3f} m, "
+                f"theta = {x_before[2]:.3f} rad); keep the plan on the map or use a larger map"
+            )
         if not np.all(np.isfinite(self._x)):
             raise FloatingPointError(
                 f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {self._x}"

@@ -15,6 +15,8 @@ A run config (YAML)::
     allocator: {name: pairs}
     modulator: {name: sigma_delta, ...}
     observer: {name: kalman, ...}
+    guards: {max_position_error_m: 0.25, ...}   # divergence and size limits (flatfloor.system.guards)
+    bag: {enabled: true, epoch: start}          # the run's ROS 2 bag (flatfloor.io.bagoptions)
 """
 
 from __future__ import annotations
@@ -44,10 +46,10 @@ BASE_CONFIG: dict[str, Any] = {
 
 TOP_LEVEL_KEYS = frozenset(
     {"scenario", "waypoints", "floor", "seed", "platform", "plant", "sensors", "planner", "controller",
-     "allocator", "modulator", "observer", "preset", "description", "case",
+     "allocator", "modulator", "observer", "preset", "description", "case", "guards", "bag",
      "platform_source", "flatfloor_version", "run_format"}
 )
-SECTIONS = ("plant", "sensors", "planner", "controller", "allocator", "modulator", "observer")
+SECTIONS = ("plant", "sensors", "planner", "controller", "allocator", "modulator", "observer", "guards", "bag")
 
 
 def deep_merge(base: dict, override: dict) -> dict:

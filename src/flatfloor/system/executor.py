@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flatfloor.core.errors import ConfigError
+from flatfloor.core.errors import ConfigError, OutOfMapError
 from flatfloor.core.interfaces import Allocator, Controller, Modulator, Observer
 from flatfloor.core.messages import ValveCommand
 from flatfloor.core.signals import NX
@@ -45,6 +45,8 @@ class LoopResult:
     stats: PlantStats
     wall_s: float
     duration_s: float
+    status: str = "ok"
+    reason: str | None = None
 
 
 def period_ticks(rate_hz: float, dt: float, what: str) -> int:
@@ -135,11 +137,15 @@ def run_closed_loop(
     allocator: Allocator | None = None,
     duration: float | None = None,
     progress: ProgressCallback | None = None,
+    guard=None,
 ) -> LoopResult:
     """Track ``trajectory`` from its first state; returns the logged run.
 
     The controller must already be reset on the trajectory (its offline work is timed
-    by the caller). ``duration`` defaults to the trajectory's.
+    by the caller). ``duration`` defaults to the trajectory's. ``guard``
+    (:class:`~flatfloor.system.guards.DivergenceGuard`) checks each logged sample; a
+    guard's stop, the platform leaving the map and Ctrl-C end the run early with the
+    samples so far and a status (``diverged``, ``interrupted``).
     """
     dt = plant.dt
     t0 = trajectory.t0
@@ -173,38 +179,47 @@ def run_closed_loop(
 
     wall0 = _time.perf_counter()
     tick = 0
-    while tick <= n_total:
-        t = t0 + tick * dt
-        if tick > 0 and schedule.measures(tick):
-            meas = sensors.measure(t, x_true)
-            est = observer.update(meas)
-        if schedule.controls(tick):
-            u = controller.command(t, est)
-            if allocator is not None:
-                u = allocator.allocate(u, est)
-        if schedule.modulates(tick):
-            command = modulator.modulate(t, u)
-        if schedule.measures(tick):
-            log_t[row] = t
-            log_x[row] = x_true
-            log_y[row] = meas.y
-            log_est[row] = est.x
-            log_d[row] = est.disturbance
-            log_u[row] = u
-            log_valves[row] = command.valves
-            log_tau[row] = command.tau
-            log_floor[row] = plant.floor_wrench
-            row += 1
-        if tick == n_total:
-            break
-        nxt = schedule.next_tick(tick)
-        steps = nxt - tick
-        x_true = plant.advance(command.valves, command.tau, steps)
-        est = observer.predict(steps * dt, command)
-        tick = nxt
-        if progress is not None and tick >= next_report:
-            progress(tick * dt, n_total * dt)
-            next_report = tick + report_every
+    status, reason = "ok", None
+    try:
+        while tick <= n_total:
+            t = t0 + tick * dt
+            if tick > 0 and schedule.measures(tick):
+                meas = sensors.measure(t, x_true)
+                est = observer.update(meas)
+            if schedule.controls(tick):
+                u = controller.command(t, est)
+                if allocator is not None:
+                    u = allocator.allocate(u, est)
+            if schedule.modulates(tick):
+                command = modulator.modulate(t, u)
+            if schedule.measures(tick):
+                log_t[row] = t
+                log_x[row] = x_true
+                log_y[row] = meas.y
+                log_est[row] = est.x
+                log_d[row] = est.disturbance
+                log_u[row] = u
+                log_valves[row] = command.valves
+                log_tau[row] = command.tau
+                log_floor[row] = plant.floor_wrench
+                row += 1
+                if guard is not None and (reason := guard.check(t, x_true)) is not None:
+                    status = "diverged"
+                    break
+            if tick == n_total:
+                break
+            nxt = schedule.next_tick(tick)
+            steps = nxt - tick
+            x_true = plant.advance(command.valves, command.tau, steps)
+            est = observer.predict(steps * dt, command)
+            tick = nxt
+            if progress is not None and tick >= next_report:
+                progress(tick * dt, n_total * dt)
+                next_report = tick + report_every
+    except KeyboardInterrupt:
+        status, reason = "interrupted", f"interrupted (Ctrl-C) at t = {t0 + tick * dt:.3f} s"
+    except OutOfMapError as exc:
+        status, reason = "diverged", str(exc)
     wall = _time.perf_counter() - wall0
     log_t = log_t[:row]
     series = {
@@ -219,6 +234,6 @@ def run_closed_loop(
         "tau": log_tau[:row],
         "floor_wrench": log_floor[:row],
     }
-    if progress is not None:
+    if progress is not None and status == "ok":
         progress(n_total * dt, n_total * dt)
-    return LoopResult(series, plant.stats, wall, n_total * dt)
+    return LoopResult(series, plant.stats, wall, tick * dt, status, reason)

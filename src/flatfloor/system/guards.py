@@ -1,0 +1,153 @@
+"""Guards of a run: limits checked before the work starts, and divergence checked
+while the loop runs, so that a run never comes back wrong looking right.
+
+Config section ``guards`` (every key optional)::
+
+    guards:
+      max_position_error_m: 0.25   # stop when |(x, y) - (x, y)_ref| exceeds this (m)
+      max_heading_error_deg: 90    # ... or the *unwrapped* heading error exceeds this (deg)
+      on_floor: true               # ... or the platform's centre leaves the floor area
+      max_duration_s: 3600         # refuse longer runs before planning (s)
+      max_memory_mb: 2000          # refuse runs whose arrays would need more (MB)
+
+A run stopped by a guard keeps its samples up to the stop and gets status
+``diverged`` (see :data:`RUN_STATUSES`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.options import make_config
+
+__all__ = ["RUN_STATUSES", "GuardConfig", "DivergenceGuard", "check_limits", "estimated_memory_mb"]
+
+RUN_STATUSES = ("ok", "diverged", "failsafe", "interrupted")
+"""``metrics.json`` ``status``: ``ok`` (ran to the end within the guards), ``diverged``
+(a guard stopped it, or the platform left the map), ``failsafe`` (a run over nodes whose
+simulator closed the valves for lack of commands), ``interrupted`` (Ctrl-C)."""
+
+_REF_BLOCK = 1024
+"""Samples of the reference evaluated at a time (bounded memory, vectorised)."""
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    """The ``guards`` section of a run config (see the module docstring).
+
+    Attributes
+    ----------
+    max_position_error_m : float
+        Largest tolerated position error (m), > 0.
+    max_heading_error_deg : float
+        Largest tolerated unwrapped heading error (deg), > 0.
+    on_floor : bool
+        Stop when the platform's centre leaves the floor area.
+    max_duration_s : float
+        Longest run accepted (s), > 0.
+    max_memory_mb : float
+        Largest estimated memory of the run's arrays (MB), > 0.
+    """
+
+    max_position_error_m: float = 0.25
+    max_heading_error_deg: float = 90.0
+    on_floor: bool = True
+    max_duration_s: float = 3600.0
+    max_memory_mb: float = 2000.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_position_error_m", "max_heading_error_deg", "max_duration_s", "max_memory_mb"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise ConfigError(f"guards.{name} must be a positive number, got {value!r}")
+        if not isinstance(self.on_floor, bool):
+            raise ConfigError(f"guards.on_floor must be true or false, got {self.on_floor!r}")
+
+    @classmethod
+    def from_config(cls, config: dict) -> GuardConfig:
+        """The guards of a resolved run config (defaults where not given)."""
+        section = config.get("guards") or {}
+        if not isinstance(section, dict):
+            raise ConfigError(f"guards must be a mapping of options, got {section!r}")
+        return make_config(cls, section, "guards")
+
+
+def estimated_memory_mb(duration_s: float, sample_hz: float, controller_hz: float) -> float:
+    """Peak memory (MB) of a run's arrays: the logged series (about 60 floats per
+    sample) and the controller's set-up along the plan (about 1000 floats per
+    controller step: Jacobians, discretisation blocks, gains)."""
+    return (duration_s * sample_hz * 60 * 8 + duration_s * controller_hz * 1000 * 8) / 1e6
+
+
+def check_limits(guards: GuardConfig, duration_s: float, sample_hz: float, controller_hz: float) -> None:
+    """Refuse a run longer than ``guards.max_duration_s`` or whose arrays would need
+    more than ``guards.max_memory_mb``, naming the key that raises the limit."""
+    if not math.isfinite(duration_s) or duration_s > guards.max_duration_s:
+        raise ConfigError(
+            f"the run lasts {duration_s:g} s (last waypoint time), over guards.max_duration_s = "
+            f"{guards.max_duration_s:g} s; check the waypoint times, or raise the limit with "
+            f"--set guards.max_duration_s={max(duration_s, 0) * 1.01:.6g}"
+        )
+    need = estimated_memory_mb(duration_s, sample_hz, controller_hz)
+    if need > guards.max_memory_mb:
+        raise ConfigError(
+            f"the run would need about {need:.0f} MB ({duration_s:g} s at {sample_hz:g} Hz samples, "
+            f"{controller_hz:g} Hz controller), over guards.max_memory_mb = {guards.max_memory_mb:g}; "
+            f"shorten it, or raise the limit with --set guards.max_memory_mb={need * 1.1:.0f}"
+        )
+
+
+class DivergenceGuard:
+    """Checks each logged sample of a run against its reference.
+
+    Parameters
+    ----------
+    config : GuardConfig
+    trajectory : Trajectory
+        The plan tracked (``state_at``, ``t0``, ``tf``).
+    sample_dt : float
+        Time between logged samples (s), starting at ``trajectory.t0``.
+    floor_area : (xmin, xmax, ymin, ymax) or None
+        The usable floor (m); None: not checked.
+    """
+
+    def __init__(self, config: GuardConfig, trajectory, sample_dt: float,
+                 floor_area: tuple[float, float, float, float] | None) -> None:
+        self.config = config
+        self._trajectory = trajectory
+        self._dt = float(sample_dt)
+        self._area = floor_area if config.on_floor else None
+        self._max_heading = math.radians(config.max_heading_error_deg)
+        self._first = 0
+        self._ref = np.empty((0, 7))
+
+    def _reference(self, k: int) -> np.ndarray:
+        if not self._first <= k < self._first + len(self._ref):
+            tr = self._trajectory
+            times = tr.t0 + self._dt * np.arange(k, k + _REF_BLOCK)
+            self._ref = tr.state_at(np.clip(times, tr.t0, tr.tf))
+            self._first = k
+        return self._ref[k - self._first]
+
+    def check(self, t: float, x: np.ndarray) -> str | None:
+        """None while the sample at time ``t`` (s) of true state ``x`` (7,) is within
+        the guards, else the reason (which guard, time, values, the key to change)."""
+        ref = self._reference(int(round((t - self._trajectory.t0) / self._dt)))
+        e_xy = math.hypot(x[0] - ref[0], x[1] - ref[1])
+        if not e_xy <= self.config.max_position_error_m:  # NaN fails too
+            return (f"position error {e_xy:.3g} m at t = {t:.3f} s exceeds guards.max_position_error_m = "
+                    f"{self.config.max_position_error_m:g} m")
+        e_th = abs(x[2] - ref[2])
+        if not e_th <= self._max_heading:
+            return (f"heading error {math.degrees(e_th):.1f} deg (unwrapped) at t = {t:.3f} s exceeds "
+                    f"guards.max_heading_error_deg = {self.config.max_heading_error_deg:g} deg")
+        if self._area is not None:
+            xa, xb, ya, yb = self._area
+            if not (xa <= x[0] <= xb and ya <= x[1] <= yb):
+                return (f"the platform left the floor area x [{xa:g}, {xb:g}] m, y [{ya:g}, {yb:g}] m at "
+                        f"t = {t:.3f} s, at ({x[0]:.3f}, {x[1]:.3f}) m (guards.on_floor)")
+        return None
