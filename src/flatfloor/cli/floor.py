@@ -42,10 +42,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     info.set_defaults(func=_info)
 
 
+def _check_image_output(output: str, dpi: int) -> None:
+    """Refuse an image path whose format matplotlib cannot write, a missing folder or
+    a non-positive ``--dpi``, before any drawing."""
+    from pathlib import Path
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from flatfloor.core.errors import ConfigError
+
+    if dpi < 1:
+        raise ConfigError(f"--dpi {dpi}: expected a positive resolution in dots per inch, e.g. --dpi 120")
+    path = Path(output)
+    formats = sorted(FigureCanvasAgg(Figure()).get_supported_filetypes())
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in formats:
+        raise ConfigError(f"-o {output}: unknown image format {path.suffix or '(no suffix)'!r}; "
+                          f"use one of {', '.join('.' + f for f in formats)}")
+    if not path.absolute().parent.is_dir():
+        raise ConfigError(f"-o {output}: the folder {path.absolute().parent} does not exist; create it first")
+
+
 def _show(args: argparse.Namespace) -> int:
     from flatfloor.model.platform import Platform
     from flatfloor.viz.floor_plot import PAPER_CIRCLE, save_floor_figure
 
+    _check_image_output(args.output, args.dpi)
     floor = Floor.load(args.map)
     path = save_floor_figure(floor, args.output, dpi=args.dpi, full_extent=args.full,
                              circle=PAPER_CIRCLE if args.circle else None, mass=Platform.default().mass)

@@ -19,9 +19,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from flatfloor.core.errors import ConfigError
     from flatfloor.io.runfolder import read_run
     from flatfloor.viz.figures import plot_run
 
+    if args.dpi < 1:
+        raise ConfigError(f"--dpi {args.dpi}: expected a positive resolution in dots per inch, e.g. --dpi 110")
     for path in plot_run(read_run(args.run_dir), dpi=args.dpi):
         print(path)
     return 0

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from flatfloor.core.errors import FlatfloorError
 
@@ -47,6 +48,9 @@ def run(args: argparse.Namespace) -> int:
     from flatfloor.io.runfolder import read_run
 
     run_folder = read_run(args.run_dir)
+    if args.output is not None and not Path(args.output).absolute().parent.is_dir():
+        raise FlatfloorError(f"-o {args.output}: the folder {Path(args.output).absolute().parent} does not exist; "
+                             "create it first")
     options = render.RenderOptions(
         camera=args.camera, speedup=args.speedup, width=args.width, height=args.height, fps=args.fps,
         relief_height=args.relief, t_start=args.start, t_end=args.end, shadows=args.shadows,

@@ -15,16 +15,21 @@ def register(sub) -> None:
     p.add_argument("--out", default="runs/simulate", help="run folder to write (default: runs/simulate)")
     p.add_argument("--floor", default="default", help="flat, default, or a map PNG (default: default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run's generator (default: 0)")
-    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default: 30)")
+    p.add_argument("--duration", type=float, default=30.0, help="simulated seconds, > 0 (default: 30)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing non-empty --out folder whole")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from flatfloor.cli._progress import sim_progress
+    from flatfloor.core.errors import ConfigError
     from flatfloor.experiments.demo import run_demo
 
+    if not args.duration > 0 or args.duration == float("inf"):
+        raise ConfigError(f"--duration {args.duration:g}: expected a positive number of simulated seconds, e.g. 30")
     with sim_progress("simulating", args.duration) as progress:
-        result, m = run_demo(args.out, floor=args.floor, seed=args.seed, duration=args.duration, progress=progress)
+        result, m = run_demo(args.out, floor=args.floor, seed=args.seed, duration=args.duration, progress=progress,
+                           overwrite=args.overwrite)
     fs = m["final_state"]
     print(f"simulated {m['duration_s']:.1f} s in {m['wall_s']:.3f} s wall ({m['real_time_factor']:.0f}x real time)")
     print(f"final pose: x = {fs['x']:.4f} m, y = {fs['y']:.4f} m, theta = {fs['theta']:.4f} rad; "

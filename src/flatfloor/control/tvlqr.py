@@ -32,6 +32,10 @@ from flatfloor.core.signals import NX, X
 
 __all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "discretize_zoh_batch", "riccati_backward"]
 
+_CHUNK = 2048
+"""Controller steps linearised and discretised per batch in :meth:`TVLQRController.reset`:
+bounds the temporaries (~40 kB a step) and lets Ctrl-C through between batches."""
+
 
 @dataclass(frozen=True)
 class TVLQRConfig:
@@ -145,8 +149,11 @@ class TVLQRController:
         steps = int(math.floor(trajectory.duration / period + 1e-9))
         times = trajectory.t0 + period * np.arange(steps + 1)
         x_ref, u_ref = trajectory.sample(times)
-        a, b = self.platform.jacobians_along(x_ref, u_ref)
-        a_d, b_d = discretize_zoh_batch(a, b, period)
+        a_d = np.empty((len(times), NX, NX))
+        b_d = np.empty((len(times), NX, self.platform.nu))
+        for lo in range(0, len(times), _CHUNK):
+            a, b = self.platform.jacobians_along(x_ref[lo:lo + _CHUNK], u_ref[lo:lo + _CHUNK])
+            a_d[lo:lo + _CHUNK], b_d[lo:lo + _CHUNK] = discretize_zoh_batch(a, b, period)
         try:
             p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], self._q, self._r)
         except (np.linalg.LinAlgError, ValueError) as exc:

@@ -3,6 +3,7 @@ wheel, drift on the floor; written as a run folder."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
@@ -10,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from flatfloor.core.signals import STATE_NAMES
-from flatfloor.io.runfolder import write_run
+from flatfloor.core.errors import ConfigError
+from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_run
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
 from flatfloor.sim.plant import Plant, PlantConfig
@@ -32,8 +34,16 @@ def run_demo(
     duration: float = 30.0,
     figures: bool = True,
     progress: Callable[[float, float], None] | None = None,
+    overwrite: bool = False,
 ) -> tuple[LoopResult, dict]:
-    """Run the demo schedule; returns the logged run and its metrics (and writes ``out``)."""
+    """Run the demo schedule for ``duration`` s (> 0); returns the logged run and its
+    metrics, and writes ``out`` atomically (an existing non-empty folder only with
+    ``overwrite``)."""
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not (
+            math.isfinite(duration) and duration > 0):
+        raise ConfigError(f"duration must be a positive number of seconds, got {duration!r}; e.g. --duration 30")
+    if out is not None:
+        check_out_path(out, overwrite=overwrite)
     platform = Platform.default()
     the_floor = Floor.load(floor)
     plant = Plant(platform, the_floor, PlantConfig())
@@ -45,7 +55,7 @@ def run_demo(
     metrics = {
         "duration_s": result.duration_s,
         "wall_s": result.wall_s,
-        "real_time_factor": result.duration_s / result.wall_s,
+        "real_time_factor": result.duration_s / result.wall_s if result.wall_s > 0 else None,
         "final_state": dict(zip(STATE_NAMES, x[-1].tolist())),
         "distance_m": float(np.sum(np.hypot(*np.diff(x[:, :2], axis=0).T))),
         "angular_momentum_start": float(h[0]),
@@ -55,6 +65,8 @@ def run_demo(
         "valve_violations": int(result.stats.valve_violations.sum()),
         "wheel_saturated_s": result.stats.wheel_saturated_s,
         "seed": seed,
+        "status": "ok",
+        "status_reason": None,
     }
     if out is not None:
         config = {
@@ -67,10 +79,10 @@ def run_demo(
             "plant": asdict(plant.config),
             "schedule": [asdict(p) for p in DEMO_SCHEDULE],
         }
-        path = write_run(out, config, result.series, metrics)
-        if figures:
-            from flatfloor.io.runfolder import read_run
-            from flatfloor.viz.figures import plot_run
+        with staged_run(out, overwrite=overwrite) as tmp:
+            write_run(tmp, config, result.series, metrics)
+            if figures:
+                from flatfloor.viz.figures import plot_run
 
-            plot_run(read_run(path))
+                plot_run(read_run(tmp))
     return result, metrics

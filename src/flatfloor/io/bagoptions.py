@@ -50,7 +50,7 @@ class BagOptions:
         section = config.get("bag") or {}
         if not isinstance(section, dict):
             raise ConfigError(f"bag must be a mapping of options (enabled, epoch), got {section!r}")
-        return make_config(cls, section, "bag")
+        return make_config(cls, section, "bag", "key")
 
     def epoch_ns(self, started_unix_ns: int | None) -> int:
         """Bag time (ns) of sim time 0, given the run's wall-clock start (ns since 1970,

@@ -60,7 +60,7 @@ from flatfloor import __version__
 from flatfloor.core.errors import ConfigError
 
 __all__ = [
-    "RUN_FORMAT", "REQUIRED_SERIES", "MANIFEST", "RunFolder", "RunFolderError", "check_out_path", "staged_run",
+    "RUN_FORMAT", "REQUIRED_SERIES", "MANIFEST", "RunFolder", "RunFolderError", "check_out_path", "staged_run", "completing",
     "write_run", "write_run_files", "write_metrics", "read_run", "record_outputs", "dumps_json",
 ]
 
@@ -162,11 +162,13 @@ def _write_manifest(root: Path, files: dict[str, int]) -> None:
 
 
 @contextmanager
-def staged_run(path: str | Path, *, overwrite: bool = False) -> Iterator[Path]:
+def staged_run(path: str | Path, *, overwrite: bool = False, keep_failed: bool = False) -> Iterator[Path]:
     """Write a run folder atomically: yields a temporary sibling folder to write into;
     on a clean exit the manifest is written and the folder renamed to ``path``
-    (replacing an old one whole if ``overwrite``); on an exception (Ctrl-C included)
-    the temporary folder is removed and ``path`` is left as it was."""
+    (replacing an old one whole if ``overwrite``). On an exception (Ctrl-C included)
+    the temporary folder is removed and ``path`` is left as it was; with
+    ``keep_failed`` it is moved to ``path`` without a manifest instead (its logs can be
+    read; :func:`read_run` refuses it)."""
     path = check_out_path(path, overwrite=overwrite)
     parent = path.absolute().parent
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.partial-", dir=parent))
@@ -174,22 +176,46 @@ def staged_run(path: str | Path, *, overwrite: bool = False) -> Iterator[Path]:
     try:
         yield tmp
         _write_manifest(tmp, _file_sizes(tmp))
-        old = None
-        if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=parent))
-            os.replace(path, old / "run")
-        os.replace(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        _move_into_place(tmp, path)
     except BaseException:
+        if keep_failed:
+            _move_into_place(tmp, path)
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
         _STAGING.discard(tmp.resolve())
 
 
+def _move_into_place(tmp: Path, path: Path) -> None:
+    """Rename ``tmp`` to ``path``, replacing (whole) what was there."""
+    old = None
+    if path.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.absolute().parent))
+        os.replace(path, old / "run")
+    os.replace(tmp, path)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
 def _is_staging(path: Path) -> bool:
     return path.resolve() in _STAGING
+
+
+@contextmanager
+def completing(path: str | Path) -> Iterator[Path]:
+    """Finish a run folder that other processes wrote in place (``flatfloor launch``'s
+    nodes): inside, :func:`read_run` accepts it; on a clean exit its manifest is
+    written. A no-op around a folder :func:`staged_run` is writing."""
+    path = Path(path)
+    if _is_staging(path):
+        yield path
+        return
+    _STAGING.add(path.resolve())
+    try:
+        yield path
+        _write_manifest(path, _file_sizes(path))
+    finally:
+        _STAGING.discard(path.resolve())
 
 
 def write_run_files(path: str | Path, config: dict, series: dict[str, np.ndarray], metrics: dict | None = None) -> Path:

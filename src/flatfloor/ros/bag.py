@@ -35,7 +35,7 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.messages import Estimate, Measurement, ValveCommand
 from flatfloor.io.bagoptions import BagOptions
-from flatfloor.io.runfolder import read_run
+from flatfloor.io.runfolder import read_run, record_outputs
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import TOPICS, TopicSpec, resolve_name
 from flatfloor.ros.typestore import typestore
@@ -199,6 +199,7 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
             level = event.get("level", "info")
             bag.write_message("rosout", ns, codec.log_message(ns, level if level in codec.LOG_LEVELS else "info",
                                                               str(event.get("node", "sim")), str(event["message"])))
+    record_outputs(run_dir, sorted((Path(run_dir) / BAG_DIR).iterdir()))
     return Path(run_dir) / BAG_DIR
 
 

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flatfloor.core.errors import FlatfloorError
-from flatfloor.io.runfolder import read_run, write_metrics
+from flatfloor.io.bagoptions import BagOptions
+from flatfloor.io.runfolder import completing, read_run, staged_run, write_metrics
 from flatfloor.ros.bag import BAG_DIR, write_run_bag
 from flatfloor.ros.dds import RosSettings
 from flatfloor.ros.launch import DEFAULT_NODES, EventCallback, Launcher, LaunchSpec, NodeSpec
@@ -61,19 +62,21 @@ def finalize_run(out: str | Path, *, figures: bool = True) -> dict:
     out = Path(out)
     if not (out / "metrics.json").is_file():
         raise NodesRunError(f"{out}: the simulator wrote no metrics.json; see {out / 'nodes' / 'sim.log'}")
-    metrics = json.loads((out / "metrics.json").read_text())
-    for name, keys in (("planner", ("plan_s", "plan_cost")), ("controller", ("controller_setup_s",))):
-        sidecar = out / "nodes" / f"{name}.json"
-        if sidecar.is_file():
-            data = json.loads(sidecar.read_text())
-            metrics.update({k: data[k] for k in keys if k in data})
-    write_metrics(out, metrics)
-    if not (out / BAG_DIR / "metadata.yaml").is_file():
-        write_run_bag(out)
-    if figures:
-        from flatfloor.viz.figures import plot_run
+    with completing(out):
+        metrics = json.loads((out / "metrics.json").read_text())
+        for name, keys in (("planner", ("plan_s", "plan_cost")), ("controller", ("controller_setup_s",))):
+            sidecar = out / "nodes" / f"{name}.json"
+            if sidecar.is_file():
+                data = json.loads(sidecar.read_text())
+                metrics.update({k: data[k] for k in keys if k in data})
+        write_metrics(out, metrics)
+        run = read_run(out)
+        if BagOptions.from_config(run.config).enabled and not (out / BAG_DIR / "metadata.yaml").is_file():
+            write_run_bag(out)
+        if figures:
+            from flatfloor.viz.figures import plot_run
 
-        plot_run(read_run(out))
+            plot_run(run)
     return metrics
 
 
@@ -86,8 +89,12 @@ def run_nodes(
     on_event: EventCallback | None = None,
     figures: bool = True,
     launcher_hook=None,
+    overwrite: bool = False,
 ) -> NodesRunResult:
-    """Run ``config`` (resolved) over ROS 2 nodes into run folder ``out``.
+    """Run ``config`` (resolved) over ROS 2 nodes into run folder ``out``, written
+    atomically (:func:`flatfloor.io.runfolder.staged_run`; a failed run leaves ``out``
+    without a manifest, with the nodes' logs). ``overwrite`` replaces an existing
+    non-empty ``out`` whole.
 
     Parameters
     ----------
@@ -101,17 +108,18 @@ def run_nodes(
         ``hook(launcher)`` called after every node started (tests kill nodes there).
     """
     settings = settings or RosSettings()
-    spec = LaunchSpec(config, nodes or default_nodes(settings.mode), settings, Path(out))
-    launcher = Launcher(spec, on_event=on_event)
-    try:
-        launcher.start()
-        if launcher_hook is not None:
-            launcher_hook(launcher)
-        code = launcher.wait()
-    finally:
-        launcher.stop()
-        launcher.close()
-    if code != 0:
-        raise NodesRunError(f"the simulator exited with code {code}; see {Path(out) / 'nodes' / 'sim.log'}")
-    metrics = finalize_run(out, figures=figures)
+    with staged_run(out, overwrite=overwrite, keep_failed=True) as tmp:
+        spec = LaunchSpec(config, nodes or default_nodes(settings.mode), settings, tmp)
+        launcher = Launcher(spec, on_event=on_event)
+        try:
+            launcher.start()
+            if launcher_hook is not None:
+                launcher_hook(launcher)
+            code = launcher.wait()
+        finally:
+            launcher.stop()
+            launcher.close()
+        if code != 0:
+            raise NodesRunError(f"the simulator exited with code {code}; see {Path(out) / 'nodes' / 'sim.log'}")
+        metrics = finalize_run(tmp, figures=figures)
     return NodesRunResult(Path(out), metrics, code, launcher.states())

@@ -73,7 +73,7 @@ class GuardConfig:
         section = config.get("guards") or {}
         if not isinstance(section, dict):
             raise ConfigError(f"guards must be a mapping of options, got {section!r}")
-        return make_config(cls, section, "guards")
+        return make_config(cls, section, "guards", "key")
 
 
 def estimated_memory_mb(duration_s: float, sample_hz: float, controller_hz: float) -> float:

@@ -32,7 +32,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from flatfloor.core.errors import ConfigError, FlatfloorError
-from flatfloor.io.runfolder import RunFolder
+from flatfloor.io.runfolder import RunFolder, record_outputs
 from flatfloor.io.runmodel import run_floor, run_platform
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
@@ -266,6 +266,8 @@ def plot_run(run: RunFolder, *, dpi: int = 110, floor: Floor | None = None) -> l
         (``floor_push.png`` only when the push is nonzero, ``plan.png`` only when the
         run has a ``plan.json``).
     """
+    if isinstance(dpi, bool) or not isinstance(dpi, int) or dpi < 1:
+        raise ConfigError(f"dpi must be a positive whole number (dots per inch, e.g. 110), got {dpi!r}")
     series = run.series
     platform = run_platform(run)
     if floor is None:
@@ -290,6 +292,7 @@ def plot_run(run: RunFolder, *, dpi: int = 110, floor: Floor | None = None) -> l
         paths.append(path)
     if run.plan_path.is_file():
         paths.append(plot_plan(run.plan_path, out / "plan.png", dpi=dpi, waypoints=run.config.get("waypoints")))
+    record_outputs(run.path, paths)
     return paths
 
 

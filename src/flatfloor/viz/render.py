@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from flatfloor.core.errors import FlatfloorError
-from flatfloor.io.runfolder import RunFolder
+from flatfloor.io.runfolder import RunFolder, record_outputs
 from flatfloor.io.runmodel import run_floor, run_platform
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform, StackModule
@@ -695,7 +695,8 @@ def render_run(
     mp4 = out.with_name(f".{out.stem}.{os.getpid()}.tmp.mp4") if gif_only else out
     if mp4.suffix.lower() != ".mp4":
         raise RenderError(f"output {out}: use a .mp4 (or .gif) file name")
-    mp4.parent.mkdir(parents=True, exist_ok=True)
+    if not mp4.absolute().parent.is_dir():
+        raise RenderError(f"output {out}: the folder {mp4.absolute().parent} does not exist; create it first")
     gl_backend()  # checks the 'viz' extra is installed, before any work
     import imageio_ffmpeg
 
@@ -726,12 +727,14 @@ def render_run(
             _mp4_to_gif(mp4, out, options.fps, options.width)
         finally:
             mp4.unlink(missing_ok=True)
+        record_outputs(run.path, [out])
         return [out]
     written = [mp4]
     if gif:
         gif_path = mp4.with_suffix(".gif")
         _mp4_to_gif(mp4, gif_path, options.fps, options.width)
         written.append(gif_path)
+    record_outputs(run.path, written)
     return written
 
 

@@ -27,7 +27,7 @@ import yaml
 from flatfloor import __version__
 from flatfloor.core.errors import ConfigError
 from flatfloor.experiments.paper import PAPER_CASE_LABELS, PAPER_TABLE2
-from flatfloor.io.runfolder import RunFolder
+from flatfloor.io.runfolder import RunFolder, record_outputs
 
 __all__ = ["write_report", "paper_case", "METRIC_ROWS"]
 
@@ -252,6 +252,8 @@ def write_report(
         The page written.
     """
     out = Path(out) if out is not None else run.path / "report.html"
+    if not out.absolute().parent.is_dir():
+        raise ConfigError(f"report {out}: the folder {out.absolute().parent} does not exist; create it first")
     figures = _figure_paths(run)
     if not figures and make_figures:
         from flatfloor.viz.figures import plot_run
@@ -307,6 +309,6 @@ def write_report(
             f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>{html.escape(title)}</title>"
             f"<style>{_CSS}</style><script>{_SELFCHECK_JS}</script></head><body>"
             + "\n".join(parts) + "</body></html>\n")
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(page, encoding="utf-8")
+    record_outputs(run.path, [out])
     return out

@@ -39,7 +39,7 @@ import numpy as np
 from flatfloor.core.messages import ValveCommand
 from flatfloor.core.signals import NX
 from flatfloor.experiments.run import make_plant, run_folder_config, run_metrics
-from flatfloor.io.runfolder import write_run
+from flatfloor.io.runfolder import write_run_files
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox, block_rates, loop_schedule
@@ -83,6 +83,7 @@ class SimNode(RosNode):
         self.failsafe = False
         self.failsafe_trips = 0
         self.failsafe_ticks = 0
+        self.started_unix_ns = time.time_ns()  # the bag's epoch (flatfloor.io.bagoptions)
         self._newest_command_ns: int | None = None
         self._last_command_wall = 0.0
         self._announced: dict[int, float] = {}
@@ -329,8 +330,12 @@ class SimNode(RosNode):
             "failsafe_trips": self.failsafe_trips,
             "failsafe_s": self.failsafe_ticks * self.clock.dt,
             **latency_figures(self.latencies),
+            "started_unix_ns": self.started_unix_ns,
+            "status": "failsafe" if self.failsafe_trips else "ok",
+            "status_reason": (f"the simulator's fail-safe closed the valves {self.failsafe_trips} time(s) for lack of "
+                              "commands (see events.jsonl)") if self.failsafe_trips else None,
         }
-        write_run(self.out, run_folder_config(self.setup), series, metrics)
+        write_run_files(self.out, run_folder_config(self.setup), series, metrics)
         write_events(self.out, self.events)
 
 
