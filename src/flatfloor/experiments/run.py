@@ -143,6 +143,14 @@ def preflight(setup: Setup, out: str | Path | None = None, *, overwrite: bool = 
     guards = GuardConfig.from_config(setup.config)
     BagOptions.from_config(setup.config)
     controller_hz = float((setup.config.get("controller") or {}).get("rate_hz", 10.0))
+    times = setup.waypoints.times
+    k = int(np.argmin(np.diff(times)))
+    if times[k + 1] - times[k] < 1.0 / controller_hz - 1e-12:
+        raise ConfigError(
+            f"waypoints: segment {k} (t = {times[k]:g} s to {times[k + 1]:g} s) lasts {times[k + 1] - times[k]:g} s, "
+            f"shorter than one controller period {1.0 / controller_hz:g} s (controller.rate_hz = {controller_hz:g}); "
+            "space the waypoint times further apart"
+        )
     check_limits(guards, setup.waypoints.tf - setup.waypoints.t0, setup.sensor_config.rate_hz, controller_hz)
 
 
