@@ -113,12 +113,14 @@ def test_bag_chunks_are_zstd_compressed_and_readable_by_rosbags(run_dir):
     messages, _ = read_bag(mcap)
     with AnyReader([run_dir / "bag"], default_typestore=typestore()) as reader:
         counts = defaultdict(int)
-        poses = []
+        poses, stamps = [], []
         for connection, stamp, data in reader.messages():
             counts[connection.topic] += 1
             if connection.topic == "/pose":
                 poses.append(reader.deserialize(data, connection.msgtype).pose.position.x)
+                stamps.append(stamp)
     assert dict(counts) == {k: len(v) for k, v in messages.items()}
+    assert stamps == [m[0] for m in messages["/pose"]]
     with np.load(run_dir / "timeseries.npz") as z:
         assert np.array_equal(poses, z["y_meas"][:, 0])
 

@@ -10,7 +10,14 @@ import pytest
 
 from flatfloor.cli import main
 from flatfloor.io.runfolder import (
-    MANIFEST, RunFolderError, check_out_path, dumps_json, read_run, record_outputs, staged_run, write_metrics,
+    MANIFEST,
+    RunFolderError,
+    check_out_path,
+    dumps_json,
+    read_run,
+    record_outputs,
+    staged_run,
+    write_metrics,
     write_run,
 )
 from flatfloor.model.platform import Platform

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flatfloor.core.signals import STATE_NAMES
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.signals import STATE_NAMES
 from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_run
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform

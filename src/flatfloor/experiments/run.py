@@ -18,7 +18,7 @@ import numpy as np
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
 from flatfloor.io.bagoptions import BagOptions
-from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_metrics, write_run
+from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_run
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
 from flatfloor.planning.protocol import Plan

@@ -236,4 +236,5 @@ def run_closed_loop(
     }
     if progress is not None and status == "ok":
         progress(n_total * dt, n_total * dt)
-    return LoopResult(series, plant.stats, wall, tick * dt, status, reason)
+    duration = n_total * dt if status == "ok" else (float(log_t[-1]) - t0 if row else 0.0)  # up to the last sample
+    return LoopResult(series, plant.stats, wall, duration, status, reason)
