@@ -65,7 +65,10 @@ def run_over_nodes(args: argparse.Namespace) -> int:
     settings = ros_settings(args)
     reporter = NodeReporter(quiet=True)
     try:
-        result = run_nodes(config, args.out, settings=settings, on_event=reporter, figures=not args.no_figures)
+        if args.no_bag:
+            config["bag"] = {**(config.get("bag") or {}), "enabled": False}
+        result = run_nodes(config, args.out, settings=settings, on_event=reporter, figures=not args.no_figures,
+                           overwrite=args.overwrite)
     finally:
         reporter.close()
     m = result.metrics
@@ -81,5 +84,7 @@ def run_over_nodes(args: argparse.Namespace) -> int:
           f"wheel saturated {m['wheel_saturated_s']:.1f} s  valve violations {m['valve_violations']}")
     if m.get("failsafe_trips"):
         print(f"fail-safe tripped {m['failsafe_trips']} time(s), {m['failsafe_s']:.1f} s in total (see events.jsonl)")
-    print(f"run folder: {args.out} (bag: {args.out}/bag)")
-    return 0
+    print(f"run folder: {args.out} (status {m.get('status', 'ok')})")
+    from flatfloor.cli import exit_for_status
+
+    return exit_for_status("run", m, args.out)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def register(sub) -> None:
@@ -23,6 +24,8 @@ def register(sub) -> None:
     p.add_argument("--presets", default="paper,default", help="comma-separated presets (default: paper,default)")
     p.add_argument("--cases", help="comma-separated subset of circle_flat,circle_map,line_map,semicircle_map")
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
+    p.add_argument("--no-bag", action="store_true", help="do not write the runs' ROS 2 bags")
+    p.add_argument("--overwrite", action="store_true", help="replace existing run folders under --out whole")
     p.set_defaults(func=_run)
 
 
@@ -60,12 +63,19 @@ def _run(args: argparse.Namespace) -> int:
                   f"{m['firings_per_s']:4.2f} firings/s  ({m['real_time_factor']:.0f}x real time)", file=sys.stderr)
 
     table = reproduce(args.out, presets=presets, cases=cases, seed=args.seed, figures=not args.no_figures,
-                      on_result=done)
+                      on_result=done, overwrite=args.overwrite, bag=not args.no_bag)
     bar.close()
     print(f"Table 2 as published beside flatfloor's presets 'paper' and 'default' (seed {args.seed}; "
           "line and semicircle: the paper's are hardware runs, ours simulated on the map)")
     print(format_table(table), end="")
     print(f"runs and table2.json in {args.out}/")
+    bad = [(p, c, m) for p, cs in table.items() for c, m in cs.items() if m.get("status", "ok") != "ok"]
+    if bad:
+        from flatfloor.cli import exit_for_status
+
+        for preset, case, m in bad:
+            code = exit_for_status("reproduce", m, str(Path(args.out) / preset / case))
+        return code
     return 0
 
 
@@ -75,7 +85,6 @@ _TABLE_METRICS = ("e_x", "e_y", "e_xy", "e_theta_deg", "firings_per_s")
 def _run_seeds(args: argparse.Namespace, presets: tuple[str, ...], cases: tuple, seeds: list[int]) -> int:
     """Every case for every preset and seed through the sweep machinery; medians."""
     import json
-    from pathlib import Path
 
     from tqdm import tqdm
 

@@ -51,9 +51,12 @@ def reproduce(
     figures: bool = True,
     progress: RunProgress | None = None,
     on_result: Callable[[str, str, RunResult], None] | None = None,
+    overwrite: bool = False,
+    bag: bool = True,
 ) -> dict[str, dict[str, dict]]:
     """Run every case for every preset; returns ``{preset: {case: metrics}}`` and
-    writes ``out/<preset>/<case>/`` run folders and ``out/table2.json``."""
+    writes ``out/<preset>/<case>/`` run folders (existing ones only replaced with
+    ``overwrite``; ``bag=False``: without bags) and ``out/table2.json``."""
     plans = {}
     table: dict[str, dict[str, dict]] = {}
     for preset in presets:
@@ -61,18 +64,18 @@ def reproduce(
         for case in cases:
             config = resolve_config(case.scenario, preset=preset, overrides={"floor": case.floor, "seed": seed})
             config["case"] = case.name
+            if not bag:
+                config["bag"] = {**(config.get("bag") or {}), "enabled": False}
             key = (case.scenario, json.dumps(config["planner"], sort_keys=True))
             if key not in plans:
                 plans[key] = plan_waypoints(build_setup(config))
             plan, plan_s = plans[key]
             run_dir = None if out is None else Path(out) / preset / case.name
-            tick = None if progress is None else (lambda s, t, p=preset, c=case.name: progress(p, c, s, t))
-            result = run_experiment(config, run_dir, plan=plan, progress=tick, figures=figures)
-            result.metrics["plan_s"] = plan_s
             if run_dir is not None:
-                from flatfloor.io.runfolder import write_metrics
-
-                write_metrics(run_dir, result.metrics)
+                run_dir.parent.mkdir(parents=True, exist_ok=True)
+            tick = None if progress is None else (lambda s, t, p=preset, c=case.name: progress(p, c, s, t))
+            result = run_experiment(config, run_dir, plan=plan, plan_s=plan_s, progress=tick, figures=figures,
+                                    overwrite=overwrite)
             table[preset][case.name] = result.metrics
             if on_result is not None:
                 on_result(preset, case.name, result)

@@ -229,15 +229,38 @@ def write_run_folder(path: Path, setup: Setup, plan: Plan, series: dict, metrics
     with staged_run(path, overwrite=overwrite) as tmp:
         write_run(tmp, run_folder_config(setup), series, metrics)
         plan.save(tmp / "plan.json")
+        write_bag = None
         if bag.enabled and len(series["t"]):
             try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
-                from flatfloor.ros.bag import write_run_bag
+                from flatfloor.ros.bag import write_run_bag as write_bag
             except ImportError as exc:
                 warnings.warn(f"{path}: no ROS 2 bag written, the 'ros' extra is missing ({exc}); "
                               "pip install flatfloor[ros]", stacklevel=3)
-            else:
-                write_run_bag(tmp)
-        if figures and len(series["t"]):
+        draw = figures and len(series["t"]) > 0
+        if write_bag is not None and draw:
+            _bag_beside_figures(write_bag, tmp)
+        elif write_bag is not None:
+            write_bag(tmp)
+        elif draw:
             from flatfloor.viz.figures import plot_run
 
             plot_run(read_run(tmp))
+
+
+def _bag_beside_figures(write_bag: Callable, folder: Path) -> None:
+    """Write the bag in a forked process while this one draws the figures: the two
+    share nothing but the folder's files, and each takes about as long as the other
+    (POSIX; elsewhere one after the other)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from flatfloor.viz.figures import plot_run
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        write_bag(folder)
+        plot_run(read_run(folder))
+        return
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork")) as pool:
+        pending = pool.submit(write_bag, folder)
+        plot_run(read_run(folder))
+        pending.result()  # re-raises the bag writer's error here
