@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from flatfloor import ConfigError, Platform
+from flatfloor.core.errors import OutOfMapError
 from flatfloor.model.floor import GRAVITY, Floor
 from flatfloor.sim.plant import Plant, PlantConfig
 from flatfloor.sim.sensors import SensorConfig, Sensors
@@ -129,7 +130,8 @@ def test_a_run_that_leaves_the_map_is_reported():
     floor = Floor.from_array(np.zeros((9, 9)), 0.1, origin=(0.0, 0.0))
     plant = Plant(P, floor)
     plant.reset(np.array([0.4, 0.4, 0, 0.5, 0, 0, 0]))
-    with pytest.raises(FloatingPointError, match="left the floor map"):
+    with pytest.raises(OutOfMapError, match=r"an air bearing left the floor map array between t = 0.000 s and "
+                                            r"t = 2.000 s, from \(x = 0.400 m"):
         plant.advance(CLOSED, 0.0, 2000)
 
 
