@@ -39,6 +39,10 @@ from flatfloor.core.signals import NX, X
 
 __all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "discretize_zoh_batch", "riccati_backward"]
 
+_CHUNK = 2048
+"""Controller steps linearised and discretised per batch in :meth:`TVLQRController.reset`:
+bounds the temporaries (~40 kB a step) and lets Ctrl-C through between batches."""
+
 
 @dataclass(frozen=True)
 class TVLQRConfig:
@@ -178,13 +182,15 @@ class TVLQRController:
         steps = int(math.floor(trajectory.duration / period + 1e-9))
         times = trajectory.t0 + period * np.arange(steps + 1)
         x_ref, u_ref = trajectory.sample(times)
-        a, b = self.platform.jacobians_along(x_ref, u_ref)
         xs, us = self._states, self._inputs
-        a = a[:, xs][:, :, xs]
-        b = b[:, xs][:, :, us]
         q = self._q[np.ix_(xs, xs)]
         r = self._r[np.ix_(us, us)]
-        a_d, b_d = discretize_zoh_batch(a, b, period)
+        a_d = np.empty((len(times), len(xs), len(xs)))
+        b_d = np.empty((len(times), len(xs), len(us)))
+        for lo in range(0, len(times), _CHUNK):  # bounded memory, and Ctrl-C between chunks
+            a, b = self.platform.jacobians_along(x_ref[lo:lo + _CHUNK], u_ref[lo:lo + _CHUNK])
+            a_d[lo:lo + _CHUNK], b_d[lo:lo + _CHUNK] = discretize_zoh_batch(a[:, xs][:, :, xs], b[:, xs][:, :, us],
+                                                                           period)
         try:
             p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], q, r)
         except (np.linalg.LinAlgError, ValueError) as exc:

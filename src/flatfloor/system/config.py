@@ -15,6 +15,8 @@ A run config (YAML)::
     allocator: {name: auto}                 # optional; auto: pairs or bounded, from the thruster layout
     modulator: {name: sigma_delta, ...}
     observer: {name: kalman, ...}
+    guards: {max_position_error_m: 0.25, ...}   # divergence and size limits (flatfloor.system.guards)
+    bag: {enabled: true, epoch: start}          # the run's ROS 2 bag (flatfloor.io.bagoptions)
 
 Every default has one home: the plant's and the sensors' in their settings
 dataclasses (:class:`~flatfloor.sim.plant.PlantConfig`,
@@ -84,6 +86,10 @@ class RunConfig(BaseModel):
     """Every block's rate and period, as a run folder records it (derived, never an input)."""
     pulses: list[Any] | None = None
     """The open-loop pulse table a ``simulate`` run folder records."""
+    guards: dict[str, Any] | None = None
+    """Divergence bounds and size limits (:class:`flatfloor.system.guards.GuardConfig`)."""
+    bag: dict[str, Any] | None = None
+    """The run's ROS 2 bag: ``enabled``, ``epoch`` (:class:`flatfloor.io.bagoptions.BagOptions`)."""
 
     @field_validator("seed", mode="before")
     @classmethod
