@@ -137,6 +137,7 @@ def run_experiment(
     out: str | Path | None = None,
     *,
     plan: Plan | None = None,
+    controller=None,
     plan_progress: Callable | None = None,
     progress: Callable[[float, float], None] | None = None,
     figures: bool = True,
@@ -151,23 +152,32 @@ def run_experiment(
         Run folder to write; None keeps everything in memory.
     plan : Plan, optional
         A plan made earlier for the same waypoints (its time is then reported as 0).
+    controller : Controller, optional
+        The configured controller, already reset on ``plan.trajectory`` (shared by runs
+        of one plan, :func:`flatfloor.experiments.sweep.shared_controller`; its set-up
+        time is then reported as 0). Needs ``plan``.
     plan_progress, progress : callables, optional
         Progress of planning ``(i, n, segment)`` and of tracking ``(sim_s, total_s)``.
     figures : bool
         Draw the figures into ``out/figures``.
     """
+    if controller is not None and plan is None:
+        raise ConfigError("run_experiment: a shared controller needs the plan it was reset on; pass plan= too")
     setup = build_setup(config)
     plan_s = 0.0
     if plan is None:
         plan, plan_s = plan_waypoints(setup, plan_progress)
     trajectory = plan.trajectory
     ctx = setup.context
-    controller = build_component("controller", config.get("controller"), ctx)
+    shared = controller is not None
+    if not shared:
+        controller = build_component("controller", config.get("controller"), ctx)
     allocator = build_component("allocator", config["allocator"], ctx) if config.get("allocator") else None
     modulator = build_component("modulator", config.get("modulator"), ctx)
     observer = build_component("observer", config.get("observer"), ctx)
     start = time.perf_counter()
-    controller.reset(trajectory)
+    if not shared:
+        controller.reset(trajectory)
     controller_s = time.perf_counter() - start
 
     rng = np.random.default_rng(int(config.get("seed", 0)))

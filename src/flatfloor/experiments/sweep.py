@@ -27,6 +27,7 @@ import json
 import logging
 import math
 import statistics
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from itertools import product
@@ -44,7 +45,9 @@ __all__ = [
     "expand_grid",
     "format_value",
     "local_client",
+    "plan_groups",
     "run_configs",
+    "shared_controller",
     "summarize",
     "sweep",
 ]
@@ -286,7 +289,7 @@ def _deterministic(metrics: Mapping[str, Any]) -> dict:
 def _run_one(config: dict, plan: Plan, label: str) -> dict:
     """One run on a worker (or in-process): its deterministic metrics."""
     try:
-        result = run_experiment(config, None, plan=plan, figures=False)
+        result = run_experiment(config, None, plan=plan, controller=shared_controller(config, plan), figures=False)
     except ConfigError as exc:
         raise ConfigError(f"{label}: {exc}") from exc
     return _deterministic(result.metrics)
@@ -300,6 +303,53 @@ def _plan_key(setup: Any) -> str:
         "platform": setup.platform.to_dict(),
         "floor_area": list(setup.floor.floor_area),
     }, sort_keys=True, default=str)
+
+
+_CONTROLLERS: OrderedDict[str, Any] = OrderedDict()
+_CONTROLLERS_KEPT = 4
+
+
+def shared_controller(config: dict, plan: Plan) -> Any:
+    """A copy of the config's controller reset on ``plan.trajectory``, built once per
+    process for each plan and controller set-up (TVLQR's linearisation and Riccati
+    sweep take seconds on the 200 s circle) and reused by every run that shares them.
+
+    The copy is fresh (:func:`copy.deepcopy` of the reset controller), so a controller
+    that keeps state between commands starts every run as ``reset`` left it. The last
+    few set-ups are kept per process.
+    """
+    from flatfloor.system.registry import build_component
+
+    setup = build_setup(config)
+    key = json.dumps({"plan": _plan_key(setup), "trajectory": id(plan.trajectory),
+                      "controller": config.get("controller"), "sensors": config.get("sensors"), "floor": config.get("floor"),
+                      "plant_dt": setup.context.plant_dt}, sort_keys=True, default=str)
+    controller = _CONTROLLERS.get(key)
+    if controller is None:
+        controller = build_component("controller", config.get("controller"), setup.context)
+        controller.reset(plan.trajectory)
+        _CONTROLLERS[key] = controller
+        while len(_CONTROLLERS) > _CONTROLLERS_KEPT:
+            _CONTROLLERS.popitem(last=False)
+    else:
+        _CONTROLLERS.move_to_end(key)
+    return copy.deepcopy(controller)
+
+
+def plan_groups(configs: Sequence[dict], labels: Sequence[str]) -> tuple[dict[str, Plan], list[str]]:
+    """One plan per distinct plan key of ``configs`` (planned here), and each config's key."""
+    plans: dict[str, Plan] = {}
+    keys = []
+    for config, label in zip(configs, labels):
+        try:
+            setup = build_setup(config)
+            key = _plan_key(setup)
+            if key not in plans:
+                plans[key] = plan_waypoints(setup)[0]
+        except ConfigError as exc:
+            raise ConfigError(f"{label}: {exc}") from exc
+        keys.append(key)
+    return plans, keys
 
 
 @contextmanager
@@ -369,17 +419,7 @@ def _run_all(configs: list[dict], labels: Sequence[str] | None, workers: int, cl
     labels = list(labels)
     if len(labels) != len(configs):
         raise ConfigError(f"labels: {len(labels)} labels for {len(configs)} configs; give one per config")
-    plans: dict[str, Plan] = {}
-    keys = []
-    for config, label in zip(configs, labels):
-        try:
-            setup = build_setup(config)
-            key = _plan_key(setup)
-            if key not in plans:
-                plans[key] = plan_waypoints(setup)[0]
-        except ConfigError as exc:
-            raise ConfigError(f"{label}: {exc}") from exc
-        keys.append(key)
+    plans, keys = plan_groups(configs, labels)
     rows: list[dict] = [{} for _ in configs]
     if client is None and workers <= 1:
         for i, (config, key, label) in enumerate(zip(configs, keys, labels)):
