@@ -53,7 +53,8 @@ class CampaignProgress:
     failures: int
     """Finished runs that diverged, raised or broke a criterion."""
     rows: list[dict]
-    """The rows of the batch just stored."""
+    """The rows of the batch just stored; empty in the first call, made before any
+    run starts."""
 
 
 @dataclass
@@ -209,6 +210,8 @@ def run_campaign(
         if progress is not None:
             progress(CampaignProgress(state["done"], len(campaign.runs), skipped, state["failures"], rows))
 
+    if progress is not None:
+        progress(CampaignProgress(skipped, len(campaign.runs), skipped, failures, []))
     start = time.perf_counter()
     complete = False
     try:

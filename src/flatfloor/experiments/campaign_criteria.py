@@ -20,11 +20,15 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 
-__all__ = ["COUNTS", "Criterion", "parse_criteria", "parse_criterion", "statistic"]
+__all__ = ["COUNTS", "METRICS", "Criterion", "parse_criteria", "parse_criterion", "statistic"]
 
 _OPS: dict[str, Callable[[float, float], bool]] = {
     "<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt, "==": operator.eq,
 }
+METRICS = ("e_x", "e_y", "e_xy", "e_theta_deg", "e_xy_max", "e_theta_max_deg", "e_xy_final", "firings_per_s",
+           "openings", "impulse_Ns", "wheel_saturated_s", "wheel_torque_clipped_s", "valve_violations",
+           "duration_s", "plan_cost")
+"""The numeric run metrics a criterion may name (a test checks a run reports them all)."""
 COUNTS = ("failures", "diverged", "errors")
 """Group counts a criterion may bound instead of a metric statistic."""
 _FORM = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|==|<|>)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*$")
@@ -67,9 +71,8 @@ def parse_criterion(text: str) -> Criterion:
     return Criterion(text.strip(), stat.group(1), stat.group(2), op, bound)
 
 
-def parse_criteria(items: object, metrics: Sequence[str] | None = None) -> list[Criterion]:
-    """The campaign's ``criteria`` list; ``metrics`` (when given) are the names a
-    criterion may refer to."""
+def parse_criteria(items: object, metrics: Sequence[str] = METRICS) -> list[Criterion]:
+    """The campaign's ``criteria`` list; ``metrics`` are the names a criterion may refer to."""
     if not isinstance(items, list):
         raise ConfigError(f"field 'criteria': expected a list of strings, got {items!r}; {_EXAMPLE}")
     out = []
@@ -78,7 +81,7 @@ def parse_criteria(items: object, metrics: Sequence[str] | None = None) -> list[
             crit = parse_criterion(item)
         except ConfigError as exc:
             raise ConfigError(f"field 'criteria[{i}]': {exc}") from exc
-        if metrics is not None and crit.stat is not None and crit.metric not in metrics:
+        if crit.stat is not None and crit.metric not in metrics:
             raise ConfigError(f"field 'criteria[{i}]': {item!r}: unknown metric {crit.metric!r}; "
                               f"one of {sorted(metrics)}")
         out.append(crit)
