@@ -111,9 +111,6 @@ def _cluster(workers: int, scheduler: str | None, client: Any) -> Iterator[Any]:
     if scheduler is not None:
         from distributed import Client
 
-        if not isinstance(scheduler, str) or "://" not in scheduler:
-            raise ConfigError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as "
-                              "tcp://10.0.0.5:8786 (printed by 'dask scheduler')")
         try:
             own = Client(scheduler, timeout="20s")
         except OSError as exc:
@@ -190,6 +187,9 @@ def run_campaign(
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise ConfigError(f"workers must be a non-negative integer (0: in this process), got {workers!r}")
+    if scheduler is not None and (not isinstance(scheduler, str) or "://" not in scheduler):
+        raise ConfigError(f"--scheduler {scheduler!r}: expected a Dask scheduler address such as "
+                          "tcp://10.0.0.5:8786 (printed by 'dask scheduler')")
     store = CampaignStore(out)
     store.write_campaign(campaign.raw)
     stored, _series = store.finished()
