@@ -162,3 +162,15 @@ def test_report_page_and_figures(done, tmp_path):
     with pytest.raises(ConfigError, match=r"no summary.json"):
         write_campaign_report(tmp_path)
     assert CampaignStore(tmp_path).finished() == ({}, {})
+
+
+def test_the_table_falls_back_to_csv_without_pyarrow(done, tmp_path, monkeypatch):
+    from flatfloor.experiments import campaign_store
+
+    monkeypatch.setattr(campaign_store, "table_format", lambda: "csv")
+    rows = done[1].rows
+    path = CampaignStore(tmp_path).write_table(rows)
+    assert path.name == "results.csv"
+    back = read_table(path)
+    assert [r["run_id"] for r in back] == [r["run_id"] for r in rows]
+    assert float(back[0]["e_xy"]) == rows[0]["e_xy"]  # repr round trip of floats
