@@ -174,3 +174,18 @@ def test_the_table_falls_back_to_csv_without_pyarrow(done, tmp_path, monkeypatch
     back = read_table(path)
     assert [r["run_id"] for r in back] == [r["run_id"] for r in rows]
     assert float(back[0]["e_xy"]) == rows[0]["e_xy"]  # repr round trip of floats
+
+
+def test_a_column_of_mixed_kinds_is_written_as_text(tmp_path):
+    rows = [{"run_id": "a", "x": 0.7, "q": [1, 2]}, {"run_id": "b", "x": "auto", "q": None}]
+    back = read_table(CampaignStore(tmp_path).write_table(rows))
+    assert [r["x"] for r in back] == ["0.7", "auto"] and [r["q"] for r in back] == ["[1,2]", None]
+
+
+def test_keep_runs_writes_every_run_folder(tmp_path):
+    campaign = load_campaign(write_campaign(tmp_path, seeds="0..1", grid={}, criteria=[]))
+    result = run_campaign(campaign, tmp_path / "out", workers=0, keep_runs=True)
+    assert result.passed and sorted(p.name for p in (tmp_path / "out" / "runs").iterdir()) == \
+        sorted(r["run_id"] for r in result.rows)
+    series = json.loads((tmp_path / "out" / "runs" / result.rows[1]["run_id"] / "metrics.json").read_text())
+    assert series["seed"] == 1 and series["e_xy"] == result.rows[1]["e_xy"]

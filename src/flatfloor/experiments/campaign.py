@@ -268,6 +268,7 @@ def _finish(campaign: Campaign, store: CampaignStore, wall_s: float, ran: int, s
     store.write_summary({"format": "flatfloor.campaign.summary/1", "name": campaign.name,
                          "runs": len(campaign.runs), "stored": len(rows), "complete": len(rows) == len(campaign.runs),
                          "criteria": [c.text for c in campaign.criteria], "passed": passed,
-                         "diverged_e_xy": campaign.diverged_e_xy, "param_keys": param_keys, "groups": summary})
+                         "diverged_e_xy": campaign.diverged_e_xy, "param_keys": param_keys, "groups": summary,
+                         "run_ids": [r["run_id"] for r in rows]})
     return CampaignResult(store.path, rows, summary, passed, table, ran, skipped, wall_s, computes,
                           complete and len(rows) == len(campaign.runs))

@@ -60,6 +60,12 @@ def table_format() -> str:
     return "parquet"
 
 
+def _kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    return "number" if isinstance(value, (int, float)) else "text"
+
+
 def _cell(value: Any) -> Any:
     """A table cell: numbers, strings and booleans as they are, the rest as JSON."""
     if value is None or isinstance(value, (bool, int, float, str)):
@@ -141,6 +147,12 @@ class CampaignStore:
         for row in rows:
             columns.update(dict.fromkeys(row))
         records = [{c: _cell(row.get(c)) for c in columns} for row in rows]
+        for c in columns:  # one type per column: a column of mixed kinds is written as JSON text
+            kinds = {_kind(r[c]) for r in records if r[c] is not None}
+            if len(kinds) > 1:
+                for r in records:
+                    if r[c] is not None and not isinstance(r[c], str):
+                        r[c] = json.dumps(r[c])
         path = self.table_path()
         if path.suffix == ".parquet":
             import pyarrow as pa

@@ -37,7 +37,7 @@ def _load(path: Path) -> tuple[dict, list[dict], dict]:
                           f"--out {path})?")
     summary = json.loads(summary_path.read_text())
     stored, series = CampaignStore(path).finished()
-    return summary, list(stored.values()), series
+    return summary, [stored[rid] for rid in summary["run_ids"] if rid in stored], series
 
 
 def _short(group: str, width: int = 60) -> str:
@@ -80,7 +80,7 @@ def plot_campaign(path: str | Path) -> list[Path]:
 
     fig, ax = _figure()
     ranked = sorted((r for r in rows if r["run_id"] in series),
-                    key=lambda r: -np.nan_to_num(float(r.get("e_xy", math.nan)), nan=np.inf))
+                    key=lambda r: -np.nan_to_num(_values([r], "e_xy")[0], nan=np.inf))
     for row in ranked[:WORST_RUNS]:
         s = series[row["run_id"]]
         ax.plot(s["t"], np.asarray(s["e_xy"]) * 1000.0,
@@ -160,7 +160,7 @@ def _stats_table(summary: dict) -> str:
 
 
 def _worst_table(rows: list[dict], n: int = 10) -> str:
-    ranked = sorted(rows, key=lambda r: -np.nan_to_num(float(r.get("e_xy", math.nan) or math.nan), nan=np.inf))
+    ranked = sorted(rows, key=lambda r: -np.nan_to_num(_values([r], "e_xy")[0], nan=np.inf))
     body = "".join(
         f'<tr><td class="name"><code>{html.escape(r["run_id"])}</code></td><td class="name">{html.escape(r["group"])}'
         f'</td><td>{r.get("seed")}</td><td class="name">{html.escape(str(r.get("status")))}</td>'
