@@ -189,3 +189,12 @@ def test_keep_runs_writes_every_run_folder(tmp_path):
         sorted(r["run_id"] for r in result.rows)
     series = json.loads((tmp_path / "out" / "runs" / result.rows[1]["run_id"] / "metrics.json").read_text())
     assert series["seed"] == 1 and series["e_xy"] == result.rows[1]["e_xy"]
+
+
+def test_run_status_from_the_largest_error_non_finite_metrics_and_the_runs_own_word():
+    from flatfloor.experiments.campaign_worker import run_status
+
+    assert run_status({"e_xy": 0.01, "e_xy_max": 0.49}, 0.5) == "ok"
+    assert run_status({"e_xy": 0.01, "e_xy_max": 0.51}, 0.5) == "diverged"
+    assert run_status({"e_xy": float("nan"), "e_xy_max": 0.1}, 0.5) == "diverged"
+    assert run_status({"e_xy": 0.01, "e_xy_max": 0.1, "status": "failsafe"}, 0.5) == "failsafe"

@@ -34,7 +34,11 @@ SERIES_POINTS = 200
 
 def run_status(metrics: Mapping[str, Any], diverged_e_xy: float) -> str:
     """``ok``, or ``diverged`` when a metric is not finite or the largest position
-    error exceeds ``diverged_e_xy`` (m)."""
+    error exceeds ``diverged_e_xy`` (m); a run that reports how it ended
+    (``metrics["status"]``, e.g. ``failsafe``) keeps its own word unless it is ``ok``."""
+    own = metrics.get("status")
+    if isinstance(own, str) and own != "ok":
+        return own
     values = [v for v in metrics.values() if isinstance(v, float)]
     if any(not math.isfinite(v) for v in values) or not metrics.get("e_xy_max", 0.0) <= diverged_e_xy:
         return "diverged"
