@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -198,3 +201,25 @@ def test_run_status_from_the_largest_error_non_finite_metrics_and_the_runs_own_w
     assert run_status({"e_xy": 0.01, "e_xy_max": 0.51}, 0.5) == "diverged"
     assert run_status({"e_xy": float("nan"), "e_xy_max": 0.1}, 0.5) == "diverged"
     assert run_status({"e_xy": 0.01, "e_xy_max": 0.1, "status": "failsafe"}, 0.5) == "failsafe"
+
+
+CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (Debian: apt-get install -y chromium); "
+                    "the browser test is skipped")
+def test_report_loads_in_headless_chromium(done, tmp_path):
+    from flatfloor.viz.campaign_report import write_campaign_report
+
+    page = write_campaign_report(done[1].path, tmp_path / "report.html")
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=8000", "--dump-dom",
+           page.resolve().as_uri()]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    match = re.search(r'<pre id="selfcheck" data-status="(\w+)"[^>]*>(.*?)</pre>', proc.stdout, re.S)
+    assert match, "the self-check did not run: " + proc.stdout[:500]
+    result = json.loads(match.group(2).replace("&quot;", '"'))
+    assert match.group(1) == "ok", result
+    assert result["images"] == 3 and result["broken"] == [] and result["errors"] == [] and result["tables"] == 3
