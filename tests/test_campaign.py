@@ -223,3 +223,16 @@ def test_report_loads_in_headless_chromium(done, tmp_path):
     result = json.loads(match.group(2).replace("&quot;", '"'))
     assert match.group(1) == "ok", result
     assert result["images"] == 3 and result["broken"] == [] and result["errors"] == [] and result["tables"] == 3
+
+
+def test_the_controller_is_set_up_once_per_plan_and_process(tmp_path, monkeypatch):
+    from flatfloor.control.tvlqr import TVLQRController
+
+    calls = []
+    original = TVLQRController.reset
+    monkeypatch.setattr(TVLQRController, "reset", lambda self, traj: (calls.append(traj), original(self, traj)))
+    campaign = load_campaign(write_campaign(tmp_path, seeds="0..2", set={"controller.rate_hz": 25}, criteria=[],
+                                            grid={"modulator.threshold": [0.7, 0.8]}))
+    result = run_campaign(campaign, tmp_path / "out", workers=0)
+    assert len(result.rows) == 6 and len(calls) == 1  # one plan, one controller set-up, six runs
+    assert len({r["e_xy"] for r in result.rows}) == 6  # ... and six different runs

@@ -322,7 +322,8 @@ def shared_controller(config: dict, plan: Plan) -> Any:
 
     setup = build_setup(config)
     key = json.dumps({"plan": _plan_key(setup), "trajectory": id(plan.trajectory),
-                      "controller": config.get("controller"), "sensors": config.get("sensors"), "floor": config.get("floor"),
+                      "controller": config.get("controller"), "sensors": config.get("sensors"),
+                      "floor": config.get("floor"),
                       "plant_dt": setup.context.plant_dt}, sort_keys=True, default=str)
     controller = _CONTROLLERS.get(key)
     if controller is None:
