@@ -27,50 +27,55 @@ TARGET_OVERHEAD = 0.05
 TARGET_SIZE_MB = 50.0
 
 
-def _circle(seeds: list[int], batch_size: int | str = "auto"):
+def _circle(seeds: list[int], batch_size: int | str = 1):
     return parse_campaign({"name": "bench", "scenarios": ["circle"], "floors": ["flat"], "seeds": seeds,
                            "batch_size": batch_size}, "bench campaign")
 
 
-def _timed(campaign, out: Path, **kwargs) -> tuple[float, list[float]]:
+def _timed(campaign, out: Path, **kwargs):
     start = time.perf_counter()
     result = run_campaign(campaign, out, **kwargs)
-    return time.perf_counter() - start, result.batch_compute_s
+    return time.perf_counter() - start, result
 
 
 def _throughput(runs: int, repeats: int) -> int:
-    print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores: {os.cpu_count()})")
-    per_min: dict[str, list[float]] = {"in-process": [], "1 worker": [], "2 workers": []}
+    print(f"load average before: {os.getloadavg()[0]:.2f} (cores: {os.cpu_count()})", flush=True)
+    names = ("in-process", "1 worker", "2 workers")
+    per_min: dict[str, list[float]] = {name: [] for name in names}
     overheads, run_s = [], []
-    with tempfile.TemporaryDirectory(prefix="campaign-bench-") as tmp:
+    seed = [1000]
+
+    def seeds(n: int) -> list[int]:
+        seed[0] += n
+        return list(range(seed[0] - n, seed[0]))
+
+    with tempfile.TemporaryDirectory(prefix="campaign-bench-") as tmp, local_client(1) as one, \
+            local_client(2) as two:
         tmp = Path(tmp)
-        seed = [1000]
-
-        def seeds(n: int) -> list[int]:
-            seed[0] += n
-            return list(range(seed[0] - n, seed[0]))
-
-        run_campaign(_circle(seeds(1)), tmp / "warm0", workers=0)
-        for rep in range(repeats):
-            wall, computes = _timed(_circle(seeds(runs)), tmp / f"p{rep}", workers=0)
-            per_min["in-process"].append(runs / wall * 60)
-            run_s.append(sum(computes) / runs)
-        for n in (1, 2):
-            with local_client(n) as client:
-                run_campaign(_circle(seeds(n), batch_size=1), tmp / f"warm{n}", client=client)
-                for rep in range(repeats):
-                    wall, computes = _timed(_circle(seeds(runs)), tmp / f"w{n}-{rep}", client=client)
-                    per_min["1 worker" if n == 1 else "2 workers"].append(runs / wall * 60)
-                    if n == 1:
-                        overheads.append((wall - sum(computes)) / len(computes))
+        clients = {"in-process": None, "1 worker": one, "2 workers": two}
+        for name, client in clients.items():  # warm-up: kernels loaded, controller set up in every process
+            options = {"workers": 0} if client is None else {"client": client}
+            run_campaign(_circle(seeds(1 if client is None else 2), batch_size=1), tmp / f"warm-{name}", **options)
+        for rep in range(repeats):  # settings interleaved, so that a change of load hits all of them
+            for name, client in clients.items():
+                options = {"workers": 0} if client is None else {"client": client}
+                wall, result = _timed(_circle(seeds(runs)), tmp / f"{name}-{rep}", **options)
+                per_min[name].append(runs / (wall - result.plan_s) * 60)
+                print(f"  {name}: {runs} runs in {wall:.1f} s (planning {result.plan_s:.1f} s), "
+                      f"load {os.getloadavg()[0]:.1f}", flush=True)
+                if client is None:
+                    run_s.extend(c / 1 for c in result.batch_compute_s)
+                if name == "1 worker":
+                    tasks = len(result.batch_compute_s)
+                    overheads.append((wall - result.plan_s - sum(result.batch_compute_s)) / tasks)
     base = statistics.median(per_min["in-process"])
     for name, values in per_min.items():
-        print(f"  {name:>10}: {statistics.median(values):6.2f} runs/min (median of {len(values)}; "
-              f"{statistics.median(values) / base:.2f}x in-process)")
+        print(f"  {name:>10}: {statistics.median(values):6.2f} runs/min (median of {len(values)}, planning "
+              f"excluded; {statistics.median(values) / base:.2f}x in-process)")
     run = statistics.median(run_s)
     overhead = statistics.median(overheads)
     speedup = statistics.median(per_min["2 workers"]) / base
-    print(f"  one run (200 s circle) on a warm worker: {run:.2f} s; per-task overhead {overhead:.3f} s "
+    print(f"  one run (200 s circle), in-process, warm: {run:.2f} s; per-task overhead on 1 worker {overhead:.3f} s "
           f"= {overhead / run * 100:.1f} % of a run (target <= {TARGET_OVERHEAD * 100:.0f} %)")
     print(f"  2 workers: {speedup:.2f}x in-process (target >= {TARGET_SPEEDUP}x)")
     print(f"  projection, 64 single-threaded workers: {64 * 60 / (run + overhead):.0f} runs/min "

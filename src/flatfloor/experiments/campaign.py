@@ -73,6 +73,8 @@ class CampaignResult:
     """Per batch run here, the time its runs took on the worker (s): the rest of the
     wall time is scheduling, transfer and storage."""
     complete: bool = True
+    plan_s: float = 0.0
+    """Time spent planning in the client (s), part of ``wall_s``."""
 
 
 def _batch_size(campaign: Campaign, group_runs: int, workers: int) -> int:
@@ -216,7 +218,9 @@ def run_campaign(
     complete = False
     try:
         if todo:
+            plan_start = time.perf_counter()
             plans, keys = plan_groups([r.config for r in todo], [f"{r.group}, seed {r.params['seed']}" for r in todo])
+            state["plan_s"] = time.perf_counter() - plan_start
             args = (campaign.criteria, campaign.diverged_e_xy, keep_runs)
             if client is None and scheduler is None and workers == 0:
                 for batch_id, key, chunk in _batches(campaign, todo, keys, 1):
@@ -228,6 +232,7 @@ def run_campaign(
     finally:
         result = _finish(campaign, store, time.perf_counter() - start, state["done"] - skipped, skipped, computes,
                          complete)
+        result.plan_s = state.get("plan_s", 0.0)
     return result
 
 
