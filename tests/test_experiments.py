@@ -113,9 +113,15 @@ def test_reproduce_table_lines_up_with_the_paper():
 def test_shipped_examples_resolve():
     from pathlib import Path
 
+    import yaml
+
+    from flatfloor.experiments.campaign import load_campaign
     from flatfloor.experiments.run import build_setup, make_plant
 
     for path in sorted(Path(__file__).parent.parent.joinpath("examples").glob("*.yaml")):
+        if "seeds" in yaml.safe_load(path.read_text()):  # a campaign file (docs/campaigns.md)
+            assert load_campaign(path).runs
+            continue
         config = resolve_config(str(path))
         setup = build_setup(config)
         make_plant(setup, np.random.default_rng(0))  # plant options valid
