@@ -170,6 +170,7 @@ def run_experiment(
     *,
     plan: Plan | None = None,
     plan_s: float | None = None,
+    controller=None,
     plan_progress: Callable | None = None,
     progress: Callable[[float, float], None] | None = None,
     figures: bool = True,
@@ -191,6 +192,10 @@ def run_experiment(
     plan : Plan, optional
         A plan made earlier for the same waypoints, with its wall time ``plan_s``
         (default 0).
+    controller : Controller, optional
+        The configured controller, already reset on ``plan.trajectory`` (shared by runs
+        of one plan, :func:`flatfloor.experiments.sweep.shared_controller`; its set-up
+        time is then reported as 0). Needs ``plan``.
     plan_progress, progress : callables, optional
         Progress of planning ``(i, n, segment)`` and of tracking ``(sim_s, total_s)``.
     figures : bool
@@ -199,6 +204,8 @@ def run_experiment(
         Replace an existing non-empty ``out`` whole (else it is refused).
     """
     started_ns = time.time_ns()
+    if controller is not None and plan is None:
+        raise ConfigError("run_experiment: a shared controller needs the plan it was reset on; pass plan= too")
     setup = build_setup(config)
     Schedule.from_config(config, 0.0)  # refuse bad rates before planning
     preflight(setup, out, overwrite=overwrite)
@@ -206,12 +213,15 @@ def run_experiment(
         plan, plan_s = plan_waypoints(setup, plan_progress)
     trajectory = plan.trajectory
     ctx = setup.context
-    controller = build_component("controller", config.get("controller"), ctx)
+    shared = controller is not None
+    if not shared:
+        controller = build_component("controller", config.get("controller"), ctx)
     allocator = build_component("allocator", config["allocator"], ctx) if config.get("allocator") else None
     modulator = build_component("modulator", config.get("modulator"), ctx)
     observer = build_component("observer", config.get("observer"), ctx)
     start = time.perf_counter()
-    controller.reset(trajectory)
+    if not shared:
+        controller.reset(trajectory)
     controller_s = time.perf_counter() - start
 
     schedule = Schedule.from_config(config, trajectory.duration)
