@@ -78,9 +78,30 @@ def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
     for name in ("config.yaml", "plan.json", "events.jsonl", "nodes/cyclonedds.xml", "nodes/sim.log"):
         assert (tmp_path / "nodes" / name).is_file(), name
     a, b = _read_bag(tmp_path / "inproc" / "bag" / "bag.mcap"), _read_bag(tmp_path / "nodes" / "bag" / "bag.mcap")
-    assert set(a) | {"/rosout"} == set(b)
+    assert set(a) | {"/rosout", "/tf", "/tf_static"} == set(b)  # the node bag is recorded off the wire
+    # The in-process bag is made from the run folder, which lacks the estimate's
+    # covariance (zeros there) and names the plan after the scenario: those fields
+    # aside, the wire carries the same messages, byte for byte, at the same times.
+    store = typestore()
+    partial = {"/estimate": ("flatfloor_msgs/msg/Estimate", "covariance"), "/odom": ("nav_msgs/msg/Odometry", None),
+               "/planned_trajectory": ("flatfloor_msgs/msg/Trajectory", "name")}
     for name in a:
-        assert a[name] == b[name], name  # the same messages, byte for byte, at the same times
+        if name not in partial:
+            assert a[name] == b[name], name
+            continue
+        msgtype, skip = partial[name]
+        assert [t for t, _ in a[name]] == [t for t, _ in b[name]], name
+        for (_, da), (_, db) in zip(a[name], b[name]):
+            ma, mb = store.deserialize_cdr(da, msgtype), store.deserialize_cdr(db, msgtype)
+            if name == "/odom":  # covariances aside
+                for m in (ma, mb):
+                    m.pose.covariance[:] = 0.0
+                    m.twist.covariance[:] = 0.0
+            else:
+                setattr(ma, skip, getattr(mb, skip))
+            assert store.serialize_cdr(ma, msgtype) == store.serialize_cdr(mb, msgtype), name
+    wire_cov = store.deserialize_cdr(b["/estimate"][-1][1], "flatfloor_msgs/msg/Estimate").covariance
+    assert np.all(np.diag(wire_cov.reshape(7, 7)) > 0)  # the wire has the covariance the folder lacks
     assert [json.loads(line)["message"] for line in (tmp_path / "nodes" / "events.jsonl").read_text().splitlines()] \
         == ["run started", "run finished"]
 

@@ -4,7 +4,9 @@ states, logs and progress on the terminal."""
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+from contextlib import contextmanager
 
 from tqdm import tqdm
 
@@ -52,6 +54,26 @@ def print_states(states) -> None:
         print(f"{name:<12}{state:<10}{pid if pid else '-':>8}  {'' if code is None else code}")
 
 
+@contextmanager
+def sigterm_terminates():
+    """While inside: SIGTERM calls the registered launcher's ``terminate`` (every node
+    gone within 2 s), or exits at once if none is registered yet; the previous handler
+    is restored on leaving. Yields ``register(launcher)``."""
+    holder: dict = {}
+
+    def on_sigterm(signum, frame) -> None:
+        launcher = holder.get("launcher")
+        if launcher is None:
+            raise SystemExit(143)
+        launcher.terminate()
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        yield lambda launcher: holder.__setitem__("launcher", launcher)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run_over_nodes(args: argparse.Namespace) -> int:
     """``flatfloor run SCENARIO --nodes --out DIR``."""
     try:
@@ -64,8 +86,17 @@ def run_over_nodes(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     settings = ros_settings(args)
     reporter = NodeReporter(quiet=True)
+
+    def announce(launcher) -> None:
+        register(launcher)
+        where = "private" if settings.private else "given"
+        reporter("state", "launch", f"DDS domain {launcher.settings.domain_id} ({where}); nodes' DDS config: "
+                                    f"{launcher.workdir / 'cyclonedds.xml'}")
+
     try:
-        result = run_nodes(config, args.out, settings=settings, on_event=reporter, figures=not args.no_figures)
+        with sigterm_terminates() as register:
+            result = run_nodes(config, args.out, settings=settings, on_event=reporter, figures=not args.no_figures,
+                               on_launcher=announce)
     finally:
         reporter.close()
     m = result.metrics
@@ -73,7 +104,7 @@ def run_over_nodes(args: argparse.Namespace) -> int:
     if m.get("command_latency_median_ms") is not None:
         latency = (f"; measurement-to-command latency median {m['command_latency_median_ms']:.2f} ms, "
                    f"p99 {m['command_latency_p99_ms']:.2f} ms")
-    print(f"tracked {m['duration_s']:.0f} s over ROS 2 nodes ({settings.mode}, domain {settings.domain_id}) in "
+    print(f"tracked {m['duration_s']:.0f} s over ROS 2 nodes ({settings.mode}, domain {result.domain_id}) in "
           f"{m['wall_s']:.2f} s wall ({m['real_time_factor']:.0f}x real time){latency}")
     print(f"e_x {m['e_x'] * 100:.2f} cm  e_y {m['e_y'] * 100:.2f} cm  e_xy {m['e_xy'] * 100:.2f} cm  "
           f"e_theta {m['e_theta_deg']:.2f} deg")

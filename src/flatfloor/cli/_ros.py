@@ -10,7 +10,9 @@ from flatfloor.core.errors import ConfigError
 def add_ros_arguments(p: argparse.ArgumentParser) -> None:
     """The DDS options shared by ``node``, ``launch`` and ``run --nodes``."""
     g = p.add_argument_group("ROS 2 / DDS")
-    g.add_argument("--domain-id", type=int, help="DDS domain (ROS_DOMAIN_ID; default: $ROS_DOMAIN_ID or 0)")
+    g.add_argument("--domain-id", type=int,
+                   help="DDS domain (ROS_DOMAIN_ID; default: $ROS_DOMAIN_ID, else a private domain of the launch; "
+                        "a single 'flatfloor node': 0)")
     g.add_argument("--interface", help="network interface or address to use (default: loopback only)")
     g.add_argument("--namespace", help="ROS namespace of the topics (default: the root)")
     g.add_argument("--mode", choices=("lockstep", "realtime"), help="lockstep (default, deterministic) or realtime")
@@ -23,14 +25,20 @@ def add_ros_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--cpus", metavar="LIST", help="pin the node processes to these CPUs, e.g. 0 or 0,1")
 
 
-def ros_settings(args: argparse.Namespace, base=None):
-    """:class:`~flatfloor.ros.dds.RosSettings` from the options (over ``base``)."""
+def ros_settings(args: argparse.Namespace, base=None, *, single_node: bool = False):
+    """:class:`~flatfloor.ros.dds.RosSettings` from the options (over ``base``).
+
+    The domain: ``--domain-id``, else the base's (a launch file's), else
+    ``$ROS_DOMAIN_ID``, else private (a launch reserves one) or, for a ``single_node``
+    that has no launch to reserve one, 0 as in ROS 2."""
     from flatfloor.ros.dds import RosSettings, environment_domain
 
     base = base or RosSettings()
-    domain = args.domain_id if args.domain_id is not None else None
-    if domain is None and base.domain_id == 0:
+    domain = args.domain_id
+    if domain is None and base.domain_id is None:
         domain = environment_domain()
+        if domain is None and single_node:
+            domain = 0
     cpus = None
     if args.cpus:
         try:

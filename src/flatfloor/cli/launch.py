@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
 
 from flatfloor.core.errors import ConfigError
 
@@ -31,23 +30,23 @@ def _run(args: argparse.Namespace) -> int:
         from flatfloor.ros.runner import finalize_run
     except ImportError as exc:
         raise ConfigError(f"flatfloor launch needs the 'ros' extra (pip install flatfloor[ros]): {exc}") from exc
-    from flatfloor.cli._nodes import NodeReporter, print_states
+    from flatfloor.cli._nodes import NodeReporter, print_states, sigterm_terminates
     from flatfloor.cli._ros import ros_settings
 
     spec = LaunchSpec.from_file(args.launch_file)
     spec.settings = ros_settings(args, spec.settings)
     reporter = NodeReporter(quiet=args.quiet)
-    launcher = Launcher(spec, on_event=reporter)
-    previous = signal.getsignal(signal.SIGTERM)
-    signal.signal(signal.SIGTERM, lambda signum, frame: launcher.request_stop())
-    print(f"launching {len(spec.nodes)} node(s) on DDS domain {spec.settings.domain_id} "
-          f"({spec.settings.interface or 'loopback only'}, {spec.settings.mode}); Ctrl-C stops them")
-    try:
-        code = launcher.run()
-    finally:
-        reporter.close()
-        signal.signal(signal.SIGTERM, previous)
-        launcher.close()
+    with sigterm_terminates() as register:
+        launcher = Launcher(spec, on_event=reporter)
+        register(launcher)
+        where = "private" if spec.settings.private else "given"
+        print(f"launching {len(spec.nodes)} node(s) on DDS domain {launcher.settings.domain_id} ({where}; "
+              f"{spec.settings.interface or 'loopback only'}, {spec.settings.mode}); Ctrl-C stops them", flush=True)
+        try:
+            code = launcher.run()
+        finally:
+            reporter.close()
+            launcher.close()
     print_states(launcher.states())
     if spec.out is not None and code == 0 and (spec.out / "metrics.json").is_file():
         metrics = finalize_run(spec.out, figures=not args.no_figures)

@@ -10,6 +10,8 @@ import sys
 from flatfloor.cli._ros import add_ros_arguments, ros_settings
 from flatfloor.core.errors import ConfigError
 
+TERMINATE_S = 1.5
+"""Seconds a node has, after SIGTERM, before the kernel ends it."""
 ROLES = ("sim", "observer", "controller", "modulator", "planner", "recorder")
 
 
@@ -37,7 +39,7 @@ def _run(args: argparse.Namespace) -> int:
         from flatfloor.ros.dds import cyclonedds_xml
     except ImportError as exc:
         raise ConfigError(f"flatfloor node needs the 'ros' extra (pip install flatfloor[ros]): {exc}") from exc
-    settings = ros_settings(args)
+    settings = ros_settings(args, single_node=True)
     if args.role == "dds-config":
         sys.stdout.write(cyclonedds_xml(settings))
         return 0
@@ -45,8 +47,12 @@ def _run(args: argparse.Namespace) -> int:
         raise ConfigError("flatfloor node: --config is required (a scenario name like circle, or a YAML file)")
     from flatfloor.cli._config import parse_set
     from flatfloor.experiments import resolve_config
-    from flatfloor.ros.launch import PROTOCOL_PREFIX
+    from flatfloor.ros.dds import check_interface
+    from flatfloor.ros.launch import PROTOCOL_PREFIX, die_with_launcher
     from flatfloor.ros.nodes import make_node
+
+    die_with_launcher()
+    check_interface(settings)
 
     if settings.cpus:
         available = os.sched_getaffinity(0)
@@ -70,6 +76,13 @@ def _run(args: argparse.Namespace) -> int:
     def stop(signum, frame) -> None:
         node.stop()
 
+    def terminate(signum, frame) -> None:
+        # SIGTERM (also the launcher's death): stop cleanly, but be gone within
+        # TERMINATE_S even if stuck in native code (SIGALRM's default action kills).
+        node.stop()
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        signal.setitimer(signal.ITIMER_REAL, TERMINATE_S)
+
     signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGTERM, terminate)
     return node.run()

@@ -13,12 +13,21 @@ Samples are serialised by rosbags' type store and handed to Cyclone as bytes
 and ``DataReader.take`` make after their own, slower, serialisation); the topic types
 are the ``IdlStruct`` classes of :mod:`flatfloor.ros.msgs`, so discovery announces
 ROS 2's type names.
+
+Private by default: a launch without a domain id gets a free domain of its own
+(:class:`DomainReservation`, a lock file per domain), so two runs on one machine never
+meet. Every participant is on the ROS graph: USER_DATA ``enclave=/;`` and a
+``ros_discovery_info`` sample naming its node and its readers and writers
+(:mod:`flatfloor.ros.graph`), as ``rmw_cyclonedds_cpp`` does.
 """
 
 from __future__ import annotations
 
+import fcntl
 import math
 import os
+import socket
+import tempfile
 import time
 from dataclasses import dataclass, fields, replace
 from typing import Any
@@ -32,11 +41,13 @@ from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.ros import graph
 from flatfloor.ros.interfaces import TopicSpec, dds_topic_name
-from flatfloor.ros.msgs import IDL_TYPES
+from flatfloor.ros.msgs import GRAPH_IDL_TYPES, IDL_TYPES
 from flatfloor.ros.typestore import store_name, typestore
 
-__all__ = ["RosSettings", "MODES", "cyclonedds_xml", "Participant", "Publisher", "Subscription", "qos_for"]
+__all__ = ["RosSettings", "MODES", "cyclonedds_xml", "Participant", "Publisher", "Subscription", "qos_for",
+           "DomainReservation", "PRIVATE_DOMAINS", "check_interface"]
 
 MODES = ("lockstep", "realtime")
 MAX_PARTICIPANTS = 32
@@ -50,9 +61,11 @@ class RosSettings:
 
     Attributes
     ----------
-    domain_id : int
-        DDS domain (ROS_DOMAIN_ID), 0..232; keep to 0..101 on Linux (as ROS 2 advises:
-        higher domains use ports in the ephemeral range).
+    domain_id : int or None
+        DDS domain (ROS_DOMAIN_ID), 0..232; keep to 0..101 or 215..232 on Linux (as ROS
+        2 advises: the others use ports in the ephemeral range). None (the default for
+        a launch): a private domain, a free one of :data:`PRIVATE_DOMAINS` reserved for
+        the launch.
     interface : str or None
         Network interface name (``eth0``) or address to use; None: loopback only.
     namespace : str
@@ -73,7 +86,7 @@ class RosSettings:
         which cost more than the work they hand over.
     """
 
-    domain_id: int = 0
+    domain_id: int | None = None
     interface: str | None = None
     namespace: str = ""
     mode: str = "lockstep"
@@ -83,8 +96,10 @@ class RosSettings:
     cpus: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.domain_id, bool) or not isinstance(self.domain_id, int) or not 0 <= self.domain_id <= 232:
-            raise ConfigError(f"ros.domain_id must be an integer in 0..232 (ROS_DOMAIN_ID), got {self.domain_id!r}")
+        if self.domain_id is not None and (isinstance(self.domain_id, bool) or not isinstance(self.domain_id, int)
+                                           or not 0 <= self.domain_id <= 232):
+            raise ConfigError(f"ros.domain_id must be an integer in 0..232 (ROS_DOMAIN_ID), or absent for a private "
+                              f"domain, got {self.domain_id!r}")
         if self.mode not in MODES:
             raise ConfigError(f"ros.mode must be one of {MODES}, got {self.mode!r}")
         for name in ("command_timeout_s", "startup_timeout_s", "realtime_factor"):
@@ -118,6 +133,11 @@ class RosSettings:
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @property
+    def private(self) -> bool:
+        """True if no domain was chosen: the launch reserves a private one."""
+        return self.domain_id is None
 
     def with_(self, **changes) -> RosSettings:
         """A copy with some fields changed (None values are ignored)."""
@@ -188,9 +208,85 @@ _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _DOMAINS: dict[int, tuple[Domain, str]] = {}
 
 
+PRIVATE_DOMAINS = tuple(range(232, 214, -1)) + tuple(range(101, 0, -1))
+"""Domains a private launch picks from, in order: 232..215 first (ports above Linux's
+ephemeral range, and domains a ROS 2 user rarely picks), then 101..1; never 0."""
+
+
+class DomainReservation:
+    """A DDS domain held for one launch: an exclusive lock on a file per domain (in
+    ``$TMPDIR/flatfloor-dds-<uid>/``), released by :meth:`release` or when the process
+    ends (the kernel drops the lock), so no stale reservation outlives a crash.
+
+    ``RosSettings.domain_id`` given: that domain (the user's choice), locked if free
+    so that private launches avoid it, used anyway if not (the foreign-publisher watch
+    guards it). Not given: the first free domain of :data:`PRIVATE_DOMAINS`.
+    """
+
+    def __init__(self, settings: RosSettings, *, lock_dir: str | os.PathLike | None = None) -> None:
+        self.lock_dir = os.path.join(lock_dir or tempfile.gettempdir(), f"flatfloor-dds-{os.getuid()}")
+        os.makedirs(self.lock_dir, exist_ok=True)
+        self._fd: int | None = None
+        if settings.domain_id is not None:
+            self.domain_id = settings.domain_id
+            self._try_lock(settings.domain_id)
+            return
+        avoid = environment_domain()
+        for domain in PRIVATE_DOMAINS:
+            if domain != avoid and self._try_lock(domain):
+                self.domain_id = domain
+                return
+        raise ConfigError(f"no free private DDS domain: all of {len(PRIVATE_DOMAINS)} are held by other flatfloor "
+                          f"launches (locks in {self.lock_dir}); give ros.domain_id (--domain-id) explicitly")
+
+    def _try_lock(self, domain: int) -> bool:
+        fd = os.open(os.path.join(self.lock_dir, f"domain-{domain}.lock"), os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            return False
+        os.set_inheritable(fd, False)
+        self._fd = fd
+        return True
+
+    @property
+    def held(self) -> bool:
+        """Whether this process holds the domain's lock."""
+        return self._fd is not None
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def check_interface(settings: RosSettings) -> None:
+    """Refuse an ``interface`` this machine does not have, before any DDS participant
+    exists (Cyclone would fail in every node with a traceback)."""
+    name = settings.interface
+    if name is None:
+        return
+    names = [n for _, n in socket.if_nameindex()]
+    if _is_address(name):
+        family = socket.AF_INET6 if ":" in name else socket.AF_INET
+        try:
+            with socket.socket(family, socket.SOCK_DGRAM) as s:
+                s.bind((name, 0))
+        except OSError as exc:
+            raise ConfigError(f"ros.interface {name!r} (--interface): no interface of this machine has that address "
+                              f"({exc.strerror}); interfaces: {', '.join(names)}") from None
+    elif name not in names:
+        raise ConfigError(f"ros.interface {name!r} (--interface): no such network interface on this machine; "
+                          f"interfaces: {', '.join(names)} (or give an address, or leave it out for loopback only)")
+
+
 def _domain(settings: RosSettings) -> Domain:
     """The process's Cyclone domain for ``settings`` (created once per domain id: Cyclone
     holds one configuration per domain and process)."""
+    if settings.domain_id is None:
+        raise ConfigError("ros.domain_id is not set (private): a participant needs a concrete DDS domain; a launch "
+                          "reserves one (DomainReservation), a single node takes --domain-id or $ROS_DOMAIN_ID")
     xml = cyclonedds_xml(settings)
     known = _DOMAINS.get(settings.domain_id)
     if known is None:
@@ -208,24 +304,45 @@ class Participant:
     Parameters
     ----------
     name : str
-        Node name (for logs).
+        Node name: on the ROS graph (``ros_discovery_info``) and in logs.
     settings : RosSettings
+    node : bool
+        Announce a ROS node of this name (False: a bare participant, e.g. a watcher).
+    run_token : str, optional
+        The launch's token for USER_DATA (default: ``$FLATFLOOR_RUN_TOKEN``, which the
+        launcher sets for its nodes); see :mod:`flatfloor.ros.graph`.
     """
 
-    def __init__(self, name: str, settings: RosSettings) -> None:
+    def __init__(self, name: str, settings: RosSettings, *, node: bool = True, run_token: str | None = None) -> None:
         self.name = name
         self.settings = settings
         self._domain = _domain(settings)
-        self.dp = DomainParticipant(settings.domain_id)
+        token = run_token if run_token is not None else os.environ.get(graph.RUN_TOKEN_ENV)
+        self.dp = DomainParticipant(settings.domain_id, qos=Qos(Policy.Userdata(graph.participant_user_data(token))))
         self._triggers = WaitSet(self.dp)   # subscriptions that wake the node
         self._everything = WaitSet(self.dp)  # all subscriptions (while waiting for an input)
         self._topics: dict[str, Topic] = {}
+        self.readers: list[bytes] = []  # GIDs of this node's readers and writers (ros_discovery_info)
+        self.writers: list[bytes] = []
+        info_writer = Publisher(self, graph.DISCOVERY_TOPIC, graph.DISCOVERY_TYPE, "latched", announce=False)
+        self.graph = graph.DiscoveryInfo(self, info_writer, graph.ros_node_name(name) if node else None,
+                                         settings.namespace)
+
+    @property
+    def gid(self) -> bytes:
+        """The participant's GID (its DDS GUID, 16 bytes)."""
+        return graph.gid_of(self.dp)
+
+    def _added(self, kind: str, entity) -> None:
+        """Note a new reader or writer of this node and re-announce the node."""
+        (self.readers if kind == "reader" else self.writers).append(graph.gid_of(entity))
+        self.graph.publish()
 
     def topic(self, dds_name: str, msgtype: str) -> Topic:
         """The DDS topic ``dds_name`` of ROS type ``msgtype`` (created once)."""
         if dds_name not in self._topics:
             try:
-                idl = IDL_TYPES[msgtype]
+                idl = IDL_TYPES[msgtype] if msgtype in IDL_TYPES else GRAPH_IDL_TYPES[msgtype]
             except KeyError:
                 raise ConfigError(f"no DDS type for ROS type {msgtype!r}") from None
             self._topics[dds_name] = Topic(self.dp, dds_name, idl)
@@ -267,7 +384,8 @@ class Participant:
 class Publisher:
     """Publishes rosbags message objects of one type on one DDS topic."""
 
-    def __init__(self, participant: Participant, dds_name: str, msgtype: str, profile: str) -> None:
+    def __init__(self, participant: Participant, dds_name: str, msgtype: str, profile: str,
+                 *, announce: bool = True) -> None:
         store = typestore()
         self.dds_name = dds_name
         self.msgtype = msgtype
@@ -278,6 +396,8 @@ class Publisher:
         self._serialize = store.serialize_cdr
         self._checked_at = -1e9
         self._has_readers = False
+        if announce:
+            participant._added("writer", self._writer)
 
     def publish(self, msg) -> None:
         """Serialise ``msg`` (rosbags, CDR) and write it."""
@@ -327,6 +447,7 @@ class Subscription:
         self._reader = DataReader(participant.dp, topic, qos=qos)
         self.condition = ReadCondition(self._reader, _ANY)
         self._deserialize = typestore().deserialize_cdr
+        participant._added("reader", self._reader)
 
     def take_raw(self, n: int = 512) -> list[bytes]:
         """Serialised samples waiting (valid data only), oldest first."""

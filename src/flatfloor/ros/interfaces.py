@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from flatfloor.core.errors import ConfigError
 
-__all__ = ["TopicSpec", "TOPICS", "SERVICES", "ServiceSpec", "topic", "dds_topic_name", "resolve_name"]
+__all__ = ["TopicSpec", "TOPICS", "TF_TOPICS", "tf_topic", "SERVICES", "ServiceSpec", "topic", "dds_topic_name", "resolve_name"]
 
 
 @dataclass(frozen=True)
@@ -88,6 +88,25 @@ TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("rosout", "/rosout", "rcl_interfaces/msg/Log", "rosout", "every node",
               "on events", "log lines: start, ready, fail-safe tripped and cleared, end of run"),
 )
+
+
+TF_TOPICS: tuple[TopicSpec, ...] = (
+    TopicSpec("tf", "/tf", "tf2_msgs/msg/TFMessage", "default", "sim",
+              "mocap rate", "world -> base_link from the simulator's ground truth (flatfloor.ros.tf)"),
+    TopicSpec("tf_static", "/tf_static", "tf2_msgs/msg/TFMessage", "latched", "sim",
+              "once", "base_link -> thruster_<i> and reaction_wheel"),
+)
+"""The transforms (kept apart from :data:`TOPICS`, the loop's topics: a ``TFMessage``
+starts with a sequence, not a stamp; the recorder reads the first transform's)."""
+_TF_BY_KEY = {spec.key: spec for spec in TF_TOPICS}
+
+
+def tf_topic(key: str) -> TopicSpec:
+    """``tf`` or ``tf_static``."""
+    try:
+        return _TF_BY_KEY[key]
+    except KeyError:
+        raise ConfigError(f"unknown tf topic {key!r}; tf topics: {sorted(_TF_BY_KEY)}") from None
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,20 @@ Stopping sends SIGINT to every node, the recorder last (once the others have exi
 so the bag gets everything), then SIGKILL to any that has not exited after a grace
 period.
 
+Each launch is a private graph: without ``ros.domain_id`` it reserves a free DDS
+domain of its own (:class:`~flatfloor.ros.dds.DomainReservation`), and it watches the
+domain for publishers on its topics from participants that are not its nodes
+(:class:`~flatfloor.ros.graph.ForeignPublisherWatch`: the nodes carry the launch's
+token in their USER_DATA); one found fails the launch, naming the participant and
+the topic. An explicit domain id is the user's choice and gets the same watch.
+
+The nodes die with the launcher: they run in one process group of their own (killed
+as a whole when the launch ends), and each asks the kernel for SIGTERM when the
+launcher's process dies (``prctl(PR_SET_PDEATHSIG)``, :func:`die_with_launcher`), so
+not even a SIGKILL to the launcher leaves a node behind. A node that exits while
+the launch is starting (before the simulator's first progress) fails the launch at
+once, naming the node and its exit code.
+
 The launcher writes ``nodes/config.yaml`` (the resolved config every node reads),
 ``nodes/cyclonedds.xml`` (for a ROS 2 process to join: ``CYCLONEDDS_URI``) and
 ``nodes/<name>.log`` into the run folder (or a temporary folder).
@@ -35,6 +49,7 @@ The launcher writes ``nodes/config.yaml`` (the resolved config every node reads)
 
 from __future__ import annotations
 
+import ctypes
 import os
 import queue
 import signal
@@ -49,11 +64,13 @@ from pathlib import Path
 
 import yaml
 
-from flatfloor.core.errors import ConfigError
+from flatfloor.core.errors import ConfigError, FlatfloorError
 from flatfloor.io.runfolder import _to_builtin
-from flatfloor.ros.dds import RosSettings, cyclonedds_xml
+from flatfloor.ros import graph
+from flatfloor.ros.dds import DomainReservation, Participant, RosSettings, check_interface, cyclonedds_xml
 
-__all__ = ["PROTOCOL_PREFIX", "DEFAULT_NODES", "NodeSpec", "LaunchSpec", "Launcher", "node_command"]
+__all__ = ["PROTOCOL_PREFIX", "DEFAULT_NODES", "NodeSpec", "LaunchSpec", "Launcher", "LaunchError",
+           "ForeignPublisherError", "node_command", "die_with_launcher"]
 
 PROTOCOL_PREFIX = "@flatfloor-node "
 """Lines a node prints for its supervisor: ``@flatfloor-node ready NAME`` and
@@ -62,6 +79,35 @@ PROTOCOL_PREFIX = "@flatfloor-node "
 DEFAULT_NODES = ("planner", "recorder", "observer", "controller", "modulator", "sim")
 ROLES = DEFAULT_NODES
 STOP_ORDER = ("sim", "controller", "modulator", "observer", "planner", "recorder")
+
+LAUNCHER_PID_ENV = "FLATFLOOR_LAUNCHER_PID"
+"""Environment variable with the launcher's pid, for :func:`die_with_launcher`."""
+TERMINATE_GRACE_S = 0.6
+"""Seconds each stop stage waits after a SIGTERM to the launcher (two stages: all within 2 s)."""
+_PR_SET_PDEATHSIG = 1
+
+
+class LaunchError(FlatfloorError, RuntimeError):
+    """A launch cannot go on: a node died while starting, a foreign publisher, a stop request."""
+
+
+class ForeignPublisherError(LaunchError):
+    """A participant outside the launch publishes on one of its topics."""
+
+
+def die_with_launcher() -> None:
+    """In a node started by a :class:`Launcher`: ask the kernel for SIGTERM when the
+    launcher's process dies (Linux ``prctl(PR_SET_PDEATHSIG)``), and exit at once if it
+    is already gone. Does nothing outside a launch or off Linux."""
+    parent = os.environ.get(LAUNCHER_PID_ENV)
+    if not parent or not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+        return
+    if os.getppid() != int(parent):  # the launcher died before prctl: nobody would signal us
+        os._exit(1)
+
 
 EventCallback = Callable[[str, str, str], None]
 """``on_event(kind, node, text)``: kind ``state`` (text: the new state), ``log`` (a
@@ -218,12 +264,22 @@ class Launcher:
     """
 
     def __init__(self, spec: LaunchSpec, on_event: EventCallback | None = None, grace_s: float = 10.0) -> None:
+        check_interface(spec.settings)
         self.spec = spec
         self.on_event = on_event or (lambda kind, node, text: None)
         self.grace_s = grace_s
         self.procs = {n.name: NodeProcess(n) for n in spec.nodes}
         self._lines: queue.Queue = queue.Queue()
         self._stopping = False
+        self.terminated = False
+        self._started = False  # the simulator has reported progress
+        self._pgid: int | None = None
+        self._groups: set[int] = set()
+        self._watch: graph.ForeignPublisherWatch | None = None
+        self._watch_participant: Participant | None = None
+        self.reservation = DomainReservation(spec.settings)
+        self.settings = spec.settings.with_(domain_id=self.reservation.domain_id)
+        self.run_token = graph.new_run_token()
         self._tmp: tempfile.TemporaryDirectory | None = None
         if spec.out is not None:
             self.workdir = Path(spec.out) / "nodes"
@@ -233,7 +289,7 @@ class Launcher:
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.config_path = self.workdir / "config.yaml"
         self.config_path.write_text(yaml.safe_dump(_to_builtin(spec.config), sort_keys=False))
-        (self.workdir / "cyclonedds.xml").write_text(cyclonedds_xml(spec.settings))
+        (self.workdir / "cyclonedds.xml").write_text(cyclonedds_xml(self.settings))
         self._logs: dict[str, object] = {}
 
     # ------------------------------------------------------------------ processes
@@ -246,13 +302,24 @@ class Launcher:
             self.on_event("state", proc.spec.name, detail)
 
     def _spawn(self, proc: NodeProcess) -> None:
-        cmd = node_command(proc.spec, self.config_path, self.spec.settings, self.spec.out)
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        cmd = node_command(proc.spec, self.config_path, self.settings, self.spec.out)
+        env = dict(os.environ, PYTHONUNBUFFERED="1", **{graph.RUN_TOKEN_ENV: self.run_token,
+                                                         LAUNCHER_PID_ENV: str(os.getpid())})
         log = self._logs.get(proc.spec.name)
         if log is None:
             log = self._logs[proc.spec.name] = open(self.workdir / f"{proc.spec.name}.log", "a")
-        proc.popen = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                      text=True, bufsize=1, env=env, start_new_session=True)
+        kwargs = dict(stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
+                      bufsize=1, env=env)
+        try:  # the launch's process group (a new one for the first node, or once all of it has gone)
+            proc.popen = subprocess.Popen(cmd, process_group=self._pgid or 0, **kwargs)
+        except (OSError, subprocess.SubprocessError):
+            if self._pgid is None:
+                raise
+            proc.popen = subprocess.Popen(cmd, process_group=0, **kwargs)
+            self._pgid = None
+        if self._pgid is None:
+            self._pgid = proc.popen.pid
+            self._groups.add(self._pgid)
         proc.starts += 1
         proc.returncode = None
         self._set_state(proc, "starting")
@@ -270,6 +337,7 @@ class Launcher:
             if kind == "ready" and proc.pid == pid:
                 self._set_state(proc, "ready")
             elif kind == "progress":
+                self._started = True
                 self.on_event("progress", name, text)
             return
         log = self._logs.get(name)
@@ -309,6 +377,9 @@ class Launcher:
                 self._spawn(proc)
             elif proc.spec.required:
                 ended = proc
+            elif not self._started:
+                raise LaunchError(f"node {proc.spec.name} exited with code {code} while the launch was starting; "
+                                  f"see {self.workdir / (proc.spec.name + '.log')}")
         return ended
 
     def _drain_output(self, proc: NodeProcess) -> None:
@@ -320,13 +391,16 @@ class Launcher:
     # ------------------------------------------------------------------ control
     def start(self) -> None:
         """Start the nodes: every node but the simulator at once, then, once they are
-        all ready, the simulator (so that its first tick finds everyone)."""
+        all ready, the simulator (so that its first tick finds everyone). The watch for
+        foreign publishers starts first."""
+        self._start_watch()
         first = [p for p in self.procs.values() if p.spec.role != "sim"]
         last = [p for p in self.procs.values() if p.spec.role == "sim"]
         for group in (first, last):
             for proc in group:
                 self._spawn(proc)
             self._wait_ready(group)
+            self._check_foreign()
             if self._stopping:
                 return
 
@@ -335,21 +409,43 @@ class Launcher:
         deadline = time.monotonic() + timeout
         while not self._stopping and any(p.state != "ready" for p in group):
             self._pump_lines(0.05)
+            self._check_foreign()
             self._reap()
             for proc in group:
                 log = self.workdir / f"{proc.spec.name}.log"
                 if proc.state == "exited":
-                    raise ConfigError(f"node {proc.spec.name} exited with code {proc.returncode} while starting; "
+                    raise LaunchError(f"node {proc.spec.name} exited with code {proc.returncode} while starting; "
                                       f"see {log}")
                 if proc.state != "ready" and time.monotonic() > deadline:
-                    raise ConfigError(f"node {proc.spec.name} did not become ready within "
+                    raise LaunchError(f"node {proc.spec.name} did not become ready within "
                                       f"ros.startup_timeout_s = {timeout:g} s (is a planner running?); see {log}")
 
     def poll(self, timeout: float = 0.1) -> NodeProcess | None:
         """Handle output and exits for up to ``timeout`` s; returns a required node
         that has exited (the scenario is over), else None."""
         self._pump_lines(timeout)
+        self._check_foreign()
         return self._reap()
+
+    # ------------------------------------------------------------------ the guard
+    def _start_watch(self) -> None:
+        if self._watch is not None:
+            return
+        self._watch_participant = Participant("flatfloor_launch", self.settings, node=False, run_token=self.run_token)
+        self._watch = graph.ForeignPublisherWatch(self._watch_participant.dp, self.run_token,
+                                                  graph.guarded_topics(self.settings.namespace))
+
+    def _check_foreign(self) -> None:
+        if self._watch is None or self._stopping:
+            return
+        found = self._watch.poll()
+        if found:
+            where = f"DDS domain {self.settings.domain_id}"
+            raise ForeignPublisherError(
+                f"a participant outside this launch publishes on its topics ({where}): "
+                + "; ".join(f.describe() for f in found)
+                + ". Stop that process, or give this launch a domain of its own (leave out ros.domain_id / "
+                  "--domain-id for a private one)")
 
     def wait(self) -> int:
         """Until a required node exits (or :meth:`request_stop`); returns its exit code."""
@@ -365,6 +461,13 @@ class Launcher:
 
     def request_stop(self) -> None:
         """Make :meth:`wait` return (e.g. from a signal handler)."""
+        self._stopping = True
+
+    def terminate(self) -> None:
+        """:meth:`request_stop` for a SIGTERM: the stop that follows waits at most
+        :data:`TERMINATE_GRACE_S` per stage, so every node is gone within 2 s."""
+        self.terminated = True
+        self.grace_s = min(self.grace_s, TERMINATE_GRACE_S)
         self._stopping = True
 
     def stop(self) -> None:
@@ -392,10 +495,19 @@ class Launcher:
                     self.on_event("log", proc.spec.name, f"did not stop within {self.grace_s:g} s; killed")
                 proc.popen.wait()
             self._reap()
+        self._kill_groups()
         self._pump_lines(0.0)
         for log in self._logs.values():
             log.close()
         self._logs.clear()
+
+    def _kill_groups(self) -> None:
+        """SIGKILL whatever is left in the launch's process groups (a node's children)."""
+        for pgid in self._groups:
+            try:
+                os.killpg(pgid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         """Send ``sig`` to node ``name`` (to test the fail-safe)."""
@@ -405,7 +517,7 @@ class Launcher:
 
     def run(self) -> int:
         """Start, wait for the scenario to end (or Ctrl-C), stop; returns the exit code
-        of the required node (130 if interrupted)."""
+        of the required node (130 if interrupted, 143 after :meth:`terminate`)."""
         code = 0
         try:
             self.start()
@@ -414,9 +526,13 @@ class Launcher:
             code = 130
         finally:
             self.stop()
-        return code
+        return 143 if self.terminated else code
 
     def close(self) -> None:
+        """Release the domain and the watch (after :meth:`stop`)."""
+        self._watch = None
+        self._watch_participant = None
+        self.reservation.release()
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None

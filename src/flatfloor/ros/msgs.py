@@ -21,9 +21,9 @@ out as the first two fields).
 from dataclasses import dataclass
 
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import array, float64, int32, int64, sequence, uint8, uint32, uint64
+from cyclonedds.idl.types import array, bounded_str, float64, int32, int64, sequence, uint8, uint32, uint64
 
-__all__ = ["IDL_TYPES", "SERVICE_HEADER_FIELDS"]
+__all__ = ["IDL_TYPES", "GRAPH_IDL_TYPES", "SERVICE_HEADER_FIELDS"]
 
 SERVICE_HEADER_FIELDS = ("client_guid", "sequence_number")
 """Fields ``rmw_cyclonedds_cpp`` puts in front of a service request or reply."""
@@ -153,6 +153,47 @@ class Log(IdlStruct, typename="rcl_interfaces::msg::dds_::Log_"):
     line: uint32
 
 
+# ---------------------------------------------------------------------- tf2_msgs
+@dataclass
+class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
+    translation: Vector3
+    rotation: Quaternion
+
+
+@dataclass
+class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
+    header: Header
+    child_frame_id: str
+    transform: Transform
+
+
+@dataclass
+class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
+    transforms: sequence[TransformStamped]
+
+
+# ---------------------------------------------------------------------- rmw_dds_common (the ROS graph)
+@dataclass
+class Gid(IdlStruct, typename="rmw_dds_common::msg::dds_::Gid_"):
+    """``char[16] data``: a DDS GUID (rmw_dds_common since Iron; Humble had 24 bytes)."""
+
+    data: array[uint8, 16]
+
+
+@dataclass
+class NodeEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::NodeEntitiesInfo_"):
+    node_namespace: bounded_str[256]
+    node_name: bounded_str[256]
+    reader_gid_seq: sequence[Gid]
+    writer_gid_seq: sequence[Gid]
+
+
+@dataclass
+class ParticipantEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"):
+    gid: Gid
+    node_entities_info_seq: sequence[NodeEntitiesInfo]
+
+
 # ---------------------------------------------------------------------- flatfloor_msgs
 @dataclass
 class ThrusterCommand(IdlStruct, typename="flatfloor_msgs::msg::dds_::ThrusterCommand_"):
@@ -223,6 +264,9 @@ IDL_TYPES: dict[str, type] = {
     "sensor_msgs/msg/JointState": JointState,
     "nav_msgs/msg/Odometry": Odometry,
     "nav_msgs/msg/Path": Path,
+    "geometry_msgs/msg/Transform": Transform,
+    "geometry_msgs/msg/TransformStamped": TransformStamped,
+    "tf2_msgs/msg/TFMessage": TFMessage,
     "rosgraph_msgs/msg/Clock": Clock,
     "rcl_interfaces/msg/Log": Log,
     "flatfloor_msgs/msg/ThrusterCommand": ThrusterCommand,
@@ -233,3 +277,12 @@ IDL_TYPES: dict[str, type] = {
     "flatfloor_msgs/srv/PlanTrajectory_Response": PlanTrajectory_Response_,
 }
 """ROS type name -> Cyclone DDS type (the service types include the request header)."""
+
+GRAPH_IDL_TYPES: dict[str, type] = {
+    "rmw_dds_common/msg/Gid": Gid,
+    "rmw_dds_common/msg/NodeEntitiesInfo": NodeEntitiesInfo,
+    "rmw_dds_common/msg/ParticipantEntitiesInfo": ParticipantEntitiesInfo,
+}
+"""The types of ``ros_discovery_info`` (kept apart: ``char`` and bounded strings, which
+the generic layout check of :data:`IDL_TYPES` does not describe; checked in
+``tests/test_ros_graph.py``)."""

@@ -3,7 +3,8 @@ with every component in its own process, writing the same run folder.
 
 The run folder gets, besides the in-process layout (``config.yaml``,
 ``timeseries.npz``, ``metrics.json``, ``plan.json``, ``figures/``, ``bag/``; the bag
-recorded live by the recorder node in real-time mode, else made from the folder):
+recorded off the wire by the recorder node, as ``ros2 bag record`` would, in both
+modes):
 ``events.jsonl`` (the simulator's events: start, fail-safe tripped or cleared, end)
 and ``nodes/`` (the config every node read, the Cyclone DDS XML, one log per node,
 and the figures each node contributed to the metrics).
@@ -15,11 +16,10 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from flatfloor.core.errors import FlatfloorError
 from flatfloor.io.runfolder import read_run, write_metrics
 from flatfloor.ros.bag import BAG_DIR, write_run_bag
 from flatfloor.ros.dds import RosSettings
-from flatfloor.ros.launch import DEFAULT_NODES, EventCallback, Launcher, LaunchSpec, NodeSpec
+from flatfloor.ros.launch import DEFAULT_NODES, EventCallback, Launcher, LaunchError, LaunchSpec, NodeSpec
 
 __all__ = ["NodesRunResult", "run_nodes", "finalize_run", "default_nodes"]
 
@@ -31,27 +31,26 @@ DETERMINISTIC_METRICS = (
 (the others are wall times)."""
 
 
-class NodesRunError(FlatfloorError, RuntimeError):
+class NodesRunError(LaunchError):
     """A run over nodes did not complete."""
 
 
 @dataclass
 class NodesRunResult:
-    """A finished run over nodes: its folder, metrics and the launcher's last states."""
+    """A finished run over nodes: its folder, metrics, the launcher's last states and
+    the DDS domain it ran on."""
 
     path: Path
     metrics: dict
     exit_code: int
     states: list
+    domain_id: int
 
 
 def default_nodes(mode: str = "lockstep", respawn: tuple[str, ...] = ()) -> list[NodeSpec]:
-    """The nodes of a run in start order; the simulator is required. In real-time mode
-    the recorder records the wire; in lockstep the bag is made from the run folder
-    afterwards (as for an in-process run: same messages, and no DDS traffic to a
-    recorder slowing the loop)."""
-    roles = [r for r in DEFAULT_NODES if r != "recorder" or mode == "realtime"]
-    return [NodeSpec(role, role, required=role == "sim", respawn=role in respawn) for role in roles]
+    """The nodes of a run in start order (the same in both modes; ``mode`` is kept for
+    callers); the simulator is required, the recorder records the wire."""
+    return [NodeSpec(role, role, required=role == "sim", respawn=role in respawn) for role in DEFAULT_NODES]
 
 
 def finalize_run(out: str | Path, *, figures: bool = True) -> dict:
@@ -86,24 +85,31 @@ def run_nodes(
     on_event: EventCallback | None = None,
     figures: bool = True,
     launcher_hook=None,
+    on_launcher=None,
 ) -> NodesRunResult:
     """Run ``config`` (resolved) over ROS 2 nodes into run folder ``out``.
 
     Parameters
     ----------
     settings : RosSettings, optional
-        Domain, interface, mode, timeouts (default: lockstep on loopback, domain 0).
+        Domain, interface, mode, timeouts (default: lockstep on loopback, on a private
+        domain).
     nodes : list of NodeSpec, optional
         Default: :func:`default_nodes`.
     on_event : callable, optional
         The launcher's events (see :data:`flatfloor.ros.launch.EventCallback`).
     launcher_hook : callable, optional
         ``hook(launcher)`` called after every node started (tests kill nodes there).
+    on_launcher : callable, optional
+        ``on_launcher(launcher)`` called before any node starts (the CLI routes SIGTERM
+        to :meth:`~flatfloor.ros.launch.Launcher.terminate` there).
     """
     settings = settings or RosSettings()
     spec = LaunchSpec(config, nodes or default_nodes(settings.mode), settings, Path(out))
     launcher = Launcher(spec, on_event=on_event)
     try:
+        if on_launcher is not None:
+            on_launcher(launcher)
         launcher.start()
         if launcher_hook is not None:
             launcher_hook(launcher)
@@ -111,7 +117,9 @@ def run_nodes(
     finally:
         launcher.stop()
         launcher.close()
+    if launcher.terminated:
+        raise NodesRunError(f"terminated (SIGTERM); every node was stopped; logs in {Path(out) / 'nodes'}")
     if code != 0:
         raise NodesRunError(f"the simulator exited with code {code}; see {Path(out) / 'nodes' / 'sim.log'}")
     metrics = finalize_run(out, figures=figures)
-    return NodesRunResult(Path(out), metrics, code, launcher.states())
+    return NodesRunResult(Path(out), metrics, code, launcher.states(), launcher.settings.domain_id)

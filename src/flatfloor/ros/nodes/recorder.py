@@ -1,8 +1,11 @@
 """The recorder node: every topic of the graph into a ROS 2 bag, as it happens.
 
-Like ``ros2 bag record``, with sim time: each sample is written with the stamp it
-carries (``header.stamp``, ``Clock.clock``, ``Log.stamp``; the first field of every
-flatfloor topic's type), so the bag's time line is the run's. Samples are taken off
+Like ``ros2 bag record``, with sim time: it records what is on the wire, the loop's
+topics (:data:`~flatfloor.ros.interfaces.TOPICS`) and the transforms
+(``TF_TOPICS``). Each sample is written with the stamp it carries (``header.stamp``,
+``Clock.clock``, ``Log.stamp``: the first field of every flatfloor topic's type; for
+``/tf`` and ``/tf_static`` the first transform's ``header.stamp``), so the bag's time
+line is the run's. Samples are taken off
 DDS as CDR bytes and written as they are, unparsed. A sample repeated byte for byte
 on a topic (a re-announced tick) is written once (``/rosout`` lines excepted). The bag is closed (with its
 ``metadata.yaml``) when the node is stopped; with ``--out`` it goes to
@@ -16,10 +19,13 @@ import struct
 from pathlib import Path
 
 from flatfloor.ros.bag import BAG_DIR, BagWriter
-from flatfloor.ros.interfaces import TOPICS
+from flatfloor.ros.interfaces import TF_TOPICS, TOPICS
 from flatfloor.ros.nodes.base import RosNode
 
-__all__ = ["RecorderNode", "cdr_stamp_ns"]
+__all__ = ["RecorderNode", "cdr_stamp_ns", "tf_stamp_ns", "RECORDED_TOPICS"]
+
+RECORDED_TOPICS = TOPICS + TF_TOPICS
+"""What the recorder records: everything flatfloor's nodes publish."""
 
 _STAMP = struct.Struct("<iI")
 
@@ -31,8 +37,14 @@ def cdr_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+def tf_stamp_ns(data: bytes) -> int:
+    """Stamp (ns) of a ``tf2_msgs/TFMessage``: its first transform's (0 if empty)."""
+    count = struct.unpack_from("<I" if data[1] == 1 else ">I", data, 4)[0]
+    return cdr_stamp_ns(data[:4] + data[8:]) if count else 0
+
+
 class RecorderNode(RosNode):
-    """Records all topics of :data:`~flatfloor.ros.interfaces.TOPICS`.
+    """Records all topics of :data:`RECORDED_TOPICS`.
 
     ``bag_path`` (default ``RUN_DIR/bag``, or ``./bag`` without a run folder)."""
 
@@ -43,12 +55,13 @@ class RecorderNode(RosNode):
         if bag_path is None:
             bag_path = (self.out if self.out is not None else Path(".")) / BAG_DIR
         self.bag_path = Path(bag_path)
-        self._subs = {spec.key: self.participant.subscription(spec) for spec in TOPICS}
-        self._seen: dict[str, set[bytes]] = {spec.key: set() for spec in TOPICS}
-        self.counts = {spec.key: 0 for spec in TOPICS}
+        self._subs = {spec.key: self.participant.subscription(spec) for spec in RECORDED_TOPICS}
+        self._seen: dict[str, set[bytes]] = {spec.key: set() for spec in RECORDED_TOPICS}
+        self._stamp = {spec.key: tf_stamp_ns if spec in TF_TOPICS else cdr_stamp_ns for spec in RECORDED_TOPICS}
+        self.counts = {spec.key: 0 for spec in RECORDED_TOPICS}
 
     def run(self) -> int:
-        bag = BagWriter(self.bag_path, namespace=self.settings.namespace)
+        bag = BagWriter(self.bag_path, topics=RECORDED_TOPICS, namespace=self.settings.namespace)
         try:
             self.ready()
             while not self.stopping:
@@ -73,6 +86,6 @@ class RecorderNode(RosNode):
                     if digest in self._seen[key]:
                         continue
                     self._seen[key].add(digest)
-                bag.write(key, cdr_stamp_ns(data), data)
+                bag.write(key, self._stamp[key](data), data)
                 n += 1
         return n

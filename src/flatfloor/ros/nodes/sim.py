@@ -43,6 +43,7 @@ from flatfloor.io.runfolder import write_run
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox, block_rates, loop_schedule
+from flatfloor.ros.tf import TfBroadcaster
 from flatfloor.sim.sensors import Sensors
 
 __all__ = ["SimNode", "REPEAT_S"]
@@ -77,6 +78,7 @@ class SimNode(RosNode):
                           for key in ("thrusters_command", "wheel_command")}
         self._log_subs = {key: p.subscription(topic(key), wake=False) for key in ("estimate", "control")}
         self._inbox = {key: StampedInbox() for key in ("thrusters_command", "wheel_command")}
+        self._tf = TfBroadcaster(p, self.setup.platform)  # /tf from the ground truth, /tf_static (flatfloor.ros.tf)
         self._rows: _Rows | None = None
         self.events: list[dict] = []
         self.latencies: list[float] = []
@@ -181,6 +183,7 @@ class SimNode(RosNode):
         if measures:
             if self._pubs["ground_truth"].has_readers:
                 self._pubs["ground_truth"].publish(codec.ground_truth(x, ns))
+            self._tf.publish(x, ns)
             if self._pubs["floor_wrench"].has_readers:
                 self._pubs["floor_wrench"].publish(codec.floor_wrench(self.plant.floor_wrench, ns))
 
