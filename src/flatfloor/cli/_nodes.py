@@ -4,6 +4,7 @@ states, logs and progress on the terminal."""
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from contextlib import contextmanager
@@ -74,10 +75,20 @@ def sigterm_terminates():
         signal.signal(signal.SIGTERM, previous)
 
 
+def exit_terminated(message: str) -> None:
+    """End the process after a SIGTERM once the nodes are gone: report, flush, and exit
+    with 143 at once (the interpreter's teardown of numba, CasADi and DDS would take
+    about a second more)."""
+    print(message, file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(143)
+
+
 def run_over_nodes(args: argparse.Namespace) -> int:
     """``flatfloor run SCENARIO --nodes --out DIR``."""
     try:
-        from flatfloor.ros.runner import run_nodes
+        from flatfloor.ros.runner import NodesRunError, run_nodes
     except ImportError as exc:
         raise ConfigError(f"--nodes needs the 'ros' extra (pip install flatfloor[ros]): {exc}") from exc
     from flatfloor.cli._config import config_from_args
@@ -93,10 +104,15 @@ def run_over_nodes(args: argparse.Namespace) -> int:
         reporter("state", "launch", f"DDS domain {launcher.settings.domain_id} ({where}); nodes' DDS config: "
                                     f"{launcher.workdir / 'cyclonedds.xml'}")
 
+    launchers: list = []
     try:
         with sigterm_terminates() as register:
             result = run_nodes(config, args.out, settings=settings, on_event=reporter, figures=not args.no_figures,
-                               on_launcher=announce)
+                               on_launcher=lambda launcher: (launchers.append(launcher), announce(launcher)))
+    except NodesRunError as exc:
+        if launchers and launchers[0].terminated:
+            exit_terminated(f"flatfloor run: {exc}")
+        raise
     finally:
         reporter.close()
     m = result.metrics

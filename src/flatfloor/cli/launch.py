@@ -30,7 +30,7 @@ def _run(args: argparse.Namespace) -> int:
         from flatfloor.ros.runner import finalize_run
     except ImportError as exc:
         raise ConfigError(f"flatfloor launch needs the 'ros' extra (pip install flatfloor[ros]): {exc}") from exc
-    from flatfloor.cli._nodes import NodeReporter, print_states, sigterm_terminates
+    from flatfloor.cli._nodes import NodeReporter, exit_terminated, print_states, sigterm_terminates
     from flatfloor.cli._ros import ros_settings
 
     spec = LaunchSpec.from_file(args.launch_file)
@@ -48,6 +48,8 @@ def _run(args: argparse.Namespace) -> int:
             reporter.close()
             launcher.close()
     print_states(launcher.states())
+    if launcher.terminated:
+        exit_terminated("flatfloor launch: terminated (SIGTERM); every node was stopped")
     if spec.out is not None and code == 0 and (spec.out / "metrics.json").is_file():
         metrics = finalize_run(spec.out, figures=not args.no_figures)
         print(f"e_xy {metrics['e_xy'] * 100:.2f} cm  firings {metrics['firings_per_s']:.2f}/s  "

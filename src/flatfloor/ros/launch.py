@@ -82,8 +82,12 @@ STOP_ORDER = ("sim", "controller", "modulator", "observer", "planner", "recorder
 
 LAUNCHER_PID_ENV = "FLATFLOOR_LAUNCHER_PID"
 """Environment variable with the launcher's pid, for :func:`die_with_launcher`."""
-TERMINATE_GRACE_S = 0.6
-"""Seconds each stop stage waits after a SIGTERM to the launcher (two stages: all within 2 s)."""
+TERMINATE_GRACE_S = 0.5
+"""Seconds the nodes have after a SIGTERM to the launcher before they are killed."""
+FAILED_GRACE_S = 2.0
+"""Seconds a node has to stop after the launch failed (a peer died while starting, a
+foreign publisher): enough for the recorder to close the bag, without waiting out
+the nodes' acknowledgement timeouts towards a dead peer."""
 _PR_SET_PDEATHSIG = 1
 
 
@@ -378,6 +382,7 @@ class Launcher:
             elif proc.spec.required:
                 ended = proc
             elif not self._started:
+                self._fail()
                 raise LaunchError(f"node {proc.spec.name} exited with code {code} while the launch was starting; "
                                   f"see {self.workdir / (proc.spec.name + '.log')}")
         return ended
@@ -414,9 +419,11 @@ class Launcher:
             for proc in group:
                 log = self.workdir / f"{proc.spec.name}.log"
                 if proc.state == "exited":
+                    self._fail()
                     raise LaunchError(f"node {proc.spec.name} exited with code {proc.returncode} while starting; "
                                       f"see {log}")
                 if proc.state != "ready" and time.monotonic() > deadline:
+                    self._fail()
                     raise LaunchError(f"node {proc.spec.name} did not become ready within "
                                       f"ros.startup_timeout_s = {timeout:g} s (is a planner running?); see {log}")
 
@@ -440,6 +447,7 @@ class Launcher:
             return
         found = self._watch.poll()
         if found:
+            self._fail()
             where = f"DDS domain {self.settings.domain_id}"
             raise ForeignPublisherError(
                 f"a participant outside this launch publishes on its topics ({where}): "
@@ -463,6 +471,10 @@ class Launcher:
         """Make :meth:`wait` return (e.g. from a signal handler)."""
         self._stopping = True
 
+    def _fail(self) -> None:
+        """The launch failed: the stop that follows is short (:data:`FAILED_GRACE_S`)."""
+        self.grace_s = min(self.grace_s, FAILED_GRACE_S)
+
     def terminate(self) -> None:
         """:meth:`request_stop` for a SIGTERM: the stop that follows waits at most
         :data:`TERMINATE_GRACE_S` per stage, so every node is gone within 2 s."""
@@ -473,8 +485,13 @@ class Launcher:
     def stop(self) -> None:
         """Stop every node: SIGINT to all, the simulator first and the recorder last
         (once the others have exited, so that the bag gets everything), then SIGKILL to
-        any node still there after the grace period."""
+        any node still there after the grace period. After :meth:`terminate`: SIGTERM
+        to all at once, SIGKILL to the launch's process groups after
+        :data:`TERMINATE_GRACE_S`."""
         self._stopping = True
+        if self.terminated:
+            self._stop_now()
+            return
         order = sorted(self.procs.values(), key=lambda p: STOP_ORDER.index(p.spec.role))
         groups = [[p for p in order if p.spec.role != "recorder"], [p for p in order if p.spec.role == "recorder"]]
         for group in groups:
@@ -497,6 +514,26 @@ class Launcher:
             self._reap()
         self._kill_groups()
         self._pump_lines(0.0)
+        for log in self._logs.values():
+            log.close()
+        self._logs.clear()
+
+    def _stop_now(self) -> None:
+        live = [p for p in self.procs.values() if p.alive]
+        for proc in live:
+            self._set_state(proc, "stopping")
+            try:
+                proc.popen.send_signal(signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + self.grace_s
+        while any(p.alive for p in live) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        self._kill_groups()
+        for proc in live:
+            proc.popen.wait()
+            proc.returncode = proc.popen.returncode
+            self._set_state(proc, "exited")
         for log in self._logs.values():
             log.close()
         self._logs.clear()
