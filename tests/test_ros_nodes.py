@@ -95,8 +95,8 @@ def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
             ma, mb = store.deserialize_cdr(da, msgtype), store.deserialize_cdr(db, msgtype)
             if name == "/odom":  # covariances aside
                 for m in (ma, mb):
-                    m.pose.covariance[:] = 0.0
-                    m.twist.covariance[:] = 0.0
+                    m.pose.covariance = np.zeros(36)
+                    m.twist.covariance = np.zeros(36)
             else:
                 setattr(ma, skip, getattr(mb, skip))
             assert store.serialize_cdr(ma, msgtype) == store.serialize_cdr(mb, msgtype), name

@@ -1,6 +1,6 @@
 """The node processes of a launch live and die with it:
 
-- SIGTERM to ``flatfloor run --nodes`` leaves no process behind after 2 s;
+- SIGTERM or SIGKILL to ``flatfloor run --nodes`` leaves no process behind after 2 s;
 - a node that dies while the launch starts fails it within seconds, naming the node
   and its exit code (no wait for the start-up timeout);
 - ``--interface nosuch0`` is one clean error before any node starts.
@@ -49,7 +49,9 @@ def _gone(pid: int) -> bool:
         return True
 
 
-def test_sigterm_to_run_nodes_leaves_no_process_after_two_seconds(tmp_path):
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGKILL, -9)], ids=["sigterm", "sigkill"])
+def test_a_signal_to_run_nodes_leaves_no_process_after_two_seconds(tmp_path, sig, code):
+    """SIGTERM: the launcher stops its nodes; SIGKILL: the kernel tells them (parent-death signal)."""
     cmd = [sys.executable, "-m", "flatfloor", "run", str(_scenario(tmp_path)), "--nodes", "--no-figures",
            "--out", str(tmp_path / "run")]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -67,14 +69,14 @@ def test_sigterm_to_run_nodes_leaves_no_process_after_two_seconds(tmp_path):
     try:
         assert sim_ready.wait(240), "the simulator never became ready"
         assert len(pids) == 6
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         sent = time.monotonic()
         proc.wait(timeout=10)
         while time.monotonic() - sent < 2.0 and not all(_gone(p) for p in pids):
             time.sleep(0.05)
         assert all(_gone(p) for p in pids), [p for p in pids if not _gone(p)]
         assert time.monotonic() - sent <= 2.2
-        assert proc.returncode == 143
+        assert proc.returncode == code
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

@@ -317,6 +317,7 @@ class Participant:
         self.name = name
         self.settings = settings
         self._domain = _domain(settings)
+        assert settings.domain_id is not None  # _domain refused None
         token = run_token if run_token is not None else os.environ.get(graph.RUN_TOKEN_ENV)
         self.dp = DomainParticipant(settings.domain_id, qos=Qos(Policy.Userdata(graph.participant_user_data(token))))
         self._triggers = WaitSet(self.dp)   # subscriptions that wake the node

@@ -312,14 +312,16 @@ class Launcher:
         log = self._logs.get(proc.spec.name)
         if log is None:
             log = self._logs[proc.spec.name] = open(self.workdir / f"{proc.spec.name}.log", "a")
-        kwargs = dict(stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
-                      bufsize=1, env=env)
+        def popen(group: int) -> subprocess.Popen:
+            return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                    text=True, bufsize=1, env=env, process_group=group)
+
         try:  # the launch's process group (a new one for the first node, or once all of it has gone)
-            proc.popen = subprocess.Popen(cmd, process_group=self._pgid or 0, **kwargs)
+            proc.popen = popen(self._pgid or 0)
         except (OSError, subprocess.SubprocessError):
             if self._pgid is None:
                 raise
-            proc.popen = subprocess.Popen(cmd, process_group=0, **kwargs)
+            proc.popen = popen(0)
             self._pgid = None
         if self._pgid is None:
             self._pgid = proc.popen.pid
