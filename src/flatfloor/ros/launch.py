@@ -478,8 +478,9 @@ class Launcher:
         self.grace_s = min(self.grace_s, FAILED_GRACE_S)
 
     def terminate(self) -> None:
-        """:meth:`request_stop` for a SIGTERM: the stop that follows waits at most
-        :data:`TERMINATE_GRACE_S` per stage, so every node is gone within 2 s."""
+        """:meth:`request_stop` for a SIGTERM: the stop that follows sends SIGTERM to
+        every node and SIGKILL to the process group after :data:`TERMINATE_GRACE_S`, so
+        every node is gone within 2 s."""
         self.terminated = True
         self.grace_s = min(self.grace_s, TERMINATE_GRACE_S)
         self._stopping = True
