@@ -42,6 +42,7 @@ from flatfloor.io.runfolder import write_run_files
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox
+from flatfloor.ros.tf import TfBroadcaster
 from flatfloor.sim.streams import RandomStreams
 from flatfloor.system import ticks
 from flatfloor.system.log import SeriesLog
@@ -77,6 +78,7 @@ class SimNode(RosNode):
         self._log_subs = {key: p.subscription(topic(key), wake=False) for key in ("estimate", "control")}
         self._inbox = {key: StampedInbox() for key in ("thrusters_command", "wheel_command")}
         self.series_log: SeriesLog | None = None
+        self._tf = TfBroadcaster(p, self.setup.platform)  # /tf from the ground truth, /tf_static (flatfloor.ros.tf)
         self.events: list[dict] = []
         self.latencies: list[float] = []
         self.failsafe = False
@@ -181,6 +183,7 @@ class SimNode(RosNode):
         if measures:
             if self._pubs["ground_truth"].has_readers:
                 self._pubs["ground_truth"].publish(codec.ground_truth(x, ns))
+            self._tf.publish(x, ns)
             if self._pubs["floor_wrench"].has_readers:
                 self._pubs["floor_wrench"].publish(codec.floor_wrench(self.plant.floor_wrench, ns))
 
