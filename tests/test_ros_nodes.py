@@ -64,9 +64,11 @@ def _events(run_dir: Path) -> list[dict]:
 def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
     scenario = tmp_path / "arc.yaml"
     scenario.write_text(yaml.safe_dump(_scenario(4)))
-    reference = run_experiment(resolve_config(str(scenario)), tmp_path / "inproc", figures=False)
+    epoch = 1_700_000_000_000_000_000  # one bag epoch for both, so that their record times compare
+    reference = run_experiment(resolve_config(str(scenario), overrides={"bag": {"epoch": epoch}}), tmp_path / "inproc",
+                               figures=False)
     code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN),
-                 "--no-figures"])
+                 "--no-figures", "--set", f"bag.epoch={epoch}"])
     assert code == 0, capsys.readouterr().err
     nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
     for key in DETERMINISTIC_METRICS:

@@ -13,6 +13,7 @@ and the figures each node contributed to the metrics).
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,8 +113,13 @@ def run_nodes(
         to :meth:`~flatfloor.ros.launch.Launcher.terminate` there).
     """
     settings = settings or RosSettings()
+    bag = BagOptions.from_config(config)
+    # One bag epoch for every node: the run's wall-clock start, fixed before they start.
+    config = {**config, "bag": {**(config.get("bag") or {}), "epoch": bag.epoch_ns(time.time_ns())}}
+    if nodes is None:
+        nodes = [n for n in default_nodes(settings.mode) if bag.enabled or n.role != "recorder"]
     with staged_run(out, overwrite=overwrite, keep_failed=True) as tmp:
-        spec = LaunchSpec(config, nodes or default_nodes(settings.mode), settings, tmp)
+        spec = LaunchSpec(config, nodes, settings, tmp)
         launcher = Launcher(spec, on_event=on_event)
         try:
             if on_launcher is not None:

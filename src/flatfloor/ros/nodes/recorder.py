@@ -18,6 +18,7 @@ import hashlib
 import struct
 from pathlib import Path
 
+from flatfloor.io.bagoptions import BagOptions
 from flatfloor.ros.bag import BAG_DIR, BagWriter
 from flatfloor.ros.interfaces import TF_TOPICS, TOPICS
 from flatfloor.ros.nodes.base import RosNode
@@ -61,7 +62,8 @@ class RecorderNode(RosNode):
         self.counts = {spec.key: 0 for spec in RECORDED_TOPICS}
 
     def run(self) -> int:
-        bag = BagWriter(self.bag_path, topics=RECORDED_TOPICS, namespace=self.settings.namespace)
+        epoch = BagOptions.from_config(self.config).epoch_ns(None)  # the launcher fixed it to the run's start
+        bag = BagWriter(self.bag_path, topics=RECORDED_TOPICS, namespace=self.settings.namespace, epoch_ns=epoch)
         try:
             self.ready()
             while not self.stopping:
