@@ -293,7 +293,8 @@ class KalmanObserver:
         h[1, ib + 1] = h[2, ib + 2] = 1.0
         predicted = np.array([z[X.thetadot] + z[ib] + delta,
                               *(self._imu_impulse / (self.platform.mass * period) + z[ib + 1:ib + 3])])
-        observed = np.array([measurement.channels["gyro"][0], *measurement.channels["accel"]])
+        channels = measurement.channels or {}
+        observed = np.array([channels["gyro"][0], *channels["accel"]])
         r = np.diag([imu.gyro_sigma**2, imu.accel_sigma**2, imu.accel_sigma**2]) / period
         _update_linear(z, self._p, observed - predicted, h, r)
         self._reset_imu_window()

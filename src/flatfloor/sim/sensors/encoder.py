@@ -22,7 +22,7 @@ class Encoder:
         This sensor's own stream (one normal per sample).
     """
 
-    channels = (Channel("wheel_speed", "rad/s", 1),)
+    channels: tuple[Channel, ...] = (Channel("wheel_speed", "rad/s", 1),)
 
     def __init__(self, config: SensorConfig, rng: np.random.Generator) -> None:
         self.rate_hz = config.encoder_rate_hz or config.rate_hz

@@ -59,7 +59,7 @@ class Imu:
     channels. Build one per run.
     """
 
-    channels = (Channel("gyro", "rad/s", 1), Channel("accel", "m/s^2", 2))
+    channels: tuple[Channel, ...] = (Channel("gyro", "rad/s", 1), Channel("accel", "m/s^2", 2))
 
     def __init__(self, config: ImuConfig, rng: np.random.Generator, rate_hz: float,
                  gravity: GravityField | None = None) -> None:

@@ -29,7 +29,7 @@ class Mocap:
         This sensor's own stream (six normals per sample, in channel order).
     """
 
-    channels = (Channel("pose", "m, m, rad", 3), Channel("velocity", "m/s, m/s, rad/s", 3))
+    channels: tuple[Channel, ...] = (Channel("pose", "m, m, rad", 3), Channel("velocity", "m/s, m/s, rad/s", 3))
 
     def __init__(self, config: SensorConfig, rng: np.random.Generator) -> None:
         self.rate_hz = config.mocap_rate_hz or config.rate_hz
