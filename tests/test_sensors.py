@@ -240,3 +240,34 @@ def test_plant_thrust_noise_leaves_every_sensor_draw_unchanged():
     again, x_again, _ = _noise_draws(0.2)
     np.testing.assert_array_equal(again, noisy)
     np.testing.assert_array_equal(x_again, x_noisy)
+
+
+class _Odometer:
+    """A plug-in sensor: distance from the origin, at a given rate."""
+
+    def __init__(self, rate_hz, name="range"):
+        from flatfloor.core.interfaces import Channel
+
+        self.rate_hz = rate_hz
+        self.channels = (Channel(name, "m", 1),)
+        self._name = name
+
+    def measure(self, t, x):
+        return {self._name: np.array([math.hypot(x[0], x[1])])}
+
+
+def test_plug_in_sensors_join_the_suite_at_their_rate():
+    odo = _Odometer(50.0)
+    assert isinstance(odo, Sensor)
+    sensors = Sensors(SensorConfig(), RandomStreams(0), extra=[("odometer", odo)])
+    x = np.array([3.0, 4.0, 0, 0, 0, 0, 0])
+    ms = [sensors.measure(0.01 * k, x) for k in range(4)]
+    assert [m.fresh("range") for m in ms] == [True, False, True, False]
+    assert ms[0].channels["range"][0] == 5.0
+    assert sensors.channels["range"] == ("odometer", "m", 1)
+    with pytest.raises(ConfigError, match="sensor 'odometer' rate_hz = 30 Hz must be the suite's rate"):
+        Sensors(SensorConfig(), RandomStreams(0), extra=[("odometer", _Odometer(30.0))])
+    with pytest.raises(ConfigError, match="channel 'pose' is already produced by another sensor"):
+        Sensors(SensorConfig(), RandomStreams(0), extra=[("odometer", _Odometer(50.0, name="pose"))])
+    with pytest.raises(ConfigError, match="two sensors are named 'mocap'"):
+        Sensors(SensorConfig(), RandomStreams(0), extra=[("mocap", _Odometer(50.0))])
