@@ -79,8 +79,9 @@ def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
         assert (tmp_path / "nodes" / name).is_file(), name
     a, b = _read_bag(tmp_path / "inproc" / "bag" / "bag.mcap"), _read_bag(tmp_path / "nodes" / "bag" / "bag.mcap")
     assert set(a) | {"/rosout"} == set(b)
-    for name in a:
-        assert a[name] == b[name], name  # the same messages, byte for byte, at the same times
+    epoch_a, epoch_b = reference.metrics["started_unix_ns"], nodes["started_unix_ns"]  # each run's wall-clock start
+    for name in a:  # the same messages, byte for byte, at the same sim times
+        assert [(t - epoch_a, d) for t, d in a[name]] == [(t - epoch_b, d) for t, d in b[name]], name
     assert [json.loads(line)["message"] for line in (tmp_path / "nodes" / "events.jsonl").read_text().splitlines()] \
         == ["run started", "run finished"]
 

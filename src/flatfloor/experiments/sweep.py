@@ -52,7 +52,7 @@ __all__ = [
 SweepProgress = Callable[[int, int, dict], None]
 """``progress(done, total, row)``: called in the caller's process after each run."""
 
-TIMING_KEYS = ("plan_s", "controller_setup_s", "wall_s", "real_time_factor")
+TIMING_KEYS = ("plan_s", "controller_setup_s", "wall_s", "real_time_factor", "started_unix_ns")
 """Run metrics left out of sweep rows: wall times differ from run to run."""
 
 SUMMARY_METRICS = ("e_xy", "e_theta_deg", "firings_per_s")
