@@ -204,7 +204,7 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
     try:
         top = RunConfig.model_validate(dict(config))
     except ValidationError as exc:
-        raise config_error(exc, where, sorted(TOP_LEVEL_KEYS)) from None
+        raise config_error(exc, where, sorted(TOP_LEVEL_KEYS), prefix="") from None
     out = {k: copy.deepcopy(v) for k, v in config.items()}
     plant_models = _plant_model()
     out["plant"] = _settings_section(config.get("plant"), "plant", plant_models, {"backend": PLANT_BACKENDS})

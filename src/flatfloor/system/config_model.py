@@ -141,6 +141,8 @@ def _describe(error: Mapping[str, Any]) -> str:
         return "must be a mapping of options"
     if kind in ("list_type", "tuple_type", "sequence_type"):
         return "must be a list"
+    if kind in ("value_error", "assertion_error") and ctx.get("error") is not None:
+        return str(ctx["error"])  # a validator's own message
     if kind == "missing":
         return "is required; give it"
     if kind == "literal_error":
@@ -149,33 +151,39 @@ def _describe(error: Mapping[str, Any]) -> str:
                      ("less_than_equal", "<=")):
         if kind == op:
             bound = next(iter(ctx.values()), "?")
-            return f"must be {word} {bound}"
+            return f"must be {word} {bound:g}" if isinstance(bound, (int, float)) else f"must be {word} {bound}"
     message = str(error.get("msg", kind))
     return message[0].lower() + message[1:] if message else kind
 
 
-def config_error(exc: ValidationError, where: str, allowed: list[str] | None = None) -> ConfigError:
+def config_error(exc: ValidationError, where: str, allowed: list[str] | None = None,
+                 prefix: str | None = None) -> ConfigError:
     """``exc`` as one ConfigError: unknown keys with the allowed list, then each bad
     field as ``where.field: what it must be, got VALUE``; ``where`` is the section
-    (``controller``, ``plant``, ``controller 'mypkg:Ctrl'``)."""
+    (``controller``, ``plant``, ``controller 'mypkg:Ctrl'``); field paths start with
+    ``prefix`` (default: the section's kind; ``""`` for the top level)."""
     unknown: list[str] = []
     by_path: dict[str, tuple[list[str], Any, bool]] = {}
-    section = where.split(" ")[0]
+    section = where.split(" ")[0] if prefix is None else prefix
     for error in exc.errors():
         loc = [str(p) for p in error["loc"] if not _is_union_tag(p)]
         if error["type"] == "extra_forbidden":
             unknown.append(".".join(loc))
             continue
-        path = ".".join([section, *loc]) if loc else section
+        path = ".".join(p for p in [section, *loc] if p) or where
         wants, got, missing = by_path.setdefault(path, ([], error.get("input"), error["type"] == "missing"))
         text = _describe(error)
         if text not in wants:  # a union: "must be a list or must be a number"
             wants.append(text)
-    problems = [f"{path}: {' or '.join(wants)}" + ("" if missing else f", got {got!r}")
-                for path, (wants, got, missing) in by_path.items()]
+    problems = []
+    for path, (wants, got, missing) in by_path.items():
+        if len(wants) == 1 and wants[0].startswith(path + " "):  # a validator's message that names the field
+            problems.append(wants[0])
+        else:
+            problems.append(f"{path}: {' or '.join(wants)}" + ("" if missing else f", got {got!r}"))
     parts = []
     if unknown:
-        noun = "key" if section in ("plant", "sensors") else "option"
+        noun = "option" if section in ("planner", "controller", "allocator", "modulator", "observer") else "key"
         parts.append(f"{where}: unknown {noun}(s) {sorted(unknown)}; allowed: {allowed or []}")
     parts.extend(problems)
     return ConfigError("; ".join(parts))
