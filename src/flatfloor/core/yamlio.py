@@ -20,7 +20,7 @@ from flatfloor.core.errors import ConfigError
 __all__ = ["Loader", "safe_load", "load_yaml", "read_yaml", "parse_value"]
 
 
-class Loader(yaml.SafeLoader):
+class Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml's parser when built with it
     """``yaml.SafeLoader`` that also reads exponent floats without a dot (``1e-3``)."""
 
 
@@ -33,7 +33,7 @@ Loader.add_implicit_resolver(
 
 def safe_load(text: str) -> Any:
     """``yaml.safe_load`` with YAML 1.2 floats (raises ``yaml.YAMLError``)."""
-    return yaml.load(text, Loader=Loader)  # noqa: S506 - Loader is a SafeLoader
+    return yaml.load(text, Loader=Loader)  # noqa: S506 - Loader is a (C)SafeLoader
 
 
 def load_yaml(text: str, where: str = "YAML") -> Any:
