@@ -20,7 +20,13 @@ from flatfloor.core.errors import ConfigError
 __all__ = ["Loader", "safe_load", "load_yaml", "read_yaml", "parse_value"]
 
 
-class Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml's parser when built with it
+try:  # libyaml's parser when PyYAML is built with it (about 10x faster)
+    from yaml import CSafeLoader as _SafeLoader
+except ImportError:  # pragma: no cover - PyYAML without libyaml
+    from yaml import SafeLoader as _SafeLoader  # type: ignore[assignment]
+
+
+class Loader(_SafeLoader):
     """``yaml.SafeLoader`` that also reads exponent floats without a dot (``1e-3``)."""
 
 
