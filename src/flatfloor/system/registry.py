@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import inspect
 import math
 from collections.abc import Callable, Mapping
 from functools import cache
@@ -277,8 +276,6 @@ def build_component(kind: str, section: dict | None, context: BuildContext) -> A
         raise
     except Exception as exc:  # a plug-in's constructor failing is reported, not a traceback
         raise PluginError(f"{kind} '{name}': its constructor raised {type(exc).__name__}: {exc}") from exc
-    if inspect.isclass(component) or component is None:
-        raise PluginError(f"{kind} '{name}': the factory returned {component!r}, not a {kind}")
     missing = [m for m in _METHODS[kind] if not callable(getattr(component, m, None))]
     if missing:
         raise PluginError(f"{kind} '{name}' lacks method(s) {missing} of the {kind} interface "
