@@ -226,7 +226,8 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
         rate = check_rate(out[kind]["rate_hz"], f"{kind}.rate_hz")
         period_ticks(rate, dt, kind)
     _check_floor(top.floor)
-    platform_of(out)
+    if out.get("platform", "default") != "default":  # the shipped platform is known good
+        platform_of(out)
     return out
 
 

@@ -17,6 +17,7 @@ message names each field by its dotted path and what to give instead, e.g.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import typing
 from collections.abc import Callable, Mapping
@@ -51,6 +52,7 @@ def _loosen(hint: Any) -> Any:
     return hint
 
 
+@functools.cache
 def model_from_dataclass(cls: type, name: str | None = None) -> OptionsModel:
     """The options model of a settings dataclass: its fields, hints and defaults;
     unknown keys refused."""
