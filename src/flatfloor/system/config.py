@@ -37,7 +37,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.yamlio import load_yaml, read_yaml
-from flatfloor.system.config_model import config_error, field_names, model_from_dataclass, validate_options
+from flatfloor.system.config_model import config_error, model_from_dataclass, validate_options
 from flatfloor.system.registry import BUILTINS, KINDS, RATED_KINDS, check_rate, validate_section
 
 __all__ = ["PRESETS", "PLANT_BACKENDS", "SECTIONS", "TOP_LEVEL_KEYS", "RunConfig", "load_preset",
@@ -282,15 +282,6 @@ def resolve_config(
     if "waypoints" in config:
         config["scenario"] = scen.get("scenario", "custom")
     return validate_config(config)
-
-
-def allowed_keys(section: str) -> list[str]:
-    """The keys a plant or sensors section accepts."""
-    if section == "plant":
-        return sorted([*field_names(_plant_model()[1]), "backend"])
-    if section == "sensors":
-        return field_names(_sensors_model()[1])
-    raise ConfigError(f"allowed_keys: {section!r} is not 'plant' or 'sensors'")
 
 
 

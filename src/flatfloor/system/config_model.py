@@ -29,7 +29,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from flatfloor.core.errors import ConfigError
 
 __all__ = ["OptionsModel", "model_from_dataclass", "model_from_signature", "validate_options", "config_error",
-           "field_names", "field_default", "plain"]
+           "field_names", "plain"]
 
 OptionsModel = type[BaseModel]
 """A pydantic model class whose fields are a section's options."""
@@ -101,14 +101,6 @@ def model_from_signature(factory: Callable[..., Any], skip: int = 1, name: str |
 def field_names(model: OptionsModel) -> list[str]:
     """The options a model declares, sorted."""
     return sorted(model.model_fields)
-
-
-def field_default(model: OptionsModel, key: str) -> Any:
-    """The default of option ``key``, or None when the model has no such field or no default."""
-    info = model.model_fields.get(key)
-    if info is None or info.is_required():
-        return None
-    return info.get_default(call_default_factory=True)
 
 
 def plain(value: Any) -> Any:

@@ -40,14 +40,13 @@ from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.signals import NX
 from flatfloor.system.config_model import (
     OptionsModel,
-    field_names,
     model_from_dataclass,
     model_from_signature,
     validate_options,
 )
 
 __all__ = ["KINDS", "TRACKER_KINDS", "RATED_KINDS", "BUILTINS", "BUILTIN_OPTIONS", "resolve_component",
-           "options_model", "validate_section", "build_component", "check_rate", "allowed_options"]
+           "options_model", "validate_section", "build_component", "check_rate"]
 
 KINDS = ("planner", "controller", "allocator", "modulator", "observer")
 """Every kind of component a config names (the sections with a ``name``)."""
@@ -288,8 +287,3 @@ def build_component(kind: str, section: dict | None, context: BuildContext) -> A
             raise PluginError(f"{kind} '{name}' runs at {rate:g} Hz but its config says rate_hz = "
                               f"{checked['rate_hz']:g}; make the component honour its rate_hz option")
     return component
-
-
-def allowed_options(kind: str, name: str) -> list[str]:
-    """The option names component ``name`` of ``kind`` accepts (for messages and help)."""
-    return field_names(options_model(kind, name))
