@@ -69,6 +69,7 @@ _NOT_SWEEPABLE = {
     "platform_source": "it is written by run folders; sweep 'platform' instead",
     "flatfloor_version": "it is written by run folders, not a parameter",
     "run_format": "it is written by run folders, not a parameter",
+    "schedule": "it is written by run folders from the block rates; sweep e.g. 'controller.rate_hz' instead",
 }
 
 
