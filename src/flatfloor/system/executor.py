@@ -92,22 +92,24 @@ def run_closed_loop(
     next_report = 0
     stopped = False
 
+    sense, estimate, control, modulate, log_row, actuate = (
+        ticks.sense, ticks.estimate, ticks.control, ticks.modulate, ticks.log, ticks.actuate)
     wall0 = _time.perf_counter()
     tick = 0
     steps = 0  # ticks integrated since the last event tick
     while True:
         t = t0 + tick * dt
-        measures = schedule.measures(tick)
+        measures = tick % schedule.measure == 0
         if tick > 0:
             if measures:
-                meas = ticks.sense(sensors, t, x_true)
-            est = ticks.estimate(observer, dt, ((steps, command),), meas if measures else None)
-        if schedule.controls(tick):
-            u = ticks.control(controller, allocator, t, est)
-        if schedule.modulates(tick):
-            command = ticks.modulate(modulator, t, u)
+                meas = sense(sensors, t, x_true)
+            est = estimate(observer, dt, ((steps, command),), meas if measures else None)
+        if tick % schedule.control == 0:
+            u = control(controller, allocator, t, est)
+        if tick % schedule.modulate == 0:
+            command = modulate(modulator, t, u)
         if measures:
-            row = ticks.log(log, plant, tick, t, x_true, meas, command, est, u)
+            row = log_row(log, plant, tick, t, x_true, meas, command, est, u)
             if stop is not None and stop(log, row):
                 stopped = True
                 break
@@ -115,7 +117,7 @@ def run_closed_loop(
             break
         nxt = schedule.next_tick(tick)
         steps = nxt - tick
-        x_true = ticks.actuate(plant, command, steps)
+        x_true = actuate(plant, command, steps)
         tick = nxt
         if progress is not None and tick >= next_report:
             progress(tick * dt, n_total * dt)
