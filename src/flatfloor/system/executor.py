@@ -103,7 +103,7 @@ def run_closed_loop(
         if tick > 0:
             if measures:
                 meas = sense(sensors, t, x_true)
-            est = estimate(observer, dt, ((steps, command),), meas if measures else None)
+            est = estimate(observer, dt, ((steps, command),), meas if measures else None, est)
         if tick % schedule.control == 0:
             u = control(controller, allocator, t, est)
         if tick % schedule.modulate == 0:

@@ -82,9 +82,9 @@ class Schedule:
     @classmethod
     def from_config(cls, config: dict, duration: float) -> Schedule:
         """The schedule a resolved run config declares, over ``duration`` (s)."""
-        dt = _config_value(config, "plant", "dt")
-        rates = [_config_value(config, section, "rate_hz") for section, _ in BLOCK_RATE_KEYS]
-        return cls.for_rates(dt, *rates, duration)
+        return cls.for_rates(_config_value(config, "plant", "dt"), _config_value(config, "sensors", "rate_hz"),
+                             _config_value(config, "controller", "rate_hz"),
+                             _config_value(config, "modulator", "rate_hz"), duration)
 
     def measures(self, tick: int) -> bool:
         """Sensors sample at ``tick`` (and the run's series logs a row)."""
@@ -139,7 +139,8 @@ class Schedule:
     def from_dict(cls, data: dict) -> Schedule:
         """A schedule recorded by :meth:`to_dict` (a run folder's ``schedule`` section)."""
         try:
-            return cls(float(data["plant_dt"]), *(int(data[s]["period_ticks"]) for s, _ in BLOCK_RATE_KEYS),
+            return cls(float(data["plant_dt"]), int(data["sensors"]["period_ticks"]),
+                       int(data["controller"]["period_ticks"]), int(data["modulator"]["period_ticks"]),
                        int(data["n_ticks"]))
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError(f"schedule section of a run folder is malformed ({exc!r}); "

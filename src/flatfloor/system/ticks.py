@@ -50,11 +50,11 @@ def predict_intervals(schedule: Schedule, last: int, tick: int) -> list[tuple[in
 
 
 def estimate(observer: Observer, dt: float, intervals: Iterable[tuple[int, ValveCommand]],
-             meas: Measurement | None) -> Estimate | None:
+             meas: Measurement | None, current: Estimate) -> Estimate:
     """Predict over ``intervals`` (``(steps, command applied)``, steps of ``dt`` s),
-    then fuse ``meas`` if given; returns the observer's newest estimate (None when
-    there was nothing to do)."""
-    est = None
+    then fuse ``meas`` if given; returns the observer's newest estimate (``current``,
+    the last one, when there was nothing to do)."""
+    est = current
     for steps, command in intervals:
         est = observer.predict(steps * dt, command)
     if meas is not None:

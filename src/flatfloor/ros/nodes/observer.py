@@ -23,7 +23,7 @@ import bisect
 
 import numpy as np
 
-from flatfloor.core.messages import Measurement, ValveCommand
+from flatfloor.core.messages import Estimate, Measurement, ValveCommand
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import RosNode, StampedInbox
@@ -46,7 +46,7 @@ class ObserverNode(RosNode):
         self._pending: list[int] = []
         self._last: int | None = None      # last tick handled
         self._start: int | None = None     # tick of the reset
-        self._estimate = None
+        self._estimate: Estimate | None = None
         n = self.setup.platform.n_thrusters
         self._closed = ValveCommand(np.zeros(n, dtype=bool), 0.0)
 
@@ -164,7 +164,7 @@ class ObserverNode(RosNode):
             if command is None:
                 return False
             intervals.append((steps, command))
-        self._estimate = ticks.estimate(self.observer, dt, intervals, meas) or self._estimate
+        self._estimate = ticks.estimate(self.observer, dt, intervals, meas, self._estimate)
         self._last = tick
         self.sim_ns = self.clock.ns(tick)
         self._publish(tick)
