@@ -33,7 +33,7 @@ def test_presets_and_overrides_merge_in_order():
     assert config["planner"]["knots_per_segment"] == 21
     default = _short()
     # The resolved config is complete: each section holds every option of its class.
-    assert default["allocator"] == {"name": "pairs", "speed_margin": 0.9}
+    assert default["allocator"]["name"] == "auto" and "speed_margin" in default["allocator"]
     assert default["plant"]["dt"] == 0.001 and default["sensors"]["rate_hz"] == 100.0
     # A component section naming another class replaces the preset's options.
     changed = resolve_config(dict(SHORT), overrides={"observer": {"name": "raw"}})
@@ -115,9 +115,15 @@ def test_reproduce_table_lines_up_with_the_paper():
 def test_shipped_examples_resolve():
     from pathlib import Path
 
+    import yaml
+
+    from flatfloor.experiments.campaign import load_campaign
     from flatfloor.experiments.run import build_setup, make_plant
 
     for path in sorted(Path(__file__).parent.parent.joinpath("examples").glob("*.yaml")):
+        if "seeds" in yaml.safe_load(path.read_text()):  # a campaign file (docs/campaigns.md)
+            assert load_campaign(path).runs
+            continue
         config = resolve_config(str(path))
         setup = build_setup(config)
         make_plant(setup, np.random.default_rng(0))  # plant options valid

@@ -3,16 +3,18 @@ wheel, drift on the floor; written as a run folder."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from flatfloor.core.errors import ConfigError
 from flatfloor.core.signals import STATE_NAMES
-from flatfloor.experiments.run import build_setup, make_plant
-from flatfloor.io.runfolder import write_run
-from flatfloor.sim.sensors import Sensors
+from flatfloor.experiments.run import build_setup, make_plant, make_sensors
+from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_run
+from flatfloor.sim.streams import RandomStreams
 from flatfloor.system.config import resolve_config
 from flatfloor.system.executor import LoopResult
 from flatfloor.system.open_loop import DEMO_SCHEDULE, open_loop_schedule, simulate_schedule
@@ -32,25 +34,32 @@ def run_demo(
     duration: float = 30.0,
     figures: bool = True,
     progress: Callable[[float, float], None] | None = None,
+    overwrite: bool = False,
 ) -> tuple[LoopResult, dict]:
     """Run the demo schedule on the platform, floor, plant and sensors of ``config``
     (a resolved config; default: the default one), ``floor`` and ``seed`` overriding
-    it; returns the logged run and its metrics (and writes ``out``)."""
+    it, for ``duration`` s (> 0); returns the logged run and its metrics, and writes
+    ``out`` atomically (an existing non-empty folder only with ``overwrite``)."""
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not (
+            math.isfinite(duration) and duration > 0):
+        raise ConfigError(f"duration must be a positive number of seconds, got {duration!r}; e.g. --duration 30")
+    if out is not None:
+        check_out_path(out, overwrite=overwrite)
     overrides = {k: v for k, v in (("floor", floor), ("seed", seed)) if v is not None}
     config = resolve_config(overrides=overrides) if config is None else {**config, **overrides}
     setup = build_setup(config)
     seed = int(setup.config["seed"])
-    rng = np.random.default_rng(seed)
+    streams = RandomStreams(seed)
     platform, the_floor = setup.platform, setup.floor
-    plant = make_plant(setup, rng)
-    sensors = Sensors(setup.sensor_config, rng)
+    plant = make_plant(setup, streams.generator("plant"))
+    sensors = make_sensors(setup, streams)
     result = simulate_schedule(plant, sensors, np.array(DEMO_START), duration, DEMO_SCHEDULE, progress)
     x = result.series["x_true"]
     h = platform.angular_momentum(x)
     metrics = {
         "duration_s": result.duration_s,
         "wall_s": result.wall_s,
-        "real_time_factor": result.duration_s / result.wall_s,
+        "real_time_factor": result.duration_s / result.wall_s if result.wall_s > 0 else None,
         "final_state": dict(zip(STATE_NAMES, x[-1].tolist())),
         "distance_m": float(np.sum(np.hypot(*np.diff(x[:, :2], axis=0).T))),
         "angular_momentum_start": float(h[0]),
@@ -60,6 +69,8 @@ def run_demo(
         "valve_violations": int(result.stats.valve_violations.sum()),
         "wheel_saturated_s": result.stats.wheel_saturated_s,
         "seed": seed,
+        "status": "ok",
+        "status_reason": None,
     }
     if out is not None:
         config = {
@@ -75,11 +86,11 @@ def run_demo(
             # No controller or modulator: the pulse table's command is sampled at the sensor rate.
             "schedule": open_loop_schedule(plant.dt, setup.sensor_config.rate_hz, duration).to_dict(),
         }
-        path = write_run(out, config, result.series, metrics)
-        if figures:
-            from flatfloor.io.runfolder import read_run
-            from flatfloor.viz.figures import plot_run
+        with staged_run(out, overwrite=overwrite) as tmp:
+            write_run(tmp, config, result.series, metrics)
+            if figures:
+                from flatfloor.viz.figures import plot_run
 
-            plot_run(read_run(path))
+                plot_run(read_run(tmp))
     return result, metrics
 

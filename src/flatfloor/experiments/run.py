@@ -1,13 +1,15 @@
 """One experiment: plan the waypoints, track the plan in closed loop, write the run folder.
 
 Everything is built from the resolved config (:func:`flatfloor.experiments.resolve_config`);
-one seeded generator per run feeds every random draw, so a config and a seed give the
-same run, bit for bit.
+the run's seed is split into one random stream per component
+(:class:`flatfloor.sim.streams.RandomStreams`), so a config and a seed give the same
+run, bit for bit, and one component's noise never shifts another's draws.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,22 +18,26 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.io.runfolder import write_metrics, write_run
+from flatfloor.io.bagoptions import BagOptions
+from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_run
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
 from flatfloor.planning.protocol import Plan
 from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
 from flatfloor.sim.plant import Plant, PlantConfig
 from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.sim.sensors.imu import floor_gravity
+from flatfloor.sim.streams import RandomStreams
 from flatfloor.system.config import PLANT_BACKENDS, platform_of, validate_config
 from flatfloor.system.executor import LoopResult, run_closed_loop
+from flatfloor.system.guards import DivergenceGuard, GuardConfig, check_limits
 from flatfloor.system.metrics import actuation_metrics, tracking_errors
 from flatfloor.system.registry import build_component
 from flatfloor.system.schedule import Schedule, check_block_rate
 
 __all__ = [
-    "RunResult", "Setup", "build_setup", "make_plant", "plan_waypoints", "run_experiment", "run_metrics",
-    "run_folder_config", "PLANT_BACKENDS",
+    "RunResult", "Setup", "build_setup", "make_plant", "make_sensors", "plan_waypoints", "run_experiment", "run_metrics",
+    "run_folder_config", "preflight", "PLANT_BACKENDS",
 ]
 
 @dataclass
@@ -92,6 +98,13 @@ def make_plant(setup: Setup, rng: np.random.Generator | None = None):
     raise ConfigError(f"plant.backend must be one of {PLANT_BACKENDS}, got {backend!r}")
 
 
+def make_sensors(setup: Setup, streams: RandomStreams) -> Sensors:
+    """The run's sensor suite, each sensor on its own stream of ``streams``; the IMU's
+    accelerometer does not sense the floor's push (gravity along the slope)."""
+    floor_scale = float(setup.config.get("plant", {}).get("floor_scale", 1.0))
+    return Sensors(setup.sensor_config, streams, gravity=floor_gravity(setup.floor, setup.platform, floor_scale))
+
+
 def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, duration_s: float) -> dict:
     """The metrics of a tracking run: Table 2 errors over the trajectory, actuation
     counts, times, and what was run (seed, preset, scenario, floor)."""
@@ -102,7 +115,7 @@ def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, du
         "plan_s": None,
         "controller_setup_s": None,
         "wall_s": wall_s,
-        "real_time_factor": duration_s / wall_s if wall_s > 0 else float("inf"),
+        "real_time_factor": duration_s / wall_s if wall_s > 0 else None,
         "seed": int(config.get("seed", 0)),
         "preset": config.get("preset"),
         "scenario": config.get("scenario"),
@@ -132,16 +145,43 @@ def plan_waypoints(setup: Setup, progress: Callable | None = None) -> tuple[Plan
     return plan, time.perf_counter() - start
 
 
+def preflight(setup: Setup, out: str | Path | None = None, *, overwrite: bool = False) -> None:
+    """Checks made before any planning: the run folder can be written (``out``) and
+    the run is within the limits of ``guards`` (duration, memory)."""
+    if out is not None:
+        check_out_path(out, overwrite=overwrite)
+    guards = GuardConfig.from_config(setup.config)
+    BagOptions.from_config(setup.config)
+    controller_hz = float((setup.config.get("controller") or {}).get("rate_hz", 10.0))
+    times = setup.waypoints.times
+    k = int(np.argmin(np.diff(times)))
+    if times[k + 1] - times[k] < 1.0 / controller_hz - 1e-12:
+        raise ConfigError(
+            f"waypoints: segment {k} (t = {times[k]:g} s to {times[k + 1]:g} s) lasts {times[k + 1] - times[k]:g} s, "
+            f"shorter than one controller period {1.0 / controller_hz:g} s (controller.rate_hz = {controller_hz:g}); "
+            "space the waypoint times further apart"
+        )
+    check_limits(guards, setup.waypoints.tf - setup.waypoints.t0, setup.sensor_config.rate_hz, controller_hz)
+
+
 def run_experiment(
     config: dict,
     out: str | Path | None = None,
     *,
     plan: Plan | None = None,
+    plan_s: float | None = None,
+    controller=None,
     plan_progress: Callable | None = None,
     progress: Callable[[float, float], None] | None = None,
     figures: bool = True,
+    overwrite: bool = False,
 ) -> RunResult:
     """Plan (unless ``plan`` is given), track, and write the run folder ``out``.
+
+    The folder is written atomically (:func:`flatfloor.io.runfolder.staged_run`),
+    also when the run ends early: ``metrics['status']`` says how it ended (``ok``,
+    ``diverged``, ``interrupted``; see :data:`flatfloor.system.guards.RUN_STATUSES`)
+    and ``metrics['status_reason']`` why.
 
     Parameters
     ----------
@@ -150,56 +190,102 @@ def run_experiment(
     out : path or None
         Run folder to write; None keeps everything in memory.
     plan : Plan, optional
-        A plan made earlier for the same waypoints (its time is then reported as 0).
+        A plan made earlier for the same waypoints, with its wall time ``plan_s``
+        (default 0).
+    controller : Controller, optional
+        The configured controller, already reset on ``plan.trajectory`` (shared by runs
+        of one plan, :func:`flatfloor.experiments.sweep.shared_controller`; its set-up
+        time is then reported as 0). Needs ``plan``.
     plan_progress, progress : callables, optional
         Progress of planning ``(i, n, segment)`` and of tracking ``(sim_s, total_s)``.
     figures : bool
         Draw the figures into ``out/figures``.
+    overwrite : bool
+        Replace an existing non-empty ``out`` whole (else it is refused).
     """
+    started_ns = time.time_ns()
+    if controller is not None and plan is None:
+        raise ConfigError("run_experiment: a shared controller needs the plan it was reset on; pass plan= too")
     setup = build_setup(config)
     Schedule.from_config(config, 0.0)  # refuse bad rates before planning
-    plan_s = 0.0
+    preflight(setup, out, overwrite=overwrite)
     if plan is None:
         plan, plan_s = plan_waypoints(setup, plan_progress)
     trajectory = plan.trajectory
     ctx = setup.context
-    controller = build_component("controller", config.get("controller"), ctx)
+    shared = controller is not None
+    if not shared:
+        controller = build_component("controller", config.get("controller"), ctx)
     allocator = build_component("allocator", config["allocator"], ctx) if config.get("allocator") else None
     modulator = build_component("modulator", config.get("modulator"), ctx)
     observer = build_component("observer", config.get("observer"), ctx)
     start = time.perf_counter()
-    controller.reset(trajectory)
+    if not shared:
+        controller.reset(trajectory)
     controller_s = time.perf_counter() - start
 
     schedule = Schedule.from_config(config, trajectory.duration)
     check_block_rate(schedule, "controller", controller)
     check_block_rate(schedule, "modulator", modulator)
-    rng = np.random.default_rng(int(config.get("seed", 0)))
-    sensors = Sensors(setup.sensor_config, rng)
-    plant = make_plant(setup, rng)
+    streams = RandomStreams(int(config.get("seed", 0)))
+    sensors = make_sensors(setup, streams)
+    plant = make_plant(setup, streams.generator("plant"))
+    guard = DivergenceGuard(GuardConfig.from_config(config), trajectory, 1.0 / setup.sensor_config.rate_hz,
+                            setup.floor.floor_area)
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory, schedule,
-                           allocator=allocator, progress=progress)
+                           allocator=allocator, progress=progress,
+                           stop=lambda log, row: guard.check(float(log.t[row]), log.x_true[row]))
     s = loop.series
     metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s)
-    metrics.update(plan_s=plan_s, controller_setup_s=controller_s, plan_cost=plan.total_cost)
+    metrics.update(plan_s=plan_s or 0.0, controller_setup_s=controller_s, plan_cost=plan.total_cost,
+                   status=loop.status, status_reason=loop.reason, started_unix_ns=started_ns)
     path = None
     if out is not None:
         path = Path(out)
-        write_run(path, run_folder_config(setup, schedule), s, metrics)
-        plan.save(path / "plan.json")
-        try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
-            from flatfloor.ros.bag import write_run_bag
-        except ImportError as exc:
-            import warnings
+        write_run_folder(path, setup, schedule, plan, s, metrics, figures=figures, overwrite=overwrite)
+    return RunResult(path, metrics, plan, loop)
 
-            warnings.warn(f"{path}: no ROS 2 bag written, the 'ros' extra is missing ({exc}); "
-                          "pip install flatfloor[ros]", stacklevel=2)
-        else:
-            write_run_bag(path)
-        if figures:
-            from flatfloor.io.runfolder import read_run
+
+def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, series: dict, metrics: dict, *,
+                     figures: bool = True, overwrite: bool = False) -> None:
+    """Write a tracking run's folder atomically: series, config, plan, bag (unless
+    ``bag.enabled`` is false), figures and metrics."""
+    bag = BagOptions.from_config(setup.config)
+    with staged_run(path, overwrite=overwrite) as tmp:
+        write_run(tmp, run_folder_config(setup, schedule), series, metrics)
+        plan.save(tmp / "plan.json")
+        write_bag = None
+        if bag.enabled and len(series["t"]):
+            try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
+                from flatfloor.ros.bag import write_run_bag as write_bag
+            except ImportError as exc:
+                warnings.warn(f"{path}: no ROS 2 bag written, the 'ros' extra is missing ({exc}); "
+                              "pip install flatfloor[ros]", stacklevel=3)
+        draw = figures and len(series["t"]) > 0
+        if write_bag is not None and draw:
+            _bag_beside_figures(write_bag, tmp)
+        elif write_bag is not None:
+            write_bag(tmp)
+        elif draw:
             from flatfloor.viz.figures import plot_run
 
-            plot_run(read_run(path))
-        write_metrics(path, metrics)
-    return RunResult(path, metrics, plan, loop)
+            plot_run(read_run(tmp))
+
+
+def _bag_beside_figures(write_bag: Callable, folder: Path) -> None:
+    """Write the bag in a forked process while this one draws the figures: the two
+    share nothing but the folder's files, and each takes about as long as the other
+    (POSIX; elsewhere one after the other)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from flatfloor.viz.figures import plot_run
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        write_bag(folder)
+        plot_run(read_run(folder))
+        return
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork")) as pool:
+        pending = pool.submit(write_bag, folder)
+        plot_run(read_run(folder))
+        pending.result()  # re-raises the bag writer's error here

@@ -3,18 +3,20 @@ order and validated into one fully resolved mapping (:func:`resolve_config`).
 
 A run config (YAML)::
 
-    scenario: circle          # built-in waypoint set (circle | line | semicircle) ...
+    scenario: circle          # built-in waypoint set (circle | line | semicircle | square) ...
     waypoints: [...]          # ... or the waypoints themselves (see `flatfloor plan`)
     floor: default            # flat | default | path/to/map.png
     seed: 0
-    platform: default         # or a path to a platform YAML
+    platform: default         # a shipped name (freeflyer, hex12, nowheel8) or a platform YAML path
     plant: {dt: 0.001, backend: native}     # PlantConfig's keys; backend: native | mujoco
     sensors: {rate_hz: 100, sigma_position: 0.001, ...}   # SensorConfig's keys
     planner: {name: collocation, knots_per_segment: 21, R: 1.0}
     controller: {name: tvlqr, ...}          # from the preset unless given
-    allocator: {name: pairs}                # optional
+    allocator: {name: auto}                 # optional; auto: pairs or bounded, from the thruster layout
     modulator: {name: sigma_delta, ...}
     observer: {name: kalman, ...}
+    guards: {max_position_error_m: 0.25, ...}   # divergence and size limits (flatfloor.system.guards)
+    bag: {enabled: true, epoch: start}          # the run's ROS 2 bag (flatfloor.io.bagoptions)
 
 Every default has one home: the plant's and the sensors' in their settings
 dataclasses (:class:`~flatfloor.sim.plant.PlantConfig`,
@@ -84,6 +86,10 @@ class RunConfig(BaseModel):
     """Every block's rate and period, as a run folder records it (derived, never an input)."""
     pulses: list[Any] | None = None
     """The open-loop pulse table a ``simulate`` run folder records."""
+    guards: dict[str, Any] | None = None
+    """Divergence bounds and size limits (:class:`flatfloor.system.guards.GuardConfig`)."""
+    bag: dict[str, Any] | None = None
+    """The run's ROS 2 bag: ``enabled``, ``epoch`` (:class:`flatfloor.io.bagoptions.BagOptions`)."""
 
     @field_validator("seed", mode="before")
     @classmethod
@@ -235,7 +241,8 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
 
 
 def platform_of(config: Mapping[str, Any]):
-    """The platform a config names: ``default``, a YAML path, or its parameters
+    """The platform a config names: ``default``, a shipped short name (see
+    :func:`flatfloor.model.platform.platform_names`), a YAML path, or its parameters
     (a run folder's config)."""
     from flatfloor.model.platform import Platform
 
@@ -244,7 +251,7 @@ def platform_of(config: Mapping[str, Any]):
         return Platform.from_dict(spec, source=str(config.get("platform_source", "config")))
     if spec == "default":
         return Platform.default()
-    return Platform.from_file(spec)
+    return Platform.load(spec)
 
 
 def resolve_config(

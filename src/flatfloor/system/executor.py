@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flatfloor.core.errors import OutOfMapError
 from flatfloor.core.interfaces import Allocator, Controller, Modulator, Observer
 from flatfloor.core.messages import ValveCommand
 from flatfloor.sim.plant import PlantBackend, PlantStats
@@ -37,9 +38,9 @@ __all__ = ["LoopResult", "StopCheck", "run_closed_loop"]
 ProgressCallback = Callable[[float, float], None]
 """``progress(simulated_s, total_s)``, called now and then during a run."""
 
-StopCheck = Callable[[SeriesLog, int], bool]
-"""``stop(log, row)``, called after each logged row; True ends the run there (e.g. a
-divergence guard reading ``log.x_true[row]``, ``log.x_est[row]``)."""
+StopCheck = Callable[[SeriesLog, int], "bool | str | None"]
+"""``stop(log, row)``, called after each logged row; True or a reason string ends the
+run there (e.g. a divergence guard reading ``log.t[row]``, ``log.x_true[row]``)."""
 
 
 @dataclass
@@ -53,6 +54,11 @@ class LoopResult:
     wall_s: float
     duration_s: float
     stopped: bool = False
+    status: str = "ok"
+    """How the run ended: ``ok``, ``diverged`` (a stop check, e.g. a guard, or the
+    platform leaving the map) or ``interrupted`` (Ctrl-C)."""
+    reason: str | None = None
+    """Why the run ended early (None when ``ok``)."""
 
 
 def run_closed_loop(
@@ -73,6 +79,11 @@ def run_closed_loop(
     The controller must already be reset on the trajectory (its offline work is timed
     by the caller). ``schedule`` is the run's (:meth:`Schedule.from_config`); its
     ``n_total`` sets the duration.
+    ``stop(log, row)`` is called after each logged row: a true result (True, or a
+    reason string, e.g. :meth:`flatfloor.system.guards.DivergenceGuard.check`'s) ends
+    the run there with status ``diverged``. The platform leaving the map and Ctrl-C
+    also end the run early, with the samples so far and a status (``diverged``,
+    ``interrupted``).
     """
     dt = schedule.dt
     t0 = trajectory.t0
@@ -90,39 +101,48 @@ def run_closed_loop(
     log = SeriesLog(schedule, platform.n_thrusters, platform.nu)
     report_every = max(1, n_total // 200)
     next_report = 0
-    stopped = False
 
     sense, estimate, control, modulate, log_row, actuate = (
         ticks.sense, ticks.estimate, ticks.control, ticks.modulate, ticks.log, ticks.actuate)
     wall0 = _time.perf_counter()
     tick = 0
     steps = 0  # ticks integrated since the last event tick
-    while True:
-        t = t0 + tick * dt
-        measures = tick % schedule.measure == 0
-        if tick > 0:
+    status, reason = "ok", None
+    try:
+        while True:
+            t = t0 + tick * dt
+            measures = tick % schedule.measure == 0
+            if tick > 0:
+                if measures:
+                    meas = sense(sensors, t, x_true)
+                est = estimate(observer, dt, ((steps, command),), meas if measures else None, est)
+            if tick % schedule.control == 0:
+                u = control(controller, allocator, t, est)
+            if tick % schedule.modulate == 0:
+                command = modulate(modulator, t, u)
             if measures:
-                meas = sense(sensors, t, x_true)
-            est = estimate(observer, dt, ((steps, command),), meas if measures else None, est)
-        if tick % schedule.control == 0:
-            u = control(controller, allocator, t, est)
-        if tick % schedule.modulate == 0:
-            command = modulate(modulator, t, u)
-        if measures:
-            row = log_row(log, plant, tick, t, x_true, meas, command, est, u)
-            if stop is not None and stop(log, row):
-                stopped = True
+                row = log_row(log, plant, tick, t, x_true, meas, command, est, u)
+                if stop is not None and (verdict := stop(log, row)):
+                    status = "diverged"
+                    reason = verdict if isinstance(verdict, str) else f"the stop check ended the run at t = {t:.3f} s"
+                    break
+            if tick == n_total:
                 break
-        if tick == n_total:
-            break
-        nxt = schedule.next_tick(tick)
-        steps = nxt - tick
-        x_true = actuate(plant, command, steps)
-        tick = nxt
-        if progress is not None and tick >= next_report:
-            progress(tick * dt, n_total * dt)
-            next_report = tick + report_every
+            nxt = schedule.next_tick(tick)
+            steps = nxt - tick
+            x_true = actuate(plant, command, steps)
+            tick = nxt
+            if progress is not None and tick >= next_report:
+                progress(tick * dt, n_total * dt)
+                next_report = tick + report_every
+    except KeyboardInterrupt:
+        status, reason = "interrupted", f"interrupted (Ctrl-C) at t = {t0 + tick * dt:.3f} s"
+    except OutOfMapError as exc:
+        status, reason = "diverged", str(exc)
     wall = _time.perf_counter() - wall0
-    if progress is not None:
+    series = log.series(trajectory)
+    if progress is not None and status == "ok":
         progress(tick * dt, n_total * dt)
-    return LoopResult(log.series(trajectory), plant.stats, wall, tick * dt, stopped)
+    # the simulated time up to the last logged sample when the run ended early
+    duration = tick * dt if status == "ok" else (float(series["t"][-1]) - t0 if len(series["t"]) else 0.0)
+    return LoopResult(series, plant.stats, wall, duration, status != "ok", status, reason)

@@ -37,12 +37,13 @@ from pathlib import Path
 import numpy as np
 
 from flatfloor.core.messages import ValveCommand
-from flatfloor.experiments.run import make_plant, run_folder_config, run_metrics
-from flatfloor.io.runfolder import write_run
+from flatfloor.experiments.run import make_plant, make_sensors, run_folder_config, run_metrics
+from flatfloor.io.runfolder import write_run_files
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox
-from flatfloor.sim.sensors import Sensors
+from flatfloor.ros.tf import TfBroadcaster
+from flatfloor.sim.streams import RandomStreams
 from flatfloor.system import ticks
 from flatfloor.system.log import SeriesLog
 
@@ -61,9 +62,9 @@ class SimNode(RosNode):
 
     def __init__(self, config, settings, **kwargs) -> None:
         super().__init__(config, settings, **kwargs)
-        rng = np.random.default_rng(int(config.get("seed", 0)))  # one generator, as in run_experiment
-        self.sensors = Sensors(self.setup.sensor_config, rng)
-        self.plant = make_plant(self.setup, rng)
+        streams = RandomStreams(int(config.get("seed", 0)))  # one stream per component, as in run_experiment
+        self.sensors = make_sensors(self.setup, streams)
+        self.plant = make_plant(self.setup, streams.generator("plant"))
         p = self.participant
         self._plan = self.plan_subscription()
         self._pubs = {key: p.publisher(topic(key)) for key in
@@ -77,11 +78,13 @@ class SimNode(RosNode):
         self._log_subs = {key: p.subscription(topic(key), wake=False) for key in ("estimate", "control")}
         self._inbox = {key: StampedInbox() for key in ("thrusters_command", "wheel_command")}
         self.series_log: SeriesLog | None = None
+        self._tf = TfBroadcaster(p, self.setup.platform)  # /tf from the ground truth, /tf_static (flatfloor.ros.tf)
         self.events: list[dict] = []
         self.latencies: list[float] = []
         self.failsafe = False
         self.failsafe_trips = 0
         self.failsafe_ticks = 0
+        self.started_unix_ns = time.time_ns()  # the bag's epoch (flatfloor.io.bagoptions)
         self._newest_command_ns: int | None = None
         self._last_command_wall = 0.0
         self._announced: dict[int, float] = {}
@@ -180,6 +183,7 @@ class SimNode(RosNode):
         if measures:
             if self._pubs["ground_truth"].has_readers:
                 self._pubs["ground_truth"].publish(codec.ground_truth(x, ns))
+            self._tf.publish(x, ns)
             if self._pubs["floor_wrench"].has_readers:
                 self._pubs["floor_wrench"].publish(codec.floor_wrench(self.plant.floor_wrench, ns))
 
@@ -332,8 +336,12 @@ class SimNode(RosNode):
             "failsafe_trips": self.failsafe_trips,
             "failsafe_s": self.failsafe_ticks * self.clock.dt,
             **latency_figures(self.latencies),
+            "started_unix_ns": self.started_unix_ns,
+            "status": "failsafe" if self.failsafe_trips else "ok",
+            "status_reason": (f"the simulator's fail-safe closed the valves {self.failsafe_trips} time(s) for lack of "
+                              "commands (see events.jsonl)") if self.failsafe_trips else None,
         }
-        write_run(self.out, run_folder_config(self.setup, self.schedule), series, metrics)
+        write_run_files(self.out, run_folder_config(self.setup, self.schedule), series, metrics)
         write_events(self.out, self.events)
 
 
