@@ -164,6 +164,9 @@ class MujocoPlant(PlantReadouts):
         ]
         if unsupported:
             raise ConfigError(f"plant.backend 'mujoco' does not model {unsupported}; use the native plant for model-error runs")
+        if not platform.has_wheel:
+            raise ConfigError(f"plant.backend 'mujoco': platform {platform.name!r} has no reaction wheel, which the "
+                              "MuJoCo model needs (a rotor body); use the native plant")
         n = platform.n_thrusters
         scale = np.ones(n) if self.config.thrust_scale is None else np.asarray(self.config.thrust_scale, float)
         if scale.shape != (n,):
