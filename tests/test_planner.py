@@ -387,11 +387,11 @@ def test_semicircle_and_line():
 
 
 def test_scenario_registry():
-    assert scenario_names() == ("circle", "line", "semicircle")
+    assert scenario_names() == ("circle", "line", "semicircle", "square")
     assert scenario_waypoints("semicircle").n_segments == 20
-    msg = r"unknown scenario 'square'; built-in scenarios: \['circle', 'line', 'semicircle'\]"
+    msg = r"unknown scenario 'hexagon'; built-in scenarios: \['circle', 'line', 'semicircle', 'square'\]"
     with pytest.raises(ConfigError, match=msg):
-        scenario_waypoints("square")
+        scenario_waypoints("hexagon")
 
 
 def test_yaml_round_trip_and_errors(tmp_path):
