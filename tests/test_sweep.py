@@ -51,7 +51,7 @@ def test_grid_expands_to_the_cartesian_product_first_key_outermost():
         ({"seed": [0, 1]}, {}, r"grid key 'seed'.*--seeds 0,1,2"),
         ({"preset": ["paper"]}, {}, r"grid key 'preset'.*one sweep per preset"),
         ({"floor.name": ["flat"]}, {}, r"grid key 'floor.name'.*use the key 'floor'"),
-        ({"controller.Q.x": [1]}, {}, r"grid key 'controller.Q.x': 'controller.Q' is .* not a mapping"),
+        ({"controller.rate_hz.x": [1]}, {}, r"grid key 'controller.rate_hz.x': 'controller.rate_hz' is .* not a mapping"),
         ({"modulator.threshold": 0.7}, {}, r"grid 'modulator.threshold': expected a list.*threshold=\[a,b\]"),
         ({"modulator.threshold": []}, {}, r"grid 'modulator.threshold': no values"),
         ({"modulator.threshold": [0.7, 0.7]}, {}, r"value 0.7 is listed twice"),
