@@ -44,6 +44,14 @@ def _short(group: str, width: int = 60) -> str:
     return group if len(group) <= width else group[: width - 3] + "..."
 
 
+def _group_names(summary: dict) -> dict[str, str]:
+    """Short legend names: only the parameters that differ between groups."""
+    groups = summary["groups"]
+    keys = [k for k in summary.get("param_keys", [])
+            if len({json.dumps(g.get(k), sort_keys=True) for g in groups}) > 1]
+    return {g["group"]: _short(", ".join(f"{k}={g.get(k)}" for k in keys) or g["group"]) for g in groups}
+
+
 def _values(rows: list[dict], key: str) -> np.ndarray:
     out = []
     for row in rows:
@@ -63,13 +71,14 @@ def plot_campaign(path: str | Path) -> list[Path]:
     written = []
     groups = [g["group"] for g in summary["groups"]]
     by_group = {g: [r for r in rows if r["group"] == g] for g in groups}
+    name = _group_names(summary)
 
     fig, ax = _figure()
     for group in groups:
         v = np.sort(_values(by_group[group], "e_xy"))
         v = v[np.isfinite(v)]
         if v.size:
-            ax.step(v * 1000.0, np.arange(1, v.size + 1) / v.size, where="post", label=_short(group))
+            ax.step(v * 1000.0, np.arange(1, v.size + 1) / v.size, where="post", label=name[group])
     ax.set_xlabel("mean position error e_xy [mm]")
     ax.set_ylabel("fraction of runs")
     ax.set_title("CDF of e_xy per group")
@@ -84,7 +93,7 @@ def plot_campaign(path: str | Path) -> list[Path]:
     for row in ranked[:WORST_RUNS]:
         s = series[row["run_id"]]
         ax.plot(s["t"], np.asarray(s["e_xy"]) * 1000.0,
-                label=f"{_short(row['group'], 40)}, seed {row.get('seed')} (e_xy {float(row['e_xy']) * 1000:.2f} mm)")
+                label=f"{name[row['group']]}, seed {row.get('seed')} (e_xy {float(row['e_xy']) * 1000:.2f} mm)")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("position error [mm]")
     ax.set_title(f"The {min(WORST_RUNS, len(ranked))} worst runs by e_xy")
