@@ -36,6 +36,9 @@ from flatfloor.planning import (
 from flatfloor.planning.collocation import KAPPA_HERMITE_SIMPSON
 
 N = 21
+CIRCLE_TOTAL_COST = 4.909717185052981
+"""Total cost of the warm-started 21-knot circle plan before problem.py/transcription.py
+split the planner (IPOPT, exact Hessians, MUMPS; cold: 4.909717182981596)."""
 
 
 @pytest.fixture(scope="module")
@@ -236,6 +239,26 @@ def test_open_loop_simulation_with_rotation(platform, planner):
     assert err[:, X.theta].max() < 1e-4
 
 
+def test_transcription_defects_vanish_at_a_solution_and_only_there(platform, planner, circle_segment):
+    """The transcription's own defect function against the numpy recomputation above."""
+    x0, xf, duration, res = circle_segment
+    hs = planner.transcription
+    p = hs.parameters(duration)
+    z = hs.pack(res.trajectory.x, res.trajectory.u)
+    g = np.asarray(hs.defects(z, p)).ravel()
+    assert g.shape == ((N - 1) * 7,) and np.abs(g).max() < 1e-10
+    rng = np.random.default_rng(0)
+    u = res.trajectory.u + rng.uniform(0.0, 0.05, res.trajectory.u.shape)
+    traj = Trajectory(res.trajectory.t, res.trajectory.x, u, res.trajectory.xdot)
+    g_bad = np.asarray(hs.defects(hs.pack(traj.x, u), p)).ravel()
+    assert np.abs(g_bad).max() > 1e-4
+    np.testing.assert_allclose(g_bad, hs_defects(platform, traj).ravel(), rtol=0, atol=1e-12)
+    xs, us = hs.unpack(z)
+    assert np.array_equal(xs, res.trajectory.x) and np.array_equal(us, res.trajectory.u)
+    lbz, ubz = hs.bounds(x0, xf)
+    assert np.array_equal(lbz[:7], x0) and np.array_equal(ubz[-7 - N * platform.nu:-N * platform.nu], xf)
+
+
 # ---------------------------------------------------------------------- plans
 def test_plan_passes_through_waypoints(platform):
     planner = CollocationPlanner(platform, knots_per_segment=11)  # warm-started
@@ -264,6 +287,8 @@ def test_full_circle(platform):
     np.testing.assert_allclose(plan.trajectory.state_at(wp.times), wp.states, rtol=0, atol=1e-12)
     costs = np.array([s.cost for s in plan.segments])
     np.testing.assert_allclose(costs, costs.mean(), rtol=1e-5)  # the segments are alike up to rotation
+    # the optimum saved before the problem was split from its transcription (same IPOPT path)
+    assert plan.total_cost == pytest.approx(CIRCLE_TOTAL_COST, rel=1e-9)
     assert plan.trajectory.n_knots == 40 * N  # each boundary kept as a break: the control jumps (a little)
 
 

@@ -23,9 +23,12 @@ continuous range), wheel torque within ``+-max_torque``, wheel speed within
 ydot`` within ``+-limits.speed`` and ``thetadot`` within ``+-limits.rate``; ``theta``
 is free.
 
-The NLP is built once per planner with the duration as its parameter; start and end
-states enter as bounds on the first and last knot (IPOPT takes fixed variables out of
-the problem), so each segment is a re-solve with new numbers. IPOPT runs with exact
+The problem is a :class:`~flatfloor.planning.problem.SegmentProblem` (minimum effort,
+fixed ends) and its transcription the shared
+:class:`~flatfloor.planning.transcription.HermiteSimpson`, built once per planner with
+the duration as its parameter; start and end states enter as bounds on the first and
+last knot (IPOPT takes fixed variables out of the problem), so each segment is a
+re-solve with new numbers. IPOPT runs with exact
 Hessians and MUMPS, warm-started from the previous segment's controls.
 
 Checks before solving
@@ -53,7 +56,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
@@ -64,7 +66,9 @@ from flatfloor.core.signals import NX, STATE_NAMES, STATE_UNITS, X
 from flatfloor.core.trajectory import Trajectory, concatenate
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
+from flatfloor.planning.problem import SegmentProblem, state_bounds
 from flatfloor.planning.protocol import Plan, ProgressCallback, SegmentFailedError, SegmentResult
+from flatfloor.planning.transcription import HermiteSimpson
 from flatfloor.planning.waypoints import Waypoints
 
 __all__ = ["CollocationPlanner", "KAPPA_HERMITE_SIMPSON", "min_time_double_integrator"]
@@ -95,8 +99,6 @@ WARM_START_IPOPT_OPTIONS: dict[str, Any] = {
 """Added for warm-started solves (primal and multipliers from the previous segment).
 On the circle this cuts IPOPT from about 12 iterations to 2-5; a warm solve that
 fails is retried cold."""
-
-_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 def min_time_double_integrator(dp: float, v0: float, vf: float, a_max: float) -> float:
@@ -196,10 +198,14 @@ class CollocationPlanner:
         self.edge_margin = float(edge_margin)
         self._warm_start = bool(warm_start)
         self.ipopt_options = {**DEFAULT_IPOPT_OPTIONS, **dict(ipopt_options or {})}
-        self.x_min, self.x_max = self._state_bounds()
+        self.x_min, self.x_max = state_bounds(platform, self.floor_area, self.edge_margin)
         self.u_min, self.u_max = platform.u_min, platform.u_max
         self._a_max, self._alpha_max, self._h_rate = self._authority()
-        self._cold, self._warm, self._lbz, self._ubz = self._build()
+        self.problem = SegmentProblem(platform, self.x_min, self.x_max, self.R, cost_quadrature=cost_quadrature)
+        """What each segment optimises (no solver)."""
+        self.transcription = HermiteSimpson(self.problem, self.knots)
+        """Its Hermite-Simpson NLP, built once."""
+        self._cold, self._warm = self._solvers()
         self._last: dict[str, np.ndarray] | None = None
 
     @classmethod
@@ -244,20 +250,6 @@ class CollocationPlanner:
                 f"platform={self.platform.name!r})")
 
     # ------------------------------------------------------------------ set-up
-    def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        p, m = self.platform, self.edge_margin
-        x0, x1, y0, y1 = self.floor_area
-        lo = np.full(NX, -np.inf)
-        hi = np.full(NX, np.inf)
-        lo[X.x], hi[X.x] = x0 + m, x1 - m
-        lo[X.y], hi[X.y] = y0 + m, y1 - m
-        for i, lim in ((X.xdot, p.limits.speed), (X.ydot, p.limits.speed), (X.thetadot, p.limits.rate),
-                       (X.omega_rw, p.wheel.max_speed)):
-            lo[i], hi[i] = -lim, lim
-        lo.setflags(write=False)
-        hi.setflags(write=False)
-        return lo, hi
-
     def _authority(self) -> tuple[float, float, tuple[float, float]]:
         """Bounds used by the duration checks: linear acceleration (m/s^2, any
         direction), angular acceleration of the body (rad/s^2) and the range of the
@@ -278,48 +270,19 @@ class CollocationPlanner:
         kappa = KAPPA_HERMITE_SIMPSON
         return kappa * f_norm / p.mass, kappa * body_torque / p.body_inertia, (m_lo, m_hi)
 
-    def _build(self):
-        import casadi as ca
+    def _solvers(self):
+        """IPOPT on the transcription: cold, and (if warm-starting) warm."""
+        def ipopt(name: str, options: Mapping[str, Any]):
+            return self.transcription.solver(name, "ipopt", {f"ipopt.{k}": v for k, v in options.items()})
 
-        n, nx, nu = self.knots, NX, self.platform.nu
-        f = self.platform.casadi_dynamics
-        xs = ca.SX.sym("X", nx, n)
-        us = ca.SX.sym("U", nu, n)
-        duration = ca.SX.sym("T")
-        dt = duration / (n - 1)
-        w0 = ca.SX.zeros(3)
-        fk = [f(xs[:, k], us[:, k], w0) for k in range(n)]
-        defects = []
-        for k in range(n - 1):
-            x_mid = 0.5 * (xs[:, k] + xs[:, k + 1]) + dt / 8 * (fk[k] - fk[k + 1])
-            u_mid = 0.5 * (us[:, k] + us[:, k + 1])
-            f_mid = f(x_mid, u_mid, w0)
-            defects.append(xs[:, k + 1] - xs[:, k] - dt / 6 * (fk[k] + 4 * f_mid + fk[k + 1]))
-        r = ca.DM(self.R)
-        weights = self.knot_weights(duration)
-        cost = sum(weights[k] * ca.dot(us[:, k], ca.mtimes(r, us[:, k])) for k in range(n))
-        z = ca.veccat(xs, us)
-        g = ca.vertcat(*defects)
-        nlp = {"x": z, "p": duration, "f": cost, "g": g}
-
-        def solver(name: str, ipopt: Mapping[str, Any]):
-            opts = {"print_time": False, "expand": True, "error_on_fail": False, **{f"ipopt.{k}": v for k, v in ipopt.items()}}
-            return ca.nlpsol(name, "ipopt", nlp, opts)
-
-        cold = solver("hermite_simpson", self.ipopt_options)
-        warm = solver("hermite_simpson_warm", {**self.ipopt_options, **WARM_START_IPOPT_OPTIONS}) if self._warm_start else None
-        lbz = np.concatenate([np.tile(self.x_min, n), np.tile(self.u_min, n)])
-        ubz = np.concatenate([np.tile(self.x_max, n), np.tile(self.u_max, n)])
-        return cold, warm, lbz, ubz
+        cold = ipopt("hermite_simpson", self.ipopt_options)
+        warm = ipopt("hermite_simpson_warm", {**self.ipopt_options, **WARM_START_IPOPT_OPTIONS}) if self._warm_start else None
+        return cold, warm
 
     def knot_weights(self, duration: Any) -> list:
         """Cost weight ``w_k`` of each knot, length N (numbers, or CasADi expressions of
         a symbolic duration)."""
-        n = self.knots
-        if self.cost_quadrature == "sum":
-            return [1.0] * n
-        dt = duration / (n - 1)
-        return [0.5 * dt] + [dt] * (n - 2) + [0.5 * dt]
+        return self.problem.knot_weights(self.knots, duration)
 
     # ------------------------------------------------------------------ checks
     def check_state(self, x: np.ndarray, label: str = "state") -> None:
@@ -443,48 +406,38 @@ class CollocationPlanner:
         self.check_segment(x0, xf, duration, index)
         x0 = np.asarray(x0, dtype=float)
         xf = np.asarray(xf, dtype=float)
-        n, nx, nu = self.knots, NX, self.platform.nu
-        lbz, ubz = self._lbz.copy(), self._ubz.copy()
-        lbz[:nx] = ubz[:nx] = x0
-        lbz[(n - 1) * nx:n * nx] = ubz[(n - 1) * nx:n * nx] = xf
+        hs = self.transcription
+        lbz, ubz = hs.bounds(x0, xf)
         xg, ug = self.initial_guess(x0, xf, duration)
-        z0 = np.concatenate([xg.ravel(), np.clip(ug, self.u_min, self.u_max).ravel()])
-        args = dict(x0=z0, p=float(duration), lbx=lbz, ubx=ubz, lbg=0.0, ubg=0.0)
+        z0 = hs.pack(xg, np.clip(ug, self.u_min, self.u_max))
+        p = hs.parameters(duration)
         attempts = []
         if self._warm is not None and self._last is not None:
-            attempts.append((self._warm, dict(lam_x0=self._last["lam_x"], lam_g0=self._last["lam_g"])))
-        attempts.append((self._cold, {}))
+            attempts.append((self._warm, self._last["lam_x"], self._last["lam_g"]))
+        attempts.append((self._cold, None, None))
         elapsed, iterations = 0.0, 0
-        for solver, extra in attempts:
-            start = time.perf_counter()
-            sol = solver(**args, **extra)
-            elapsed += time.perf_counter() - start
-            stats = solver.stats()
-            iterations += int(stats.get("iter_count", 0))
-            status = str(stats.get("return_status", "unknown"))
-            success = bool(stats.get("success", False)) and status in _SUCCESS
-            if success:
+        for solver, lam_x0, lam_g0 in attempts:
+            sol = hs.solve(solver, z0, p, lbz, ubz, lam_x0, lam_g0)
+            elapsed += sol.solve_time
+            iterations += sol.iterations
+            if sol.success:
                 break
-        z = np.asarray(sol["x"]).ravel()
-        if not success:
-            z = np.nan_to_num(z, nan=0.0, posinf=0.0, neginf=0.0)
-        xs = z[:n * nx].reshape(n, nx)
-        us = z[n * nx:].reshape(n, nu)
-        if success and self._warm_start:
-            self._last = {"x": z, "lam_x": np.asarray(sol["lam_x"]).ravel(), "lam_g": np.asarray(sol["lam_g"]).ravel()}
+        if sol.success and self._warm_start:
+            self._last = {"x": sol.z, "lam_x": sol.lam_x, "lam_g": sol.lam_g}
+        n = self.knots
         times = t0 + duration * np.linspace(0.0, 1.0, n)
-        traj = Trajectory.from_knots(times, xs, us, self.platform.dynamics)
+        traj = Trajectory.from_knots(times, sol.x, sol.u, self.platform.dynamics)
         return SegmentResult(
             index=index,
             t0=float(t0),
             duration=float(duration),
-            success=success,
-            status=status,
+            success=sol.success,
+            status=sol.status,
             iterations=iterations,
-            cost=float(sol["f"]),
+            cost=sol.cost,
             solve_time=elapsed,
             trajectory=traj,
-            max_defect=float(np.max(np.abs(np.asarray(sol["g"])))) if n > 1 else 0.0,
+            max_defect=sol.max_defect,
         )
 
     def reset(self) -> None:
