@@ -178,6 +178,8 @@ def run_experiment(
     s = loop.series
     metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s)
     metrics.update(plan_s=plan_s, controller_setup_s=controller_s, plan_cost=plan.total_cost)
+    if isinstance(getattr(controller, "stats", None), dict):  # e.g. MPC: solves, fallbacks, solve times
+        metrics["controller_stats"] = controller.stats
     path = None
     if out is not None:
         path = Path(out)

@@ -27,7 +27,7 @@ KINDS = ("planner", "controller", "allocator", "modulator", "observer")
 
 BUILTINS: dict[str, dict[str, str]] = {
     "planner": {"collocation": "flatfloor.system.factories:collocation_planner"},
-    "controller": {"tvlqr": "flatfloor.control.tvlqr:TVLQRController"},
+    "controller": {"tvlqr": "flatfloor.control.tvlqr:TVLQRController", "mpc": "flatfloor.control.mpc:MPCController"},
     "allocator": {
         "clip": "flatfloor.control.allocation:ClipAllocator",
         "pairs": "flatfloor.control.allocation:PairAllocator",

@@ -1,0 +1,231 @@
+"""The receding-horizon controller (control/mpc.py) and the reference re-timing
+(control/retime.py), checked against TVLQR and by closed-loop simulation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flatfloor import ConfigError, Platform
+from flatfloor.control import PairAllocator, TVLQRController
+from flatfloor.control.mpc import MPCController
+from flatfloor.control.retime import ReferenceClock
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import Estimate
+from flatfloor.core.trajectory import Trajectory
+from flatfloor.model.floor import Floor
+from flatfloor.sim.sensors import SensorConfig
+from flatfloor.system.registry import build_component
+
+P = Platform.default()
+CTX = BuildContext(P, SensorConfig(), 1e-3, Floor.flat())
+Q = [100.0, 100.0, 100.0, 10.0, 10.0, 10.0, 0.01]
+Q_PRESET = [15000.0, 15000.0, 5000.0, 20.0, 20.0, 250.0, 0.01]  # the default preset's
+
+
+def _estimate(x, d=None, t=0.0):
+    return Estimate(t, np.asarray(x, float), np.eye(7), np.zeros(3) if d is None else np.asarray(d, float))
+
+
+def _line(bias: float = 0.0) -> Trajectory:
+    """0.5 m along x in 20 s (smooth step), thrust on the +x / -x pairs; ``bias`` N more
+    on every thruster (counter-facing pairs: no net wrench) keeps thrust bounds inactive."""
+    t = np.linspace(0.0, 20.0, 41)
+    s = t / 20.0
+    x = np.zeros((41, 7))
+    x[:, 0] = 0.5 * (3 * s**2 - 2 * s**3)
+    x[:, 3] = 0.5 * (6 * s - 6 * s**2) / 20.0
+    acc = 0.5 * (6 - 12 * s) / 400.0
+    u = np.zeros((41, 9))
+    u[:, [4, 7]] = np.maximum(acc, 0)[:, None] * P.mass / 2
+    u[:, [3, 8]] = np.maximum(-acc, 0)[:, None] * P.mass / 2
+    u[:, 1:] += bias
+    return Trajectory.from_knots(t, x, u, P.dynamics)
+
+
+def _rk4(x, u, seconds, h=0.01):
+    for _ in range(int(round(seconds / h))):
+        f = lambda z: P.dynamics(z, u)  # noqa: E731
+        k1 = f(x); k2 = f(x + h / 2 * k1); k3 = f(x + h / 2 * k2); k4 = f(x + h * k3)  # noqa: E702
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def _track(ctrl, traj, offset, seconds=20.0, allocate=True):
+    """Closed loop at the controller's rate on the continuous model; returns the final
+    state, the position errors per tick and the commands."""
+    alloc = PairAllocator(CTX) if allocate else None
+    x = traj.state_at(0.0) + offset
+    period = 1.0 / ctrl.rate_hz
+    errors, commands = [], []
+    for k in range(int(round(seconds * ctrl.rate_hz))):
+        t = k * period
+        est = _estimate(x, t=t)
+        u = ctrl.command(t, est)
+        commands.append(u)
+        if alloc is not None:
+            u = alloc.allocate(u, est)
+        x = _rk4(x, u, period)
+        errors.append(np.hypot(*(x[:2] - traj.state_at(t + period)[:2])))
+    return x, np.array(errors), np.array(commands)
+
+
+# ---------------------------------------------------------------------- against TVLQR
+def test_mpc_and_tvlqr_commands_agree_where_no_bound_is_active():
+    """With thrust well inside its bounds both minimise the same quadratic cost, so the
+    body wrench they ask for agrees (up to the horizon's knot spacing)."""
+    traj = _line(bias=2.0)
+    tvlqr = TVLQRController(CTX, rate_hz=10.0, Q=Q, R=1.0)
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, horizon_s=3.0, knots=31, time_budget_s=10.0)
+    tvlqr.reset(traj)
+    mpc.reset(traj)
+    w = P.wrench_matrix
+    for t, dx in ((2.0, [0.02, -0.01, 0.03, 0, 0, 0, 0]), (8.0, [-0.01, 0.02, -0.02, 0.002, 0, 0.001, 0])):
+        x = traj.state_at(t) + np.array(dx)
+        w_lqr = w @ tvlqr.command(t, _estimate(x, t=t))
+        w_mpc = w @ mpc.command(t, _estimate(x, t=t))
+        feedback = np.linalg.norm(w_lqr - w @ traj.control_at(t))
+        assert feedback > 0.05  # the offset asks for a real correction
+        assert np.linalg.norm(w_mpc - w_lqr) < 0.1 * feedback
+    assert mpc.stats["fallbacks"] == 0
+
+
+def test_mpc_and_tvlqr_track_the_plan_to_a_similar_error():
+    traj = _line()
+    offset = np.array([0.05, -0.03, 0.05, 0, 0, 0, 0])
+    tvlqr = TVLQRController(CTX, rate_hz=10.0, Q=Q, R=1.0)
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, time_budget_s=10.0)
+    tvlqr.reset(traj)
+    mpc.reset(traj)
+    x_l, e_l, _ = _track(tvlqr, traj, offset)
+    x_m, e_m, u_m = _track(mpc, traj, offset, allocate=False)
+    start = np.hypot(0.05, -0.03)
+    for x in (x_l, x_m):
+        err = x - traj.state_at(20.0)
+        assert np.hypot(err[0], err[1]) < 0.05 * start and abs(err[2]) < 0.05 * 0.05  # 5.8 cm -> under 3 mm
+    rms_l, rms_m = np.sqrt(np.mean(e_l**2)), np.sqrt(np.mean(e_m**2))
+    assert 0.75 < rms_m / rms_l < 1.33  # measured: 2.43 cm and 2.50 cm
+    # the MPC's own command is realisable as it stands: no allocator needed
+    assert np.all(u_m >= P.u_min) and np.all(u_m <= P.u_max)
+
+
+def test_mpc_respects_the_thrust_bounds_when_it_saturates():
+    """A push the thrusters cannot cancel (25 N against two 10 N thrusters per
+    direction, 30 N m against four 3.5 N m thrusters and the wheel): commands stay within bounds,
+    at the bounds."""
+    traj = _line()
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, disturbance_feedforward=True, time_budget_s=10.0)
+    mpc.reset(traj)
+    x = traj.state_at(2.0)
+    for t, d in ((2.0, [25.0, 0.0, 0.0]), (2.1, [0.0, -25.0, 0.0]), (2.2, [0.0, 0.0, 30.0])):
+        u = mpc.command(t, _estimate(x, d, t=t))
+        assert np.all(u >= P.u_min) and np.all(u <= P.u_max)
+        assert np.isclose(u[1:].max(), P.thrust.max(), rtol=1e-6)  # the upper bound is reached
+        assert np.sum(u[1:] > 1e-6) <= 4  # and no thrust is wasted on thrusters that push along
+    assert mpc.stats["solves"] == 3
+
+
+def test_mpc_predicts_with_the_estimated_disturbance():
+    traj = _line(bias=2.0)
+    d = np.array([0.4, -0.2, 0.05])
+    plain = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, time_budget_s=10.0)
+    aware = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, disturbance_feedforward=True, time_budget_s=10.0)
+    plain.reset(traj)
+    aware.reset(traj)
+    x = traj.state_at(0.0)
+    nominal = P.dynamics(x, traj.control_at(0.0))[3:6]
+    push = np.abs(d / np.array([P.mass, P.mass, P.body_inertia]))
+    # without the estimate the push goes unopposed on the first tick; with it, it is
+    # mostly cancelled (the tracking cost against the effort: measured 10-20 %)
+    off_plain = np.abs(P.dynamics(x, plain.command(0.0, _estimate(x, d)), d)[3:6] - nominal)
+    off_aware = np.abs(P.dynamics(x, aware.command(0.0, _estimate(x, d)), d)[3:6] - nominal)
+    np.testing.assert_allclose(off_plain, push, rtol=1e-3)
+    assert np.all(off_aware < 0.25 * push)
+
+
+# ---------------------------------------------------------------------- fallback and errors
+def test_a_solve_over_budget_falls_back_and_is_counted():
+    traj = _line()
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, time_budget_s=1e-9)
+    mpc.reset(traj)
+    x = traj.state_at(0.0) + np.array([0.01, 0, 0, 0, 0, 0, 0])
+    u = mpc.command(0.0, _estimate(x))
+    np.testing.assert_allclose(u, np.clip(traj.control_at(0.0), P.u_min, P.u_max))  # no solution yet: the plan's input
+    assert mpc.stats["fallbacks"] == 1 and mpc.stats["solves"] == 1
+
+
+def test_fallback_uses_the_previous_solution_shifted():
+    traj = _line()
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, time_budget_s=10.0)
+    mpc.reset(traj)
+    x = traj.state_at(0.0) + np.array([0.02, 0, 0, 0, 0, 0, 0])
+    mpc.command(0.0, _estimate(x))
+    _, _, planned = mpc.last_solution
+    mpc.time_budget_s = 1e-9
+    u = mpc.command(0.2, _estimate(x, t=0.2))  # knots are 0.2 s apart: the second knot of the last solve
+    np.testing.assert_allclose(u, planned[1], atol=1e-12)
+    assert mpc.fallbacks == 1 and mpc.failures == 0
+
+
+def test_mpc_options_are_checked_by_name():
+    with pytest.raises(ConfigError, match=r"controller: unknown option\(s\) \['gain'\]"):
+        MPCController(CTX, gain=1)
+    with pytest.raises(ConfigError, match="controller.knots must be an integer >= 2"):
+        MPCController(CTX, knots=1)
+    with pytest.raises(ConfigError, match="controller.solver must be one of"):
+        MPCController(CTX, solver="newton")
+    with pytest.raises(ConfigError, match="controller.horizon_s must be a positive"):
+        MPCController(CTX, horizon_s=0)
+    with pytest.raises(ConfigError, match="controller.retime_rate must be in"):
+        MPCController(CTX, retime=True, retime_rate=2.0).reset(_line())
+    with pytest.raises(ConfigError, match="call reset"):
+        MPCController(CTX).command(0.0, _estimate(np.zeros(7)))
+
+
+def test_mpc_is_a_registered_controller():
+    ctrl = build_component("controller", {"name": "mpc", "rate_hz": 10, "horizon_s": 1.0, "knots": 6}, CTX)
+    assert isinstance(ctrl, MPCController) and ctrl.rate_hz == 10
+    ctrl.reset(_line())
+    u = ctrl.command(0.0, _estimate(_line().state_at(0.0)))
+    assert u.shape == (P.nu,)
+
+
+# ---------------------------------------------------------------------- retiming
+def test_retiming_holds_when_held_back_and_advances_when_ahead():
+    traj = _line()
+    start = traj.state_at(5.0)
+    held = ReferenceClock(traj)
+    held.reset(5.0)
+    for k in range(1, 21):  # the platform is held at its t = 5 s position for 2 s
+        tau = held.update(5.0 + 0.1 * k, start)
+    assert tau == pytest.approx(5.0, abs=1e-3)
+    ahead = ReferenceClock(traj, max_rate_change=0.5)
+    ahead.reset(5.0)
+    taus = [ahead.update(5.0 + 0.1 * k, traj.state_at(5.0 + 0.3 * k)) for k in range(1, 11)]  # moving 3x faster
+    assert np.allclose(np.diff([5.0, *taus]), 0.15)  # advanced at the bounded rate 1.5
+    on_plan = ReferenceClock(traj)
+    on_plan.reset(5.0)
+    taus = [on_plan.update(5.0 + 0.1 * k, traj.state_at(5.0 + 0.1 * k)) for k in range(1, 11)]
+    np.testing.assert_allclose(taus, 5.0 + 0.1 * np.arange(1, 11), atol=1e-6)  # on the plan: the clock
+
+
+def test_retimed_mpc_does_not_drive_back_to_a_stale_point():
+    """Held back for 3 s, a clock-indexed tracker's reference runs away and it then
+    rushes; the retimed one resumes from where the platform is."""
+    traj = _line()
+    results = {}
+    for retime in (False, True):
+        mpc = MPCController(CTX, rate_hz=10.0, Q=Q, retime=retime, time_budget_s=10.0)
+        mpc.reset(traj)
+        x = traj.state_at(4.0)
+        for k in range(30):  # the platform is held still at its t = 4 s position
+            mpc.command(4.0 + 0.1 * k, _estimate(x, t=4.0 + 0.1 * k))
+        held = x.copy()
+        held[3:6] = 0.0
+        results[retime] = (mpc.reference_time(7.0, _estimate(held, t=7.0)), P.wrench_matrix @ mpc.command(7.1, _estimate(held, t=7.1)))
+    tau_clock, w_clock = results[False]
+    tau_retimed, w_retimed = results[True]
+    assert tau_clock == 7.0 and tau_retimed < 4.5
+    gap = {tau: abs(traj.state_at(tau)[0] - traj.state_at(4.0)[0]) for tau in (tau_clock, tau_retimed)}
+    assert gap[tau_retimed] < 0.005 < 0.05 < gap[tau_clock]  # the reference waits by the platform
+    assert 0 < w_retimed[0] < 0.8 * w_clock[0]  # so it only asks for the plan's speed back (measured: 0.66x)
