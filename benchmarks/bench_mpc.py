@@ -1,20 +1,28 @@
 """MPC speed and tracking: the paper's 200 s circle with ``controller.name = mpc``.
 
-    python -m benchmarks mpc [--floor flat|default] [--set KEY=VALUE ...] [--tvlqr]
+    python -m benchmarks mpc [--floor=flat|default] [--set=KEY=VALUE ...] [--tvlqr]
+    python -m benchmarks mpc --compare-solvers
+
+(flags with "=": the benchmark runner takes bare words for benchmark names)
 
 Runs the default preset's closed loop (plant 1 ms, mocap 100 Hz, Kalman filter,
 pair allocation, wrench Sigma-Delta) with the receding-horizon controller in place of
 TVLQR (its Q, R and disturbance feed-forward kept; ``--set`` overrides controller
-options, e.g. ``--set rate_hz=10 --set knots=11``), and prints the solve times (wall
+options, e.g. ``--set=rate_hz=10 --set=knots=11``), and prints the solve times (wall
 and CPU, median and p99), fallbacks, e_xy, e_theta, firings/s and the loop's real-time
 factor. ``--tvlqr`` runs the default TVLQR too, for comparison. Targets (issue 12):
 solve median <= 10 ms, p99 <= 30 ms; loop >= 20x real time.
+
+``--compare-solvers`` instead times 40 ticks on the first 15 s of the circle (estimate
+= plan + seeded noise, 2 mm / 0.5 mm/s) for each NLP method and knot count: the
+measurement behind the default ``solver``.
 """
 
 from __future__ import annotations
 
 import argparse
 
+import numpy as np
 import yaml
 
 from flatfloor.experiments import resolve_config, run_experiment
@@ -29,6 +37,7 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--floor", default="flat", help="floor: flat (default) or default (the map)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="controller option (YAML value)")
     p.add_argument("--tvlqr", action="store_true", help="also run the default TVLQR")
+    p.add_argument("--compare-solvers", action="store_true", help="time the NLP methods on 40 ticks instead")
     return p.parse_args(argv)
 
 
@@ -37,8 +46,35 @@ def _line(label: str, m: dict) -> str:
             f"{m['firings_per_s']:.1f}/s, loop wall {m['wall_s']:.1f} s = {m['real_time_factor']:.1f}x real time")
 
 
+def _compare_solvers() -> int:
+    from flatfloor.control.mpc import MPCController
+    from flatfloor.core.messages import Estimate
+    from flatfloor.planning import CollocationPlanner, Waypoints, circle
+
+    config = resolve_config("circle", preset="default", overrides={"floor": "flat"})
+    setup = build_setup(config)
+    wp = circle()
+    traj = CollocationPlanner(setup.platform).plan(Waypoints(wp.times[:4], wp.states[:4], name="circle 15 s")).trajectory
+    q, r = config["controller"]["Q"], config["controller"]["R"]
+    for solver, knots in (("ipopt", 11), ("sqp", 11), ("ipopt", 21), ("sqp", 21)):
+        rng = np.random.default_rng(0)
+        mpc = MPCController(setup.context, Q=q, R=r, rate_hz=10, solver=solver, knots=knots, time_budget_s=5.0)
+        mpc.reset(traj)
+        for k in range(40):
+            t = 0.1 * k
+            x = traj.state_at(t) + np.r_[rng.normal(0, 0.002, 3), rng.normal(0, 0.0005, 3), 0.0]
+            mpc.command(t, Estimate(t, x, np.eye(7), np.zeros(3)))
+        s = mpc.stats
+        print(f"{solver:>5}, {knots} knots: CPU median {s['solve_cpu_s_median'] * 1e3:.2f} ms, p99 "
+              f"{s['solve_cpu_s_p99'] * 1e3:.2f} ms; wall median {s['solve_s_median'] * 1e3:.2f} ms; iterations "
+              f"{s['iterations_mean']:.2f}; fallbacks {s['fallbacks']}")
+    return 0
+
+
 def main(argv: list[str]) -> int:
     args = _parse(argv)
+    if args.compare_solvers:
+        return _compare_solvers()
     options = dict(DEFAULT_MPC)
     for item in args.set:
         key, sep, value = item.partition("=")

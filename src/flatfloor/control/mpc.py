@@ -63,10 +63,13 @@ MPC_IPOPT_OPTIONS: dict = {
 """IPOPT options of the controller's solves (warm-started, looser than the planner's:
 the command is re-solved a tick later anyway)."""
 
-SOLVERS = ("sqp", "ipopt")
-"""``sqp``: CasADi's ``sqpmethod`` with exact Hessians and the ``qrqp`` active-set QP
-(warm-started from the shifted solution it converges in one or two QPs);
-``ipopt``: interior point with :data:`MPC_IPOPT_OPTIONS`."""
+SOLVERS = ("ipopt", "sqp")
+"""``ipopt`` (default): interior point with :data:`MPC_IPOPT_OPTIONS`; ``sqp``: CasADi's
+``sqpmethod`` with exact Hessians and the ``qrqp`` active-set QP. Warm-started, SQP
+needs 2.2 QPs a tick against IPOPT's 9.7 iterations, but each QP costs more: 51 ms CPU
+against 18 ms median per solve on 11 knots (docs/tuning.md, "Receding-horizon
+control"). ``fatrop`` is not offered: it wants ``x_{k+1} = F(x_k, u_k)`` stage by
+stage, which implicit Hermite-Simpson defects are not."""
 
 
 def _nlpsol_options(solver: str, max_iter: int, budget: float) -> tuple[str, dict]:
@@ -121,7 +124,7 @@ class MPCConfig:
     feedforward: bool = True
     disturbance_feedforward: bool = False
     time_budget_s: float = 0.05
-    solver: str = "sqp"
+    solver: str = "ipopt"
     max_iter: int = 30
     retime: bool = False
     retime_rate: float = 1.0
