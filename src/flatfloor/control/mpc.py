@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -167,7 +168,7 @@ class MPCController:
         """The horizon's problem (built by :meth:`reset`, whose plan sets the terminal cost)."""
         self.transcription: HermiteSimpson | None = None
         self._solver = None
-        self._trajectory = None
+        self._trajectory: Any = None
         self._clock: ReferenceClock | None = None
         self._last: dict | None = None
         self._times: list[float] = []
@@ -281,7 +282,7 @@ class MPCController:
         p = hs.parameters(cfg.horizon_s, x_ref, u_ref, wrench)
         lbz, ubz = hs.bounds(x0)
         shifted = self._shifted_guess(times)
-        if shifted is None:
+        if shifted is None or self._last is None:
             xg, ug = x_ref.copy(), u_ref.copy()
             xg[0] = x0
             lam_x = lam_g = None

@@ -411,7 +411,7 @@ class CollocationPlanner:
         xg, ug = self.initial_guess(x0, xf, duration)
         z0 = hs.pack(xg, np.clip(ug, self.u_min, self.u_max))
         p = hs.parameters(duration)
-        attempts = []
+        attempts: list[tuple[Any, np.ndarray | None, np.ndarray | None]] = []
         if self._warm is not None and self._last is not None:
             attempts.append((self._warm, self._last["lam_x"], self._last["lam_g"]))
         attempts.append((self._cold, None, None))

@@ -128,7 +128,7 @@ class SegmentProblem:
         import casadi as ca
 
         r = ca.DM(self.R)
-        if not self.tracking:
+        if self.Q is None:
             return ca.dot(u, ca.mtimes(r, u))
         dx, du = x - x_ref, u - u_ref
         return ca.dot(dx, ca.mtimes(ca.DM(self.Q), dx)) + ca.dot(du, ca.mtimes(r, du))
