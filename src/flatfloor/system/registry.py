@@ -59,7 +59,7 @@ RATED_KINDS = ("controller", "modulator")
 
 BUILTINS: dict[str, dict[str, str]] = {
     "planner": {"collocation": "flatfloor.system.factories:collocation_planner"},
-    "controller": {"tvlqr": "flatfloor.control.tvlqr:TVLQRController"},
+    "controller": {"tvlqr": "flatfloor.control.tvlqr:TVLQRController", "mpc": "flatfloor.control.mpc:MPCController"},
     "allocator": {
         "clip": "flatfloor.control.allocation:ClipAllocator",
         "pairs": "flatfloor.control.allocation:PairAllocator",
