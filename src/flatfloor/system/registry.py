@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import inspect
 import math
 from collections.abc import Callable, Mapping
 from functools import cache
@@ -41,14 +40,13 @@ from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.signals import NX
 from flatfloor.system.config_model import (
     OptionsModel,
-    field_names,
     model_from_dataclass,
     model_from_signature,
     validate_options,
 )
 
 __all__ = ["KINDS", "TRACKER_KINDS", "RATED_KINDS", "BUILTINS", "BUILTIN_OPTIONS", "resolve_component",
-           "options_model", "validate_section", "build_component", "check_rate", "allowed_options"]
+           "options_model", "validate_section", "build_component", "check_rate"]
 
 KINDS = ("planner", "controller", "allocator", "modulator", "observer")
 """Every kind of component a config names (the sections with a ``name``)."""
@@ -281,8 +279,6 @@ def build_component(kind: str, section: dict | None, context: BuildContext) -> A
         raise
     except Exception as exc:  # a plug-in's constructor failing is reported, not a traceback
         raise PluginError(f"{kind} '{name}': its constructor raised {type(exc).__name__}: {exc}") from exc
-    if inspect.isclass(component) or component is None:
-        raise PluginError(f"{kind} '{name}': the factory returned {component!r}, not a {kind}")
     missing = [m for m in _METHODS[kind] if not callable(getattr(component, m, None))]
     if missing:
         raise PluginError(f"{kind} '{name}' lacks method(s) {missing} of the {kind} interface "
@@ -295,8 +291,3 @@ def build_component(kind: str, section: dict | None, context: BuildContext) -> A
             raise PluginError(f"{kind} '{name}' runs at {rate:g} Hz but its config says rate_hz = "
                               f"{checked['rate_hz']:g}; make the component honour its rate_hz option")
     return component
-
-
-def allowed_options(kind: str, name: str) -> list[str]:
-    """The option names component ``name`` of ``kind`` accepts (for messages and help)."""
-    return field_names(options_model(kind, name))
