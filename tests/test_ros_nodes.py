@@ -61,26 +61,8 @@ def _events(run_dir: Path) -> list[dict]:
     return [json.loads(line) for line in (run_dir / "events.jsonl").read_text().splitlines()]
 
 
-def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
-    scenario = tmp_path / "arc.yaml"
-    scenario.write_text(yaml.safe_dump(_scenario(4)))
-    epoch = 1_700_000_000_000_000_000  # one bag epoch for both, so that their record times compare
-    reference = run_experiment(resolve_config(str(scenario), overrides={"bag": {"epoch": epoch}}), tmp_path / "inproc",
-                               figures=False)
-    code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN),
-                 "--no-figures", "--set", f"bag.epoch={epoch}"])
-    assert code == 0, capsys.readouterr().err
-    nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
-    for key in DETERMINISTIC_METRICS:
-        assert nodes[key] == reference.metrics[key], key
-    assert nodes["failsafe_trips"] == 0 and nodes["nodes"] is True
-    with np.load(tmp_path / "nodes" / "timeseries.npz") as z:
-        for key, value in reference.loop.series.items():
-            assert np.array_equal(z[key], value), key
-    for name in ("config.yaml", "plan.json", "events.jsonl", "nodes/cyclonedds.xml", "nodes/sim.log"):
-        assert (tmp_path / "nodes" / name).is_file(), name
-    a, b = _read_bag(tmp_path / "inproc" / "bag" / "bag.mcap"), _read_bag(tmp_path / "nodes" / "bag" / "bag.mcap")
-    assert set(a) | {"/rosout", "/tf", "/tf_static"} == set(b)  # the node bag is recorded off the wire
+def _assert_same_messages(a: dict, b: dict) -> None:
+    """The in-process bag ``a`` carries the node bag's (``b``) messages."""
     # The in-process bag is made from the run folder, which lacks the estimate's
     # covariance (zeros there) and names the plan after the scenario: those fields
     # aside, the wire carries the same messages, byte for byte, at the same times.
@@ -102,6 +84,30 @@ def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
             else:
                 setattr(ma, skip, getattr(mb, skip))
             assert store.serialize_cdr(ma, msgtype) == store.serialize_cdr(mb, msgtype), name
+
+
+def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
+    scenario = tmp_path / "arc.yaml"
+    scenario.write_text(yaml.safe_dump(_scenario(4)))
+    epoch = 1_700_000_000_000_000_000  # one bag epoch for both, so that their record times compare
+    reference = run_experiment(resolve_config(str(scenario), overrides={"bag": {"epoch": epoch}}), tmp_path / "inproc",
+                               figures=False)
+    code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN),
+                 "--no-figures", "--set", f"bag.epoch={epoch}"])
+    assert code == 0, capsys.readouterr().err
+    nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
+    for key in DETERMINISTIC_METRICS:
+        assert nodes[key] == reference.metrics[key], key
+    assert nodes["failsafe_trips"] == 0 and nodes["nodes"] is True
+    with np.load(tmp_path / "nodes" / "timeseries.npz") as z:
+        for key, value in reference.loop.series.items():
+            assert np.array_equal(z[key], value), key
+    for name in ("config.yaml", "plan.json", "events.jsonl", "nodes/cyclonedds.xml", "nodes/sim.log"):
+        assert (tmp_path / "nodes" / name).is_file(), name
+    a, b = _read_bag(tmp_path / "inproc" / "bag" / "bag.mcap"), _read_bag(tmp_path / "nodes" / "bag" / "bag.mcap")
+    assert set(a) | {"/rosout", "/tf", "/tf_static"} == set(b)  # the node bag is recorded off the wire
+    _assert_same_messages(a, b)
+    store = typestore()
     wire_cov = store.deserialize_cdr(b["/estimate"][-1][1], "flatfloor_msgs/msg/Estimate").covariance
     assert np.all(np.diag(wire_cov.reshape(7, 7)) > 0)  # the wire has the covariance the folder lacks
     assert [json.loads(line)["message"] for line in (tmp_path / "nodes" / "events.jsonl").read_text().splitlines()] \
@@ -116,7 +122,8 @@ so some event ticks are modulator-only and some rows fall between controller tic
 def test_multi_rate_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
     scenario = tmp_path / "arc.yaml"
     scenario.write_text(yaml.safe_dump(_scenario(2, seed=5)))
-    sets = [arg for item in MULTI_RATE for arg in ("--set", item)]
+    epoch = 1_700_000_000_000_000_000  # one bag epoch for both, so that their record times compare
+    sets = [arg for item in [*MULTI_RATE, f"bag.epoch={epoch}"] for arg in ("--set", item)]
     assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == 0
     code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN + 2),
                  "--no-figures", *sets])
@@ -136,8 +143,12 @@ def test_multi_rate_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, caps
     for key in DETERMINISTIC_METRICS:
         assert nodes[key] == reference[key], key
     a, b = _read_bag(tmp_path / "inproc" / "bag" / "bag.mcap"), _read_bag(tmp_path / "nodes" / "bag" / "bag.mcap")
-    for name in a:
-        assert a[name] == b[name], name
+    # The converted bag has a message per series row (mocap tick); the wire also has
+    # /clock, /estimate and the commands at the modulator-only event ticks. The topics
+    # of the mocap and controller ticks are the same, byte for byte:
+    rows = ("/pose", "/twist", "/joint_states", "/ground_truth/odom", "/wrench/floor", "/control")
+    _assert_same_messages({k: v for k, v in a.items() if k in rows}, b)
+    assert len(b["/clock"]) > len(a["/clock"])
     # controller ticks (every 40) are mocap ticks (every 8): /control at 25 Hz, not at every row
     assert len(a["/control"]) == (len(a["/clock"]) - 1) // 5 + 1
 
