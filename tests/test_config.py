@@ -56,7 +56,7 @@ def _heavy_platform(tmp_path: Path) -> Path:
         ({"controller": {"R": 0}}, r"controller\.R: every weight must be > 0 .*got 0\.0"),
         ({"controller": {"R": [0.1, 1, 1, 1, -1, 1, 1, 1, 1]}}, r"controller\.R: every weight must be > 0"),
         ({"controller": {"Q": [1, 2]}}, r"controller\.Q: must list 7 non-negative weights"),
-        ({"controller": {"gain": 3}}, r"controller: unknown option\(s\) \['gain'\]; allowed: \['Q', 'R', 'clip'"),
+        ({"controller": {"gain": 3}}, r"controller: unknown option\(s\) \['gain'\]; allowed: \['Q', 'R', 'angle_tolerance', 'clip'"),
         ({"allocator": {"speed_margin": "most"}}, r"allocator\.speed_margin: must be a number, got 'most'"),
         ({"modulator": {"rate_hz": 0}}, r"modulator\.rate_hz: must be > 0"),
         ({"modulator": {"threshold": [0.8]}}, r"modulator\.threshold: must be a number, got \[0\.8\]"),
@@ -290,7 +290,8 @@ def test_plan_uses_the_configs_planner_platform_and_floor(tmp_path, capsys):
 
 def test_simulate_uses_the_configs_platform(tmp_path, capsys):
     def travelled(*extra: str) -> float:
-        assert main(["simulate", "--out", str(tmp_path / "s"), "--duration", "5", "--floor", "flat", *extra]) == 0
+        assert main(["simulate", "--out", str(tmp_path / "s"), "--duration", "5", "--floor", "flat", "--overwrite",
+                     *extra]) == 0
         line = next(ln for ln in capsys.readouterr().out.splitlines() if "travelled" in ln)
         return float(line.split("travelled")[1].split()[0])
 
