@@ -114,7 +114,7 @@ def test_mpc_respects_the_thrust_bounds_when_it_saturates():
     direction, 30 N m against four 3.5 N m thrusters and the wheel): commands stay within bounds,
     at the bounds."""
     traj = _line()
-    mpc = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, disturbance_feedforward=True, time_budget_s=10.0)
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, R=1.0, disturbance_feedforward=True, time_budget_s=10.0)
     mpc.reset(traj)
     x = traj.state_at(2.0)
     for t, d in ((2.0, [25.0, 0.0, 0.0]), (2.1, [0.0, -25.0, 0.0]), (2.2, [0.0, 0.0, 30.0])):
@@ -128,8 +128,8 @@ def test_mpc_respects_the_thrust_bounds_when_it_saturates():
 def test_mpc_predicts_with_the_estimated_disturbance():
     traj = _line(bias=2.0)
     d = np.array([0.4, -0.2, 0.05])
-    plain = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, time_budget_s=10.0)
-    aware = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, disturbance_feedforward=True, time_budget_s=10.0)
+    plain = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, R=1.0, time_budget_s=10.0)
+    aware = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, R=1.0, disturbance_feedforward=True, time_budget_s=10.0)
     plain.reset(traj)
     aware.reset(traj)
     x = traj.state_at(0.0)
@@ -146,7 +146,7 @@ def test_mpc_predicts_with_the_estimated_disturbance():
 # ---------------------------------------------------------------------- fallback and errors
 def test_a_solve_over_budget_falls_back_and_is_counted():
     traj = _line()
-    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, time_budget_s=1e-9)
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, time_budget_s=1e-9)
     mpc.reset(traj)
     x = traj.state_at(0.0) + np.array([0.01, 0, 0, 0, 0, 0, 0])
     u = mpc.command(0.0, _estimate(x))
@@ -156,7 +156,7 @@ def test_a_solve_over_budget_falls_back_and_is_counted():
 
 def test_fallback_uses_the_previous_solution_shifted():
     traj = _line()
-    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, time_budget_s=10.0)
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, time_budget_s=10.0)
     mpc.reset(traj)
     x = traj.state_at(0.0) + np.array([0.02, 0, 0, 0, 0, 0, 0])
     mpc.command(0.0, _estimate(x))
@@ -215,7 +215,7 @@ def test_retimed_mpc_does_not_drive_back_to_a_stale_point():
     traj = _line()
     results = {}
     for retime in (False, True):
-        mpc = MPCController(CTX, rate_hz=10.0, Q=Q, retime=retime, time_budget_s=10.0)
+        mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, retime=retime, time_budget_s=10.0)
         mpc.reset(traj)
         x = traj.state_at(4.0)
         for k in range(30):  # the platform is held still at its t = 4 s position

@@ -34,7 +34,7 @@ import numpy as np
 import scipy.linalg
 
 from flatfloor.control.retime import ReferenceClock
-from flatfloor.control.tvlqr import TVLQRConfig
+from flatfloor.control.weights import WeightOptions
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.messages import Estimate
@@ -83,8 +83,10 @@ def _nlpsol_options(solver: str, max_iter: int, budget: float) -> tuple[str, dic
 
 
 @dataclass(frozen=True)
-class MPCConfig:
-    """Settings of :class:`MPCController`.
+class MPCConfig(WeightOptions):
+    """Settings of :class:`MPCController`: the tracking and effort weights of
+    :class:`~flatfloor.control.weights.WeightOptions` (per second of horizon; the
+    same Bryson defaults as TVLQR), and
 
     Attributes
     ----------
@@ -94,8 +96,6 @@ class MPCConfig:
         Prediction horizon ``H`` (s).
     knots : int
         Knots ``N`` over the horizon (both ends), ``dt = H / (N - 1)``.
-    Q, R : as :class:`~flatfloor.control.tvlqr.TVLQRConfig` (state order; ``[tau, f_0..]``)
-        Tracking and effort weights, per second of horizon.
     terminal_cost : bool
         Add the continuous LQR cost-to-go ``P`` at the last knot.
     feedforward : bool
@@ -119,8 +119,6 @@ class MPCConfig:
     rate_hz: float = 10.0
     horizon_s: float = 2.0
     knots: int = 11
-    Q: tuple[float, ...] = TVLQRConfig.Q
-    R: tuple[float, ...] | float = TVLQRConfig.R
     terminal_cost: bool = True
     feedforward: bool = True
     disturbance_feedforward: bool = False
@@ -141,14 +139,7 @@ class MPCController:
         cfg = self.config = make_config(MPCConfig, options, "controller")
         self.platform = p = context.platform
         self.rate_hz = float(cfg.rate_hz)
-        nu = p.nu
-        q = np.asarray(cfg.Q, dtype=float)
-        r = np.asarray(cfg.R, dtype=float)
-        if q.shape != (NX,) or np.any(q < 0):
-            raise ConfigError(f"controller.Q must list {NX} non-negative weights (state order), got {cfg.Q}")
-        r = np.full(nu, float(r)) if r.ndim == 0 else r
-        if r.shape != (nu,) or np.any(r <= 0):
-            raise ConfigError(f"controller.R must be one positive weight or {nu} (tau, f_0..), got {cfg.R}")
+        q, r = cfg.weights(p)
         if isinstance(cfg.knots, bool) or not isinstance(cfg.knots, int) or cfg.knots < 2:
             raise ConfigError(f"controller.knots must be an integer >= 2 (both ends of the horizon), got {cfg.knots!r}")
         if not (isinstance(cfg.horizon_s, (int, float)) and cfg.horizon_s > 0 and math.isfinite(cfg.horizon_s)):

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from flatfloor.control.weights import Tolerances, bryson_weights
+from flatfloor.control.weights import WeightOptions
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.messages import Estimate
@@ -45,26 +45,14 @@ bounds the temporaries (~40 kB a step) and lets Ctrl-C through between batches."
 
 
 @dataclass(frozen=True)
-class TVLQRConfig:
-    """Settings of :class:`TVLQRController`.
+class TVLQRConfig(WeightOptions):
+    """Settings of :class:`TVLQRController`: the weights of
+    :class:`~flatfloor.control.weights.WeightOptions`, and
 
     Attributes
     ----------
     rate_hz : float
         Controller rate (Hz); must divide the plant rate.
-    Q : sequence of 7 floats, optional
-        Diagonal state weights, ``[x, y, theta, xdot, ydot, thetadot, omega_rw]``
-        in 1/m^2, 1/rad^2, (s/m)^2, ...; with ``R``, replaces the Bryson weights.
-    R : sequence of nu floats, or one float, optional
-        Diagonal input weights on ``[tau, f_0, ...]`` (1/(N m)^2, 1/N^2); with ``Q``,
-        replaces the Bryson weights.
-    position_tolerance, angle_tolerance, velocity_tolerance, rate_tolerance : float
-        Bryson's rule (:class:`~flatfloor.control.weights.Tolerances`): the error (m,
-        rad, m/s, rad/s) worth one thruster's full thrust.
-    wheel_speed_tolerance : float
-        The same for the wheel speed, as a fraction of its speed limit.
-    wheel_cost : float
-        Cost of the wheel's full torque relative to one thruster's full thrust.
     feedforward : bool
         Add the plan's input ``u_ref`` (the paper does).
     disturbance_feedforward : bool
@@ -74,14 +62,6 @@ class TVLQRConfig:
     """
 
     rate_hz: float = 10.0
-    Q: tuple[float, ...] | None = None
-    R: tuple[float, ...] | float | None = None
-    position_tolerance: float = 0.08164966
-    angle_tolerance: float = 0.1414214
-    velocity_tolerance: float = 2.236068
-    rate_tolerance: float = 0.6324555
-    wheel_speed_tolerance: float = 1.592357
-    wheel_cost: float = 0.0020736
     feedforward: bool = True
     disturbance_feedforward: bool = False
     clip: bool = False
@@ -140,22 +120,7 @@ class TVLQRController:
         self.platform = context.platform
         self.rate_hz = self.config.rate_hz
         nu = self.platform.nu
-        cfg = self.config
-        tol = Tolerances(cfg.position_tolerance, cfg.angle_tolerance, cfg.velocity_tolerance, cfg.rate_tolerance,
-                         cfg.wheel_speed_tolerance, cfg.wheel_cost)
-        if (cfg.Q is None) != (cfg.R is None):
-            given, other = ("Q", "R") if cfg.R is None else ("R", "Q")
-            raise ConfigError(f"controller.{given} is given without controller.{other}: give both (explicit weights) "
-                              "or neither (Bryson weights from the *_tolerance options)")
-        if cfg.Q is None:
-            q, r = bryson_weights(self.platform, tol)
-        else:
-            q, r = np.asarray(cfg.Q, dtype=float), np.asarray(cfg.R, dtype=float)
-        if q.shape != (NX,) or np.any(q < 0):
-            raise ConfigError(f"controller.Q must list {NX} non-negative weights (state order), got {self.config.Q}")
-        r = np.full(nu, float(r)) if r.ndim == 0 else r
-        if r.shape != (nu,) or np.any(r <= 0):
-            raise ConfigError(f"controller.R must be one positive weight or {nu} (tau, f_0..), got {self.config.R}")
+        q, r = self.config.weights(self.platform)
         self._q = np.diag(q)
         self._r = np.diag(r)
         # Without a wheel, omega_rw and tau are out of the Riccati problem (uncontrollable, fixed at 0).

@@ -25,7 +25,7 @@ from flatfloor.core.errors import ConfigError
 from flatfloor.core.signals import NX
 from flatfloor.model.platform import Platform
 
-__all__ = ["Tolerances", "bryson_weights"]
+__all__ = ["Tolerances", "WeightOptions", "bryson_weights"]
 
 
 @dataclass(frozen=True)
@@ -78,3 +78,54 @@ def bryson_weights(platform: Platform, tol: Tolerances) -> tuple[np.ndarray, np.
     else:
         r[0] = 1.0
     return q, r
+
+
+@dataclass(frozen=True)
+class WeightOptions:
+    """The tracking weights of a controller's config (TVLQR, MPC): explicit ``Q`` and
+    ``R`` (both or neither), else Bryson weights from the tolerances.
+
+    Attributes
+    ----------
+    Q : sequence of 7 floats, optional
+        Diagonal state weights, ``[x, y, theta, xdot, ydot, thetadot, omega_rw]``
+        in 1/m^2, 1/rad^2, (s/m)^2, ...; with ``R``, replaces the Bryson weights.
+    R : sequence of nu floats, or one float, optional
+        Diagonal input weights on ``[tau, f_0, ...]`` (1/(N m)^2, 1/N^2); with ``Q``,
+        replaces the Bryson weights.
+    position_tolerance, angle_tolerance, velocity_tolerance, rate_tolerance : float
+        Bryson's rule (:class:`Tolerances`): the error (m, rad, m/s, rad/s) worth one
+        thruster's full thrust.
+    wheel_speed_tolerance : float
+        The same for the wheel speed, as a fraction of its speed limit.
+    wheel_cost : float
+        Cost of the wheel's full torque relative to one thruster's full thrust.
+    """
+
+    Q: tuple[float, ...] | None = None
+    R: tuple[float, ...] | float | None = None
+    position_tolerance: float = 0.08164966
+    angle_tolerance: float = 0.1414214
+    velocity_tolerance: float = 2.236068
+    rate_tolerance: float = 0.6324555
+    wheel_speed_tolerance: float = 1.592357
+    wheel_cost: float = 0.0020736
+
+    def weights(self, platform: Platform) -> tuple[np.ndarray, np.ndarray]:
+        """Diagonal ``(Q (7,), R (nu,))`` for ``platform``, checked; a ConfigError names
+        the option at fault."""
+        if (self.Q is None) != (self.R is None):
+            given, other = ("Q", "R") if self.R is None else ("R", "Q")
+            raise ConfigError(f"controller.{given} is given without controller.{other}: give both (explicit weights) "
+                              "or neither (Bryson weights from the *_tolerance options)")
+        if self.Q is None:
+            tol = Tolerances(self.position_tolerance, self.angle_tolerance, self.velocity_tolerance,
+                             self.rate_tolerance, self.wheel_speed_tolerance, self.wheel_cost)
+            return bryson_weights(platform, tol)
+        q, r = np.asarray(self.Q, dtype=float), np.asarray(self.R, dtype=float)
+        if q.shape != (NX,) or np.any(q < 0):
+            raise ConfigError(f"controller.Q must list {NX} non-negative weights (state order), got {self.Q}")
+        r = np.full(platform.nu, float(r)) if r.ndim == 0 else r
+        if r.shape != (platform.nu,) or np.any(r <= 0):
+            raise ConfigError(f"controller.R must be one positive weight or {platform.nu} (tau, f_0..), got {self.R}")
+        return q, r

@@ -79,7 +79,7 @@ BUILTINS: dict[str, dict[str, str]] = {
 
 BUILTIN_OPTIONS: dict[str, dict[str, str | None]] = {
     "planner": {"collocation": "flatfloor.planning.collocation:CollocationPlanner"},  # its signature after platform
-    "controller": {"tvlqr": "flatfloor.control.tvlqr:TVLQRConfig"},
+    "controller": {"tvlqr": "flatfloor.control.tvlqr:TVLQRConfig", "mpc": "flatfloor.control.mpc:MPCConfig"},
     "allocator": {"clip": None, "pairs": "flatfloor.control.allocation:WheelShareConfig",
                   "nnls": "flatfloor.control.allocation:WheelShareConfig",
                   "bounded": "flatfloor.control.allocation:BoundedAllocator",  # its signature, then WheelShareConfig
@@ -116,6 +116,7 @@ def _state_weights(value: Any, where: str) -> None:
 
 _BUILD_TIME_RULES: dict[tuple[str, str], dict[str, Callable[[Any, str], None]]] = {
     ("controller", "tvlqr"): {"R": _positive_weights, "Q": _state_weights},
+    ("controller", "mpc"): {"R": _positive_weights, "Q": _state_weights},
 }
 """Checks a built-in makes only in its constructor, made here too so that they are
 found when the config is validated, before anything is built."""
