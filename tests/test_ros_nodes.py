@@ -173,7 +173,8 @@ def test_killing_the_controller_trips_the_failsafe_and_a_restarted_one_resumes(t
         launcher.kill("controller", signal.SIGKILL)
 
     out = tmp_path / "run"
-    result = run_nodes(resolve_config(_scenario(5)), out, settings=settings, nodes=nodes, on_event=on_event,
+    config = resolve_config(_scenario(5), overrides={"bag": {"epoch": "zero"}})  # bag times = sim times
+    result = run_nodes(config, out, settings=settings, nodes=nodes, on_event=on_event,
                        figures=False, launcher_hook=kill_the_controller)
     events = _events(out)
     trip = next(e for e in events if e["message"].startswith("fail-safe"))
