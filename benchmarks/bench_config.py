@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks._timing import median_time
 from flatfloor.experiments.run import build_setup
 from flatfloor.system.config import resolve_config, validate_config
 from flatfloor.system.registry import TRACKER_KINDS, build_component
@@ -24,14 +24,6 @@ from flatfloor.system.registry import TRACKER_KINDS, build_component
 _FRESH = ("import time; t = time.perf_counter(); from flatfloor.system.config import resolve_config; "
           "resolve_config('circle'); print(time.perf_counter() - t)")
 
-
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def main(argv: list[str]) -> int:
@@ -41,8 +33,8 @@ def main(argv: list[str]) -> int:
                                   env={"PYTHONPATH": src, "PATH": "/usr/bin:/bin"}).stdout)
              for _ in range(max(1, repeats // 2))]
     config = resolve_config("circle")
-    resolve_s = _median_time(lambda: resolve_config("circle"), repeats)
-    validate_s = _median_time(lambda: validate_config(config), repeats)
+    resolve_s = median_time(lambda: resolve_config("circle"), repeats)
+    validate_s = median_time(lambda: validate_config(config), repeats)
     setup = build_setup(config)
 
     def build() -> None:
@@ -50,7 +42,7 @@ def main(argv: list[str]) -> int:
             build_component(kind, setup.config[kind], setup.context)
 
     build()  # warm-up (numba cache load)
-    build_s = _median_time(build, repeats)
+    build_s = median_time(build, repeats)
     print(f"first resolve_config in a fresh interpreter (imports included): {np.median(fresh):.2f} s")
     print(f"resolve_config('circle') again:                              {1e3 * resolve_s:.1f} ms")
     print(f"validate_config(resolved config):                            {1e3 * validate_s:.1f} ms")

@@ -7,11 +7,10 @@
 
 from __future__ import annotations
 
-import time
-
 import numba
 import numpy as np
 
+from benchmarks._timing import median_time
 from flatfloor import Platform
 from flatfloor.model.floor import Floor, floor_wrench_at
 
@@ -24,14 +23,6 @@ def _loop(flat, heights, x0, y0, cell, bearings, mass, poses):
         acc += fx + fy + mz
     return acc
 
-
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def main(argv: list[str]) -> int:
@@ -50,9 +41,9 @@ def main(argv: list[str]) -> int:
     _loop(*data, bearings, mass, poses[:10])
 
     n_single = 10_000
-    single = _median_time(lambda: [floor_wrench_at(*data, bearings, mass, 0.1, 0.2, 0.3) for _ in range(n_single)], repeats)
-    batch = _median_time(lambda: floor.wrench(states, platform), repeats)
-    compiled = _median_time(lambda: _loop(*data, bearings, mass, poses), repeats)
+    single = median_time(lambda: [floor_wrench_at(*data, bearings, mass, 0.1, 0.2, 0.3) for _ in range(n_single)], repeats)
+    batch = median_time(lambda: floor.wrench(states, platform), repeats)
+    compiled = median_time(lambda: _loop(*data, bearings, mass, poses), repeats)
     print(f"floor_wrench_at from Python: {single / n_single * 1e6:8.2f} us per call")
     print(f"Floor.wrench, batch of {k}: {batch / k * 1e9:8.1f} ns per state ({batch * 1e3:.1f} ms)")
     print(f"floor_wrench_at in an njit loop: {compiled / k * 1e9:8.1f} ns per call "
