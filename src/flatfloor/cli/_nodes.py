@@ -109,9 +109,13 @@ def run_over_nodes(args: argparse.Namespace) -> int:
         if args.no_bag:
             config["bag"] = {**(config.get("bag") or {}), "enabled": False}
         with sigterm_terminates() as register:
+
+            def on_launcher(launcher) -> None:
+                launchers.append(launcher)
+                announce(launcher)
+
             result = run_nodes(config, args.out, settings=settings, on_event=reporter, figures=not args.no_figures,
-                               overwrite=args.overwrite,
-                               on_launcher=lambda launcher: (launchers.append(launcher), announce(launcher)))
+                               overwrite=args.overwrite, on_launcher=on_launcher)
     except NodesRunError as exc:
         if launchers and launchers[0].terminated:
             exit_terminated(f"flatfloor run: {exc}")

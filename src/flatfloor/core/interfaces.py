@@ -32,6 +32,7 @@ import numpy as np
 from flatfloor.core.messages import Estimate, Measurement, ValveCommand
 
 if TYPE_CHECKING:  # annotations only: core sits below model and sim
+    from flatfloor.core.trajectory import Trajectory
     from flatfloor.model.platform import Platform
     from flatfloor.sim.sensors import SensorConfig
 
@@ -90,7 +91,7 @@ class Controller(Protocol):
 
     rate_hz: float
 
-    def reset(self, trajectory) -> None:
+    def reset(self, trajectory: Trajectory) -> None:
         """Prepare to track ``trajectory`` (a :class:`flatfloor.core.trajectory.Trajectory`)."""
 
     def command(self, t: float, estimate: Estimate) -> np.ndarray:

@@ -23,7 +23,7 @@ __all__ = ["Loader", "safe_load", "load_yaml", "read_yaml", "parse_value"]
 try:  # libyaml's parser when PyYAML is built with it (about 10x faster)
     from yaml import CSafeLoader as _SafeLoader
 except ImportError:  # pragma: no cover - PyYAML without libyaml
-    from yaml import SafeLoader as _SafeLoader  # type: ignore[assignment]
+    from yaml import SafeLoader as _SafeLoader
 
 
 class Loader(_SafeLoader):

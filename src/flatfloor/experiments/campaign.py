@@ -216,11 +216,12 @@ def run_campaign(
         progress(CampaignProgress(skipped, len(campaign.runs), skipped, failures, []))
     start = time.perf_counter()
     complete = False
+    plan_s = 0.0
     try:
         if todo:
             plan_start = time.perf_counter()
             plans, keys = plan_groups([r.config for r in todo], [f"{r.group}, seed {r.params['seed']}" for r in todo])
-            state["plan_s"] = time.perf_counter() - plan_start
+            plan_s = time.perf_counter() - plan_start
             args = (campaign.criteria, campaign.diverged_e_xy, keep_runs)
             if client is None and scheduler is None and workers == 0:
                 for batch_id, key, chunk in _batches(campaign, todo, keys, 1):
@@ -232,7 +233,7 @@ def run_campaign(
     finally:
         result = _finish(campaign, store, time.perf_counter() - start, state["done"] - skipped, skipped, computes,
                          complete)
-        result.plan_s = state.get("plan_s", 0.0)
+        result.plan_s = plan_s
     return result
 
 

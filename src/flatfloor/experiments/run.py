@@ -256,7 +256,7 @@ def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, s
     with staged_run(path, overwrite=overwrite) as tmp:
         write_run(tmp, run_folder_config(setup, schedule), series, metrics)
         plan.save(tmp / "plan.json")
-        write_bag = None
+        write_bag: Callable[[Path], Path] | None = None
         if bag.enabled and len(series["t"]):
             try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
                 from flatfloor.ros.bag import write_run_bag as write_bag

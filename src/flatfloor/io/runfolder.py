@@ -235,7 +235,8 @@ def write_run_files(path: str | Path, config: dict, series: dict[str, np.ndarray
     (path / "figures").mkdir(exist_ok=True)
     full = {"flatfloor_version": __version__, "run_format": RUN_FORMAT, **_to_builtin(config)}
     (path / "config.yaml").write_text(yaml.safe_dump(full, sort_keys=False))
-    np.savez_compressed(path / "timeseries.npz", **{k: np.asarray(v) for k, v in series.items()})
+    # numpy stubs match ** against the keyword-only allow_pickle: bool
+    np.savez_compressed(path / "timeseries.npz", **{k: np.asarray(v) for k, v in series.items()})  # type: ignore[arg-type]
     write_metrics(path, metrics or {})
     return path
 

@@ -176,7 +176,7 @@ class StackModule:
     inertia: float
     height: float
     radius: float
-    color: tuple[float, float, float]
+    color: tuple[float, ...]  # RGB; the config loader does not check the length
 
 
 @dataclass(frozen=True)

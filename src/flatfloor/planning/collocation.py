@@ -520,4 +520,4 @@ def _floor_area(area: Any) -> tuple[float, float, float, float]:
         raise ConfigError(f"planner: floor_area must be four finite numbers (x_min, x_max, y_min, y_max) in m, got {area!r}")
     if not (vals[0] < vals[1] and vals[2] < vals[3]):
         raise ConfigError(f"planner: floor_area {vals} must have x_min < x_max and y_min < y_max")
-    return vals  # type: ignore[return-value]
+    return vals

@@ -285,12 +285,12 @@ class Plant(PlantReadouts):
         self._fresh = np.ones(n)
         self._delay_ticks = int(round(self.config.latency / dt))
         self._bearings = np.ascontiguousarray(platform.bearing_positions)
-        self._x = None  # set by reset()
+        self._x: np.ndarray | None = None  # set by reset()
 
     @property
     def state(self) -> np.ndarray:
         """Copy of the true state (7,)."""
-        return self._x.copy()
+        return self._state().copy()
 
     def reset(self, x0: np.ndarray) -> np.ndarray:
         """Start from state ``x0`` (7,) at tick 0 with all valves closed; returns the state.
@@ -301,7 +301,7 @@ class Plant(PlantReadouts):
         if x0.shape != (NX,) or not np.all(np.isfinite(x0)):
             raise ConfigError(f"initial state must be 7 finite numbers [x, y, theta, xdot, ydot, thetadot, omega_rw], got {x0}")
         n = self.platform.n_thrusters
-        self._x = x0.copy()
+        self._x = x = x0.copy()
         self._tick = 0
         self._bank = ValveBank.closed(n)
         self._counters = np.zeros(3)
@@ -309,7 +309,7 @@ class Plant(PlantReadouts):
         self._pending: deque = deque()  # (apply_tick, valves, tau) not yet acting
         self._applied_cmd = np.zeros(n, dtype=np.bool_)
         self._applied_tau = 0.0
-        self._floor_wrench = self.config.floor_scale * self.floor.wrench(self._x, self.true_platform)  # raises off the map
+        self._floor_wrench = self.config.floor_scale * self.floor.wrench(x, self.true_platform)  # raises off the map
         return self.state
 
     def advance(self, valves: np.ndarray, tau: float, n_steps: int = 1) -> np.ndarray:
@@ -318,8 +318,7 @@ class Plant(PlantReadouts):
 
         The command takes effect ``config.latency`` after it is given (at once by
         default); until then the previous command holds."""
-        if self._x is None:
-            raise RuntimeError("Plant.advance() before reset(x0): give the plant its initial state first")
+        self._state("advance()")
         cmd = np.asarray(valves, dtype=np.bool_)
         if cmd.shape != (self.platform.n_thrusters,):
             raise ValueError(f"valves must be {self.platform.n_thrusters} booleans, got shape {cmd.shape}")
@@ -335,17 +334,25 @@ class Plant(PlantReadouts):
                     _, self._applied_cmd, self._applied_tau = self._pending.popleft()
                 nxt = min(end, self._pending[0][0]) if self._pending else end
                 self._integrate(self._applied_cmd, self._applied_tau, nxt - self._tick)
-        return self._x.copy()
+        return self._state().copy()
+
+    def _state(self, caller: str = "state") -> np.ndarray:
+        """The true state array itself (7,); refuses before :meth:`reset`."""
+        if self._x is None:
+            raise RuntimeError(f"Plant.{caller} before reset(x0): give the plant its initial state first")
+        return self._x
 
     def _integrate(self, cmd: np.ndarray, tau: float, n_steps: int) -> None:
         """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` applied."""
         p = self.true_platform
-        x_before, t_before = self._x.copy(), self.time
+        x = self._state()  # the kernel integrates it in place
+        x_before, t_before = x.copy(), self.time
         if self.config.thrust_noise > 0:  # factors for pulses that start during this call
+            assert self.rng is not None  # __init__ refuses thrust_noise > 0 without rng
             self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(p.n_thrusters)
         b = self._bank
         fw = _advance_kernel(
-            self._x, b.valve_on, b.last_switch, b.last_cmd, b.openings, b.violations, b.switch_at, b.opened,
+            x, b.valve_on, b.last_switch, b.last_cmd, b.openings, b.violations, b.switch_at, b.opened,
             self._counters, self._pulse_factor, self._fresh,
             cmd, tau, n_steps, self._tick, self.config.dt, self._min_on_ticks, self._min_off_ticks,
             self.config.enforce_valve_timing,
@@ -354,15 +361,15 @@ class Plant(PlantReadouts):
         )
         self._tick += n_steps
         self._floor_wrench = np.array(fw)
-        if not np.all(np.isfinite(self._x)) and not self.floor.is_flat:  # the kernel's floor read-out is NaN off the map
+        if not np.all(np.isfinite(x)) and not self.floor.is_flat:  # the kernel's floor read-out is NaN off the map
             raise OutOfMapError(
                 f"an air bearing left the floor map {self.floor.name} between t = {t_before:.3f} s and "
                 f"t = {self.time:.3f} s, from (x = {x_before[0]:.3f} m, y = {x_before[1]:.3f} m, "
                 f"theta = {x_before[2]:.3f} rad); keep the plan on the map or use a larger map"
             )
-        if not np.all(np.isfinite(self._x)):
+        if not np.all(np.isfinite(x)):
             raise FloatingPointError(
-                f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {self._x}"
+                f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {x}"
             )
 
     @property

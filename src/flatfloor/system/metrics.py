@@ -40,7 +40,7 @@ def tracking_errors(t: np.ndarray, x_true: np.ndarray, x_ref: np.ndarray, t0: fl
     }
 
 
-def actuation_metrics(stats, duration: float) -> dict[str, float]:
+def actuation_metrics(stats, duration: float) -> dict[str, float | None]:
     """Valve openings per second, impulse (N s), wheel saturation and clipping time (s)."""
     openings = np.asarray(stats.openings)
     return {

@@ -227,7 +227,7 @@ def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate:
             rule(checked[key], f"{kind}.{key}")
     source = BUILTIN_OPTIONS[kind].get(name) if name in BUILTINS[kind] else None
     if source is not None:
-        settings = _import(source, kind, name)
+        settings: type = _import(source, kind, name)
         if dataclasses.is_dataclass(settings):
             from flatfloor.core.options import make_config
 

@@ -44,6 +44,11 @@ def _short(group: str, width: int = 60) -> str:
     return group if len(group) <= width else group[: width - 3] + "..."
 
 
+def _label(value: Any) -> str:
+    """A parameter value as a plot label: strings as they are, anything else as JSON."""
+    return value if isinstance(value, str) else json.dumps(value)
+
+
 def _group_names(summary: dict) -> dict[str, str]:
     """Short legend names: only the parameters that differ between groups."""
     groups = summary["groups"]
@@ -56,7 +61,7 @@ def _values(rows: list[dict], key: str) -> np.ndarray:
     out = []
     for row in rows:
         try:
-            out.append(float(row.get(key)))
+            out.append(float(row.get(key, math.nan)))
         except (TypeError, ValueError):
             out.append(math.nan)
     return np.asarray(out, dtype=float)
@@ -104,14 +109,12 @@ def plot_campaign(path: str | Path) -> list[Path]:
 
     grid_keys = [k for k in summary.get("param_keys", []) if k not in ("scenario", "preset", "floor", "reality")]
     for key in grid_keys + ["floor"]:
-        labels = list(dict.fromkeys(json.dumps(r.get(key)) if not isinstance(r.get(key), str) else r.get(key)
-                                    for r in rows))
+        labels = list(dict.fromkeys(_label(r.get(key)) for r in rows))
         if len(labels) < 2:
             continue
         fig, ax = _figure()
         for i, label in enumerate(labels):
-            members = [r for r in rows
-                       if (json.dumps(r.get(key)) if not isinstance(r.get(key), str) else r.get(key)) == label]
+            members = [r for r in rows if _label(r.get(key)) == label]
             v = _values(members, "e_xy") * 1000.0
             jitter = np.linspace(-0.15, 0.15, v.size) if v.size > 1 else np.zeros(v.size)
             ax.plot(i + jitter, v, "o", alpha=0.5, ms=4, color="C0")

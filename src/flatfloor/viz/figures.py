@@ -49,9 +49,9 @@ __all__ = [
     "valve_intervals",
 ]
 
-_TRUE = dict(color="C0", lw=1.4, label="true")
-_REF = dict(color="k", lw=1.0, ls="--", label="reference")
-_EST = dict(color="C1", lw=0.9, alpha=0.8, label="estimate")
+_TRUE: dict[str, Any] = dict(color="C0", lw=1.4, label="true")
+_REF: dict[str, Any] = dict(color="k", lw=1.0, ls="--", label="reference")
+_EST: dict[str, Any] = dict(color="C1", lw=0.9, alpha=0.8, label="estimate")
 _PUSH_EPS = 1e-9  # N: below this the floor push counts as zero (a flat floor)
 
 

@@ -43,6 +43,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -52,6 +53,9 @@ from flatfloor.io.runmodel import run_floor, run_platform
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform, StackModule
 from flatfloor.sim.mujoco_plant import platform_mjcf
+
+if TYPE_CHECKING:
+    from PIL.ImageFont import FreeTypeFont, ImageFont
 
 __all__ = ["RenderError", "RenderOptions", "RunScene", "gl_backend", "render_run", "render_frames", "CAMERAS"]
 
@@ -326,7 +330,7 @@ class RunScene:
         self._option = mj.MjvOption()
         self.renderer.scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = bool(o.shadows)
         self.camera = self._make_camera()
-        self._font = None
+        self._font: FreeTypeFont | ImageFont | None = None
 
     # ------------------------------------------------------------------ building
     def _setup_floor(self) -> None:
@@ -476,7 +480,7 @@ class RunScene:
         """Flat strips (``2 half_width`` wide, 3 mm thick) joining consecutive points,
         just above the drawn floor."""
         z = self.surface_z(pts, upper=True) + _FLOOR_GAP + z_extra
-        out = []
+        out: list[str] = []
         f = lambda v: f"{float(v):.6f}"  # noqa: E731
         for k in range(len(pts) - 1):
             a = np.array([pts[k, 0], pts[k, 1], z[k]])
@@ -544,7 +548,7 @@ class RunScene:
             return self.valves[k1].copy()
         k0 = max(int(np.searchsorted(self.t, t_prev, side="right")), 0)
         k0 = min(k0, k1)
-        return self.valves[k0 : k1 + 1].any(axis=0)
+        return cast(np.ndarray, self.valves[k0 : k1 + 1].any(axis=0))  # 2-D in, so an array out
 
     def frame(self, t: float, t_prev: float | None = None, *, overlay: bool = True) -> np.ndarray:
         """Render the scene at run time ``t`` (s); returns (height, width, 3) uint8.
