@@ -26,6 +26,7 @@ import json
 import shutil
 from collections.abc import Callable
 from pathlib import Path
+from typing import Final
 
 import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -44,7 +45,7 @@ from flatfloor.system.schedule import Schedule
 __all__ = ["BAG_DIR", "BAG_VERSION", "BagWriter", "run_schedule", "write_run_bag", "offered_qos"]
 
 BAG_DIR = "bag"
-BAG_VERSION = 8
+BAG_VERSION: Final = 8
 """rosbag2 metadata version written (the one ROS 2 Jazzy writes)."""
 
 _INFINITE = QosTime(9223372036, 854775807)
@@ -109,7 +110,7 @@ class BagWriter:
         self._serialize = store.serialize_cdr
         self.counts = {spec.key: 0 for spec in topics}
 
-    def write(self, key: str, ns: int, data: bytes) -> None:
+    def write(self, key: str, ns: int, data: bytes | memoryview) -> None:
         """Write serialised CDR ``data`` on topic ``key`` at sim time ``ns`` (bag time
         ``epoch_ns + ns``)."""
         self._writer.write(self._connections[key], self.epoch_ns + int(ns), data)

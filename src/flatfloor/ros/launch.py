@@ -61,6 +61,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO
 
 import yaml
 
@@ -231,6 +232,13 @@ def node_command(spec: NodeSpec, config_path: Path, settings: RosSettings, out: 
     return cmd
 
 
+def _piped_stdout(popen: subprocess.Popen) -> IO[str]:
+    """The stdout pipe of a node process (started with ``stdout=PIPE``)."""
+    if popen.stdout is None:
+        raise LaunchError(f"process {popen.pid} has no stdout pipe")
+    return popen.stdout
+
+
 class NodeProcess:
     """A running (or finished) node process and what the launcher knows of it."""
 
@@ -244,6 +252,13 @@ class NodeProcess:
     @property
     def pid(self) -> int | None:
         return self.popen.pid if self.popen is not None else None
+
+    @property
+    def process(self) -> subprocess.Popen:
+        """The process (:class:`LaunchError` if the node was never started)."""
+        if self.popen is None:
+            raise LaunchError(f"node {self.spec.name} has not been started")
+        return self.popen
 
     @property
     def alive(self) -> bool:
@@ -290,7 +305,7 @@ class Launcher:
         self.config_path = self.workdir / "config.yaml"
         self.config_path.write_text(yaml.safe_dump(_to_builtin(spec.config), sort_keys=False))
         (self.workdir / "cyclonedds.xml").write_text(cyclonedds_xml(self.settings))
-        self._logs: dict[str, object] = {}
+        self._logs: dict[str, IO[str]] = {}
 
     # ------------------------------------------------------------------ processes
     def _set_state(self, proc: NodeProcess, state: str) -> None:
@@ -320,7 +335,7 @@ class Launcher:
             proc.popen = popen(0)
             self._pgid = None
         if self._pgid is None:
-            self._pgid = proc.popen.pid
+            self._pgid = proc.process.pid
             self._groups.add(self._pgid)
         proc.starts += 1
         proc.returncode = None
@@ -328,9 +343,10 @@ class Launcher:
         threading.Thread(target=self._pump, args=(proc.spec.name, proc.popen), daemon=True).start()
 
     def _pump(self, name: str, popen: subprocess.Popen) -> None:
-        for line in popen.stdout:
+        stdout = _piped_stdout(popen)
+        for line in stdout:
             self._lines.put((name, popen.pid, line.rstrip("\n")))
-        popen.stdout.close()
+        stdout.close()
 
     def _handle_line(self, name: str, pid: int, line: str) -> None:
         proc = self.procs[name]
@@ -387,7 +403,8 @@ class Launcher:
 
     def _drain_output(self, proc: NodeProcess) -> None:
         deadline = time.monotonic() + 1.0
-        while proc.popen.stdout is not None and not proc.popen.stdout.closed and time.monotonic() < deadline:
+        stdout = proc.process.stdout
+        while stdout is not None and not stdout.closed and time.monotonic() < deadline:
             self._pump_lines(0.02)
         self._pump_lines(0.0)
 
@@ -498,7 +515,7 @@ class Launcher:
             for proc in live:
                 self._set_state(proc, "stopping")
                 try:
-                    proc.popen.send_signal(signal.SIGINT)
+                    proc.process.send_signal(signal.SIGINT)
                 except ProcessLookupError:
                     pass
             deadline = time.monotonic() + self.grace_s
@@ -507,9 +524,9 @@ class Launcher:
                 self._reap()
             for proc in live:
                 if proc.alive:
-                    proc.popen.kill()
+                    proc.process.kill()
                     self.on_event("log", proc.spec.name, f"did not stop within {self.grace_s:g} s; killed")
-                proc.popen.wait()
+                proc.process.wait()
             self._reap()
         self._kill_groups()
         self._pump_lines(0.0)
@@ -522,7 +539,7 @@ class Launcher:
         for proc in live:
             self._set_state(proc, "stopping")
             try:
-                proc.popen.send_signal(signal.SIGTERM)
+                proc.process.send_signal(signal.SIGTERM)
             except ProcessLookupError:
                 pass
         deadline = time.monotonic() + self.grace_s
@@ -530,8 +547,8 @@ class Launcher:
             time.sleep(0.02)
         self._kill_groups()
         for proc in live:
-            proc.popen.wait()
-            proc.returncode = proc.popen.returncode
+            proc.process.wait()
+            proc.returncode = proc.process.returncode
             self._set_state(proc, "exited")
         for log in self._logs.values():
             log.close()
@@ -549,7 +566,7 @@ class Launcher:
         """Send ``sig`` to node ``name`` (to test the fail-safe)."""
         proc = self.procs[name]
         if proc.alive:
-            proc.popen.send_signal(sig)
+            proc.process.send_signal(sig)
 
     def run(self) -> int:
         """Start, wait for the scenario to end (or Ctrl-C), stop; returns the exit code

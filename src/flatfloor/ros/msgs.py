@@ -17,6 +17,8 @@ out as the first two fields).
 """
 
 # No "from __future__ import annotations": cyclonedds reads the annotations as types.
+# Its IDL annotations (array[float64, 36], sequence[str], ...) are run-time constructs that
+# mypy cannot read: those lines carry a "type: ignore" for that typing gap.
 
 from dataclasses import dataclass
 
@@ -80,7 +82,7 @@ class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
 @dataclass
 class PoseWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovariance_"):
     pose: Pose
-    covariance: array[float64, 36]
+    covariance: array[float64, 36]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
 
 
 @dataclass
@@ -98,7 +100,7 @@ class TwistStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TwistStamped_"
 @dataclass
 class TwistWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::TwistWithCovariance_"):
     twist: Twist
-    covariance: array[float64, 36]
+    covariance: array[float64, 36]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
 
 
 @dataclass
@@ -117,10 +119,10 @@ class WrenchStamped(IdlStruct, typename="geometry_msgs::msg::dds_::WrenchStamped
 @dataclass
 class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
     header: Header
-    name: sequence[str]
-    position: sequence[float64]
-    velocity: sequence[float64]
-    effort: sequence[float64]
+    name: sequence[str]  # type: ignore[type-arg]  # cyclonedds IDL type
+    position: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
+    velocity: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
+    effort: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass
@@ -134,7 +136,7 @@ class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
 @dataclass
 class Path(IdlStruct, typename="nav_msgs::msg::dds_::Path_"):
     header: Header
-    poses: sequence[PoseStamped]
+    poses: sequence[PoseStamped]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass
@@ -169,7 +171,7 @@ class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformS
 
 @dataclass
 class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
-    transforms: sequence[TransformStamped]
+    transforms: sequence[TransformStamped]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 # ---------------------------------------------------------------------- rmw_dds_common (the ROS graph)
@@ -177,43 +179,43 @@ class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
 class Gid(IdlStruct, typename="rmw_dds_common::msg::dds_::Gid_"):
     """``char[16] data``: a DDS GUID (rmw_dds_common since Iron; Humble had 24 bytes)."""
 
-    data: array[uint8, 16]
+    data: array[uint8, 16]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
 
 
 @dataclass
 class NodeEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::NodeEntitiesInfo_"):
-    node_namespace: bounded_str[256]
-    node_name: bounded_str[256]
-    reader_gid_seq: sequence[Gid]
-    writer_gid_seq: sequence[Gid]
+    node_namespace: bounded_str[256]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
+    node_name: bounded_str[256]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
+    reader_gid_seq: sequence[Gid]  # type: ignore[type-arg]  # cyclonedds IDL type
+    writer_gid_seq: sequence[Gid]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass
 class ParticipantEntitiesInfo(IdlStruct, typename="rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"):
     gid: Gid
-    node_entities_info_seq: sequence[NodeEntitiesInfo]
+    node_entities_info_seq: sequence[NodeEntitiesInfo]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 # ---------------------------------------------------------------------- flatfloor_msgs
 @dataclass
 class ThrusterCommand(IdlStruct, typename="flatfloor_msgs::msg::dds_::ThrusterCommand_"):
     header: Header
-    valves: sequence[bool]
+    valves: sequence[bool]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass
 class ContinuousCommand(IdlStruct, typename="flatfloor_msgs::msg::dds_::ContinuousCommand_"):
     header: Header
     wheel_torque: float64
-    thrust: sequence[float64]
+    thrust: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass
 class Estimate(IdlStruct, typename="flatfloor_msgs::msg::dds_::Estimate_"):
     header: Header
-    state: array[float64, 7]
-    covariance: array[float64, 49]
-    disturbance: array[float64, 3]
+    state: array[float64, 7]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
+    covariance: array[float64, 49]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
+    disturbance: array[float64, 3]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
 
 
 @dataclass
@@ -221,10 +223,10 @@ class Trajectory(IdlStruct, typename="flatfloor_msgs::msg::dds_::Trajectory_"):
     header: Header
     name: str
     nu: uint32
-    t: sequence[float64]
-    x: sequence[float64]
-    u: sequence[float64]
-    xdot: sequence[float64]
+    t: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
+    x: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
+    u: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
+    xdot: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass
@@ -232,8 +234,8 @@ class PlanTrajectory_Request_(IdlStruct, typename="flatfloor_msgs::srv::dds_::Pl
     client_guid: uint64
     sequence_number: int64
     name: str
-    times: sequence[float64]
-    states: sequence[float64]
+    times: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
+    states: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass

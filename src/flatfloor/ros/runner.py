@@ -136,4 +136,4 @@ def run_nodes(
         if code != 0:
             raise NodesRunError(f"the simulator exited with code {code}; see {Path(out) / 'nodes' / 'sim.log'}")
         metrics = finalize_run(tmp, figures=figures)
-    return NodesRunResult(Path(out), metrics, code, launcher.states(), launcher.settings.domain_id)
+    return NodesRunResult(Path(out), metrics, code, launcher.states(), launcher.reservation.domain_id)

@@ -104,9 +104,34 @@ class RosNode:
         self._rosout = self.participant.publisher(topic("rosout"))
         self._stopping = False
         self.sim_ns = 0
-        self.trajectory: Trajectory | None = None
-        self.clock: codec.SimClock | None = None
-        self.schedule: Schedule | None = None
+        self._trajectory: Trajectory | None = None
+        self._clock: codec.SimClock | None = None
+        self._schedule: Schedule | None = None
+
+    # ------------------------------------------------------------------ the plan's parts
+    def _unplanned(self, what: str) -> NodeError:
+        return NodeError(f"{self.name}: {what} is used before the plan arrived")
+
+    @property
+    def trajectory(self) -> Trajectory:
+        """The adopted plan's trajectory (:class:`NodeError` before the plan)."""
+        if self._trajectory is None:
+            raise self._unplanned("the trajectory")
+        return self._trajectory
+
+    @property
+    def clock(self) -> codec.SimClock:
+        """The sim clock of the plan (:class:`NodeError` before the plan)."""
+        if self._clock is None:
+            raise self._unplanned("the clock")
+        return self._clock
+
+    @property
+    def schedule(self) -> Schedule:
+        """The block schedule of the plan (:class:`NodeError` before the plan)."""
+        if self._schedule is None:
+            raise self._unplanned("the schedule")
+        return self._schedule
 
     # ------------------------------------------------------------------ lifecycle
     def run(self) -> int:  # pragma: no cover - overridden
@@ -172,14 +197,15 @@ class RosNode:
 
     def take_plan(self, msg) -> None:
         """Adopt a plan message (the first one; later plans are ignored by a running node)."""
-        if self.trajectory is not None:
+        if self._trajectory is not None:
             return
         try:
-            self.trajectory = codec.trajectory_from(msg)
+            trajectory = codec.trajectory_from(msg)
         except ValueError as exc:
             raise NodeError(f"{self.name}: the plan on planned_trajectory is malformed ({exc})") from exc
-        self.clock = codec.SimClock(self.trajectory.t0, self.setup.context.plant_dt)
-        self.schedule = Schedule.from_config(self.config, self.trajectory.duration)
+        self._trajectory = trajectory
+        self._clock = codec.SimClock(trajectory.t0, self.setup.context.plant_dt)
+        self._schedule = Schedule.from_config(self.config, trajectory.duration)
 
     # ------------------------------------------------------------------ run folder
     def write_sidecar(self, data: dict) -> None:

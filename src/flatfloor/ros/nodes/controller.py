@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import RosNode
@@ -37,7 +39,7 @@ class ControllerNode(RosNode):
         self._plan = self.plan_subscription()
         self.setup_s = 0.0
         self._last: int | None = None
-        self._u = None
+        self._u: np.ndarray | None = None  # control of the last tick
 
     def run(self) -> int:
         if self.wait_for_plan(self._plan) is None:
@@ -73,7 +75,7 @@ class ControllerNode(RosNode):
         if tick is None or not self.schedule.controls(tick):
             return
         if self._last is not None and tick <= self._last:
-            if tick == self._last:
+            if tick == self._last and self._u is not None:
                 self._control_pub.publish(codec.control_message(self._u, ns))
             return
         t = self.clock.time(tick)

@@ -39,7 +39,7 @@ class ModulatorNode(RosNode):
         self._controls = StampedInbox()
         self._pending: deque[int] = deque()
         self._last: int | None = None
-        self._sent = None
+        self._sent: tuple | None = None  # (valves, wheel) messages of the last tick
         self._zero = np.zeros(self.setup.platform.nu)
 
     def run(self) -> int:
@@ -114,8 +114,8 @@ class ModulatorNode(RosNode):
     def _modulate(self, tick: int, u) -> None:
         ns = self.clock.ns(tick)
         command = ticks.modulate(self.modulator, self.clock.time(tick), u)
-        self._sent = codec.command_messages(command, ns)
-        self._valves_pub.publish(self._sent[0])
-        self._wheel_pub.publish(self._sent[1])
+        valves, wheel = self._sent = codec.command_messages(command, ns)
+        self._valves_pub.publish(valves)
+        self._wheel_pub.publish(wheel)
         self._last, self.sim_ns = tick, ns
         self._controls.prune(ns)

@@ -26,7 +26,7 @@ import numpy as np
 from flatfloor.core.messages import Estimate, Measurement, ValveCommand
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
-from flatfloor.ros.nodes.base import RosNode, StampedInbox
+from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox
 from flatfloor.system import ticks
 from flatfloor.system.registry import build_component
 
@@ -111,10 +111,10 @@ class ObserverNode(RosNode):
 
     def _measurement(self, tick: int):
         ns = self.clock.ns(tick)
-        parts = [self._inbox[key].get(ns) for key in ("pose", "twist", "joint_states")]
-        if any(part is None for part in parts):
+        pose, twist, joint = (self._inbox[key].get(ns) for key in ("pose", "twist", "joint_states"))
+        if pose is None or twist is None or joint is None:
             return None
-        return codec.measurement_from(*parts, self.clock.time(tick))
+        return codec.measurement_from(pose, twist, joint, self.clock.time(tick))
 
     def _command(self, m: int, may_skip: bool):
         """Command of modulator tick ``m`` (applied until the next); None to wait."""
@@ -164,16 +164,22 @@ class ObserverNode(RosNode):
             if command is None:
                 return False
             intervals.append((steps, command))
-        self._estimate = ticks.estimate(self.observer, dt, intervals, meas, self._estimate)
+        self._estimate = ticks.estimate(self.observer, dt, intervals, meas, self._current_estimate())
         self._last = tick
         self.sim_ns = self.clock.ns(tick)
         self._publish(tick)
         self._prune(tick)
         return True
 
+    def _current_estimate(self) -> Estimate:
+        """The estimate so far (set by the reset on the first measurement)."""
+        if self._estimate is None:
+            raise NodeError(f"{self.name}: no estimate before the first measurement")
+        return self._estimate
+
     def _publish(self, tick: int) -> None:
         ns = self.clock.ns(tick)
-        est = self._estimate
+        est = self._current_estimate()
         self._estimate_pub.publish(codec.estimate_message(est, ns))
         if self.schedule.measures(tick) and self._odom_pub.has_readers:
             self._odom_pub.publish(codec.odometry(est.x, ns, est.covariance))

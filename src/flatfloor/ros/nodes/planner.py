@@ -19,6 +19,7 @@ import secrets
 import struct
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -117,7 +118,8 @@ class PlannerNode(RosNode):
         empty = store.types["flatfloor_msgs/msg/Trajectory"](codec.header(0), "", 0, np.zeros(0), np.zeros(0),
                                                                 np.zeros(0), np.zeros(0))
         try:
-            request = store.deserialize_cdr(body, request_name)
+            # rosbags builds the message classes at run time: its typing says only object.
+            request: Any = store.deserialize_cdr(body, request_name)
             times = np.asarray(request.times, dtype=float)
             states = np.asarray(request.states, dtype=float)
             if states.size != times.size * NX:

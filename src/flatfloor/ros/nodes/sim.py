@@ -146,7 +146,7 @@ class SimNode(RosNode):
         self.event("info", "run finished" if finished else f"run stopped at t = {clock.time(tick):.3f} s", tick=tick)
         self._collect(rows, finish_wait_s=1.0 if finished else 0.2)
         if self.out is not None and rows.n > 0:
-            self._write(rows, wall, tick)
+            self._write(self.out, rows, wall, tick)
         for pub in self._pubs.values():
             pub.wait_for_acks(1.0)
         self._rosout.wait_for_acks(1.0)
@@ -220,6 +220,21 @@ class SimNode(RosNode):
             return None
         return codec.command_from(valves, wheel)
 
+    def _newest_command(self) -> ValveCommand:
+        """The newest complete command (its halves stay in the inboxes:
+        :meth:`StampedInbox.prune` keeps the newest stamp)."""
+        ns = self._newest_command_ns
+        command = None if ns is None else self._command_at(ns)
+        if command is None:
+            raise NodeError(f"{self.name}: no complete command received yet")
+        return command
+
+    def _started_wall(self) -> float:
+        """Wall time of the first command (set by :meth:`_await_command`)."""
+        if self._wall0 is None:
+            raise NodeError(f"{self.name}: paced before the first command")
+        return self._wall0
+
     def _await_command(self, tick: int, x, meas) -> ValveCommand | None:
         """The command for modulator tick ``tick`` (lockstep: wait for it; real-time:
         the newest so far), or the fail-safe's; None if stopped. The first tick waits
@@ -271,12 +286,12 @@ class SimNode(RosNode):
             self._clear_failsafe(tick)
         if self.failsafe or now - self._last_command_wall > self.settings.command_timeout_s:
             return self._trip(tick)
-        return self._command_at(self._newest_command_ns)
+        return self._newest_command()
 
     def _pace(self, nxt: int, command: ValveCommand) -> ValveCommand:
         """Real time: wait for the wall time of tick ``nxt``, taking commands as they
         come; the newest one integrates the interval up to ``nxt``."""
-        target = self._wall0 + (nxt * self.clock.dt) / self.settings.realtime_factor
+        target = self._started_wall() + (nxt * self.clock.dt) / self.settings.realtime_factor
         while not self.stopping:
             self._drain()
             now = time.perf_counter()
@@ -285,7 +300,7 @@ class SimNode(RosNode):
             self.spin(target - now)
         if self.failsafe or self._newest_command_ns is None:
             return command
-        return self._command_at(self._newest_command_ns)
+        return self._newest_command()
 
     # ------------------------------------------------------------------ fail-safe
     def _trip(self, tick: int) -> ValveCommand:
@@ -324,7 +339,7 @@ class SimNode(RosNode):
                 return
             self.spin(0.02, everything=True)
 
-    def _write(self, rows: SeriesLog, wall: float, tick: int) -> None:
+    def _write(self, out: Path, rows: SeriesLog, wall: float, tick: int) -> None:
         series = rows.series(self.trajectory)
         duration = tick * self.clock.dt
         traj = self.trajectory
@@ -341,8 +356,8 @@ class SimNode(RosNode):
             "status_reason": (f"the simulator's fail-safe closed the valves {self.failsafe_trips} time(s) for lack of "
                               "commands (see events.jsonl)") if self.failsafe_trips else None,
         }
-        write_run_files(self.out, run_folder_config(self.setup, self.schedule), series, metrics)
-        write_events(self.out, self.events)
+        write_run_files(out, run_folder_config(self.setup, self.schedule), series, metrics)
+        write_events(out, self.events)
 
 
 def latency_figures(latencies: list[float]) -> dict:
