@@ -21,11 +21,18 @@ All arrays are updated in place; ticks are int64 counts of the base step.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
-__all__ = ["NEVER", "ValveBank", "plan_valve_switches", "apply_valve_switches", "clip_torque", "limit_wheel_speed"]
+from flatfloor.core.errors import ConfigError
+
+if TYPE_CHECKING:
+    from flatfloor.model.platform import Platform
+
+__all__ = ["NEVER", "ValveBank", "ThrusterSettings", "plan_valve_switches", "apply_valve_switches", "clip_torque",
+           "limit_wheel_speed"]
 
 #: ``switch_at`` entry for "this valve does not switch during the call".
 NEVER = -1
@@ -129,3 +136,25 @@ class ValveBank:
             switch_at=np.full(n, NEVER, dtype=np.int64),
             opened=np.zeros(n, dtype=np.bool_),
         )
+
+
+@dataclass(frozen=True)
+class ThrusterSettings:
+    """What both plants derive from the platform and the plant config for their valves:
+    each thruster's true thrust (N, the nominal times ``thrust_scale``) and the dwell
+    times in plant ticks."""
+
+    thrust: np.ndarray
+    min_on_ticks: int
+    min_off_ticks: int
+
+    @classmethod
+    def of(cls, platform: Platform, thrust_scale: object, dt: float) -> ThrusterSettings:
+        """From ``platform``, ``plant.thrust_scale`` (None or one factor per thruster) and
+        the plant step ``dt`` (s); refuses a scale of the wrong length."""
+        n = platform.n_thrusters
+        scale = np.ones(n) if thrust_scale is None else np.asarray(thrust_scale, float)
+        if scale.shape != (n,):
+            raise ConfigError(f"plant.thrust_scale must list {n} factors (one per thruster), got {scale.size}")
+        return cls(platform.thrust * scale, int(round(platform.valves.min_on_time / dt)),
+                   int(round(platform.valves.min_off_time / dt)))

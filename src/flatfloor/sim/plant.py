@@ -35,7 +35,14 @@ from flatfloor.core.signals import NX
 from flatfloor.model.floor import Floor, floor_wrench_at
 from flatfloor.model.kernels import rk4_step
 from flatfloor.model.platform import Platform
-from flatfloor.sim.actuators import ValveBank, apply_valve_switches, clip_torque, limit_wheel_speed, plan_valve_switches
+from flatfloor.sim.actuators import (
+    ThrusterSettings,
+    ValveBank,
+    apply_valve_switches,
+    clip_torque,
+    limit_wheel_speed,
+    plan_valve_switches,
+)
 
 __all__ = ["PlantConfig", "PlantStats", "PlantBackend", "PlantReadouts", "Plant"]
 
@@ -273,13 +280,9 @@ class Plant(PlantReadouts):
         self.floor = floor
         self.rng = rng
         n = platform.n_thrusters
-        scale = np.ones(n) if self.config.thrust_scale is None else np.asarray(self.config.thrust_scale, float)
-        if scale.shape != (n,):
-            raise ConfigError(f"plant.thrust_scale must list {n} factors (one per thruster), got {scale.size}")
-        self._thrust = platform.thrust * scale
         dt = self.config.dt
-        self._min_on_ticks = int(round(platform.valves.min_on_time / dt))
-        self._min_off_ticks = int(round(platform.valves.min_off_time / dt))
+        valves = ThrusterSettings.of(platform, self.config.thrust_scale, dt)
+        self._thrust, self._min_on_ticks, self._min_off_ticks = valves.thrust, valves.min_on_ticks, valves.min_off_ticks
         self._floor_data = floor.kernel_data()
         self._wrench = np.ascontiguousarray(platform.wrench_matrix)
         self._fresh = np.ones(n)
