@@ -29,3 +29,4 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info src/*.egg-info
+	find src -name "*.nbi" -delete -o -name "*.nbc" -delete
