@@ -10,7 +10,7 @@ from flatfloor.core.errors import ConfigError
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
 
-__all__ = ["make_config"]
+__all__ = ["make_config", "section_config"]
 
 _T = TypeVar("_T", bound="DataclassInstance")
 
@@ -29,3 +29,13 @@ def make_config(cls: type[_T], options: Mapping[str, Any], section: str, noun: s
         return cls(**values)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{section}: {exc}") from exc
+
+
+def section_config(cls: type[_T], config: Mapping[str, Any], section: str) -> _T:
+    """The settings dataclass ``cls`` of top-level section ``section`` of a resolved run
+    config (defaults where it is absent); refuses a non-mapping and unknown keys by name."""
+    value = config.get(section) or {}
+    if not isinstance(value, Mapping):
+        options = ", ".join(cls.__dataclass_fields__)
+        raise ConfigError(f"{section} must be a mapping of options ({options}), got {value!r}")
+    return make_config(cls, value, section, "key")

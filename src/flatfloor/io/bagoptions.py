@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from flatfloor.core.errors import ConfigError
-from flatfloor.core.options import make_config
+from flatfloor.core.options import section_config
 
 __all__ = ["BagOptions"]
 
@@ -47,10 +47,7 @@ class BagOptions:
     @classmethod
     def from_config(cls, config: dict) -> BagOptions:
         """The ``bag`` section of a resolved run config (defaults where not given)."""
-        section = config.get("bag") or {}
-        if not isinstance(section, dict):
-            raise ConfigError(f"bag must be a mapping of options (enabled, epoch), got {section!r}")
-        return make_config(cls, section, "bag", "key")
+        return section_config(cls, config, "bag")
 
     def epoch_ns(self, started_unix_ns: int | None) -> int:
         """Bag time (ns) of sim time 0, given the run's wall-clock start (ns since 1970,

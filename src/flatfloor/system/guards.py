@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
-from flatfloor.core.options import make_config
+from flatfloor.core.options import section_config
 
 __all__ = ["RUN_STATUSES", "GuardConfig", "DivergenceGuard", "check_limits", "estimated_memory_mb"]
 
@@ -70,10 +70,7 @@ class GuardConfig:
     @classmethod
     def from_config(cls, config: dict) -> GuardConfig:
         """The guards of a resolved run config (defaults where not given)."""
-        section = config.get("guards") or {}
-        if not isinstance(section, dict):
-            raise ConfigError(f"guards must be a mapping of options, got {section!r}")
-        return make_config(cls, section, "guards", "key")
+        return section_config(cls, config, "guards")
 
 
 def estimated_memory_mb(duration_s: float, sample_hz: float, controller_hz: float) -> float:
