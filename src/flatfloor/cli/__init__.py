@@ -32,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-RUN_STATUS_EXIT = {"ok": 0, "diverged": 3, "failsafe": 4, "interrupted": 130}
+RUN_STATUS_EXIT = {"ok": 0, "diverged": 3, "failsafe": 4, "safe_stop": 5, "interrupted": 130}
 """Exit code of a command that ran a run, by the run's ``status`` (metrics.json)."""
 
 
@@ -51,7 +51,7 @@ def exit_for_status(command: str, metrics: dict, where: str | None = None) -> in
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code: 0, 2 for a usage or input error,
     and for a run that did not end ``ok`` :data:`RUN_STATUS_EXIT` (3 diverged, 4
-    fail-safe, 130 interrupted)."""
+    fail-safe, 5 safe stop, 130 interrupted)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -10,7 +10,7 @@ import argparse
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.yamlio import parse_value
 
-__all__ = ["parse_set", "add_config_arguments", "overrides_from_args", "config_from_args"]
+__all__ = ["parse_set", "add_config_arguments", "add_fault_argument", "overrides_from_args", "config_from_args"]
 
 
 def parse_set(items: list[str]) -> dict:
@@ -56,7 +56,19 @@ def overrides_from_args(args: argparse.Namespace) -> dict:
             overrides[key] = str(value) if key == "platform" else value
     if getattr(args, "plant", None) is not None:
         overrides.setdefault("plant", {})["backend"] = args.plant
+    if getattr(args, "fault", None):
+        from flatfloor.sim.faults import parse_fault_flag
+
+        overrides["faults"] = [parse_fault_flag(text) for text in args.fault]
     return overrides
+
+
+def add_fault_argument(p: argparse.ArgumentParser) -> None:
+    """``--fault TIME:THRUSTER:MODE[:SCALE]`` (repeatable): the run's thruster faults."""
+    p.add_argument("--fault", action="append", default=[], metavar="TIME:THRUSTER:MODE[:SCALE]",
+                   help="a thruster fault of the true platform, e.g. --fault 60:T2:stuck_open or "
+                        "--fault 30:T1:weak:0.5 (modes stuck_closed, stuck_open, weak; repeatable; replaces the "
+                        "config's faults list)")
 
 
 def config_from_args(args: argparse.Namespace, scenario: str | None = None) -> dict:

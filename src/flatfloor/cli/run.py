@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from flatfloor.cli._config import config_from_args
+from flatfloor.cli._config import add_fault_argument, config_from_args
 
 
 def register(sub) -> None:
@@ -13,8 +13,8 @@ def register(sub) -> None:
         help="plan and track a scenario in closed loop; write a run folder",
         description="Plan the scenario's waypoints, track the plan with the preset's tracker on the simulated "
         "platform, and write a run folder (config, time series, metrics.json, figures, bag). Exit code 0 when the "
-        "run's status is ok; 3 diverged (a guard stopped it), 4 fail-safe, 130 interrupted (the partial run is "
-        "saved); 2 for bad input.",
+        "run's status is ok; 3 diverged (a guard stopped it), 4 fail-safe, 5 safe stop (a stuck-open thruster the "
+        "others could not counter), 130 interrupted (the partial run is saved); 2 for bad input.",
     )
     p.add_argument("scenario", help="circle, line, semicircle, or a scenario YAML (waypoints + config sections)")
     p.add_argument("--out", required=True, help="run folder to write")
@@ -24,6 +24,7 @@ def register(sub) -> None:
     p.add_argument("--plant", choices=("native", "mujoco"), help="plant backend (default: native)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. --set controller.rate_hz=20 (repeatable)")
+    add_fault_argument(p)
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
     p.add_argument("--no-bag", action="store_true", help="do not write the ROS 2 bag (RUN_DIR/bag)")
     p.add_argument("--overwrite", action="store_true",
@@ -65,6 +66,9 @@ def _run(args: argparse.Namespace) -> int:
           f"e_theta {m['e_theta_deg']:.2f} deg (max {m['e_xy_max'] * 100:.2f} cm, {m['e_theta_max_deg']:.1f} deg)")
     print(f"firings {_num(m['firings_per_s'], '.2f')}/s  impulse {m['impulse_Ns']:.1f} N s  "
           f"wheel saturated {m['wheel_saturated_s']:.1f} s  valve violations {m['valve_violations']}")
+    for f in m.get("faults_detected") or []:
+        late = "" if f["t_fault"] is None else f" ({f['t_detected'] - f['t_fault']:.2f} s after the fault)"
+        print(f"fault detected: {f['thruster']} {f['mode']} at t = {f['t_detected']:.2f} s{late}")
     print(f"run folder: {args.out} (status {m['status']})")
     return exit_for_status("run", m, args.out)
 

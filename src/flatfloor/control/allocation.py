@@ -11,6 +11,13 @@ same for any layout, by non-negative least squares; :class:`BoundedAllocator` al
 spreads the thrust over redundant thrusters (least thrust, each scaled by its own
 ``f_max``). :func:`auto_allocator` (``allocator: {name: auto}``) picks pairs when the
 layout is made of counter-facing pairs and the bounded allocator otherwise.
+
+Every wrench allocator reconfigures on a thruster fault (``set_health``, given a
+:class:`~flatfloor.core.messages.ThrusterHealth`): it then solves the bounded problem
+over the usable thrusters only, each with its believed thrust (a weak one's scale),
+after taking away the constant wrench of any stuck-open thruster (which the output
+reports at its full thrust: it is open). :func:`counter_duty` says whether the healthy
+thrusters can cancel that wrench at all, and with what duty.
 """
 
 from __future__ import annotations
@@ -23,12 +30,12 @@ import scipy.optimize
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.messages import Estimate
+from flatfloor.core.messages import Estimate, ThrusterHealth
 from flatfloor.core.options import make_config
 from flatfloor.model.platform import Platform
 
 __all__ = ["ClipAllocator", "PairAllocator", "NNLSAllocator", "BoundedAllocator", "auto_allocator",
-           "find_counter_facing_pairs", "pairs_span_wrenches"]
+           "find_counter_facing_pairs", "pairs_span_wrenches", "counter_duty"]
 
 
 class ClipAllocator:
@@ -87,17 +94,89 @@ class WheelShareConfig:
     speed_margin: float = 0.9
 
 
+def counter_duty(platform: Platform, health: ThrusterHealth) -> float:
+    """The least, over the ways of doing it, of the largest duty (thrust over believed
+    thrust) the usable thrusters need to cancel the stuck-open thrusters' wrench; 0
+    with none stuck open, ``inf`` when they cannot. The wheel is not counted: it can
+    absorb a torque only until it saturates."""
+    stuck = np.asarray(health.stuck_open, dtype=bool)
+    if not stuck.any():
+        return 0.0
+    w = platform.wrench_matrix[:, 1:]
+    target = -(w[:, stuck] @ platform.thrust[stuck])
+    usable = health.usable
+    cols = w[:, usable] * (platform.thrust * health.efficiency)[usable]
+    k = cols.shape[1]
+    if k == 0:
+        return math.inf
+    # Variables [g (k), s]: minimise s with cols g = target, 0 <= g <= s.
+    cost = np.zeros(k + 1)
+    cost[-1] = 1.0
+    a_ub = np.hstack([np.eye(k), -np.ones((k, 1))])
+    scale = _torque_scale(w)
+    res = scipy.optimize.linprog(cost, A_ub=a_ub, b_ub=np.zeros(k), A_eq=np.hstack([scale[:, None] * cols,
+                                 np.zeros((3, 1))]), b_eq=scale * target, bounds=[(0, None)] * (k + 1), method="highs")
+    return float(res.x[-1]) if res.status == 0 else math.inf
+
+
+def _bounded_thrusts(stacked: np.ndarray, rhs: np.ndarray, scale: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """Duties ``g`` in [0, 1] of :class:`BoundedAllocator`'s stacked problem for ``body``
+    (a result above 1 scaled down whole, keeping the wrench's direction)."""
+    rhs[:3] = scale * body
+    g, _ = scipy.optimize.nnls(stacked, rhs)
+    over = float(np.max(g)) if g.size else 0.0
+    return g / over if over > 1.0 else g
+
+
+def _stacked(w_thr: np.ndarray, f_max: np.ndarray, scale: np.ndarray, regularisation: float) -> np.ndarray:
+    """The stacked least-squares matrix of duties ``g = f / f_max`` (see :class:`BoundedAllocator`)."""
+    return np.vstack([scale[:, None] * w_thr * f_max, math.sqrt(regularisation) * np.eye(w_thr.shape[1])])
+
+
+def _torque_scale(w_thr: np.ndarray) -> np.ndarray:
+    """Row weights that make one newton and one newton-arm (mean thruster arm) weigh alike."""
+    arms = np.abs(w_thr[2])
+    arm = float(np.mean(arms[arms > 0])) if np.any(arms > 0) else 1.0
+    return np.array([1.0, 1.0, 1.0 / arm])
+
+
 class _WrenchAllocator:
-    """Shared part: body wrench of the input, wheel share, then thrusters (subclass)."""
+    """Shared part: body wrench of the input, wheel share, then thrusters (subclass);
+    after :meth:`set_health` with a fault, the bounded problem over the usable thrusters."""
+
+    _regularisation = 1e-6
 
     def __init__(self, context: BuildContext, options: dict, name: str) -> None:
         self.config = make_config(WheelShareConfig, options, f"allocator '{name}'")
         self.platform = context.platform
         self._w_thr = np.ascontiguousarray(self.platform.wrench_matrix[:, 1:])
         self._f_max = self.platform.thrust
+        self._faulty: tuple | None = None
 
     def reset(self) -> None:
         pass
+
+    def set_health(self, health: ThrusterHealth) -> None:
+        """Reconfigure over the thrusters ``health`` leaves usable (module notes)."""
+        if health.healthy:
+            self._faulty = None
+            return
+        usable = np.flatnonzero(health.usable)
+        stuck = np.flatnonzero(health.stuck_open)
+        f_max = self._f_max * health.efficiency
+        cols = self._w_thr[:, usable]
+        scale = _torque_scale(self._w_thr)
+        stuck_wrench = self._w_thr[:, stuck] @ self._f_max[stuck]
+        self._faulty = (usable, stuck, f_max[usable], _stacked(cols, f_max[usable], scale, self._regularisation),
+                        np.zeros(3 + len(usable)), scale, stuck_wrench)
+
+    def _reconfigured(self, body: np.ndarray) -> np.ndarray:
+        assert self._faulty is not None
+        usable, stuck, f_max, stacked, rhs, scale, stuck_wrench = self._faulty
+        f = np.zeros(self.platform.n_thrusters)
+        f[usable] = _bounded_thrusts(stacked, rhs, scale, body - stuck_wrench) * f_max
+        f[stuck] = self._f_max[stuck]
+        return f
 
     def allocate(self, u: np.ndarray, estimate: Estimate) -> np.ndarray:
         wheel = self.platform.wheel
@@ -112,7 +191,7 @@ class _WrenchAllocator:
         body[2] += tau_ok - tau
         out = np.empty_like(u)
         out[0] = tau_ok
-        out[1:] = self._thrusts(body)
+        out[1:] = self._thrusts(body) if self._faulty is None else self._reconfigured(body)
         return out
 
     def _thrusts(self, body: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
@@ -180,22 +259,14 @@ class BoundedAllocator(_WrenchAllocator):
         super().__init__(context, options, "bounded")
         if isinstance(regularisation, bool) or not isinstance(regularisation, (int, float)) or not regularisation > 0:
             raise ConfigError(f"allocator 'bounded': regularisation must be a small positive number, got {regularisation!r}")
-        arms = np.abs(self._w_thr[2])
-        arm = float(np.mean(arms[arms > 0])) if np.any(arms > 0) else 1.0
-        self._scale = np.array([1.0, 1.0, 1.0 / arm])
-        n = self.platform.n_thrusters
+        self._regularisation = float(regularisation)
+        self._scale = _torque_scale(self._w_thr)
         # Unknowns g = f / f_max in [0, 1]: columns scaled by f_max.
-        self._stacked = np.vstack([self._scale[:, None] * self._w_thr * self._f_max,
-                                   math.sqrt(regularisation) * np.eye(n)])
-        self._rhs = np.zeros(3 + n)
+        self._stacked = _stacked(self._w_thr, self._f_max, self._scale, self._regularisation)
+        self._rhs = np.zeros(3 + self.platform.n_thrusters)
 
     def _thrusts(self, body: np.ndarray) -> np.ndarray:
-        self._rhs[:3] = self._scale * body
-        g, _ = scipy.optimize.nnls(self._stacked, self._rhs)
-        over = float(np.max(g))
-        if over > 1.0:
-            g = g / over
-        return g * self._f_max
+        return _bounded_thrusts(self._stacked, self._rhs, self._scale, body) * self._f_max
 
 
 def auto_allocator(context: BuildContext, **options):

@@ -36,7 +36,7 @@ import numpy as np
 from flatfloor.control.allocation import find_counter_facing_pairs
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.messages import ValveCommand
+from flatfloor.core.messages import ThrusterHealth, ValveCommand
 from flatfloor.core.options import make_config
 
 __all__ = ["SigmaDeltaConfig", "SigmaDeltaModulator"]
@@ -109,8 +109,16 @@ class SigmaDeltaModulator:
         self._bound = np.maximum(self._f_plus, self._f_minus) * (self._min_on + self._min_off) * period
         self.reset()
 
+    def set_health(self, health: ThrusterHealth) -> None:
+        """Never open a stuck or dead thruster (its demand is dropped); command a
+        stuck-open one open. A weak thruster keeps its nominal pulse size here."""
+        self._unusable = ~np.asarray(health.usable, dtype=bool)
+        self._stuck_open = np.asarray(health.stuck_open, dtype=bool)
+
     def reset(self) -> None:
         n = self.platform.n_thrusters
+        if not hasattr(self, "_unusable"):
+            self.set_health(ThrusterHealth.nominal(n))
         self._acc = np.zeros(len(self._plus))
         self._on = np.zeros(n, dtype=bool)
         self._periods_in_state = np.full(n, 10**6)
@@ -122,6 +130,7 @@ class SigmaDeltaModulator:
 
     def modulate(self, t: float, u: np.ndarray) -> ValveCommand:
         f = np.clip(u[1:], 0.0, self._f_max)
+        f[self._unusable] = 0.0
         demand = f[self._plus] - np.where(self._has_minus, f[self._minus_idx], 0.0)
         acc = self._acc + demand * self._period
         on, held = self._on, self._periods_in_state
@@ -133,7 +142,7 @@ class SigmaDeltaModulator:
         want[self._minus[self._has_minus]] = want_minus[self._has_minus]
         must_stay_on = on & (held < self._min_on)
         must_stay_off = ~on & (held < self._min_off)
-        new_on = (want | must_stay_on) & ~must_stay_off
+        new_on = (want | must_stay_on) & ~must_stay_off & ~self._unusable
         # Never both sides of a pair: the side the accumulator does not ask for yields.
         both = new_on[self._plus] & new_on[self._minus_idx] & self._has_minus
         if np.any(both):
@@ -147,4 +156,4 @@ class SigmaDeltaModulator:
         self._on = new_on
         tau_max = self.platform.wheel.max_torque
         tau = min(max(float(u[0]), -tau_max), tau_max)
-        return ValveCommand(new_on.copy(), tau)
+        return ValveCommand(new_on | self._stuck_open, tau)

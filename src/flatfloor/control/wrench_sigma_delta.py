@@ -32,7 +32,7 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.messages import ValveCommand
+from flatfloor.core.messages import ThrusterHealth, ValveCommand
 from flatfloor.core.options import make_config
 
 __all__ = ["WrenchSigmaDeltaConfig", "WrenchSigmaDeltaModulator"]
@@ -81,15 +81,22 @@ class WrenchSigmaDeltaModulator:
         self._period = period = 1.0 / cfg.rate_hz
         self._min_on = max(1, math.ceil(p.valves.min_on_time / period - 1e-9))
         self._min_off = max(1, math.ceil(p.valves.min_off_time / period - 1e-9))
-        self._f_max = p.thrust
         self._w_thr = np.ascontiguousarray(p.wrench_matrix[:, 1:])
         arm = float(np.mean([abs(t.torque_arm) for t in p.thrusters])) or 1.0
         self._metric = np.array([1.0, 1.0, (cfg.torque_weight / arm) ** 2])
-        # Impulse of one period with valve i open, (3, n).
-        self._tick_impulse = self._w_thr * (self._f_max * period)
-        self._tick_norm2 = (self._metric[:, None] * self._tick_impulse**2).sum(axis=0)
-        self._bound = np.abs(self._w_thr) @ self._f_max * (self._min_on + self._min_off) * period
+        self._bound = np.abs(self._w_thr) @ p.thrust * (self._min_on + self._min_off) * period
+        self.set_health(ThrusterHealth.nominal(p.n_thrusters))
         self.reset()
+
+    def set_health(self, health: ThrusterHealth) -> None:
+        """Fire only the usable thrusters, at their believed thrust; hold stuck-open ones open."""
+        usable = np.asarray(health.usable, dtype=np.bool_)
+        self._usable = usable
+        self._stuck_open = np.asarray(health.stuck_open, dtype=np.bool_)
+        self._f_max = np.where(usable, self.platform.thrust * health.efficiency, 0.0)
+        # Impulse of one period with valve i open, (3, n).
+        self._tick_impulse = self._w_thr * (self._f_max * self._period)
+        self._tick_norm2 = (self._metric[:, None] * self._tick_impulse**2).sum(axis=0)
 
     def reset(self) -> None:
         n = self.platform.n_thrusters
@@ -109,19 +116,23 @@ class WrenchSigmaDeltaModulator:
             self._owed, self._on, self._held, new_on, np.asarray(u, dtype=np.float64),
             self._f_max, self._w_thr, self._tick_impulse, self._tick_norm2, self._metric, self._bound,
             self._period, self._min_on, self._min_off, self.config.threshold,
-            self.config.wheel_absorbs_torque, tau_max,
+            self.config.wheel_absorbs_torque, tau_max, self._usable,
         )
+        new_on |= self._stuck_open
         self._on = new_on
         return ValveCommand(new_on.copy(), tau)
 
 
 @numba.njit(cache=True)
 def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
-                     period, min_on, min_off, threshold, wheel_absorbs, tau_max):  # pragma: no cover - compiled
+                     period, min_on, min_off, threshold, wheel_absorbs, tau_max, usable):  # pragma: no cover
     """One modulator period, in place on ``owed`` (3,), ``held`` (n,); writes the new
-    valve states into ``new_on`` and returns the wheel torque (see the module notes)."""
+    valve states into ``new_on`` and returns the wheel torque (see the module notes).
+    Only ``usable`` (n,) valves are opened, and only their demand counts."""
     n = f_max.shape[0]
     for i in range(n):
+        if not usable[i]:
+            continue
         f = min(max(u[1 + i], 0.0), f_max[i])
         for r in range(3):
             owed[r] += w_thr[r, i] * f * period
@@ -129,15 +140,15 @@ def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick
     forced = np.empty(n, dtype=np.bool_)
     candidate = np.empty(n, dtype=np.bool_)
     for i in range(n):
-        forced[i] = on[i] and held[i] < min_on
-        candidate[i] = (not on[i]) and held[i] >= min_off
+        forced[i] = on[i] and held[i] < min_on and usable[i]
+        candidate[i] = (not on[i]) and held[i] >= min_off and usable[i]
         new_on[i] = forced[i]
         if forced[i]:  # the rest of a committed pulse
             for r in range(3):
                 free[r] -= tick_impulse[r, i] * (min_on - held[i])
     # Open valves past their minimum on-time: one more period if it still helps.
     for i in range(n):
-        if on[i] and not forced[i]:
+        if on[i] and not forced[i] and usable[i]:
             gain = 0.0
             for r in range(3):
                 gain += metric[r] * free[r] * tick_impulse[r, i]

@@ -29,14 +29,15 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from flatfloor.core.messages import Estimate, FaultDetection, Measurement, ThrusterHealth, ValveCommand
 
 if TYPE_CHECKING:  # annotations only: core sits below model and sim
     from flatfloor.core.trajectory import Trajectory
     from flatfloor.model.platform import Platform
     from flatfloor.sim.sensors import SensorConfig
 
-__all__ = ["DEFAULT_PLANT_DT", "BuildContext", "Channel", "Sensor", "Estimate", "ValveCommand", "Controller", "Allocator", "Modulator", "Observer"]
+__all__ = ["DEFAULT_PLANT_DT", "BuildContext", "Channel", "Sensor", "Estimate", "ValveCommand", "Controller", "Allocator", "Modulator", "Observer",
+           "FaultDetector"]
 
 
 DEFAULT_PLANT_DT = 1e-3
@@ -131,3 +132,25 @@ class Observer(Protocol):
 
     def update(self, measurement: Measurement) -> Estimate:
         """Fuse one measurement."""
+
+
+@runtime_checkable
+class FaultDetector(Protocol):
+    """Thruster fault detector: fed the commands applied (as the observer) and, at
+    ``rate_hz``, the measurement and the estimate; declares faults and keeps the
+    thrusters' believed :class:`~flatfloor.core.messages.ThrusterHealth`."""
+
+    rate_hz: float
+
+    def reset(self, measurement: Measurement) -> None:
+        """Start from a first measurement, every thruster believed healthy."""
+
+    def predict(self, dt: float, command: ValveCommand) -> None:
+        """An interval of ``dt`` seconds with ``command`` held."""
+
+    def update(self, t: float, measurement: Measurement, estimate: Estimate | None) -> list[FaultDetection]:
+        """Fuse a measurement at time ``t`` (s); the faults declared now."""
+
+    @property
+    def health(self) -> ThrusterHealth:
+        """The thrusters' health believed now."""

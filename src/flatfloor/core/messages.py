@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Measurement", "Estimate", "ValveCommand", "Y_CHANNELS"]
+__all__ = ["Measurement", "Estimate", "ValveCommand", "ThrusterHealth", "FaultDetection", "Y_CHANNELS"]
 
 
 @dataclass(frozen=True)
@@ -83,3 +83,48 @@ class ValveCommand:
 
     valves: np.ndarray
     tau: float
+
+
+@dataclass(frozen=True)
+class ThrusterHealth:
+    """What the tracker believes of its thrusters (a fault detector's output).
+
+    ``efficiency`` (n,) float: the share of its nominal thrust a thruster gives when
+    opened (1 healthy, a weak thruster's scale, 0 stuck closed); ``stuck_open`` (n,)
+    bool: the valve is open whatever the command (a constant wrench to counter).
+    Components with a ``set_health(health)`` method (allocator, modulator, observer)
+    reconfigure on it.
+    """
+
+    efficiency: np.ndarray
+    stuck_open: np.ndarray
+
+    @classmethod
+    def nominal(cls, n: int) -> ThrusterHealth:
+        """All ``n`` thrusters healthy."""
+        return cls(np.ones(n), np.zeros(n, dtype=bool))
+
+    @property
+    def usable(self) -> np.ndarray:
+        """(n,) bool: thrusters the tracker may command (neither stuck nor dead)."""
+        return (self.efficiency > 0.0) & ~self.stuck_open
+
+    @property
+    def healthy(self) -> bool:
+        """True when every thruster is as the model says."""
+        return bool(np.all(self.efficiency == 1.0) and not np.any(self.stuck_open))
+
+
+@dataclass(frozen=True)
+class FaultDetection:
+    """A thruster fault a detector declared: thruster index ``thruster`` and ``name``,
+    ``mode`` (``stuck_closed``, ``stuck_open``, ``weak``), the time it was declared
+    ``t_detected`` (s), the time its evidence first became significant ``t_onset`` (s),
+    and a weak thruster's estimated thrust factor ``scale`` (else None)."""
+
+    thruster: int
+    name: str
+    mode: str
+    t_detected: float
+    t_onset: float
+    scale: float | None = None

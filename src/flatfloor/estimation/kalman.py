@@ -40,7 +40,7 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ValveCommand
+from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
 from flatfloor.model.kernels import NO_FLOOR, rk4_step
@@ -184,6 +184,7 @@ class KalmanObserver:
             self.platform.wheel.inertia,
         )
         self._thrust = self.platform.thrust
+        self._stuck_open = np.zeros(self.platform.n_thrusters, dtype=bool)
         self._force_per_input = np.ascontiguousarray(self.platform.wrench_matrix[:2])
         measured = list(range(NX)) if cfg.use_velocity else [X.x, X.y, X.theta, X.omega_rw]
         self._measured = np.array(measured, dtype=np.int64)
@@ -248,10 +249,19 @@ class KalmanObserver:
         self._reset_imu_window()
         return self._estimate()
 
+    def set_health(self, health: ThrusterHealth) -> None:
+        """Predict with the thrusts ``health`` believes (a fault detector's): a weak
+        thruster's scale, none from a dead one, a stuck-open one always on."""
+        self._thrust = self.platform.thrust * np.where(health.stuck_open, 1.0, health.efficiency)
+        self._stuck_open = np.asarray(health.stuck_open, dtype=bool).copy()
+        if self._has_d:  # the push estimate had taken part of the fault: let it re-converge
+            self._p[NX:NX + 2, NX:NX + 2] += np.eye(2) * self.config.initial_force_sigma**2
+            self._p[NX + 2, NX + 2] += self.config.initial_torque_sigma**2
+
     def predict(self, dt: float, command: ValveCommand) -> Estimate:
         u = np.empty(self.platform.nu)
         u[0] = command.tau
-        u[1:] = self._thrust * command.valves
+        u[1:] = self._thrust * (command.valves | self._stuck_open)
         theta0 = self._z[X.theta]
         _predict(self._z, self._p, u, dt, self._q_rate, self._has_d, *self._model)
         self._t += dt

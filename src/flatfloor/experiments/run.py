@@ -19,17 +19,19 @@ import numpy as np
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
 from flatfloor.io.bagoptions import BagOptions
-from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_run
+from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_events, write_run
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
 from flatfloor.planning.protocol import Plan
 from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
+from flatfloor.sim.faults import FaultSchedule, ThrusterFault, parse_faults
 from flatfloor.sim.plant import Plant, PlantConfig
 from flatfloor.sim.sensors import SensorConfig, Sensors
 from flatfloor.sim.sensors.imu import floor_gravity
 from flatfloor.sim.streams import RandomStreams
 from flatfloor.system.config import PLANT_BACKENDS, platform_of, validate_config
 from flatfloor.system.executor import LoopResult, run_closed_loop
+from flatfloor.system.fault_response import FaultResponse
 from flatfloor.system.guards import DivergenceGuard, GuardConfig, check_limits
 from flatfloor.system.metrics import actuation_metrics, tracking_errors
 from flatfloor.system.registry import build_component
@@ -37,7 +39,7 @@ from flatfloor.system.schedule import Schedule, check_block_rate
 
 __all__ = [
     "RunResult", "Setup", "build_setup", "make_plant", "make_sensors", "plan_waypoints", "run_experiment", "run_metrics",
-    "run_folder_config", "preflight", "PLANT_BACKENDS",
+    "run_folder_config", "preflight", "fault_metrics", "PLANT_BACKENDS",
 ]
 
 @dataclass
@@ -87,14 +89,15 @@ def make_plant(setup: Setup, rng: np.random.Generator | None = None):
     options = dict(setup.config["plant"])
     backend = options.pop("backend")
     plant_config = PlantConfig.from_dict(options)
+    faults = FaultSchedule(parse_faults(setup.config.get("faults"), setup.platform), setup.platform, plant_config.dt)
     if backend == "native":
-        return Plant(setup.platform, setup.floor, plant_config, rng=rng)
+        return Plant(setup.platform, setup.floor, plant_config, rng=rng, faults=faults)
     if backend == "mujoco":
         try:
             from flatfloor.sim.mujoco_plant import MujocoPlant
         except ImportError as exc:
             raise ConfigError(f"plant.backend 'mujoco' needs the 'viz' extra (pip install flatfloor[viz]): {exc}") from exc
-        return MujocoPlant(setup.platform, setup.floor, plant_config)
+        return MujocoPlant(setup.platform, setup.floor, plant_config, faults=faults)
     raise ConfigError(f"plant.backend must be one of {PLANT_BACKENDS}, got {backend!r}")
 
 
@@ -122,6 +125,42 @@ def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, du
         "floor": str(config.get("floor")),
         "plan_cost": None,
     }
+
+
+def fault_metrics(faults: tuple[ThrusterFault, ...], response: FaultResponse | None) -> dict:
+    """What a run's metrics say of its faults: each detection with the true fault it
+    matches (the latest fault of that thruster before it; ``t_fault`` None: a false
+    alarm), the false-alarm count, the faults never detected, and the safe stop."""
+    found = response.detections if response is not None else []
+    detected = []
+    for d in found:
+        true = [f for f in faults if f.thruster == d.name and f.t <= d.t_detected + 1e-9]
+        match = true[-1] if true else None
+        detected.append({"thruster": d.name, "mode": d.mode, "t_fault": match.t if match else None,
+                         "t_detected": d.t_detected, "true_mode": match.mode if match else None,
+                         "delay_s": d.t_detected - match.t if match else None, "scale": d.scale})
+    hit = {(d["thruster"], d["t_fault"]) for d in detected}
+    missed = [f.to_dict() for f in faults if (f.thruster, f.t) not in hit]
+    return {"faults": [f.to_dict() for f in faults], "faults_detected": detected,
+            "false_alarms": sum(d["t_fault"] is None for d in detected), "faults_missed": missed,
+            "safe_stop": response.safe_stop if response is not None else None}
+
+
+def fault_events(metrics: dict) -> list[dict]:
+    """The run's fault events for ``events.jsonl`` (t, level, node, message)."""
+    events = []
+    for f in metrics.get("faults") or []:
+        scale = f" (scale {f['scale']:g})" if f.get("scale") is not None else ""
+        events.append({"t": f["t"], "level": "warn", "node": "plant", "kind": "fault",
+                       "message": f"thruster {f['thruster']} fails {f['mode']}{scale}", **f})
+    for d in metrics.get("faults_detected") or []:
+        events.append({"t": d["t_detected"], "level": "warn", "node": "detector", "kind": "fault_detected",
+                       "message": f"fault detected: thruster {d['thruster']} {d['mode']}", **d})
+    stop = metrics.get("safe_stop")
+    if stop:
+        events.append({"t": stop["t_start"], "level": "error", "node": "executor", "kind": "safe_stop",
+                       "message": stop["reason"], "t_end": stop["t_end"]})
+    return sorted(events, key=lambda e: e["t"])
 
 
 def run_folder_config(setup: Setup, schedule: Schedule) -> dict:
@@ -219,6 +258,7 @@ def run_experiment(
     allocator = build_component("allocator", config["allocator"], ctx) if config.get("allocator") else None
     modulator = build_component("modulator", config.get("modulator"), ctx)
     observer = build_component("observer", config.get("observer"), ctx)
+    detector = build_component("detector", config["detector"], ctx) if config.get("detector") else None
     start = time.perf_counter()
     if not shared:
         controller.reset(trajectory)
@@ -232,11 +272,22 @@ def run_experiment(
     plant = make_plant(setup, streams.generator("plant"))
     guard = DivergenceGuard(GuardConfig.from_config(config), trajectory, 1.0 / setup.sensor_config.rate_hz,
                             setup.floor.floor_area)
+    response = None
+    if detector is not None:
+        if shared:
+            raise ConfigError("run_experiment: a fault detector may reset the controller (safe stop), so it cannot "
+                              "share one across runs; leave controller= out")
+        cfg = getattr(detector, "config", None)
+        response = FaultResponse(detector, setup.platform, (allocator, modulator, observer),
+                                 max_counter_duty=getattr(cfg, "max_counter_duty", 0.7),
+                                 hold_s=getattr(cfg, "safe_stop_hold_s", 10.0), on_hold=guard.retarget)
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory, schedule,
                            allocator=allocator, progress=progress,
-                           stop=lambda log, row: guard.check(float(log.t[row]), log.x_true[row]))
+                           stop=lambda log, row: guard.check(float(log.t[row]), log.x_true[row]), response=response)
     s = loop.series
     metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s)
+    if detector is not None or config.get("faults"):
+        metrics.update(fault_metrics(parse_faults(config.get("faults"), setup.platform), response))
     metrics.update(plan_s=plan_s or 0.0, controller_setup_s=controller_s, plan_cost=plan.total_cost,
                    status=loop.status, status_reason=loop.reason, started_unix_ns=started_ns)
     if isinstance(getattr(controller, "stats", None), dict):  # e.g. MPC: solves, fallbacks, solve times
@@ -255,6 +306,9 @@ def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, s
     bag = BagOptions.from_config(setup.config)
     with staged_run(path, overwrite=overwrite) as tmp:
         write_run(tmp, run_folder_config(setup, schedule), series, metrics)
+        events = fault_events(metrics)
+        if events:
+            write_events(tmp, events)
         plan.save(tmp / "plan.json")
         write_bag: Callable[[Path], Path] | None = None
         if bag.enabled and len(series["t"]):

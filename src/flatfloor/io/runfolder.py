@@ -10,6 +10,8 @@ Layout (``RUN_FORMAT = 1``)::
       plan.json        the planned trajectory, when there is one
       figures/         PNG figures
       bag/             ROS 2 bag (MCAP) of the run, when recorded
+      events.jsonl     the run's events, one JSON object a line (t, level, node, message, ...):
+                       a run over nodes' simulator events, thruster faults and their detection
       manifest.json    written last: every file of the run with its size (see below)
 
 Writing is atomic: :func:`staged_run` writes the folder under a hidden temporary
@@ -62,7 +64,7 @@ from flatfloor.core.yamlio import safe_load
 
 __all__ = [
     "RUN_FORMAT", "REQUIRED_SERIES", "MANIFEST", "RunFolder", "RunFolderError", "check_out_path", "staged_run", "completing",
-    "write_run", "write_run_files", "write_metrics", "read_run", "record_outputs", "dumps_json",
+    "write_run", "write_run_files", "write_metrics", "write_events", "read_run", "record_outputs", "dumps_json",
 ]
 
 RUN_FORMAT = 1
@@ -239,6 +241,16 @@ def write_run_files(path: str | Path, config: dict, series: dict[str, np.ndarray
     np.savez_compressed(path / "timeseries.npz", **{k: np.asarray(v) for k, v in series.items()})  # type: ignore[arg-type]
     write_metrics(path, metrics or {})
     return path
+
+
+def write_events(path: str | Path, events: Iterable[dict]) -> Path:
+    """``RUN_DIR/events.jsonl``: one JSON object per event (``t``, ``level``, ``node``,
+    ``message``, and what the event adds)."""
+    out = Path(path) / "events.jsonl"
+    with open(out, "w") as fh:
+        for event in events:
+            fh.write(json.dumps(_to_builtin(event)) + "\n")
+    return out
 
 
 def write_run(

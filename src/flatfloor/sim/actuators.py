@@ -9,6 +9,9 @@ Both plants hold a command over a call of ``advance(valves, tau, n_steps)``. The
   once per call, so :func:`plan_valve_switches` fixes that tick when the call starts.
   A *new* command (a change of the commanded state) that arrives before the dwell has
   passed is held back and counted once as a violation.
+- **Faulty valves.** A failed valve (:mod:`flatfloor.sim.faults`) ignores its command:
+  :func:`faulted_command` forces it closed or open before the rules above apply, and a
+  weak thruster's thrust is scaled.
 - **Wheel motor.** The torque is clipped to ``+-max_torque`` (:func:`clip_torque`); at
   the speed limit a torque that would spin the wheel further is cut to zero
   (:func:`limit_wheel_speed`), as the motor driver does.
@@ -32,7 +35,7 @@ if TYPE_CHECKING:
     from flatfloor.model.platform import Platform
 
 __all__ = ["NEVER", "ValveBank", "ThrusterSettings", "plan_valve_switches", "apply_valve_switches", "clip_torque",
-           "limit_wheel_speed"]
+           "limit_wheel_speed", "faulted_command"]
 
 #: ``switch_at`` entry for "this valve does not switch during the call".
 NEVER = -1
@@ -108,6 +111,14 @@ def limit_wheel_speed(tau, omega, max_speed):  # pragma: no cover - compiled
     if (omega >= max_speed and tau > 0.0) or (omega <= -max_speed and tau < 0.0):
         return 0.0, True
     return tau, False
+
+
+def faulted_command(cmd: np.ndarray, forced: np.ndarray) -> np.ndarray:
+    """The command the true valves act on: ``cmd`` (n,) bool where ``forced`` (n,) int8 is
+    -1 (a healthy valve), closed where it is 0 (stuck closed), open where 1 (stuck open)."""
+    if not np.any(forced >= 0):
+        return cmd
+    return np.where(forced < 0, cmd, forced > 0)
 
 
 @dataclass

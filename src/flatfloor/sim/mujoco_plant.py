@@ -53,9 +53,11 @@ from flatfloor.sim.actuators import (
     ValveBank,
     apply_valve_switches,
     clip_torque,
+    faulted_command,
     limit_wheel_speed,
     plan_valve_switches,
 )
+from flatfloor.sim.faults import FaultSchedule
 from flatfloor.sim.plant import PlantConfig, PlantReadouts, PlantStats
 
 __all__ = ["MujocoPlant", "platform_mjcf", "ROTOR_MASS_FRACTION"]
@@ -156,15 +158,19 @@ class MujocoPlant(PlantReadouts):
     platform : Platform
     floor : Floor
     config : PlantConfig
+    faults : FaultSchedule, optional
+        Thruster faults of the true platform (:mod:`flatfloor.sim.faults`).
     """
 
-    def __init__(self, platform: Platform, floor: Floor, config: PlantConfig | None = None) -> None:
+    def __init__(self, platform: Platform, floor: Floor, config: PlantConfig | None = None,
+                 faults: FaultSchedule | None = None) -> None:
         import mujoco
 
         self._mj = mujoco
         self.platform = platform
         self.floor = floor
         self.config = config or PlantConfig()
+        self.faults = faults or FaultSchedule.none(platform, self.config.dt)
         unsupported = [
             name for name, default in (("thrust_noise", 0.0), ("mass_scale", 1.0), ("inertia_scale", 1.0), ("floor_scale", 1.0),
                                   ("latency", 0.0))
@@ -246,6 +252,15 @@ class MujocoPlant(PlantReadouts):
             raise ValueError(f"valves must be {n} booleans, got shape {cmd.shape}")
         if n_steps < 1:
             raise ValueError(f"n_steps must be at least 1, got {n_steps}")
+        if not self.faults:
+            return self._advance_held(cmd, float(tau), int(n_steps), self._thrust)
+        x = self.state
+        for steps, forced, factor in self.faults.segments(self._tick, int(n_steps)):
+            x = self._advance_held(faulted_command(cmd, forced), float(tau), steps, self._thrust * factor)
+        return x
+
+    def _advance_held(self, cmd: np.ndarray, tau: float, n_steps: int, thrust: np.ndarray) -> np.ndarray:
+        """Hold ``cmd`` and ``tau`` for ``n_steps`` base steps with true thrusts ``thrust`` (n,)."""
         mj, m, d = self._mj, self.model, self.data
         wheel = self.platform.wheel
         dt = self.config.dt
@@ -259,12 +274,14 @@ class MujocoPlant(PlantReadouts):
         flat = self.floor.is_flat
         half = 0.5 * dt
         qpos, qvel, ctrl, xfrc = d.qpos, d.qvel, d.ctrl, d.xfrc_applied[self._body]
+        if self.faults:  # a fault may have changed the thrust of an open valve
+            ctrl[self._thr_act] = np.where(bank.valve_on, thrust, 0.0)
         for s in range(n_steps):
             tick = self._tick + s
             if pending and apply_valve_switches(tick, cmd, bank.switch_at, bank.valve_on, bank.last_switch,
                                                 bank.openings, bank.opened):
-                ctrl[self._thr_act] = np.where(bank.valve_on, self._thrust, 0.0)
-            self._impulse += float(self._thrust[bank.valve_on].sum()) * dt
+                ctrl[self._thr_act] = np.where(bank.valve_on, thrust, 0.0)
+            self._impulse += float(thrust[bank.valve_on].sum()) * dt
             t_eff, saturated = limit_wheel_speed(tau, qvel[3], wheel.max_speed)
             if saturated:
                 self._sat_ticks += 1

@@ -40,9 +40,11 @@ from flatfloor.sim.actuators import (
     ValveBank,
     apply_valve_switches,
     clip_torque,
+    faulted_command,
     limit_wheel_speed,
     plan_valve_switches,
 )
+from flatfloor.sim.faults import FaultSchedule
 
 __all__ = ["PlantConfig", "PlantStats", "PlantBackend", "PlantReadouts", "Plant"]
 
@@ -257,6 +259,8 @@ class Plant(PlantReadouts):
     config : PlantConfig
     rng : numpy.random.Generator, optional
         The run's generator; needed when ``config.thrust_noise`` > 0.
+    faults : FaultSchedule, optional
+        Thruster faults of the true platform (:mod:`flatfloor.sim.faults`); none by default.
 
     Notes
     -----
@@ -271,8 +275,10 @@ class Plant(PlantReadouts):
         floor: Floor,
         config: PlantConfig | None = None,
         rng: np.random.Generator | None = None,
+        faults: FaultSchedule | None = None,
     ) -> None:
         self.config = config or PlantConfig()
+        self.faults = faults or FaultSchedule.none(platform, self.config.dt)
         if self.config.thrust_noise > 0 and rng is None:
             raise ConfigError("plant.thrust_noise > 0 needs the run's random generator: pass rng=")
         self.platform = platform
@@ -346,20 +352,29 @@ class Plant(PlantReadouts):
         return self._x
 
     def _integrate(self, cmd: np.ndarray, tau: float, n_steps: int) -> None:
-        """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` applied."""
+        """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` applied (split at the
+        fault ticks, each stretch with the faulty valves forced and thrusts scaled)."""
+        if self.config.thrust_noise > 0:  # factors for pulses that start during this call
+            assert self.rng is not None  # __init__ refuses thrust_noise > 0 without rng
+            self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(self.platform.n_thrusters)
+        if not self.faults:
+            self._integrate_held(cmd, tau, n_steps, self._thrust)
+            return
+        for steps, forced, factor in self.faults.segments(self._tick, n_steps):
+            self._integrate_held(faulted_command(cmd, forced), tau, steps, self._thrust * factor)
+
+    def _integrate_held(self, cmd: np.ndarray, tau: float, n_steps: int, thrust: np.ndarray) -> None:
+        """Run the kernel for ``n_steps`` with ``cmd``, ``tau`` and true thrusts ``thrust`` (n,)."""
         p = self.true_platform
         x = self._state()  # the kernel integrates it in place
         x_before, t_before = x.copy(), self.time
-        if self.config.thrust_noise > 0:  # factors for pulses that start during this call
-            assert self.rng is not None  # __init__ refuses thrust_noise > 0 without rng
-            self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(p.n_thrusters)
         b = self._bank
         fw = _advance_kernel(
             x, b.valve_on, b.last_switch, b.last_cmd, b.openings, b.violations, b.switch_at, b.opened,
             self._counters, self._pulse_factor, self._fresh,
             cmd, tau, n_steps, self._tick, self.config.dt, self._min_on_ticks, self._min_off_ticks,
             self.config.enforce_valve_timing,
-            self._thrust, self._wrench, p.mass, p.body_inertia, p.wheel.inertia, p.wheel.max_torque,
+            thrust, self._wrench, p.mass, p.body_inertia, p.wheel.inertia, p.wheel.max_torque,
             p.wheel.max_speed, self.config.floor_scale, *self._floor_data, self._bearings,
         )
         self._tick += n_steps

@@ -15,6 +15,8 @@ A run config (YAML)::
     allocator: {name: auto}                 # optional; auto: pairs or bounded, from the thruster layout
     modulator: {name: sigma_delta, ...}
     observer: {name: kalman, ...}
+    detector: {name: residual, ...}         # optional: thruster fault detection (estimation/fault_detector.py)
+    faults: [{t: 60.0, thruster: T2, mode: stuck_closed}]   # faults of the true platform (sim/faults.py)
     guards: {max_position_error_m: 0.25, ...}   # divergence and size limits (flatfloor.system.guards)
     bag: {enabled: true, epoch: start}          # the run's ROS 2 bag (flatfloor.io.bagoptions)
 
@@ -76,6 +78,10 @@ class RunConfig(BaseModel):
     allocator: dict[str, Any] | None = None
     modulator: dict[str, Any] | None = None
     observer: dict[str, Any] | None = None
+    detector: dict[str, Any] | None = None
+    """The thruster fault detector (optional; :mod:`flatfloor.estimation.fault_detector`)."""
+    faults: list[Any] | None = None
+    """Thruster faults of the true platform: ``[{t, thruster, mode[, scale]}, ...]`` (:mod:`flatfloor.sim.faults`)."""
     preset: str | None = None
     description: str | None = None
     case: str | None = None
@@ -235,10 +241,28 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
     for kind in ("sensors", *RATED_KINDS):
         rate = check_rate(out[kind]["rate_hz"], f"{kind}.rate_hz")
         period_ticks(rate, dt, kind)
+    if out.get("detector"):
+        _check_detector_rate(out["detector"], float(out["sensors"]["rate_hz"]))
     _check_floor(top.floor)
-    if out.get("platform", "default") != "default":  # the shipped platform is known good
-        platform_of(out)
+    if out.get("platform", "default") != "default" or out.get("faults"):  # the shipped platform is known good
+        platform = platform_of(out)
+        if out.get("faults") is not None:
+            from flatfloor.sim.faults import parse_faults
+
+            out["faults"] = [f.to_dict() for f in parse_faults(out["faults"], platform)]
     return out
+
+
+def _check_detector_rate(section: Mapping[str, Any], sensors_hz: float) -> None:
+    """A detector updates on mocap samples: its rate must divide the sensors' rate."""
+    rate = section.get("rate_hz")
+    if rate is None:
+        return
+    rate = check_rate(rate, "detector.rate_hz")
+    ratio = sensors_hz / rate
+    if rate > sensors_hz or abs(ratio - round(ratio)) > 1e-9:
+        raise ConfigError(f"detector.rate_hz = {rate:g} Hz must divide sensors.rate_hz = {sensors_hz:g} Hz (it "
+                          f"updates on mocap samples); choose e.g. {sensors_hz / 2:g} or {sensors_hz:g} Hz")
 
 
 def platform_of(config: Mapping[str, Any]):

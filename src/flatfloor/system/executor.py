@@ -13,6 +13,11 @@ blocks due run in the order of the block diagram, each through its tick function
 4. a series row is logged (mocap rate), and the optional ``stop`` check sees it;
 5. the plant integrates up to the next event tick, inputs held.
 
+With a fault ``response`` (:class:`~flatfloor.system.fault_response.FaultResponse`),
+its detector is fed after the observer and updated at its rate; a detection
+reconfigures the tracker before the controller runs, and a safe stop ends the run
+with status ``safe_stop``.
+
 Nothing here knows which implementation of a block it runs.
 """
 
@@ -30,6 +35,7 @@ from flatfloor.core.messages import ValveCommand
 from flatfloor.sim.plant import PlantBackend, PlantStats
 from flatfloor.sim.sensors import Sensors
 from flatfloor.system import ticks
+from flatfloor.system.fault_response import FaultResponse
 from flatfloor.system.log import SeriesLog
 from flatfloor.system.schedule import Schedule
 
@@ -56,9 +62,12 @@ class LoopResult:
     stopped: bool = False
     status: str = "ok"
     """How the run ended: ``ok``, ``diverged`` (a stop check, e.g. a guard, or the
-    platform leaving the map) or ``interrupted`` (Ctrl-C)."""
+    platform leaving the map), ``safe_stop`` (an uncounterable thruster fault) or
+    ``interrupted`` (Ctrl-C)."""
     reason: str | None = None
     """Why the run ended early (None when ``ok``)."""
+    response: FaultResponse | None = None
+    """The fault response, with its detections and safe stop, when there was one."""
 
 
 def run_closed_loop(
@@ -73,6 +82,7 @@ def run_closed_loop(
     allocator: Allocator | None = None,
     progress: ProgressCallback | None = None,
     stop: StopCheck | None = None,
+    response: FaultResponse | None = None,
 ) -> LoopResult:
     """Track ``trajectory`` from its first state on ``schedule``; returns the logged run.
 
@@ -83,7 +93,8 @@ def run_closed_loop(
     reason string, e.g. :meth:`flatfloor.system.guards.DivergenceGuard.check`'s) ends
     the run there with status ``diverged``. The platform leaving the map and Ctrl-C
     also end the run early, with the samples so far and a status (``diverged``,
-    ``interrupted``).
+    ``interrupted``). ``response`` runs a fault detector and reacts to its detections
+    (module notes); its detector must run at a multiple of the sensors' period.
     """
     dt = schedule.dt
     t0 = trajectory.t0
@@ -96,6 +107,10 @@ def run_closed_loop(
         allocator.reset()
     meas = ticks.sense(sensors, t0, x_true)
     est = observer.reset(meas)
+    detector = response.detector if response is not None else None
+    if detector is not None:
+        detector.reset(meas)
+        detect_every = max(1, int(round(1.0 / (detector.rate_hz * dt))))
     u = np.zeros(platform.nu)
     command = ValveCommand(np.zeros(platform.n_thrusters, dtype=bool), 0.0)
     log = SeriesLog(schedule, platform.n_thrusters, platform.nu)
@@ -116,6 +131,14 @@ def run_closed_loop(
                 if measures:
                     meas = sense(sensors, t, x_true)
                 est = estimate(observer, dt, ((steps, command),), meas if measures else None, est)
+                if response is not None:
+                    due = measures and tick % detect_every == 0
+                    found = ticks.detect(detector, dt, ((steps, command),), t, meas if due else None, est)
+                    if found:
+                        response.handle(found, t, est, controller)
+                    if response.ends(t):
+                        status, reason = "safe_stop", response.safe_stop["reason"] if response.safe_stop else None
+                        break
             if tick % schedule.control == 0:
                 u = control(controller, allocator, t, est)
             if tick % schedule.modulate == 0:
@@ -140,9 +163,11 @@ def run_closed_loop(
     except OutOfMapError as exc:
         status, reason = "diverged", str(exc)
     wall = _time.perf_counter() - wall0
+    if status == "ok" and response is not None and response.safe_stop is not None:  # the run ended during the hold
+        status, reason = "safe_stop", response.safe_stop["reason"]
     series = log.series(trajectory)
     if progress is not None and status == "ok":
         progress(tick * dt, n_total * dt)
     # the simulated time up to the last logged sample when the run ended early
-    duration = tick * dt if status == "ok" else (float(series["t"][-1]) - t0 if len(series["t"]) else 0.0)
-    return LoopResult(series, plant.stats, wall, duration, status != "ok", status, reason)
+    duration = tick * dt if status in ("ok", "safe_stop") and tick == n_total else (float(series["t"][-1]) - t0 if len(series["t"]) else 0.0)
+    return LoopResult(series, plant.stats, wall, duration, status != "ok", status, reason, response)

@@ -26,10 +26,12 @@ from flatfloor.core.options import section_config
 
 __all__ = ["RUN_STATUSES", "GuardConfig", "DivergenceGuard", "check_limits", "estimated_memory_mb"]
 
-RUN_STATUSES = ("ok", "diverged", "failsafe", "interrupted")
+RUN_STATUSES = ("ok", "diverged", "failsafe", "safe_stop", "interrupted")
 """``metrics.json`` ``status``: ``ok`` (ran to the end within the guards), ``diverged``
 (a guard stopped it, or the platform left the map), ``failsafe`` (a run over nodes whose
-simulator closed the valves for lack of commands), ``interrupted`` (Ctrl-C)."""
+simulator closed the valves for lack of commands), ``safe_stop`` (a stuck-open thruster
+the others could not counter: the platform was held, then the run ended;
+:mod:`flatfloor.system.fault_response`), ``interrupted`` (Ctrl-C)."""
 
 _REF_BLOCK = 1024
 """Samples of the reference evaluated at a time (bounded memory, vectorised)."""
@@ -119,6 +121,13 @@ class DivergenceGuard:
         self._dt = float(sample_dt)
         self._area = floor_area if config.on_floor else None
         self._max_heading = math.radians(config.max_heading_error_deg)
+        self._first = 0
+        self._ref = np.empty((0, 7))
+
+    def retarget(self, trajectory) -> None:
+        """Check the samples from now on against ``trajectory`` (e.g. a safe stop's hold),
+        which starts at the current sample time."""
+        self._trajectory = trajectory
         self._first = 0
         self._ref = np.empty((0, 7))
 

@@ -48,10 +48,11 @@ from flatfloor.system.config_model import (
 __all__ = ["KINDS", "TRACKER_KINDS", "RATED_KINDS", "BUILTINS", "BUILTIN_OPTIONS", "resolve_component",
            "options_model", "validate_section", "build_component", "check_rate"]
 
-KINDS = ("planner", "controller", "allocator", "modulator", "observer")
-"""Every kind of component a config names (the sections with a ``name``)."""
+KINDS = ("planner", "controller", "allocator", "modulator", "observer", "detector")
+"""Every kind of component a config names (the sections with a ``name``); the
+allocator and the (fault) detector are optional."""
 
-TRACKER_KINDS = KINDS[1:]
+TRACKER_KINDS = ("controller", "allocator", "modulator", "observer")
 """The kinds of the tracker (closed loop), the ones ``flatfloor check`` checks."""
 
 RATED_KINDS = ("controller", "modulator")
@@ -75,6 +76,7 @@ BUILTINS: dict[str, dict[str, str]] = {
         "kalman": "flatfloor.estimation.kalman:KalmanObserver",
         "raw": "flatfloor.estimation.raw:MeasurementObserver",
     },
+    "detector": {"residual": "flatfloor.estimation.fault_detector:FaultDetector"},
 }
 
 BUILTIN_OPTIONS: dict[str, dict[str, str | None]] = {
@@ -87,6 +89,7 @@ BUILTIN_OPTIONS: dict[str, dict[str, str | None]] = {
     "modulator": {"sigma_delta": "flatfloor.control.sigma_delta:SigmaDeltaConfig",
                   "wrench_sigma_delta": "flatfloor.control.wrench_sigma_delta:WrenchSigmaDeltaConfig"},
     "observer": {"kalman": "flatfloor.estimation.kalman:KalmanConfig", "raw": None},
+    "detector": {"residual": "flatfloor.estimation.fault_detector:FaultDetectorConfig"},
 }
 """Where each built-in's options are declared: a settings dataclass, a class whose
 signature (after its first parameter) holds them, or None (no options)."""
@@ -97,6 +100,7 @@ _METHODS = {
     "allocator": ("reset", "allocate"),
     "modulator": ("reset", "modulate"),
     "observer": ("reset", "predict", "update"),
+    "detector": ("reset", "predict", "update"),
 }
 
 

@@ -13,6 +13,11 @@ blocks run in the order of the block diagram:
 4. :func:`modulate` (modulator ticks): valve states and wheel torque;
 5. :func:`log` (measurement ticks): a series row;
 6. :func:`actuate`: the plant integrates to the next event tick, inputs held.
+
+With a fault detector, :func:`detect` runs after :func:`estimate` (fed the same
+intervals; an update at the detector's ticks), and on a detection :func:`reconfigure`
+hands the new thruster health to the components that take it, before the controller
+runs at that tick.
 """
 
 from __future__ import annotations
@@ -21,14 +26,14 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from flatfloor.core.interfaces import Allocator, Controller, Modulator, Observer
-from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from flatfloor.core.interfaces import Allocator, Controller, FaultDetector, Modulator, Observer
+from flatfloor.core.messages import Estimate, FaultDetection, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.sim.plant import PlantBackend
 from flatfloor.sim.sensors import Sensors
 from flatfloor.system.log import SeriesLog
 from flatfloor.system.schedule import Schedule
 
-__all__ = ["sense", "predict_intervals", "estimate", "control", "modulate", "actuate", "log"]
+__all__ = ["sense", "predict_intervals", "estimate", "detect", "reconfigure", "control", "modulate", "actuate", "log"]
 
 
 def sense(sensors: Sensors, t: float, x_true: np.ndarray) -> Measurement:
@@ -60,6 +65,26 @@ def estimate(observer: Observer, dt: float, intervals: Iterable[tuple[int, Valve
     if meas is not None:
         est = observer.update(meas)
     return est
+
+
+def detect(detector: FaultDetector, dt: float, intervals: Iterable[tuple[int, ValveCommand]], t: float,
+           meas: Measurement | None, est: Estimate | None) -> list[FaultDetection]:
+    """Feed the fault detector the intervals (``(steps, command applied)``, steps of
+    ``dt`` s), then, if ``meas`` is given (a detector tick), update it at time ``t`` (s);
+    returns the faults declared now."""
+    for steps, command in intervals:
+        detector.predict(steps * dt, command)
+    if meas is None:
+        return []
+    return detector.update(t, meas, est)
+
+
+def reconfigure(health: ThrusterHealth, *components: object) -> None:
+    """Hand ``health`` to every component that reconfigures on it (``set_health``)."""
+    for component in components:
+        set_health = getattr(component, "set_health", None)
+        if callable(set_health):
+            set_health(health)
 
 
 def control(controller: Controller, allocator: Allocator | None, t: float, est: Estimate) -> np.ndarray:

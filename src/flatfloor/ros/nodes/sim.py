@@ -30,7 +30,6 @@ with the estimate and the controller's input taken from ``estimate`` and ``contr
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -38,7 +37,7 @@ import numpy as np
 
 from flatfloor.core.messages import ValveCommand
 from flatfloor.experiments.run import make_plant, make_sensors, run_folder_config, run_metrics
-from flatfloor.io.runfolder import write_run_files
+from flatfloor.io.runfolder import write_events, write_run_files
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox
@@ -367,10 +366,4 @@ def latency_figures(latencies: list[float]) -> dict:
     lat = np.asarray(latencies) * 1e3
     return {"command_latency_median_ms": float(np.median(lat)), "command_latency_p99_ms": float(np.percentile(lat, 99))}
 
-
-def write_events(out: Path, events: list[dict]) -> None:
-    """``RUN_DIR/events.jsonl``: one JSON object per event (t, level, node, message, wall)."""
-    with open(Path(out) / "events.jsonl", "w") as fh:
-        for event in events:
-            fh.write(json.dumps(event) + "\n")
 

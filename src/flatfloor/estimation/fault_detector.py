@@ -1,0 +1,313 @@
+"""Thruster fault detection and isolation from the residual of the platform's momentum.
+
+The platform's momentum ``p = [m xdot, m ydot, I thetadot + I_w omega_rw]`` (world-frame
+linear momentum and the stack's total angular momentum, which the wheel cannot change)
+moves only by the thrusters and the world::
+
+    dp/dt = sum_i R(theta) w_i f_i v_i(t) + b
+
+with ``w_i`` thruster ``i``'s body wrench per newton, ``f_i`` its thrust, ``v_i`` its
+valve state and ``b`` the floor's push (world frame, a random walk). A linear Kalman
+filter on ``[p, b]``, fed the *commanded* valves and the mocap velocities and wheel
+speed, gives the innovations of the no-fault hypothesis. Each single-fault hypothesis
+adds a known signature to them (Willsky and Jones' generalised likelihood ratio):
+
+- thruster ``i`` loses a share ``theta`` of its thrust when it is commanded open (weak;
+  stuck closed is ``theta = 1``): the momentum misses ``theta R w_i f_i`` over its
+  commanded on-time;
+- thruster ``i`` leaks a share ``theta`` of its thrust when commanded closed (stuck
+  open: ``theta = 1``).
+
+For each hypothesis the filter's response to the fault is propagated alongside it (its
+signature), from each of a few onset times (every ``onset_spacing_s`` over the last
+``window_s``), and the least-squares ``theta`` and the likelihood ratio of the
+innovations follow in closed form. A fault is declared when the best hypothesis's
+ratio passes ``threshold`` with a ``theta`` in its mode's range for ``confirm_s`` in a
+row: that names the thruster and the mode together. The angular channel carries most
+of the information: one 100 ms pulse of the ESA platform's 10 N thruster moves ``L``
+by 0.35 N m s against a measurement sigma of 0.06 N m s, and its eight thrusters have
+eight different (force direction, torque sign) signatures. A stuck-closed or weak
+thruster can only be seen when it is commanded; a stuck-open one is seen at once.
+
+After a detection the filter's nominal model takes the new health (the same fault is not
+found twice; a weak thruster that dies later is found again), the hypotheses restart,
+and :attr:`FaultDetector.health` is what the tracker reconfigures on
+(:mod:`flatfloor.system.fault_response`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flatfloor.core.errors import ConfigError
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import Estimate, FaultDetection, Measurement, ThrusterHealth, ValveCommand
+from flatfloor.core.options import make_config
+from flatfloor.core.signals import X
+
+__all__ = ["FaultDetectorConfig", "FaultDetector"]
+
+
+@dataclass(frozen=True)
+class FaultDetectorConfig:
+    """Settings of :class:`FaultDetector`.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Update rate (Hz); must divide the sensors' rate (it fuses mocap samples).
+    force_walk, torque_walk : float
+        Random-walk rates of the floor's push ``b`` (N/sqrt(s), N m/sqrt(s)).
+    force_sigma, torque_sigma : float
+        Prior sigma of the floor's push (N, N m).
+    momentum_noise : float
+        Process noise on the linear momentum (N/sqrt(Hz)): unmodelled forces.
+    angular_momentum_noise : float
+        Process noise on the angular momentum (N m/sqrt(Hz)).
+    window_s : float
+        How far back (s) a fault's onset is looked for.
+    onset_spacing_s : float
+        Spacing (s) of the onset times tried within the window.
+    threshold : float
+        Log-likelihood ratio (twice the log, chi-square with one degree of freedom)
+        the best hypothesis must pass: 36 is a 6-sigma fault.
+    open_above : float
+        A leak share above which a thruster is stuck open.
+    weak_below : float
+        An efficiency (1 - loss) below which a thruster is weak.
+    closed_below : float
+        An efficiency below which a thruster is stuck closed (else weak, with that scale).
+    confirm_s : float
+        How long (s) a fault must stay declared-worthy before it is declared.
+    max_counter_duty : float
+        The response: a stuck-open thruster whose wrench needs more than this duty of
+        the healthy thrusters to cancel ends the run in a safe stop
+        (:mod:`flatfloor.system.fault_response`).
+    safe_stop_hold_s : float
+        How long a safe stop holds the platform before the run ends (s).
+    """
+
+    rate_hz: float = 50.0
+    force_walk: float = 0.1
+    torque_walk: float = 0.02
+    force_sigma: float = 2.0
+    torque_sigma: float = 0.3
+    momentum_noise: float = 0.05
+    angular_momentum_noise: float = 0.01
+    window_s: float = 4.0
+    onset_spacing_s: float = 1.0
+    threshold: float = 36.0
+    open_above: float = 0.5
+    weak_below: float = 0.7
+    closed_below: float = 0.3
+    confirm_s: float = 0.2
+    max_counter_duty: float = 0.7
+    safe_stop_hold_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("rate_hz", "window_s", "onset_spacing_s", "threshold", "max_counter_duty", "safe_stop_hold_s"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"detector.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("force_walk", "torque_walk", "force_sigma", "torque_sigma", "momentum_noise",
+                     "angular_momentum_noise", "confirm_s"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"detector.{name} must be zero or positive, got {getattr(self, name)!r}")
+        if self.onset_spacing_s > self.window_s:
+            raise ConfigError(f"detector.onset_spacing_s ({self.onset_spacing_s:g} s) must not exceed "
+                              f"detector.window_s ({self.window_s:g} s)")
+        if not 0.0 < self.closed_below < self.weak_below < 1.0:
+            raise ConfigError(f"detector: need 0 < closed_below < weak_below < 1, got closed_below = "
+                              f"{self.closed_below}, weak_below = {self.weak_below}")
+        if not 0.0 < self.open_above < 1.0:
+            raise ConfigError(f"detector.open_above must be in (0, 1), got {self.open_above}")
+
+
+class FaultDetector:
+    """Thruster fault detector (module notes); build with ``FaultDetector(context, **options)``.
+
+    Interface (:class:`flatfloor.core.interfaces.FaultDetector`): :meth:`reset` at the first
+    measurement, :meth:`predict` over each interval with the command applied (as the
+    observer), :meth:`update` at ``rate_hz`` with the measurement and the estimate,
+    returning the faults declared now; :attr:`health` is the health believed.
+    Hypothesis ``h < n`` is "thruster h loses thrust", ``h >= n`` "thruster h - n leaks".
+    """
+
+    def __init__(self, context: BuildContext, **options) -> None:
+        self.config = cfg = make_config(FaultDetectorConfig, options, "detector")
+        self.rate_hz = cfg.rate_hz
+        p = self.platform = context.platform
+        self._n = n = p.n_thrusters
+        self._names = [t.name for t in p.thrusters]
+        # Body wrench of each thruster at full thrust, on [F_x, F_y, M_z] (3, n).
+        self._w = np.ascontiguousarray(p.wrench_matrix[:, 1:] * p.thrust)
+        sig = context.sensors.sigmas
+        self._r = np.diag([(p.mass * sig[X.xdot]) ** 2, (p.mass * sig[X.ydot]) ** 2,
+                           (p.inertia * sig[X.thetadot]) ** 2 + (p.wheel.inertia * sig[X.omega_rw]) ** 2])
+        self._q_rate = np.array([cfg.momentum_noise ** 2] * 2 + [cfg.angular_momentum_noise ** 2]
+                                + [cfg.force_walk ** 2] * 2 + [cfg.torque_walk ** 2])
+        self._onsets = max(1, int(round(cfg.window_s / cfg.onset_spacing_s)))
+        self.reset_health()
+
+    # ------------------------------------------------------------------ state
+    def reset_health(self) -> None:
+        """Believe every thruster healthy again."""
+        self._efficiency = np.ones(self._n)
+        self._stuck_open = np.zeros(self._n, dtype=bool)
+        self._detections: list[FaultDetection] = []
+
+    @property
+    def health(self) -> ThrusterHealth:
+        """The thrusters' health believed now (copies)."""
+        return ThrusterHealth(self._efficiency.copy(), self._stuck_open.copy())
+
+    @property
+    def detections(self) -> list[FaultDetection]:
+        """Every fault declared since :meth:`reset`."""
+        return list(self._detections)
+
+    def statistics(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per hypothesis (2n,), the best over the onsets: the likelihood ratio and its ``theta``."""
+        llr, theta = self._llr()
+        k = np.argmax(llr, axis=0)
+        cols = np.arange(llr.shape[1])
+        return llr[k, cols], theta[k, cols]
+
+    def _momentum(self, y: np.ndarray) -> np.ndarray:
+        p = self.platform
+        return np.array([p.mass * y[X.xdot], p.mass * y[X.ydot],
+                         p.inertia * y[X.thetadot] + p.wheel.inertia * y[X.omega_rw]])
+
+    def _restart_hypotheses(self, t: float) -> None:
+        h = 2 * self._n
+        self._sens = np.zeros((self._onsets, 6, h))  # d(filter state)/d(theta) per onset
+        self._a = np.zeros((self._onsets, h))  # sum G' S^-1 nu
+        self._c = np.zeros((self._onsets, h))  # sum G' S^-1 G
+        self._next_onset = t + self.config.onset_spacing_s
+        self._since = np.full(h, np.nan)
+
+    def reset(self, measurement: Measurement) -> None:
+        """Start at the first measurement (all thrusters believed healthy)."""
+        cfg = self.config
+        self.reset_health()
+        self._x = np.zeros(6)
+        self._x[:3] = self._momentum(measurement.y)
+        self._p = np.zeros((6, 6))
+        self._p[:3, :3] = self._r
+        self._p[3:5, 3:5] = np.eye(2) * cfg.force_sigma ** 2
+        self._p[5, 5] = cfg.torque_sigma ** 2
+        self._theta = float(measurement.y[X.theta])
+        self._rate = float(measurement.y[X.thetadot])
+        self._restart_hypotheses(measurement.t)
+        self._clear_interval()
+
+    def _clear_interval(self) -> None:
+        self._nominal = np.zeros(3)  # momentum change the believed model predicts
+        self._m = np.zeros((3, 2 * self._n))  # its change per unit theta of each hypothesis
+        self._dt = 0.0
+
+    # ------------------------------------------------------------------ steps
+    def predict(self, dt: float, command: ValveCommand) -> None:
+        """Accumulate an interval of ``dt`` s with ``command`` held."""
+        theta = self._theta + self._rate * (self._dt + 0.5 * dt)
+        c, s = math.cos(theta), math.sin(theta)
+        w = self._w
+        world = np.empty_like(w)
+        world[0] = c * w[0] - s * w[1]
+        world[1] = s * w[0] + c * w[1]
+        world[2] = w[2]
+        usable = ~self._stuck_open & (self._efficiency > 0.0)
+        on = np.asarray(command.valves, dtype=bool) | self._stuck_open
+        on_time = on * dt
+        eff = np.where(self._stuck_open, 1.0, self._efficiency)
+        self._nominal += world @ (eff * on_time)
+        n = self._n
+        self._m[:, :n] -= world * (eff * on_time * usable)
+        self._m[:, n:] += world * ((dt - on_time) * usable)
+        self._dt += dt
+
+    def update(self, t: float, measurement: Measurement, estimate: Estimate | None = None) -> list[FaultDetection]:
+        """Fuse ``measurement`` (its velocities and wheel speed) at time ``t`` (s) after
+        the intervals predicted since the last update; returns the faults declared now."""
+        T = self._dt
+        if T <= 0.0:
+            return []
+        x, p = self._x, self._p
+        f = np.eye(6)
+        f[:3, 3:] = np.eye(3) * T
+        x[:] = f @ x
+        x[:3] += self._nominal
+        p[:, :] = f @ p @ f.T
+        p[np.diag_indices(6)] += self._q_rate * T
+        sens = np.einsum("ij,ojh->oih", f, self._sens)
+        sens[:, :3, :] += self._m
+        nu = self._momentum(measurement.y) - x[:3]
+        s_inv = np.linalg.inv(p[:3, :3] + self._r)
+        gain = p[:, :3] @ s_inv
+        x += gain @ nu
+        p -= gain @ p[:3, :]
+        p[:, :] = 0.5 * (p + p.T)
+        g = sens[:, :3, :]  # (onsets, 3, h): the innovation's response to each hypothesis
+        wg = np.einsum("ij,ojh->oih", s_inv, g)
+        self._a += np.einsum("oih,i->oh", wg, nu)
+        self._c += np.einsum("oih,oih->oh", g, wg)
+        self._sens = sens - np.einsum("ij,ojh->oih", gain, g)
+        source = estimate.x if estimate is not None else measurement.y
+        self._theta, self._rate = float(source[X.theta]), float(source[X.thetadot])
+        self._clear_interval()
+        found = self._decide(t)
+        if not found and t >= self._next_onset - 1e-9:  # drop the oldest onset, start a new one
+            self._sens = np.roll(self._sens, -1, axis=0)
+            self._a = np.roll(self._a, -1, axis=0)
+            self._c = np.roll(self._c, -1, axis=0)
+            self._sens[-1] = 0.0
+            self._a[-1] = 0.0
+            self._c[-1] = 0.0
+            self._next_onset += self.config.onset_spacing_s
+        return found
+
+    # ------------------------------------------------------------------ decisions
+    def _llr(self) -> tuple[np.ndarray, np.ndarray]:
+        """Likelihood ratio and least-squares ``theta`` per onset and hypothesis (theta >= 0 only)."""
+        c = np.maximum(self._c, 1e-12)
+        theta = self._a / c
+        llr = np.where((theta > 0) & (self._c > 1e-12), self._a ** 2 / c, 0.0)
+        return llr, theta
+
+    def _decide(self, t: float) -> list[FaultDetection]:
+        cfg, n = self.config, self._n
+        llr, theta = self._llr()
+        k = np.argmax(llr, axis=0)
+        cols = np.arange(2 * n)
+        best, th = llr[k, cols], theta[k, cols]
+        eff = self._efficiency[cols % n] * (1.0 - th)
+        plausible = np.concatenate([(eff[:n] < cfg.weak_below) & (th[:n] <= 1.5), th[n:] > cfg.open_above])
+        flagged = (best > cfg.threshold) & plausible
+        self._since = np.where(flagged, np.where(np.isnan(self._since), t, self._since), np.nan)
+        ready = flagged & (t - np.nan_to_num(self._since, nan=np.inf) >= cfg.confirm_s - 1e-9)
+        if not np.any(ready):
+            return []
+        h = int(np.argmax(np.where(ready, best, -np.inf)))
+        i = h % n
+        # The filter ran on the wrong model since the onset: correct its state by the
+        # fault's estimated effect (the generalised likelihood ratio's state update).
+        self._x += self._sens[k[h], :, h] * th[h]
+        if h >= n:
+            mode, scale = "stuck_open", None
+            self._stuck_open[i] = True
+            self._efficiency[i] = 1.0
+        elif eff[h] < cfg.closed_below:
+            mode, scale = "stuck_closed", None
+            self._efficiency[i] = 0.0
+        else:
+            mode, scale = "weak", float(eff[h])
+            self._efficiency[i] = scale
+        found = FaultDetection(i, self._names[i], mode, float(t), float(self._since[h]), scale)
+        self._detections.append(found)
+        # The floor's push may have taken part of the fault: let it re-converge.
+        self._p[3:5, 3:5] += np.eye(2) * cfg.force_sigma ** 2
+        self._p[5, 5] += cfg.torque_sigma ** 2
+        self._restart_hypotheses(t)
+        return [found]

@@ -1,0 +1,95 @@
+"""What the loop does when a thruster fault is declared: reconfigure, or stop safely.
+
+On each detection (:func:`flatfloor.system.ticks.detect`) the new thruster health goes to
+the components that take it (:func:`flatfloor.system.ticks.reconfigure`: the allocator
+rebuilds over the healthy thrusters and counters a stuck-open one's wrench, the
+modulator stops firing a failed thruster, the observer predicts with the true thrusts).
+A stuck-open thruster whose wrench the others cannot cancel with margin
+(:func:`flatfloor.control.allocation.counter_duty` above ``max_counter_duty``) starts a
+*safe stop*: the controller is reset onto holding the pose estimated at that moment,
+with zero velocity (the remaining thrusters and the wheel hold the platform), and the
+run ends ``safe_stop_hold_s`` later with status ``safe_stop``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flatfloor.control.allocation import counter_duty
+from flatfloor.core.interfaces import Controller, FaultDetector
+from flatfloor.core.messages import Estimate, FaultDetection
+from flatfloor.core.signals import NX
+from flatfloor.core.trajectory import Trajectory
+from flatfloor.model.platform import Platform
+from flatfloor.system import ticks
+
+__all__ = ["FaultResponse", "hold_trajectory"]
+
+
+def hold_trajectory(x: np.ndarray, t0: float, duration: float, nu: int) -> Trajectory:
+    """A reference that holds the pose of ``x`` (7,) at rest from ``t0`` (s) for ``duration`` (s)."""
+    hold = np.zeros(NX)
+    hold[:3] = x[:3]
+    return Trajectory(np.array([t0, t0 + duration]), np.tile(hold, (2, 1)), np.zeros((2, nu)), np.zeros((2, NX)))
+
+
+@dataclass
+class FaultResponse:
+    """The loop's side of fault handling (see the module notes).
+
+    Parameters
+    ----------
+    detector : FaultDetector
+    platform : Platform
+        The model (the layout the counter check runs on).
+    components : tuple
+        The components reconfigured on a detection (allocator, modulator, observer, ...).
+    max_counter_duty : float
+        Largest duty the healthy thrusters may need to cancel a stuck-open wrench.
+    hold_s : float
+        How long the safe stop holds the platform before the run ends (s).
+    on_hold : callable, optional
+        Called with the hold trajectory when a safe stop starts (e.g. to re-aim a guard).
+    """
+
+    detector: FaultDetector
+    platform: Platform
+    components: tuple[object, ...]
+    max_counter_duty: float = 0.7
+    hold_s: float = 10.0
+    on_hold: Callable[[Trajectory], None] | None = None
+    detections: list[FaultDetection] = field(default_factory=list)
+    safe_stop: dict | None = None
+    """``{t_start, t_end, reason, x_start}`` once a safe stop has started."""
+
+    def handle(self, found: list[FaultDetection], t: float, est: Estimate, controller: Controller) -> None:
+        """Reconfigure on the faults ``found`` at time ``t`` (s); start a safe stop if a
+        stuck-open thruster cannot be countered."""
+        if not found:
+            return
+        self.detections.extend(found)
+        health = self.detector.health
+        ticks.reconfigure(health, *self.components)
+        if self.safe_stop is not None:
+            return
+        duty = counter_duty(self.platform, health)
+        if duty > self.max_counter_duty:
+            names = [self.platform.thrusters[i].name for i in np.flatnonzero(health.stuck_open)]
+            reason = (f"safe stop at t = {t:.3f} s: stuck-open thruster(s) {names} need "
+                      + (f"{duty:.0%} duty of the healthy ones to counter" if np.isfinite(duty) else
+                         "more than the healthy thrusters can give to counter")
+                      + f" (over detector.max_counter_duty = {self.max_counter_duty:g}); holding the pose for "
+                      f"{self.hold_s:g} s")
+            hold = hold_trajectory(est.x, t, self.hold_s, self.platform.nu)
+            controller.reset(hold)
+            if self.on_hold is not None:
+                self.on_hold(hold)
+            self.safe_stop = {"t_start": t, "t_end": t + self.hold_s, "reason": reason,
+                              "x_start": [float(v) for v in est.x]}
+
+    def ends(self, t: float) -> bool:
+        """True when a safe stop's hold is over at time ``t`` (s)."""
+        return self.safe_stop is not None and t >= self.safe_stop["t_end"] - 1e-9
