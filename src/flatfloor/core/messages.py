@@ -107,7 +107,8 @@ class ThrusterHealth:
     @property
     def usable(self) -> np.ndarray:
         """(n,) bool: thrusters the tracker may command (neither stuck nor dead)."""
-        return (self.efficiency > 0.0) & ~self.stuck_open
+        usable: np.ndarray = (np.asarray(self.efficiency) > 0.0) & ~np.asarray(self.stuck_open, dtype=bool)
+        return usable
 
     @property
     def healthy(self) -> bool:

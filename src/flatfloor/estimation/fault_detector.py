@@ -139,7 +139,7 @@ class FaultDetector:
         self.config = cfg = make_config(FaultDetectorConfig, options, "detector")
         self.rate_hz = cfg.rate_hz
         p = self.platform = context.platform
-        self._n = n = p.n_thrusters
+        self._n = p.n_thrusters
         self._names = [t.name for t in p.thrusters]
         # Body wrench of each thruster at full thrust, on [F_x, F_y, M_z] (3, n).
         self._w = np.ascontiguousarray(p.wrench_matrix[:, 1:] * p.thrust)

@@ -127,18 +127,27 @@ def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, du
     }
 
 
-def fault_metrics(faults: tuple[ThrusterFault, ...], response: FaultResponse | None) -> dict:
+def fault_metrics(faults: tuple[ThrusterFault, ...], response: FaultResponse | None, series: dict,
+                  names: list[str]) -> dict:
     """What a run's metrics say of its faults: each detection with the true fault it
     matches (the latest fault of that thruster before it; ``t_fault`` None: a false
-    alarm), the false-alarm count, the faults never detected, and the safe stop."""
+    alarm) and, for a thruster that shows its fault only when fired (stuck closed,
+    weak), when it was first commanded open after the fault (``t_first_command``); the
+    false-alarm count, the faults never detected, and the safe stop."""
     found = response.detections if response is not None else []
+    t, valves = series["t"], series["valves"]
     detected = []
     for d in found:
         true = [f for f in faults if f.thruster == d.name and f.t <= d.t_detected + 1e-9]
         match = true[-1] if true else None
+        first = None
+        if match is not None and match.mode != "stuck_open":
+            fired = np.flatnonzero((t >= match.t - 1e-9) & valves[:, names.index(d.name)])
+            first = float(t[fired[0]]) if fired.size else None
         detected.append({"thruster": d.name, "mode": d.mode, "t_fault": match.t if match else None,
                          "t_detected": d.t_detected, "true_mode": match.mode if match else None,
-                         "delay_s": d.t_detected - match.t if match else None, "scale": d.scale})
+                         "delay_s": d.t_detected - match.t if match else None, "t_first_command": first,
+                         "scale": d.scale})
     hit = {(d["thruster"], d["t_fault"]) for d in detected}
     missed = [f.to_dict() for f in faults if (f.thruster, f.t) not in hit]
     return {"faults": [f.to_dict() for f in faults], "faults_detected": detected,
@@ -274,9 +283,6 @@ def run_experiment(
                             setup.floor.floor_area)
     response = None
     if detector is not None:
-        if shared:
-            raise ConfigError("run_experiment: a fault detector may reset the controller (safe stop), so it cannot "
-                              "share one across runs; leave controller= out")
         cfg = getattr(detector, "config", None)
         response = FaultResponse(detector, setup.platform, (allocator, modulator, observer),
                                  max_counter_duty=getattr(cfg, "max_counter_duty", 0.7),
@@ -287,7 +293,8 @@ def run_experiment(
     s = loop.series
     metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s)
     if detector is not None or config.get("faults"):
-        metrics.update(fault_metrics(parse_faults(config.get("faults"), setup.platform), response))
+        metrics.update(fault_metrics(parse_faults(config.get("faults"), setup.platform), response, s,
+                                     [t.name for t in setup.platform.thrusters]))
     metrics.update(plan_s=plan_s or 0.0, controller_setup_s=controller_s, plan_cost=plan.total_cost,
                    status=loop.status, status_reason=loop.reason, started_unix_ns=started_ns)
     if isinstance(getattr(controller, "stats", None), dict):  # e.g. MPC: solves, fallbacks, solve times

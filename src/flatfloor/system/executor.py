@@ -107,10 +107,10 @@ def run_closed_loop(
         allocator.reset()
     meas = ticks.sense(sensors, t0, x_true)
     est = observer.reset(meas)
-    detector = response.detector if response is not None else None
-    if detector is not None:
-        detector.reset(meas)
-        detect_every = max(1, int(round(1.0 / (detector.rate_hz * dt))))
+    detect_every = 1
+    if response is not None:
+        response.detector.reset(meas)
+        detect_every = max(1, int(round(1.0 / (response.detector.rate_hz * dt))))
     u = np.zeros(platform.nu)
     command = ValveCommand(np.zeros(platform.n_thrusters, dtype=bool), 0.0)
     log = SeriesLog(schedule, platform.n_thrusters, platform.nu)
@@ -133,9 +133,10 @@ def run_closed_loop(
                 est = estimate(observer, dt, ((steps, command),), meas if measures else None, est)
                 if response is not None:
                     due = measures and tick % detect_every == 0
-                    found = ticks.detect(detector, dt, ((steps, command),), t, meas if due else None, est)
+                    found = ticks.detect(response.detector, dt, ((steps, command),), t, meas if due else None, est)
                     if found:
                         response.handle(found, t, est, controller)
+                        controller = response.hold_controller or controller
                     if response.ends(t):
                         status, reason = "safe_stop", response.safe_stop["reason"] if response.safe_stop else None
                         break

@@ -6,13 +6,15 @@ rebuilds over the healthy thrusters and counters a stuck-open one's wrench, the
 modulator stops firing a failed thruster, the observer predicts with the true thrusts).
 A stuck-open thruster whose wrench the others cannot cancel with margin
 (:func:`flatfloor.control.allocation.counter_duty` above ``max_counter_duty``) starts a
-*safe stop*: the controller is reset onto holding the pose estimated at that moment,
-with zero velocity (the remaining thrusters and the wheel hold the platform), and the
-run ends ``safe_stop_hold_s`` later with status ``safe_stop``.
+*safe stop*: a copy of the controller is reset onto holding the pose estimated at that
+moment, with zero velocity, and takes over (the remaining thrusters and the wheel hold
+the platform; the original, which sweeps may share between runs, is left as it was);
+the run ends ``safe_stop_hold_s`` later with status ``safe_stop``.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -64,10 +66,12 @@ class FaultResponse:
     detections: list[FaultDetection] = field(default_factory=list)
     safe_stop: dict | None = None
     """``{t_start, t_end, reason, x_start}`` once a safe stop has started."""
+    hold_controller: Controller | None = None
+    """The controller holding the platform during a safe stop (the loop's from then on)."""
 
     def handle(self, found: list[FaultDetection], t: float, est: Estimate, controller: Controller) -> None:
         """Reconfigure on the faults ``found`` at time ``t`` (s); start a safe stop if a
-        stuck-open thruster cannot be countered."""
+        stuck-open thruster cannot be countered (then :attr:`hold_controller` is set)."""
         if not found:
             return
         self.detections.extend(found)
@@ -84,7 +88,8 @@ class FaultResponse:
                       + f" (over detector.max_counter_duty = {self.max_counter_duty:g}); holding the pose for "
                       f"{self.hold_s:g} s")
             hold = hold_trajectory(est.x, t, self.hold_s, self.platform.nu)
-            controller.reset(hold)
+            self.hold_controller = copy.deepcopy(controller)
+            self.hold_controller.reset(hold)
             if self.on_hold is not None:
                 self.on_hold(hold)
             self.safe_stop = {"t_start": t, "t_end": t + self.hold_s, "reason": reason,

@@ -37,3 +37,8 @@ observer:
   estimate_disturbance: true
   use_velocity: true
   accel_noise: 0.002
+detector:
+  # thruster fault detection: a GLR bank on the momentum residual (estimation/fault_detector.py);
+  # on a detection the allocator, modulator and observer reconfigure; an uncounterable
+  # stuck-open thruster ends the run in a safe stop (system/fault_response.py)
+  name: residual

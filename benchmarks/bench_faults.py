@@ -1,0 +1,67 @@
+"""Thruster faults on the paper's 200 s circle (default preset with its fault detector,
+default map): detection delay, isolation (right thruster and mode), tracking after the
+reconfiguration, status; and false alarms on fault-free runs over seeds and floors.
+
+``python -m benchmarks faults`` (``--quick``: fewer cases). The cases are spread over
+thrusters, times and seeds; targets (issue 12): a stuck-closed thruster detected within
+5 s and e_xy <= 1 cm with status ok; a stuck-open one detected within 5 s and either
+e_xy <= 5 cm or a safe stop on the floor; no false alarm. For a stuck-closed or weak
+thruster the delay is also given from its first command after the fault: before that
+no detector can see it.
+"""
+
+from __future__ import annotations
+
+from flatfloor.experiments import resolve_config, run_experiment
+from flatfloor.experiments.run import build_setup, plan_waypoints
+
+FAULT_CASES = [
+    # (thruster, mode, t, seed, scale)
+    ("T2", "stuck_closed", 60.0, 0, None),
+    ("T5", "stuck_closed", 60.0, 1, None),
+    ("T7", "stuck_closed", 95.0, 2, None),
+    ("T1", "stuck_open", 60.0, 0, None),
+    ("T4", "stuck_open", 60.0, 3, None),
+    ("T6", "stuck_open", 120.0, 1, None),
+    ("T0", "weak", 60.0, 2, 0.5),
+    ("T3", "weak", 80.0, 3, 0.6),
+]
+FREE_CASES = [(seed, floor) for floor in ("default", "flat") for seed in (0, 1, 2, 3)]
+
+
+def _fault(thruster, mode, t, scale):
+    out = {"t": t, "thruster": thruster, "mode": mode}
+    if scale is not None:
+        out["scale"] = scale
+    return out
+
+
+def main(argv: list[str]) -> int:
+    quick = "--quick" in argv
+    base = resolve_config("circle")
+    plan = plan_waypoints(build_setup(base))[0]
+    cases = FAULT_CASES[::3] if quick else FAULT_CASES
+    print("fault cases (circle, default map, default preset + detector):")
+    print(f"  {'fault':<26} {'seed':>4} {'detected':<22} {'delay s':>7} {'from cmd s':>10} {'e_xy cm':>7} "
+          f"{'firings/s':>9}  status")
+    for thruster, mode, t, seed, scale in cases:
+        cfg = resolve_config("circle", overrides={"seed": seed, "faults": [_fault(thruster, mode, t, scale)]})
+        m = run_experiment(cfg, None, plan=plan, figures=False).metrics
+        hits = [d for d in m["faults_detected"] if d["t_fault"] is not None]
+        d = hits[0] if hits else None
+        found = f"{d['thruster']} {d['mode']}" + (f" {d['scale']:.2f}" if d and d["scale"] else "") if d else "-"
+        delay = f"{d['delay_s']:.2f}" if d else "-"
+        cmd = f"{d['t_detected'] - d['t_first_command']:.2f}" if d and d["t_first_command"] is not None else "-"
+        label = f"{thruster} {mode}" + (f" {scale:g}" if scale else "") + f" @ {t:g} s"
+        print(f"  {label:<26} {seed:>4} {found:<22} {delay:>7} {cmd:>10} {m['e_xy'] * 100:>7.2f} "
+              f"{m['firings_per_s']:>9.2f}  {m['status']} (false alarms {m['false_alarms']})", flush=True)
+    print("fault-free runs (false alarms):")
+    total = 0
+    for seed, floor in (FREE_CASES[:2] if quick else FREE_CASES):
+        cfg = resolve_config("circle", overrides={"seed": seed, "floor": floor})
+        m = run_experiment(cfg, None, plan=plan, figures=False).metrics
+        total += m["false_alarms"]
+        print(f"  seed {seed} {floor:>7} floor: e_xy {m['e_xy'] * 100:.3f} cm, false alarms {m['false_alarms']}, "
+              f"loop {m['wall_s']:.1f} s", flush=True)
+    print(f"false alarms in total: {total}")
+    return 0

@@ -1,0 +1,243 @@
+"""Thruster faults: config, the plant's faulty valves, detection and isolation, the
+tracker's reconfiguration, safe stop, metrics and events."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from flatfloor import ConfigError
+from flatfloor.cli import main
+from flatfloor.control.allocation import PairAllocator, counter_duty
+from flatfloor.control.wrench_sigma_delta import WrenchSigmaDeltaModulator
+from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import Estimate, ThrusterHealth, ValveCommand
+from flatfloor.estimation.fault_detector import FaultDetector
+from flatfloor.experiments import resolve_config, run_experiment
+from flatfloor.io.runfolder import read_run
+from flatfloor.model.floor import Floor
+from flatfloor.model.platform import Platform
+from flatfloor.sim.faults import FaultSchedule, parse_fault_flag, parse_faults
+from flatfloor.sim.plant import Plant
+from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.sim.streams import RandomStreams
+
+PLATFORM = Platform.default()
+NAMES = [t.name for t in PLATFORM.thrusters]
+SHORT = {
+    "scenario": "short-line",
+    "waypoints": [{"t": 0.0, "x": 0.5, "y": 1.5}, {"t": 8.0, "x": 0.7, "y": 1.6}, {"t": 16.0, "x": 0.9, "y": 1.5}],
+}
+
+
+# --------------------------------------------------------------------------- config
+
+
+@pytest.mark.parametrize("faults, message", [
+    ([{"t": 1.0, "thruster": "T9", "mode": "stuck_open"}],
+     r"faults\[0\]\.thruster: 'T9' is not a thruster of the platform; its thrusters are \['T0', 'T1'"),
+    ([{"t": 1.0, "thruster": "T2", "mode": "broken"}], r"faults\[0\]\.mode: must be one of \['stuck_closed'"),
+    ([{"t": 1.0, "thruster": "T2", "mode": "weak"}], r"faults\[0\]\.scale: a weak thruster needs its thrust factor"),
+    ([{"t": 1.0, "thruster": "T2", "mode": "weak", "scale": 1.5}], r"faults\[0\]\.scale"),
+    ([{"t": 1.0, "thruster": "T2", "mode": "stuck_closed", "scale": 0.5}], "only a 'weak' fault takes a scale"),
+    ([{"t": -1.0, "thruster": "T2", "mode": "stuck_closed"}], r"faults\[0\]\.t: must be a time >= 0"),
+    ([{"t": 1.0, "thruster": "T2", "mode": "stuck_closed", "when": 3}], r"unknown key\(s\) \['when'\]"),
+    ([{"thruster": "T2", "mode": "stuck_closed"}], r"faults\[0\]: missing \['t'\]"),
+    ("T2", "faults: must be a list"),
+])
+def test_bad_faults_are_refused_by_field(faults, message):
+    with pytest.raises(ConfigError, match=message):
+        resolve_config(dict(SHORT), overrides={"faults": faults})
+
+
+def test_faults_resolve_sorted_and_from_the_flag():
+    config = resolve_config(dict(SHORT), overrides={"faults": [parse_fault_flag("9:T1:weak:0.5"),
+                                                               parse_fault_flag("3:T2:stuck_open")]})
+    assert config["faults"] == [{"t": 3.0, "thruster": "T2", "mode": "stuck_open"},
+                                {"t": 9.0, "thruster": "T1", "mode": "weak", "scale": 0.5}]
+    with pytest.raises(ConfigError, match="expected TIME:THRUSTER:MODE"):
+        parse_fault_flag("T2:stuck_open")
+    with pytest.raises(ConfigError, match="must be numbers"):
+        parse_fault_flag("soon:T2:stuck_open")
+    with pytest.raises(ConfigError, match=r"detector.rate_hz = 30 Hz must divide sensors.rate_hz"):
+        resolve_config(dict(SHORT), overrides={"detector": {"name": "residual", "rate_hz": 30}})
+    with pytest.raises(ConfigError, match="closed_below < weak_below"):
+        resolve_config(dict(SHORT), overrides={"detector": {"name": "residual", "closed_below": 0.9}})
+
+
+# --------------------------------------------------------------------------- plant
+
+
+def _plant(faults, backend=Plant):
+    schedule = FaultSchedule(parse_faults(faults, PLATFORM), PLATFORM, 1e-3)
+    plant = backend(PLATFORM, Floor.flat(), faults=schedule)
+    plant.reset(np.array([1.0, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    return plant
+
+
+def test_the_plant_forces_and_scales_faulty_valves_from_their_tick():
+    closed = np.zeros(8, dtype=bool)
+    # T1 stuck open at 0.05 s: 0.35 s of 10 N, in the middle of one advance call.
+    plant = _plant([{"t": 0.05, "thruster": "T1", "mode": "stuck_open"}])
+    plant.advance(closed, 0.0, 400)
+    assert plant.stats.impulse == pytest.approx(10.0 * 0.35, rel=1e-9)
+    x = plant.state  # T1 at (0.35, 0) pushes -y: a torque of -3.5 N m on the stack
+    assert PLATFORM.inertia * x[5] + PLATFORM.wheel.inertia * x[6] == pytest.approx(-3.5 * 0.35, rel=1e-9)
+    # T0 stuck closed: commanded open, gives nothing; T3 weak at half thrust.
+    plant = _plant([{"t": 0.0, "thruster": "T0", "mode": "stuck_closed"},
+                    {"t": 0.0, "thruster": "T3", "mode": "weak", "scale": 0.5}])
+    cmd = np.zeros(8, dtype=bool)
+    cmd[[0, 3]] = True
+    plant.advance(cmd, 0.0, 200)
+    assert plant.stats.impulse == pytest.approx(0.5 * 10.0 * 0.2, rel=1e-9)
+    assert plant.stats.openings[0] == 0 and plant.stats.openings[3] == 1
+
+
+def test_both_plants_apply_the_same_faults():
+    mujoco_plant = pytest.importorskip("flatfloor.sim.mujoco_plant")
+    faults = [{"t": 0.03, "thruster": "T5", "mode": "stuck_open"}, {"t": 0.0, "thruster": "T2", "mode": "weak",
+                                                                     "scale": 0.3}]
+    a, b = _plant(faults), _plant(faults, mujoco_plant.MujocoPlant)
+    cmd = np.zeros(8, dtype=bool)
+    cmd[2] = True
+    for plant in (a, b):
+        plant.advance(cmd, 0.2, 150)
+        plant.advance(np.zeros(8, dtype=bool), 0.0, 250)
+    assert a.stats.impulse == pytest.approx(b.stats.impulse, rel=1e-12)
+    assert np.allclose(a.state, b.state, atol=1e-9)
+
+
+# --------------------------------------------------------------------------- detector
+
+
+def _open_loop_detection(faults, seed=0, duration=12.0):
+    """Drive the plant with a seeded pulse pattern (a random thruster, or a torque-free
+    pair, every 0.4 s), the detector fed the commands and the mocap samples."""
+    rng = np.random.default_rng(seed)
+    plant = _plant(faults)
+    sensors = Sensors(SensorConfig(), RandomStreams(seed))
+    context = BuildContext(PLATFORM, SensorConfig())
+    detector = FaultDetector(context)
+    x = plant.state
+    detector.reset(sensors.measure(0.0, x))
+    found = []
+    cmd = np.zeros(8, dtype=bool)
+    for k in range(1, int(duration / 0.01) + 1):
+        t = k * 0.01
+        if k % 40 == 1:
+            cmd = np.zeros(8, dtype=bool)
+            cmd[rng.choice(8, size=int(rng.integers(1, 3)), replace=False)] = True
+        elif k % 40 == 11:
+            cmd = np.zeros(8, dtype=bool)
+        command = ValveCommand(cmd.copy(), 0.0)
+        x = plant.advance(command.valves, 0.0, 10)
+        detector.predict(0.01, command)
+        meas = sensors.measure(t, x)
+        if k % 2 == 0:
+            found += detector.update(t, meas, None)
+    return found, detector
+
+
+@pytest.mark.parametrize("fault, mode", [
+    ({"t": 3.0, "thruster": "T2", "mode": "stuck_closed"}, "stuck_closed"),
+    ({"t": 3.0, "thruster": "T5", "mode": "stuck_open"}, "stuck_open"),
+    ({"t": 3.0, "thruster": "T6", "mode": "weak", "scale": 0.5}, "weak"),
+])
+def test_the_detector_isolates_the_thruster_and_the_mode(fault, mode):
+    found, detector = _open_loop_detection([fault], seed=4)
+    assert [(d.name, d.mode) for d in found] == [(fault["thruster"], mode)]
+    assert fault["t"] <= found[0].t_detected <= fault["t"] + 5.0
+    i = NAMES.index(fault["thruster"])
+    health = detector.health
+    if mode == "weak":
+        assert found[0].scale == pytest.approx(0.5, abs=0.12)
+        assert health.efficiency[i] == pytest.approx(found[0].scale)
+    assert health.stuck_open[i] == (mode == "stuck_open")
+    assert health.usable[i] == (mode == "weak")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_no_false_alarm_on_fault_free_pulses(seed):
+    found, _ = _open_loop_detection([], seed=seed, duration=20.0)
+    assert found == []
+
+
+# --------------------------------------------------------------------------- reconfiguration
+
+
+def test_reconfigured_allocator_and_modulator_never_use_a_failed_thruster():
+    context = BuildContext(PLATFORM, SensorConfig())
+    health = ThrusterHealth(np.array([1, 1, 0, 1, 1, 1, 1, 1.0]), np.eye(8, dtype=bool)[5])
+    allocator = PairAllocator(context)
+    allocator.set_health(health)
+    est = Estimate(0.0, np.zeros(7), np.eye(7), np.zeros(3))
+    rng = np.random.default_rng(0)
+    modulator = WrenchSigmaDeltaModulator(context, rate_hz=50)
+    modulator.set_health(health)
+    w = PLATFORM.wrench_matrix[:, 1:]
+    for _ in range(50):
+        u = np.concatenate([[0.0], rng.uniform(0, 4, 8)])
+        out = allocator.allocate(u, est)
+        assert out[1 + 2] == 0.0 and out[1 + 5] == PLATFORM.thrust[5]
+        # What the usable thrusters give, plus the stuck one, is the wrench asked for (when reachable).
+        wanted = w @ u[1:]
+        got = w @ out[1:]
+        if np.all(out[1:] < PLATFORM.thrust - 1e-9):
+            assert np.allclose(got[:2], wanted[:2], atol=1e-3)
+        valves = modulator.modulate(0.0, out).valves
+        assert not valves[2] and valves[5]
+
+
+def test_counter_duty_says_which_stuck_open_thruster_can_be_countered():
+    nominal = np.ones(8)
+    t2_open = np.eye(8, dtype=bool)[2]
+    # T3 faces T2 on the same mount; with it and the others the wrench cancels at half duty.
+    assert counter_duty(PLATFORM, ThrusterHealth(nominal, t2_open)) == pytest.approx(0.5, abs=1e-6)
+    # With T3 dead too, T6 and the pair T1 + T5 must stay fully open.
+    no_t3 = nominal.copy()
+    no_t3[3] = 0.0
+    assert counter_duty(PLATFORM, ThrusterHealth(no_t3, t2_open)) == pytest.approx(1.0, abs=1e-6)
+    assert counter_duty(PLATFORM, ThrusterHealth(nominal, np.zeros(8, dtype=bool))) == 0.0
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+def test_a_stuck_open_thruster_is_detected_and_countered_in_closed_loop(tmp_path):
+    config = resolve_config(dict(SHORT), overrides={"faults": [{"t": 6.0, "thruster": "T5", "mode": "stuck_open"}],
+                                                    "floor": "flat", "bag": {"enabled": False}})
+    result = run_experiment(config, tmp_path / "run", figures=False)
+    m = result.metrics
+    assert m["status"] == "ok" and m["false_alarms"] == 0 and m["faults_missed"] == []
+    (d,) = m["faults_detected"]
+    assert (d["thruster"], d["mode"], d["t_fault"]) == ("T5", "stuck_open", 6.0) and d["delay_s"] < 5.0
+    assert m["e_xy"] < 0.05
+    saved = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert saved["faults_detected"] == m["faults_detected"]
+    events = [json.loads(line) for line in (tmp_path / "run" / "events.jsonl").read_text().splitlines()]
+    assert [e["kind"] for e in events] == ["fault", "fault_detected"]
+    assert events[1]["thruster"] == "T5" and events[1]["t"] == d["t_detected"]
+
+
+def test_an_uncounterable_stuck_open_thruster_ends_in_a_safe_stop(tmp_path, capsys):
+    # A duty limit below the 50 % the ESA layout needs makes T5 uncounterable.
+    (tmp_path / "short.yaml").write_text(yaml.safe_dump(SHORT))
+    code = main(["run", str(tmp_path / "short.yaml"), "--out", str(tmp_path / "run"), "--fault", "6:T5:stuck_open",
+                 "--set", "detector.max_counter_duty=0.3", "--set", "detector.safe_stop_hold_s=5", "--no-figures",
+                 "--no-bag", "--floor", "flat"])
+    assert code == 5
+    err = capsys.readouterr().err
+    assert "run safe_stop: safe stop at t = " in err and "stuck-open thruster(s) ['T5']" in err
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    stop = m["safe_stop"]
+    assert m["status"] == "safe_stop" and stop["t_end"] - stop["t_start"] == pytest.approx(5.0)
+    run = read_run(tmp_path / "run")
+    s = run.series
+    held = s["t"] >= stop["t_start"]
+    drift = np.hypot(s["x_true"][held, 0] - stop["x_start"][0], s["x_true"][held, 1] - stop["x_start"][1])
+    assert drift.max() < 0.05  # held within 5 cm
+    assert np.abs(s["x_true"][held, 5]).max() < 0.1  # no spin (rad/s)
+    assert s["t"][-1] == pytest.approx(stop["t_end"], abs=0.02)
