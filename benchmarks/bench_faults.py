@@ -16,20 +16,22 @@ from flatfloor.experiments import resolve_config, run_experiment
 from flatfloor.experiments.run import build_setup, plan_waypoints
 
 FAULT_CASES = [
-    # (thruster, mode, t, seed, scale)
-    ("T2", "stuck_closed", 60.0, 0, None),
-    ("T5", "stuck_closed", 60.0, 1, None),
-    ("T7", "stuck_closed", 95.0, 2, None),
-    ("T1", "stuck_open", 60.0, 0, None),
-    ("T4", "stuck_open", 60.0, 3, None),
-    ("T6", "stuck_open", 120.0, 1, None),
-    ("T0", "weak", 60.0, 2, 0.5),
-    ("T3", "weak", 80.0, 3, 0.6),
+    # (faults [(thruster, mode, t, scale)], seed)
+    ([("T2", "stuck_closed", 60.0, None)], 0),
+    ([("T5", "stuck_closed", 60.0, None)], 1),
+    ([("T7", "stuck_closed", 95.0, None)], 2),
+    ([("T1", "stuck_open", 60.0, None)], 0),
+    ([("T4", "stuck_open", 60.0, None)], 3),
+    ([("T6", "stuck_open", 120.0, None)], 1),
+    ([("T0", "weak", 60.0, 0.5)], 2),
+    ([("T3", "weak", 80.0, 0.6)], 3),
+    # T2 stuck open with its counter-facing partner T3 already dead: uncounterable with margin.
+    ([("T3", "stuck_closed", 60.0, None), ("T2", "stuck_open", 61.0, None)], 4),
 ]
 FREE_CASES = [(seed, floor) for floor in ("default", "flat") for seed in (0, 1, 2, 3)]
 
 
-def _fault(thruster, mode, t, scale):
+def _fault(thruster, mode, t, scale=None):
     out = {"t": t, "thruster": thruster, "mode": mode}
     if scale is not None:
         out["scale"] = scale
@@ -44,17 +46,23 @@ def main(argv: list[str]) -> int:
     print("fault cases (circle, default map, default preset + detector):")
     print(f"  {'fault':<26} {'seed':>4} {'detected':<22} {'delay s':>7} {'from cmd s':>10} {'e_xy cm':>7} "
           f"{'firings/s':>9}  status")
-    for thruster, mode, t, seed, scale in cases:
-        cfg = resolve_config("circle", overrides={"seed": seed, "faults": [_fault(thruster, mode, t, scale)]})
+    for faults, seed in cases:
+        cfg = resolve_config("circle", overrides={"seed": seed, "faults": [_fault(*f) for f in faults]})
         m = run_experiment(cfg, None, plan=plan, figures=False).metrics
-        hits = [d for d in m["faults_detected"] if d["t_fault"] is not None]
-        d = hits[0] if hits else None
-        found = f"{d['thruster']} {d['mode']}" + (f" {d['scale']:.2f}" if d and d["scale"] else "") if d else "-"
-        delay = f"{d['delay_s']:.2f}" if d else "-"
-        cmd = f"{d['t_detected'] - d['t_first_command']:.2f}" if d and d["t_first_command"] is not None else "-"
-        label = f"{thruster} {mode}" + (f" {scale:g}" if scale else "") + f" @ {t:g} s"
-        print(f"  {label:<26} {seed:>4} {found:<22} {delay:>7} {cmd:>10} {m['e_xy'] * 100:>7.2f} "
-              f"{m['firings_per_s']:>9.2f}  {m['status']} (false alarms {m['false_alarms']})", flush=True)
+        hits = {(d["thruster"], d["t_fault"]): d for d in m["faults_detected"] if d["t_fault"] is not None}
+        for j, (thruster, mode, t, scale) in enumerate(faults):
+            d = hits.get((thruster, t))
+            found = f"{d['thruster']} {d['mode']}" + (f" {d['scale']:.2f}" if d and d["scale"] else "") if d else "-"
+            delay = f"{d['delay_s']:.2f}" if d else "-"
+            cmd = f"{d['t_detected'] - d['t_first_command']:.2f}" if d and d["t_first_command"] is not None else "-"
+            label = f"{thruster} {mode}" + (f" {scale:g}" if scale else "") + f" @ {t:g} s"
+            tail = (f"{m['e_xy'] * 100:>7.2f} {m['firings_per_s']:>9.2f}  {m['status']} (false alarms "
+                    f"{m['false_alarms']})" if j == len(faults) - 1 else "")
+            print(f"  {label:<26} {seed:>4} {found:<22} {delay:>7} {cmd:>10} {tail}", flush=True)
+        if m.get("safe_stop"):
+            stop = m["safe_stop"]
+            print(f"    safe stop from t = {stop['t_start']:.2f} s to {stop['t_end']:.2f} s: drift {stop['drift_m'] * 100:.1f} "
+                  f"cm from the pose held, turn rate <= {stop['max_rate_deg_s']:.1f} deg/s", flush=True)
     print("fault-free runs (false alarms):")
     total = 0
     for seed, floor in (FREE_CASES[:2] if quick else FREE_CASES):

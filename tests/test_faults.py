@@ -188,7 +188,7 @@ def test_reconfigured_allocator_and_modulator_never_use_a_failed_thruster():
         if np.all(out[1:] < PLATFORM.thrust - 1e-9):
             assert np.allclose(got[:2], wanted[:2], atol=1e-3)
         valves = modulator.modulate(0.0, out).valves
-        assert not valves[2] and valves[5]
+        assert not valves[2] and not valves[5]  # dead, and stuck open (commanded closed: it may yet close)
 
 
 def test_counter_duty_says_which_stuck_open_thruster_can_be_countered():

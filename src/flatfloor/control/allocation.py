@@ -171,10 +171,16 @@ class _WrenchAllocator:
                         np.zeros(3 + len(usable)), scale, stuck_wrench)
 
     def _reconfigured(self, body: np.ndarray) -> np.ndarray:
+        """Thrusts over the usable thrusters, each within its bounds (clipped, not
+        scaled down whole: a stuck-open wrench must be countered first, even when the
+        rest of the wrench asked for cannot be had)."""
         assert self._faulty is not None
         usable, stuck, f_max, stacked, rhs, scale, stuck_wrench = self._faulty
         f = np.zeros(self.platform.n_thrusters)
-        f[usable] = _bounded_thrusts(stacked, rhs, scale, body - stuck_wrench) * f_max
+        if len(usable):
+            rhs[:3] = scale * (body - stuck_wrench)
+            g = scipy.optimize.lsq_linear(stacked, rhs, bounds=(0.0, 1.0), method="bvls").x
+            f[usable] = np.clip(g, 0.0, 1.0) * f_max
         f[stuck] = self._f_max[stuck]
         return f
 

@@ -110,10 +110,9 @@ class SigmaDeltaModulator:
         self.reset()
 
     def set_health(self, health: ThrusterHealth) -> None:
-        """Never open a stuck or dead thruster (its demand is dropped); command a
-        stuck-open one open. A weak thruster keeps its nominal pulse size here."""
+        """Never open a stuck or dead thruster (its demand is dropped; a stuck-open one
+        is commanded closed). A weak thruster keeps its nominal pulse size here."""
         self._unusable = ~np.asarray(health.usable, dtype=bool)
-        self._stuck_open = np.asarray(health.stuck_open, dtype=bool)
 
     def reset(self) -> None:
         n = self.platform.n_thrusters
@@ -156,4 +155,4 @@ class SigmaDeltaModulator:
         self._on = new_on
         tau_max = self.platform.wheel.max_torque
         tau = min(max(float(u[0]), -tau_max), tau_max)
-        return ValveCommand(new_on | self._stuck_open, tau)
+        return ValveCommand(new_on, tau)

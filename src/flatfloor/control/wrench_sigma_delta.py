@@ -89,10 +89,14 @@ class WrenchSigmaDeltaModulator:
         self.reset()
 
     def set_health(self, health: ThrusterHealth) -> None:
-        """Fire only the usable thrusters, at their believed thrust; hold stuck-open ones open."""
+        """Fire only the usable thrusters, at their believed thrust (stuck-open ones are
+        commanded closed). With a stuck-open thruster the wheel stops absorbing the pulses'
+        torque: the counter-torque is steady, and the wheel would saturate."""
         usable = np.asarray(health.usable, dtype=np.bool_)
         self._usable = usable
-        self._stuck_open = np.asarray(health.stuck_open, dtype=np.bool_)
+        # A stuck-open thruster's torque is steady: countered by thrusters, not by a wheel
+        # that would spin up to its speed limit absorbing it.
+        self._wheel_absorbs = self.config.wheel_absorbs_torque and not bool(np.any(health.stuck_open))
         self._f_max = np.where(usable, self.platform.thrust * health.efficiency, 0.0)
         # Impulse of one period with valve i open, (3, n).
         self._tick_impulse = self._w_thr * (self._f_max * self._period)
@@ -116,9 +120,8 @@ class WrenchSigmaDeltaModulator:
             self._owed, self._on, self._held, new_on, np.asarray(u, dtype=np.float64),
             self._f_max, self._w_thr, self._tick_impulse, self._tick_norm2, self._metric, self._bound,
             self._period, self._min_on, self._min_off, self.config.threshold,
-            self.config.wheel_absorbs_torque, tau_max, self._usable,
+            self._wheel_absorbs, tau_max, self._usable,
         )
-        new_on |= self._stuck_open
         self._on = new_on
         return ValveCommand(new_on.copy(), tau)
 

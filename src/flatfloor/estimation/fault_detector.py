@@ -74,6 +74,10 @@ class FaultDetectorConfig:
     threshold : float
         Log-likelihood ratio (twice the log, chi-square with one degree of freedom)
         the best hypothesis must pass: 36 is a 6-sigma fault.
+    isolation : float
+        How much the best hypothesis's ratio must exceed every other's before it is
+        declared: two thrusters whose signatures share the torque are told apart by the
+        (noisier) force, which takes a little longer.
     open_above : float
         A leak share above which a thruster is stuck open.
     weak_below : float
@@ -100,6 +104,7 @@ class FaultDetectorConfig:
     window_s: float = 4.0
     onset_spacing_s: float = 1.0
     threshold: float = 36.0
+    isolation: float = 25.0
     open_above: float = 0.5
     weak_below: float = 0.7
     closed_below: float = 0.3
@@ -111,7 +116,7 @@ class FaultDetectorConfig:
         for name in ("rate_hz", "window_s", "onset_spacing_s", "threshold", "max_counter_duty", "safe_stop_hold_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"detector.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("force_walk", "torque_walk", "force_sigma", "torque_sigma", "momentum_noise",
+        for name in ("isolation", "force_walk", "torque_walk", "force_sigma", "torque_sigma", "momentum_noise",
                      "angular_momentum_noise", "confirm_s"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"detector.{name} must be zero or positive, got {getattr(self, name)!r}")
@@ -284,7 +289,10 @@ class FaultDetector:
         best, th = llr[k, cols], theta[k, cols]
         eff = self._efficiency[cols % n] * (1.0 - th)
         plausible = np.concatenate([(eff[:n] < cfg.weak_below) & (th[:n] <= 1.5), th[n:] > cfg.open_above])
-        flagged = (best > cfg.threshold) & plausible
+        top = int(np.argmax(best))
+        second = np.full(2 * n, best[top])  # every other hypothesis's best rival ...
+        second[top] = np.max(np.delete(best, top))  # ... and the top one's
+        flagged = (best > cfg.threshold) & plausible & (best - second > cfg.isolation)
         self._since = np.where(flagged, np.where(np.isnan(self._since), t, self._since), np.nan)
         ready = flagged & (t - np.nan_to_num(self._since, nan=np.inf) >= cfg.confirm_s - 1e-9)
         if not np.any(ready):

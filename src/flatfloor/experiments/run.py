@@ -150,9 +150,16 @@ def fault_metrics(faults: tuple[ThrusterFault, ...], response: FaultResponse | N
                          "scale": d.scale})
     hit = {(d["thruster"], d["t_fault"]) for d in detected}
     missed = [f.to_dict() for f in faults if (f.thruster, f.t) not in hit]
+    stop = dict(response.safe_stop) if response is not None and response.safe_stop is not None else None
+    if stop is not None:  # how well the hold held: drift from the pose held, largest turn rate
+        held = t >= stop["t_start"] - 1e-9
+        x = series["x_true"][held]
+        stop["drift_m"] = float(np.max(np.hypot(x[:, 0] - stop["x_start"][0], x[:, 1] - stop["x_start"][1]),
+                                       initial=0.0))
+        stop["max_rate_deg_s"] = float(np.degrees(np.max(np.abs(x[:, 5]), initial=0.0)))
     return {"faults": [f.to_dict() for f in faults], "faults_detected": detected,
             "false_alarms": sum(d["t_fault"] is None for d in detected), "faults_missed": missed,
-            "safe_stop": response.safe_stop if response is not None else None}
+            "safe_stop": stop}
 
 
 def fault_events(metrics: dict) -> list[dict]:
@@ -286,7 +293,8 @@ def run_experiment(
         cfg = getattr(detector, "config", None)
         response = FaultResponse(detector, setup.platform, (allocator, modulator, observer),
                                  max_counter_duty=getattr(cfg, "max_counter_duty", 0.7),
-                                 hold_s=getattr(cfg, "safe_stop_hold_s", 10.0), on_hold=guard.retarget)
+                                 hold_s=getattr(cfg, "safe_stop_hold_s", 10.0),
+                                 on_hold=lambda hold: guard.retarget(hold, position=False))
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory, schedule,
                            allocator=allocator, progress=progress,
                            stop=lambda log, row: guard.check(float(log.t[row]), log.x_true[row]), response=response)

@@ -123,11 +123,14 @@ class DivergenceGuard:
         self._max_heading = math.radians(config.max_heading_error_deg)
         self._first = 0
         self._ref = np.empty((0, 7))
+        self._check_position = True
 
-    def retarget(self, trajectory) -> None:
-        """Check the samples from now on against ``trajectory`` (e.g. a safe stop's hold),
-        which starts at the current sample time."""
+    def retarget(self, trajectory, *, position: bool = True) -> None:
+        """Check the samples from now on against ``trajectory``, which starts at the
+        current sample time; ``position=False`` drops the position-error check (a safe
+        stop's hold is best effort: the heading and floor checks still apply)."""
         self._trajectory = trajectory
+        self._check_position = position
         self._first = 0
         self._ref = np.empty((0, 7))
 
@@ -144,13 +147,15 @@ class DivergenceGuard:
         the guards, else the reason (which guard, time, values, the key to change)."""
         ref = self._reference(int(round((t - self._trajectory.t0) / self._dt)))
         e_xy = math.hypot(x[0] - ref[0], x[1] - ref[1])
-        if not e_xy <= self.config.max_position_error_m:  # NaN fails too
+        if self._check_position and not e_xy <= self.config.max_position_error_m:  # NaN fails too
             return (f"position error {e_xy:.3g} m at t = {t:.3f} s exceeds guards.max_position_error_m = "
                     f"{self.config.max_position_error_m:g} m")
         e_th = abs(x[2] - ref[2])
         if not e_th <= self._max_heading:
             return (f"heading error {math.degrees(e_th):.1f} deg (unwrapped) at t = {t:.3f} s exceeds "
                     f"guards.max_heading_error_deg = {self.config.max_heading_error_deg:g} deg")
+        if not np.all(np.isfinite(x[:3])):
+            return f"the state became non-finite at t = {t:.3f} s"
         if self._area is not None:
             xa, xb, ya, yb = self._area
             if not (xa <= x[0] <= xb and ya <= x[1] <= yb):
