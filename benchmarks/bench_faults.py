@@ -2,7 +2,8 @@
 default map): detection delay, isolation (right thruster and mode), tracking after the
 reconfiguration, status; and false alarms on fault-free runs over seeds and floors.
 
-``python -m benchmarks faults`` (``--quick``: fewer cases). The cases are spread over
+``python -m benchmarks faults`` (``--quick``: fewer cases; ``--faults-only`` /
+``--free-only``: one part; ``--cases=A:B``: fault cases A to B-1). The cases are spread over
 thrusters, times and seeds; targets (issue 12): a stuck-closed thruster detected within
 5 s and e_xy <= 1 cm with status ok; a stuck-open one detected within 5 s and either
 e_xy <= 5 cm or a safe stop on the floor; no false alarm. For a stuck-closed or weak
@@ -43,6 +44,12 @@ def main(argv: list[str]) -> int:
     base = resolve_config("circle")
     plan = plan_waypoints(build_setup(base))[0]
     cases = FAULT_CASES[::3] if quick else FAULT_CASES
+    for arg in argv:
+        if arg.startswith("--cases="):
+            lo, _, hi = arg[len("--cases="):].partition(":")
+            cases = FAULT_CASES[int(lo or 0):int(hi) if hi else None]
+    if "--free-only" in argv:
+        cases = []
     print("fault cases (circle, default map, default preset + detector):")
     print(f"  {'fault':<26} {'seed':>4} {'detected':<22} {'delay s':>7} {'from cmd s':>10} {'e_xy cm':>7} "
           f"{'firings/s':>9}  status")
@@ -63,6 +70,8 @@ def main(argv: list[str]) -> int:
             stop = m["safe_stop"]
             print(f"    safe stop from t = {stop['t_start']:.2f} s to {stop['t_end']:.2f} s: drift {stop['drift_m'] * 100:.1f} "
                   f"cm from the pose held, turn rate <= {stop['max_rate_deg_s']:.1f} deg/s", flush=True)
+    if "--faults-only" in argv:
+        return 0
     print("fault-free runs (false alarms):")
     total = 0
     for seed, floor in (FREE_CASES[:2] if quick else FREE_CASES):

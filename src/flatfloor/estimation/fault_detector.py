@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
@@ -130,6 +131,85 @@ class FaultDetectorConfig:
             raise ConfigError(f"detector.open_above must be in (0, 1), got {self.open_above}")
 
 
+@numba.njit(cache=True)
+def _accumulate(nominal, m, w, theta, valves, stuck, eff, usable, dt):  # pragma: no cover - compiled
+    """In place: add an interval of ``dt`` s to the predicted momentum change ``nominal``
+    (3,) and to its sensitivity ``m`` (3, 2n) to each hypothesis (module notes)."""
+    n = w.shape[1]
+    c, s = math.cos(theta), math.sin(theta)
+    for i in range(n):
+        wx = c * w[0, i] - s * w[1, i]
+        wy = s * w[0, i] + c * w[1, i]
+        wz = w[2, i]
+        on = valves[i] or stuck[i]
+        on_time = dt if on else 0.0
+        e = 1.0 if stuck[i] else eff[i]
+        nominal[0] += wx * e * on_time
+        nominal[1] += wy * e * on_time
+        nominal[2] += wz * e * on_time
+        if usable[i]:
+            m[0, i] -= wx * e * on_time
+            m[1, i] -= wy * e * on_time
+            m[2, i] -= wz * e * on_time
+            m[0, n + i] += wx * (dt - on_time)
+            m[1, n + i] += wy * (dt - on_time)
+            m[2, n + i] += wz * (dt - on_time)
+
+
+@numba.njit(cache=True)
+def _update_kernel(x, p, sens, a, c, nominal, m, period, q_rate, r, z):  # pragma: no cover - compiled
+    """In place: the no-fault filter's prediction over ``period`` (s) and its update with
+    the measured momentum ``z`` (3,); each hypothesis's signature ``sens`` (onsets, 6, h)
+    propagated alongside, and its sums ``a``, ``c`` (onsets, h) of ``G' S^-1 nu`` and
+    ``G' S^-1 G``."""
+    # Prediction: p += nominal + b T; b a random walk.
+    for i in range(3):
+        x[i] += period * x[3 + i] + nominal[i]
+    f = np.eye(6)
+    for i in range(3):
+        f[i, 3 + i] = period
+    p[:, :] = f @ p @ f.T
+    for i in range(6):
+        p[i, i] += q_rate[i] * period
+    n_on, _, n_h = sens.shape
+    for o in range(n_on):
+        for h in range(n_h):
+            for i in range(3):
+                sens[o, i, h] += period * sens[o, 3 + i, h] + m[i, h]
+    nu = z - x[:3]
+    s = p[:3, :3] + r
+    s_inv = np.linalg.inv(s)
+    gain = np.ascontiguousarray(p[:, :3]) @ s_inv
+    x += gain @ nu
+    p -= gain @ np.ascontiguousarray(p[:3, :])
+    p[:, :] = 0.5 * (p + p.T)
+    w_nu = s_inv @ nu
+    for o in range(n_on):
+        g = sens[o, :3, :].copy()  # (3, h): the innovation's response to each hypothesis
+        wg = s_inv @ g
+        for h in range(n_h):
+            a[o, h] += g[0, h] * w_nu[0] + g[1, h] * w_nu[1] + g[2, h] * w_nu[2]
+            c[o, h] += g[0, h] * wg[0, h] + g[1, h] * wg[1, h] + g[2, h] * wg[2, h]
+        sens[o] -= gain @ g
+
+
+@numba.njit(cache=True)
+def _best_onsets(a, c, llr, theta):  # pragma: no cover - compiled
+    """Per hypothesis, the onset with the largest likelihood ratio ``a^2 / c`` among those
+    whose least-squares ``theta = a / c`` is positive: writes it and its ``theta``."""
+    n_on, n_h = a.shape
+    for h in range(n_h):
+        llr[h] = 0.0
+        theta[h] = 0.0
+        for o in range(n_on):
+            if c[o, h] > 1e-12:
+                th = a[o, h] / c[o, h]
+                value = a[o, h] * th if th > 0.0 else 0.0
+                if o == 0 or value > llr[h]:
+                    llr[h] = value
+                    theta[h] = th
+
+
 class FaultDetector:
     """Thruster fault detector (module notes); build with ``FaultDetector(context, **options)``.
 
@@ -160,7 +240,8 @@ class FaultDetector:
     def reset_health(self) -> None:
         """Believe every thruster healthy again."""
         self._efficiency = np.ones(self._n)
-        self._stuck_open = np.zeros(self._n, dtype=bool)
+        self._stuck_open = np.zeros(self._n, dtype=np.bool_)
+        self._usable = np.ones(self._n, dtype=np.bool_)
         self._detections: list[FaultDetection] = []
 
     @property
@@ -172,13 +253,6 @@ class FaultDetector:
     def detections(self) -> list[FaultDetection]:
         """Every fault declared since :meth:`reset`."""
         return list(self._detections)
-
-    def statistics(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per hypothesis (2n,), the best over the onsets: the likelihood ratio and its ``theta``."""
-        llr, theta = self._llr()
-        k = np.argmax(llr, axis=0)
-        cols = np.arange(llr.shape[1])
-        return llr[k, cols], theta[k, cols]
 
     def _momentum(self, y: np.ndarray) -> np.ndarray:
         p = self.platform
@@ -217,20 +291,8 @@ class FaultDetector:
     def predict(self, dt: float, command: ValveCommand) -> None:
         """Accumulate an interval of ``dt`` s with ``command`` held."""
         theta = self._theta + self._rate * (self._dt + 0.5 * dt)
-        c, s = math.cos(theta), math.sin(theta)
-        w = self._w
-        world = np.empty_like(w)
-        world[0] = c * w[0] - s * w[1]
-        world[1] = s * w[0] + c * w[1]
-        world[2] = w[2]
-        usable = ~self._stuck_open & (self._efficiency > 0.0)
-        on = np.asarray(command.valves, dtype=bool) | self._stuck_open
-        on_time = on * dt
-        eff = np.where(self._stuck_open, 1.0, self._efficiency)
-        self._nominal += world @ (eff * on_time)
-        n = self._n
-        self._m[:, :n] -= world * (eff * on_time * usable)
-        self._m[:, n:] += world * ((dt - on_time) * usable)
+        _accumulate(self._nominal, self._m, self._w, theta, np.asarray(command.valves, dtype=np.bool_),
+                    self._stuck_open, self._efficiency, self._usable, float(dt))
         self._dt += dt
 
     def update(self, t: float, measurement: Measurement, estimate: Estimate | None = None) -> list[FaultDetection]:
@@ -239,26 +301,8 @@ class FaultDetector:
         T = self._dt
         if T <= 0.0:
             return []
-        x, p = self._x, self._p
-        f = np.eye(6)
-        f[:3, 3:] = np.eye(3) * T
-        x[:] = f @ x
-        x[:3] += self._nominal
-        p[:, :] = f @ p @ f.T
-        p[np.diag_indices(6)] += self._q_rate * T
-        sens = np.einsum("ij,ojh->oih", f, self._sens)
-        sens[:, :3, :] += self._m
-        nu = self._momentum(measurement.y) - x[:3]
-        s_inv = np.linalg.inv(p[:3, :3] + self._r)
-        gain = p[:, :3] @ s_inv
-        x += gain @ nu
-        p -= gain @ p[:3, :]
-        p[:, :] = 0.5 * (p + p.T)
-        g = sens[:, :3, :]  # (onsets, 3, h): the innovation's response to each hypothesis
-        wg = np.einsum("ij,ojh->oih", s_inv, g)
-        self._a += np.einsum("oih,i->oh", wg, nu)
-        self._c += np.einsum("oih,oih->oh", g, wg)
-        self._sens = sens - np.einsum("ij,ojh->oih", gain, g)
+        _update_kernel(self._x, self._p, self._sens, self._a, self._c, self._nominal, self._m, T, self._q_rate,
+                       self._r, self._momentum(measurement.y))
         source = estimate.x if estimate is not None else measurement.y
         self._theta, self._rate = float(source[X.theta]), float(source[X.thetadot])
         self._clear_interval()
@@ -274,34 +318,38 @@ class FaultDetector:
         return found
 
     # ------------------------------------------------------------------ decisions
-    def _llr(self) -> tuple[np.ndarray, np.ndarray]:
-        """Likelihood ratio and least-squares ``theta`` per onset and hypothesis (theta >= 0 only)."""
-        c = np.maximum(self._c, 1e-12)
-        theta = self._a / c
-        llr = np.where((theta > 0) & (self._c > 1e-12), self._a ** 2 / c, 0.0)
+    def statistics(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per hypothesis (2n,), the best over the onsets: the likelihood ratio and its ``theta``."""
+        llr, theta = np.empty(2 * self._n), np.empty(2 * self._n)
+        _best_onsets(self._a, self._c, llr, theta)
         return llr, theta
 
     def _decide(self, t: float) -> list[FaultDetection]:
         cfg, n = self.config, self._n
-        llr, theta = self._llr()
-        k = np.argmax(llr, axis=0)
-        cols = np.arange(2 * n)
-        best, th = llr[k, cols], theta[k, cols]
-        eff = self._efficiency[cols % n] * (1.0 - th)
+        best, th = self.statistics()
+        if best.max() <= cfg.threshold:  # the common case: nothing to look at
+            self._since[:] = np.nan
+            return []
+        eff = np.concatenate([self._efficiency, self._efficiency]) * (1.0 - th)
         plausible = np.concatenate([(eff[:n] < cfg.weak_below) & (th[:n] <= 1.5), th[n:] > cfg.open_above])
         top = int(np.argmax(best))
         second = np.full(2 * n, best[top])  # every other hypothesis's best rival ...
         second[top] = np.max(np.delete(best, top))  # ... and the top one's
         flagged = (best > cfg.threshold) & plausible & (best - second > cfg.isolation)
-        self._since = np.where(flagged, np.where(np.isnan(self._since), t, self._since), np.nan)
-        ready = flagged & (t - np.nan_to_num(self._since, nan=np.inf) >= cfg.confirm_s - 1e-9)
+        if not flagged.any():
+            self._since[:] = np.nan
+            return []
+        self._since = np.where(flagged, np.fmin(self._since, t), np.nan)
+        ready = flagged & (t - self._since >= cfg.confirm_s - 1e-9)
         if not np.any(ready):
             return []
         h = int(np.argmax(np.where(ready, best, -np.inf)))
         i = h % n
         # The filter ran on the wrong model since the onset: correct its state by the
         # fault's estimated effect (the generalised likelihood ratio's state update).
-        self._x += self._sens[k[h], :, h] * th[h]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = np.where((self._c[:, h] > 1e-12) & (self._a[:, h] > 0), self._a[:, h] ** 2 / self._c[:, h], 0.0)
+        self._x += self._sens[int(np.argmax(ratios)), :, h] * th[h]
         if h >= n:
             mode, scale = "stuck_open", None
             self._stuck_open[i] = True
@@ -312,6 +360,7 @@ class FaultDetector:
         else:
             mode, scale = "weak", float(eff[h])
             self._efficiency[i] = scale
+        self._usable = ~self._stuck_open & (self._efficiency > 0.0)
         found = FaultDetection(i, self._names[i], mode, float(t), float(self._since[h]), scale)
         self._detections.append(found)
         # The floor's push may have taken part of the fault: let it re-converge.
