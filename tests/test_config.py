@@ -55,6 +55,7 @@ def _heavy_platform(tmp_path: Path) -> Path:
         ({"controller": {"rate_hz": 33}}, r"controller\.rate_hz = 33 Hz does not divide the plant rate"),
         ({"controller": {"R": 0}}, r"controller\.R: every weight must be > 0 .*got 0\.0"),
         ({"controller": {"R": [0.1, 1, 1, 1, -1, 1, 1, 1, 1]}}, r"controller\.R: every weight must be > 0"),
+        ({"controller": {"R": 1.0}}, r"controller\.R is given without controller\.Q: give both"),
         ({"controller": {"Q": [1, 2]}}, r"controller\.Q: must list 7 non-negative weights"),
         ({"controller": {"gain": 3}}, r"controller: unknown option\(s\) \['gain'\]; allowed: \['Q', 'R', 'angle_tolerance', 'clip'"),
         ({"allocator": {"speed_margin": "most"}}, r"allocator\.speed_margin: must be a number, got 'most'"),
@@ -112,13 +113,14 @@ def test_exponent_floats_are_floats_in_every_yaml_source(tmp_path):
     assert load_yaml("[1e-3, 8e-1, -2E+5, 10, x1e3]") == [0.001, 0.8, -200000.0, 10, "x1e3"]
     preset = tmp_path / "preset.yaml"
     preset.write_text(textwrap.dedent("""\
-        controller: {name: tvlqr, rate_hz: 5e1, R: 1e0}
+        controller: {name: tvlqr, rate_hz: 5e1, position_tolerance: 8e-2}
         modulator: {name: wrench_sigma_delta, rate_hz: 5e1, threshold: 8e-1}
         observer: {name: kalman, accel_noise: 2e-3}
     """))
     scenario = tmp_path / "scenario.yaml"
     scenario.write_text(f"scenario: circle\npreset: {preset}\nplant: {{dt: 1e-3}}\nsensors: {{sigma_position: 1e-3}}\n")
     config = resolve_config(str(scenario))
+    assert config["controller"]["position_tolerance"] == 0.08
     assert config["modulator"]["threshold"] == 0.8 and config["observer"]["accel_noise"] == 0.002
     assert config["plant"]["dt"] == 0.001 and config["sensors"]["sigma_position"] == 0.001
     assert Platform.from_file(_heavy_platform(tmp_path)).mass == pytest.approx(443.34)

@@ -111,21 +111,33 @@ class WeightOptions:
     wheel_speed_tolerance: float = 1.592357
     wheel_cost: float = 0.0020736
 
-    def weights(self, platform: Platform) -> tuple[np.ndarray, np.ndarray]:
-        """Diagonal ``(Q (7,), R (nu,))`` for ``platform``, checked; a ConfigError names
-        the option at fault."""
+    def __post_init__(self) -> None:
+        """The checks that need no platform, so that they run when a config is validated
+        (the registry builds this dataclass) as well as when the controller is built."""
+        if self.Q is not None:
+            q = np.asarray(self.Q, dtype=float)
+            if q.shape != (NX,) or not np.all(np.isfinite(q)) or np.any(q < 0):
+                raise ConfigError(f"controller.Q: must list {NX} non-negative weights (state order x, y, theta, "
+                                  f"xdot, ydot, thetadot, omega_rw), got {self.Q!r}")
+        if self.R is not None:
+            r = np.atleast_1d(np.asarray(self.R, dtype=float))
+            if r.ndim != 1 or not np.all(np.isfinite(r)) or np.any(r <= 0):
+                raise ConfigError(f"controller.R: every weight must be > 0 (a zero or negative input weight lets "
+                                  f"opposing thrusters fire for free), got {self.R!r}")
         if (self.Q is None) != (self.R is None):
             given, other = ("Q", "R") if self.R is None else ("R", "Q")
             raise ConfigError(f"controller.{given} is given without controller.{other}: give both (explicit weights) "
                               "or neither (Bryson weights from the *_tolerance options)")
+
+    def weights(self, platform: Platform) -> tuple[np.ndarray, np.ndarray]:
+        """Diagonal ``(Q (7,), R (nu,))`` for ``platform``; a ConfigError names the
+        option at fault (the checks without a platform ran at construction)."""
         if self.Q is None:
             tol = Tolerances(self.position_tolerance, self.angle_tolerance, self.velocity_tolerance,
                              self.rate_tolerance, self.wheel_speed_tolerance, self.wheel_cost)
             return bryson_weights(platform, tol)
         q, r = np.asarray(self.Q, dtype=float), np.asarray(self.R, dtype=float)
-        if q.shape != (NX,) or np.any(q < 0):
-            raise ConfigError(f"controller.Q must list {NX} non-negative weights (state order), got {self.Q}")
         r = np.full(platform.nu, float(r)) if r.ndim == 0 else r
-        if r.shape != (platform.nu,) or np.any(r <= 0):
+        if r.shape != (platform.nu,):
             raise ConfigError(f"controller.R must be one positive weight or {platform.nu} (tau, f_0..), got {self.R}")
         return q, r

@@ -37,7 +37,6 @@ from pydantic import BaseModel
 
 from flatfloor.core.errors import ConfigError, FlatfloorError, PluginError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.signals import NX
 from flatfloor.system.config_model import (
     OptionsModel,
     model_from_dataclass,
@@ -98,28 +97,6 @@ _METHODS = {
     "modulator": ("reset", "modulate"),
     "observer": ("reset", "predict", "update"),
 }
-
-
-def _positive_weights(value: Any, where: str) -> None:
-    weights = value if isinstance(value, list) else [value]
-    bad = [w for w in weights if not (isinstance(w, (int, float)) and w > 0 and math.isfinite(w))]
-    if bad:
-        raise ConfigError(f"{where}: every weight must be > 0 (a zero or negative input weight lets opposing "
-                          f"thrusters fire for free), got {value!r}")
-
-
-def _state_weights(value: Any, where: str) -> None:
-    if not isinstance(value, list) or len(value) != NX or any(w < 0 or not math.isfinite(w) for w in value):
-        raise ConfigError(f"{where}: must list {NX} non-negative weights (state order x, y, theta, xdot, ydot, "
-                          f"thetadot, omega_rw), got {value!r}")
-
-
-_BUILD_TIME_RULES: dict[tuple[str, str], dict[str, Callable[[Any, str], None]]] = {
-    ("controller", "tvlqr"): {"R": _positive_weights, "Q": _state_weights},
-    ("controller", "mpc"): {"R": _positive_weights, "Q": _state_weights},
-}
-"""Checks a built-in makes only in its constructor, made here too so that they are
-found when the config is validated, before anything is built."""
 
 
 def _import(target: str, kind: str, name: str) -> Any:
@@ -222,9 +199,6 @@ def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate:
     if class_rate is not None:
         options.pop("rate_hz", None)
     checked = validate_options(model, options, where)
-    for key, rule in _BUILD_TIME_RULES.get((kind, name), {}).items():
-        if checked.get(key) is not None:  # None: derived from the platform (e.g. Bryson weights)
-            rule(checked[key], f"{kind}.{key}")
     source = BUILTIN_OPTIONS[kind].get(name) if name in BUILTINS[kind] else None
     if source is not None:
         settings: type = _import(source, kind, name)
