@@ -88,7 +88,7 @@ class KalmanConfig:
 
 
 @numba.njit(cache=True)
-def _predict(z, p, u, dt, q_rate, has_d, wrench, mass, body_inertia, wheel_inertia):  # pragma: no cover - compiled
+def _predict(z, p, u, dt, q_rate, has_d, wrench, mass, body_inertia, wheel_inertia, com_x, com_y):  # pragma: no cover - compiled
     """In place: ``z <- step(z)``, ``P <- Phi P Phi' + Q dt`` with ``Phi = d step / dz``.
 
     The first 7 entries of ``z`` are the platform state, the next 3 the disturbance when
@@ -98,8 +98,10 @@ def _predict(z, p, u, dt, q_rate, has_d, wrench, mass, body_inertia, wheel_inert
 
     def step(zz):
         if has_d:
-            return rk4_step(zz[:7], u, zz[7], zz[8], zz[9], dt, wrench, mass, body_inertia, wheel_inertia, *NO_FLOOR)
-        return rk4_step(zz[:7], u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, *NO_FLOOR)
+            return rk4_step(zz[:7], u, zz[7], zz[8], zz[9], dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
+                            *NO_FLOOR)
+        return rk4_step(zz[:7], u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
+                            *NO_FLOOR)
 
     x_next = step(z)
     phi = np.eye(nz)
@@ -182,6 +184,7 @@ class KalmanObserver:
             self.platform.mass,
             self.platform.body_inertia,
             self.platform.wheel.inertia,
+            *self.platform.center_of_mass,
         )
         self._thrust = self.platform.thrust
         self._force_per_input = np.ascontiguousarray(self.platform.wrench_matrix[:2])

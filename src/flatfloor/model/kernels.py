@@ -20,7 +20,7 @@ NO_FLOOR = (0.0, True, np.zeros((4, 4)), 0.0, 0.0, 1.0, np.zeros((1, 2)))
 
 @numba.njit(cache=True)
 def rk4_step(
-    x, u, wx, wy, wz, dt, wrench, mass, body_inertia, wheel_inertia,
+    x, u, wx, wy, wz, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
     floor_scale, flat, heights, gx0, gy0, cell, bearings,
 ):  # pragma: no cover - compiled
     """One RK4 step of the rigid-body model with input ``u`` held; returns the new
@@ -29,16 +29,17 @@ def rk4_step(
     The external world wrench is ``(wx, wy, wz)`` (constant over the step) plus
     ``floor_scale`` times the floor's push, re-evaluated at every stage from the
     air-bearing positions (``flat=True`` for none; see :func:`floor_wrench_at`).
+    ``(com_x, com_y)`` is the centre of mass in the marker frame (``Platform._params``).
     """
     # Stage states and slopes are tuples, not arrays: no heap allocation per step.
     x0 = (x[0], x[1], x[2], x[3], x[4], x[5], x[6])
-    k1 = _slope(x0, u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia,
+    k1 = _slope(x0, u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                 floor_scale, flat, heights, gx0, gy0, cell, bearings)
-    k2 = _slope(_axpy(x0, 0.5 * dt, k1), u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia,
+    k2 = _slope(_axpy(x0, 0.5 * dt, k1), u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                 floor_scale, flat, heights, gx0, gy0, cell, bearings)
-    k3 = _slope(_axpy(x0, 0.5 * dt, k2), u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia,
+    k3 = _slope(_axpy(x0, 0.5 * dt, k2), u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                 floor_scale, flat, heights, gx0, gy0, cell, bearings)
-    k4 = _slope(_axpy(x0, dt, k3), u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia,
+    k4 = _slope(_axpy(x0, dt, k3), u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                 floor_scale, flat, heights, gx0, gy0, cell, bearings)
     out = np.empty(7)
     for j in range(7):
@@ -54,9 +55,9 @@ def _axpy(x, h, k):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _slope(xs, u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia,
+def _slope(xs, u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
            floor_scale, flat, heights, gx0, gy0, cell, bearings):  # pragma: no cover - compiled
     """The state derivative at ``xs`` with the floor's push at that pose."""
     fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, xs[0], xs[1], xs[2])
     return rhs(xs, u, wx + floor_scale * fx, wy + floor_scale * fy, wz + floor_scale * mz,
-               math.sin(xs[2]), math.cos(xs[2]), wrench, mass, body_inertia, wheel_inertia)
+               math.sin(xs[2]), math.cos(xs[2]), wrench, mass, body_inertia, wheel_inertia, com_x, com_y)

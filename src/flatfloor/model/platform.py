@@ -26,6 +26,22 @@ The total angular momentum ``H = I thetadot + I_w omega_rw`` then obeys
 unchanged. (The printed eq. (3) instead puts ``-tau/I_w`` on ``thetaddot`` and keeps
 ``omega_rw`` constant, which conserves nothing.)
 
+Centre of mass away from the marker
+-----------------------------------
+The state is the pose and velocity of the *marker frame* (what motion capture tracks);
+thruster, bearing and centre-of-mass positions are given in that frame. With the centre
+of mass at body position ``c`` (``center_of_mass``, default the origin), ``R c`` its
+world offset, ``p`` the marker position:
+
+    p_com = p + R c,    m pddot_com = R F_b + F_ext
+    pddot = pddot_com - thetaddot S R c + thetadot^2 R c      (S = rotation by +90 deg)
+
+torques are taken about the centre of mass: a thruster's arm is ``(p_i - c) x d_i``
+(:attr:`Thruster.torque_arm` through :attr:`Platform.wrench_matrix`), and an external
+moment given about the marker (as the floor's is) becomes ``M_ext - (R c) x F_ext``.
+``inertia`` is about the centre of mass. With ``c = 0`` the extra terms are skipped
+and the equations are the ones above, bit for bit.
+
 A platform without a reaction wheel keeps the same state and input layout: its wheel
 is :data:`NO_WHEEL` (zero inertia, torque and speed), so ``tau`` is bounded to 0,
 ``I_b = I`` and ``omega_rw`` stays 0 (``omegadot_rw = 0`` when ``I_w = 0``).
@@ -42,7 +58,7 @@ CasADi symbols (planner, Jacobians) and compiled with numba (the plant).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -68,7 +84,8 @@ __all__ = [
 ]
 
 
-def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, body_inertia, wheel_inertia):
+def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, body_inertia, wheel_inertia,
+                   com_x, com_y):
     """Time derivative of the state, as a tuple of 7 scalars.
 
     Parameters
@@ -76,7 +93,8 @@ def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, b
     x, u : indexable
         State (7) and input (1 + n_thrusters), paper order.
     fx_ext, fy_ext, mz_ext : scalar
-        External wrench in the world frame (N, N, N m), e.g. the floor's push.
+        External wrench in the world frame (N, N, N m), e.g. the floor's push; the
+        moment is about the marker origin.
     sin_th, cos_th : scalar
         ``sin(theta)``, ``cos(theta)``; passed in so this function needs no maths
         library and runs unchanged on numpy, CasADi and numba.
@@ -86,6 +104,8 @@ def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, b
     mass, body_inertia, wheel_inertia : float
         ``m`` (kg), ``I_b = I - I_w`` and ``I_w`` (kg m^2); ``I_w = 0`` means no wheel
         (``omega_rw`` then stays constant).
+    com_x, com_y : float
+        Centre of mass in the marker (body) frame (m); the state is the marker's.
     """
     fbx = 0.0
     fby = 0.0
@@ -96,7 +116,15 @@ def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, b
         mzb = mzb + wrench[2, j] * u[j]
     xddot = (cos_th * fbx - sin_th * fby + fx_ext) / mass
     yddot = (sin_th * fbx + cos_th * fby + fy_ext) / mass
-    thetaddot = (mzb + mz_ext) / body_inertia
+    if com_x != 0.0 or com_y != 0.0:  # marker away from the centre of mass (module docstring)
+        rcx = cos_th * com_x - sin_th * com_y
+        rcy = sin_th * com_x + cos_th * com_y
+        thetaddot = (mzb + mz_ext - (rcx * fy_ext - rcy * fx_ext)) / body_inertia
+        w2 = x[5] * x[5]
+        xddot = xddot + thetaddot * rcy + w2 * rcx
+        yddot = yddot - thetaddot * rcx + w2 * rcy
+    else:
+        thetaddot = (mzb + mz_ext) / body_inertia
     omegadot = u[0] / wheel_inertia - thetaddot if wheel_inertia > 0.0 else 0.0
     return (x[3], x[4], x[5], xddot, yddot, thetaddot, omegadot)
 
@@ -108,35 +136,63 @@ class Thruster:
     Attributes
     ----------
     position : (2,) tuple, m
-        Mount point in the body frame, relative to the centre of mass.
+        Mount point in the body (marker) frame.
     direction : (2,) tuple
         Unit vector of the force on the platform, body frame.
     force : float, N
-        Thrust while the valve is open.
+        Thrust while the valve is open (steady state).
     name : str
         Label used in plots and logs.
+    open_delay, close_delay : float, s
+        Dead time from the valve driver switching the valve on (off) to thrust starting
+        (ending): solenoid pull-in / drop-out and line fill. Default 0.
+    rise_time, fall_time : float, s
+        Time constants of the thrust's first-order rise after the delay and its decay
+        after closing (plenum filling and venting). Default 0 (a step).
+    center_of_mass : (2,) tuple, m
+        Set by :class:`Platform`: the arm is taken about it.
     """
 
     position: tuple[float, float]
     direction: tuple[float, float]
     force: float
     name: str = ""
+    open_delay: float = 0.0
+    close_delay: float = 0.0
+    rise_time: float = 0.0
+    fall_time: float = 0.0
+    center_of_mass: tuple[float, float] = (0.0, 0.0)
 
     @property
     def torque_arm(self) -> float:
-        """Torque about the centre of mass per newton, ``p x d`` (m)."""
-        return self.position[0] * self.direction[1] - self.position[1] * self.direction[0]
+        """Torque about the centre of mass per newton, ``(p - c) x d`` (m)."""
+        px = self.position[0] - self.center_of_mass[0]
+        py = self.position[1] - self.center_of_mass[1]
+        return px * self.direction[1] - py * self.direction[0]
+
+    @property
+    def has_transient(self) -> bool:
+        """True when the valve has a delay or a finite rise or fall."""
+        return (self.open_delay, self.close_delay, self.rise_time, self.fall_time) != (0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
 class ReactionWheel:
     """Reaction wheel: rotor inertia ``inertia`` (kg m^2), motor torque limit
     ``max_torque`` (N m) and speed limit ``max_speed`` (rad/s, relative to the body).
-    All three zero (:data:`NO_WHEEL`) stands for a platform without a wheel."""
+    All three zero (:data:`NO_WHEEL`) stands for a platform without a wheel.
+
+    The bearing's friction torque on the rotor (relative to the body) is
+    ``viscous_friction * omega + coulomb_friction * sign(omega)`` (N m s/rad, N m), and
+    the motor delivers ``torque_gain`` times the commanded torque (torque-constant
+    error); defaults 0, 0, 1 (an ideal wheel)."""
 
     inertia: float
     max_torque: float
     max_speed: float
+    viscous_friction: float = 0.0
+    coulomb_friction: float = 0.0
+    torque_gain: float = 1.0
 
     @property
     def present(self) -> bool:
@@ -200,6 +256,9 @@ class Platform:
     limits : VelocityLimits
     modules : tuple of StackModule
         Geometry for drawing only; the dynamics use ``mass`` and ``inertia``.
+    center_of_mass : (2,) tuple, m
+        Centre of mass in the marker (body) frame; the state is the marker's pose
+        (module docstring). Optional in files, default ``[0, 0]``.
     source : str
         Where the parameters came from (a path, or ``"default"``).
     """
@@ -213,7 +272,14 @@ class Platform:
     air_bearings: tuple[tuple[float, float], ...]
     limits: VelocityLimits
     modules: tuple[StackModule, ...] = ()
+    center_of_mass: tuple[float, float] = (0.0, 0.0)
     source: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        # every thruster takes its torque arm about this platform's centre of mass
+        thrusters = tuple(t if t.center_of_mass == self.center_of_mass else replace(t, center_of_mass=self.center_of_mass)
+                          for t in self.thrusters)
+        object.__setattr__(self, "thrusters", thrusters)
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -251,7 +317,8 @@ class Platform:
         where = f"platform ({source})"
         if not isinstance(data, dict):
             raise ConfigError(f"{where}: expected a mapping with keys mass, inertia, thrusters, ...")
-        known = {"name", "mass", "inertia", "thrusters", "reaction_wheel", "valves", "air_bearings", "limits", "modules"}
+        known = {"name", "mass", "inertia", "thrusters", "reaction_wheel", "valves", "air_bearings", "limits", "modules",
+                 "center_of_mass"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(known)}")
@@ -265,20 +332,30 @@ class Platform:
             tw = f"{where}: thrusters[{i}]"
             if not isinstance(t, dict):
                 raise ConfigError(f"{tw}: expected a mapping with position, direction, force")
+            unknown_t = sorted(set(t) - set(_THRUSTER_KEYS))
+            if unknown_t:
+                raise ConfigError(f"{tw}: unknown key(s) {unknown_t}; allowed: {list(_THRUSTER_KEYS)}")
             pos = _vec2(t, "position", tw)
             d = _vec2(t, "direction", tw)
             norm = math.hypot(*d)
             if abs(norm - 1.0) > 1e-6:
                 raise ConfigError(f"{tw}.direction: must be a unit vector, got length {norm:.6g}; normalise it")
-            thrusters.append(Thruster(pos, d, _positive(t, "force", tw), str(t.get("name", f"T{i}"))))
+            od, cd, rt, ft = (_non_negative(t, k, tw) if k in t else 0.0 for k in _VALVE_TRANSIENT_KEYS)
+            thrusters.append(Thruster(pos, d, _positive(t, "force", tw), str(t.get("name", f"T{i}")), od, cd, rt, ft))
         if data.get("reaction_wheel") is None:
             wheel = NO_WHEEL
         else:
             rw = _mapping(data, "reaction_wheel", where)
+            rww = where + ": reaction_wheel"
+            unknown_w = sorted(set(rw) - set(_WHEEL_KEYS))
+            if unknown_w:
+                raise ConfigError(f"{rww}: unknown key(s) {unknown_w}; allowed: {list(_WHEEL_KEYS)}")
             wheel = ReactionWheel(
-                _positive(rw, "inertia", where + ": reaction_wheel"),
-                _positive(rw, "max_torque", where + ": reaction_wheel"),
-                _positive(rw, "max_speed", where + ": reaction_wheel"),
+                _positive(rw, "inertia", rww),
+                _positive(rw, "max_torque", rww),
+                _positive(rw, "max_speed", rww),
+                **{k: _non_negative(rw, k, rww) for k in ("viscous_friction", "coulomb_friction") if k in rw},
+                **({"torque_gain": _positive(rw, "torque_gain", rww)} if "torque_gain" in rw else {}),
             )
         if wheel.inertia >= inertia:
             raise ConfigError(f"{where}: reaction_wheel.inertia ({wheel.inertia}) must be below the stack inertia ({inertia})")
@@ -306,8 +383,10 @@ class Platform:
                     tuple(float(c) for c in color),
                 )
             )
+        com = _vec2(data, "center_of_mass", where) if data.get("center_of_mass") is not None else (0.0, 0.0)
         missing = missing_wrenches(
-            [(t.position, t.direction) for t in thrusters], wheel_torque=wheel.present
+            [((t.position[0] - com[0], t.position[1] - com[1]), t.direction) for t in thrusters],
+            wheel_torque=wheel.present,
         )
         if missing:
             fix = "add thrusters (or a reaction_wheel, for torque) that can make them"
@@ -322,6 +401,7 @@ class Platform:
             air_bearings=bearings,
             limits=limits,
             modules=tuple(modules),
+            center_of_mass=com,
             source=source,
         )
 
@@ -332,13 +412,16 @@ class Platform:
             "mass": self.mass,
             "inertia": self.inertia,
             "thrusters": [
-                {"name": t.name, "position": list(t.position), "direction": list(t.direction), "force": t.force}
+                {"name": t.name, "position": list(t.position), "direction": list(t.direction), "force": t.force,
+                 **{k: getattr(t, k) for k in _VALVE_TRANSIENT_KEYS if getattr(t, k) != 0.0}}
                 for t in self.thrusters
             ],
             "reaction_wheel": {
                 "inertia": self.wheel.inertia,
                 "max_torque": self.wheel.max_torque,
                 "max_speed": self.wheel.max_speed,
+                **{k: getattr(self.wheel, k) for k in ("viscous_friction", "coulomb_friction") if getattr(self.wheel, k)},
+                **({"torque_gain": self.wheel.torque_gain} if self.wheel.torque_gain != 1.0 else {}),
             } if self.wheel.present else None,
             "valves": {"min_on_time": self.valves.min_on_time, "min_off_time": self.valves.min_off_time},
             "air_bearings": [list(p) for p in self.air_bearings],
@@ -348,7 +431,16 @@ class Platform:
                  "color": list(m.color)}
                 for m in self.modules
             ],
+            **({"center_of_mass": list(self.center_of_mass)} if self.center_of_mass != (0.0, 0.0) else {}),
         }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the platform as a YAML file that :meth:`load` reads back; returns the path."""
+        import yaml
+
+        path = Path(path)
+        path.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None))
+        return path
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -420,7 +512,8 @@ class Platform:
         return np.concatenate([[self.wheel.max_torque], self.thrust])
 
     def _params(self) -> tuple:
-        return (self.wrench_matrix, self.mass, self.body_inertia, self.wheel.inertia)
+        """The model's trailing arguments of :func:`rigid_body_rhs` (and the compiled steps)."""
+        return (self.wrench_matrix, self.mass, self.body_inertia, self.wheel.inertia, *self.center_of_mass)
 
     # ------------------------------------------------------------------ dynamics
     def dynamics(self, x: np.ndarray, u: np.ndarray, wrench: np.ndarray | None = None) -> np.ndarray:
@@ -541,6 +634,11 @@ def _vec2(data: dict, key: str, where: str) -> tuple[float, float]:
 
 
 _DEFAULT_NAME = "esa_orgl"
+
+#: Optional per-thruster valve timing keys of a platform file (s, default 0).
+_VALVE_TRANSIENT_KEYS = ("open_delay", "close_delay", "rise_time", "fall_time")
+_THRUSTER_KEYS = ("name", "position", "direction", "force", *_VALVE_TRANSIENT_KEYS)
+_WHEEL_KEYS = ("inertia", "max_torque", "max_speed", "viscous_friction", "coulomb_friction", "torque_gain")
 
 _AXES = ("a +x force", "a -x force", "a +y force", "a -y force",
          "a positive (counter-clockwise) torque", "a negative (clockwise) torque")

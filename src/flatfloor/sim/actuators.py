@@ -9,9 +9,16 @@ Both plants hold a command over a call of ``advance(valves, tau, n_steps)``. The
   once per call, so :func:`plan_valve_switches` fixes that tick when the call starts.
   A *new* command (a change of the commanded state) that arrives before the dwell has
   passed is held back and counted once as a violation.
+- **Thrust.** A valve's thrust starts ``open_delay`` after the driver opens it and ends
+  ``close_delay`` after it closes it, and follows a first-order rise (``rise_time``) and
+  decay (``fall_time``) in between (:func:`thrust_level`; all zero = a step at the
+  switch). A delay is measured from the latest switch, so it must be shorter than the
+  valve's dwell times (checked). A cold-gas tank that blows down delivers
+  ``1 - blowdown * impulse_so_far`` of the thrust (:func:`blowdown_factor`).
 - **Wheel motor.** The torque is clipped to ``+-max_torque`` (:func:`clip_torque`); at
   the speed limit a torque that would spin the wheel further is cut to zero
-  (:func:`limit_wheel_speed`), as the motor driver does.
+  (:func:`limit_wheel_speed`), as the motor driver does. The motor delivers
+  ``torque_gain`` times that, less the bearing's friction (:func:`wheel_friction`).
 
 The functions are numba-compiled: the native plant's kernel calls them per base step,
 and :class:`flatfloor.sim.mujoco_plant.MujocoPlant` calls the same functions from Python.
@@ -20,6 +27,7 @@ All arrays are updated in place; ticks are int64 counts of the base step.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -32,7 +40,11 @@ if TYPE_CHECKING:
     from flatfloor.model.platform import Platform
 
 __all__ = ["NEVER", "ValveBank", "ThrusterSettings", "plan_valve_switches", "apply_valve_switches", "clip_torque",
-           "limit_wheel_speed"]
+           "limit_wheel_speed", "thrust_level", "blowdown_factor", "wheel_friction", "COULOMB_SMOOTHING"]
+
+#: Wheel speed (rad/s) below which Coulomb friction is ramped linearly to zero, so a
+#: wheel at rest does not chatter between the friction's signs at the base step.
+COULOMB_SMOOTHING = 0.01
 
 #: ``switch_at`` entry for "this valve does not switch during the call".
 NEVER = -1
@@ -110,6 +122,43 @@ def limit_wheel_speed(tau, omega, max_speed):  # pragma: no cover - compiled
     return tau, False
 
 
+@numba.njit(cache=True)
+def thrust_level(i, tick, valve_on, last_switch, open_ticks, close_ticks, rise, fall, level,
+                 target):  # pragma: no cover - compiled
+    """Thruster ``i``'s mean thrust (N) over the base step at ``tick``; updates ``level[i]``.
+
+    The thrust heads for ``target`` (N) from ``open_ticks[i]`` after the valve opened,
+    and for zero from ``close_ticks[i]`` after it closed, exponentially: ``rise[i]``
+    (``fall[i]`` when falling) holds the fraction of the gap closed by the step's end
+    and the step's mean fraction (both 1 = at once), so the impulse is exact."""
+    since = tick - last_switch[i]
+    flowing = since >= open_ticks[i] if valve_on[i] else since < close_ticks[i]
+    goal = target if flowing else 0.0
+    lag = rise if goal > level[i] else fall
+    if lag[i, 0] >= 1.0:
+        level[i] = goal
+        return goal
+    gap = goal - level[i]
+    mean = level[i] + gap * lag[i, 1]
+    level[i] += gap * lag[i, 0]
+    return mean
+
+
+@numba.njit(cache=True)
+def blowdown_factor(blowdown, impulse):  # pragma: no cover - compiled
+    """The fraction of nominal thrust a tank delivers after ``impulse`` (N s) at a loss
+    of ``blowdown`` per N s (0 = a regulated, constant supply)."""
+    return max(0.0, 1.0 - blowdown * impulse)
+
+
+@numba.njit(cache=True)
+def wheel_friction(omega, viscous, coulomb):  # pragma: no cover - compiled
+    """Bearing friction torque on the rotor (N m, opposing ``omega``, rad/s):
+    ``viscous * omega + coulomb * sign(omega)``, the sign ramped below
+    :data:`COULOMB_SMOOTHING`."""
+    return viscous * omega + coulomb * omega / max(abs(omega), COULOMB_SMOOTHING)
+
+
 @dataclass
 class ValveBank:
     """The valves' state both plants keep: applied states, switch ticks, the last
@@ -141,20 +190,50 @@ class ValveBank:
 @dataclass(frozen=True)
 class ThrusterSettings:
     """What both plants derive from the platform and the plant config for their valves:
-    each thruster's true thrust (N, the nominal times ``thrust_scale``) and the dwell
-    times in plant ticks."""
+    each thruster's true thrust (N, the nominal times ``thrust_scale``), the dwell
+    times in plant ticks, each valve's delays (ticks), and its rise and fall per step
+    (``(n, 2)``: the fraction of the gap closed in a step, and the step's mean fraction;
+    see :func:`thrust_level`)."""
 
     thrust: np.ndarray
     min_on_ticks: int
     min_off_ticks: int
+    open_ticks: np.ndarray
+    close_ticks: np.ndarray
+    rise: np.ndarray
+    fall: np.ndarray
+
+    @property
+    def ideal(self) -> bool:
+        """True when every valve switches its thrust as a step, with no delay."""
+        return bool(not self.open_ticks.any() and not self.close_ticks.any()
+                    and (self.rise[:, 0] >= 1.0).all() and (self.fall[:, 0] >= 1.0).all())
 
     @classmethod
     def of(cls, platform: Platform, thrust_scale: object, dt: float) -> ThrusterSettings:
         """From ``platform``, ``plant.thrust_scale`` (None or one factor per thruster) and
-        the plant step ``dt`` (s); refuses a scale of the wrong length."""
+        the plant step ``dt`` (s); refuses a scale of the wrong length, and a valve delay
+        as long as the dwell time it must fit in."""
         n = platform.n_thrusters
         scale = np.ones(n) if thrust_scale is None else np.asarray(thrust_scale, float)
         if scale.shape != (n,):
             raise ConfigError(f"plant.thrust_scale must list {n} factors (one per thruster), got {scale.size}")
-        return cls(platform.thrust * scale, int(round(platform.valves.min_on_time / dt)),
-                   int(round(platform.valves.min_off_time / dt)))
+        min_on, min_off = platform.valves.min_on_time, platform.valves.min_off_time
+        for t in platform.thrusters:
+            for key, dwell in (("open_delay", min_on), ("close_delay", min_off)):
+                if getattr(t, key) > 0 and getattr(t, key) >= dwell:
+                    raise ConfigError(f"platform thruster {t.name}: {key} = {getattr(t, key)} s must be shorter than "
+                                      f"the valve's dwell time ({dwell} s) it is measured within")
+
+        def lag(tau: float) -> tuple[float, float]:
+            if tau <= 0:
+                return (1.0, 1.0)
+            closed = -math.expm1(-dt / tau)
+            return (closed, 1.0 - closed * tau / dt)
+
+        ts = platform.thrusters
+        return cls(platform.thrust * scale, int(round(min_on / dt)), int(round(min_off / dt)),
+                   np.array([int(round(t.open_delay / dt)) for t in ts], dtype=np.int64),
+                   np.array([int(round(t.close_delay / dt)) for t in ts], dtype=np.int64),
+                   np.array([lag(t.rise_time) for t in ts]).reshape(-1, 2),
+                   np.array([lag(t.fall_time) for t in ts]).reshape(-1, 2))

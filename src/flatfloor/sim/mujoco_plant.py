@@ -175,9 +175,16 @@ class MujocoPlant(PlantReadouts):
         if not platform.has_wheel:
             raise ConfigError(f"plant.backend 'mujoco': platform {platform.name!r} has no reaction wheel, which the "
                               "MuJoCo model needs (a rotor body); use the native plant")
+        w = platform.wheel
+        if platform.center_of_mass != (0.0, 0.0) or (w.viscous_friction, w.coulomb_friction, w.torque_gain) != (0, 0, 1):
+            raise ConfigError(f"plant.backend 'mujoco' does not model platform {platform.name!r}'s centre-of-mass offset "
+                              "or wheel friction and torque gain; use the native plant")
         n = platform.n_thrusters
         dt = self.config.dt
         valves = ThrusterSettings.of(platform, self.config.thrust_scale, dt)
+        if not valves.ideal:
+            raise ConfigError(f"plant.backend 'mujoco' does not model platform {platform.name!r}'s valve delays or "
+                              "thrust rise and fall; use the native plant")
         self._thrust, self._min_on_ticks, self._min_off_ticks = valves.thrust, valves.min_on_ticks, valves.min_off_ticks
         self._floor_data = floor.kernel_data()
         self._bearings = np.ascontiguousarray(platform.bearing_positions, dtype=np.float64)
@@ -212,6 +219,8 @@ class MujocoPlant(PlantReadouts):
             valve_violations=self._bank.violations.copy(),
             wheel_saturated_s=float(self._sat_ticks * dt),
             wheel_torque_clipped_s=float(self._clip_ticks * dt),
+            wheel_saturated_high_s=float(self._sat_high_ticks * dt),
+            wheel_saturated_low_s=float((self._sat_ticks - self._sat_high_ticks) * dt),
         )
 
     # ------------------------------------------------------------------ stepping
@@ -229,6 +238,7 @@ class MujocoPlant(PlantReadouts):
         self._bank = ValveBank.closed(n)
         self._impulse = 0.0
         self._sat_ticks = 0
+        self._sat_high_ticks = 0
         self._clip_ticks = 0
         self._floor_wrench = self.floor.wrench(x0, self.platform) if not self.floor.is_flat else np.zeros(3)
         self._mj.mj_forward(self.model, self.data)
@@ -268,6 +278,7 @@ class MujocoPlant(PlantReadouts):
             t_eff, saturated = limit_wheel_speed(tau, qvel[3], wheel.max_speed)
             if saturated:
                 self._sat_ticks += 1
+                self._sat_high_ticks += qvel[3] > 0.0
             if clipped:
                 self._clip_ticks += 1
             ctrl[self._wheel_act] = t_eff

@@ -39,9 +39,12 @@ from flatfloor.sim.actuators import (
     ThrusterSettings,
     ValveBank,
     apply_valve_switches,
+    blowdown_factor,
     clip_torque,
     limit_wheel_speed,
     plan_valve_switches,
+    thrust_level,
+    wheel_friction,
 )
 
 __all__ = ["PlantConfig", "PlantStats", "PlantBackend", "PlantReadouts", "Plant"]
@@ -131,6 +134,9 @@ class PlantStats:
         Time the wheel torque was cut because the wheel was at its speed limit (s).
     wheel_torque_clipped_s : float
         Time the commanded torque exceeded the motor limit and was clipped (s).
+    wheel_saturated_high_s, wheel_saturated_low_s : float
+        The part of ``wheel_saturated_s`` at the upper (+max_speed) and the lower
+        (-max_speed) end of the wheel's range (s).
     """
 
     openings: np.ndarray
@@ -138,22 +144,28 @@ class PlantStats:
     valve_violations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     wheel_saturated_s: float = 0.0
     wheel_torque_clipped_s: float = 0.0
+    wheel_saturated_high_s: float = 0.0
+    wheel_saturated_low_s: float = 0.0
 
 
 # Layout of the kernel's scratch counters (float64 array).
-_S_IMPULSE, _S_SAT_TICKS, _S_CLIP_TICKS = 0, 1, 2
+_S_IMPULSE, _S_SAT_TICKS, _S_CLIP_TICKS, _S_SAT_HI_TICKS, _S_SAT_LO_TICKS = 0, 1, 2, 3, 4
+_N_COUNTERS = 5
 
 
 @numba.njit(cache=True)
 def _advance_kernel(
     x, valve_on, last_switch, last_cmd, openings, violations, switch_at, opened, counters, pulse_factor,
-    fresh_factor, cmd, tau_cmd, n_steps, tick0, dt, min_on_ticks, min_off_ticks, enforce,
-    thrust, wrench, mass, body_inertia, wheel_inertia, max_torque, max_speed, floor_scale,
-    flat, heights, gx0, gy0, cell, bearings,
+    fresh_factor, level, cmd, tau_cmd, n_steps, tick0, dt, min_on_ticks, min_off_ticks, enforce,
+    thrust, open_ticks, close_ticks, rise, fall, blowdown,
+    wrench, mass, body_inertia, wheel_inertia, com_x, com_y, max_torque, max_speed,
+    torque_gain, viscous, coulomb, floor_scale, flat, heights, gx0, gy0, cell, bearings,
 ):  # pragma: no cover - compiled
     """Integrate ``n_steps`` RK4 steps in place; returns the floor wrench at the end.
 
-    Valves and wheel motor follow :mod:`flatfloor.sim.actuators` (the rules both plants share)."""
+    Valves and wheel motor follow :mod:`flatfloor.sim.actuators` (the rules both plants
+    share); the thrust follows each valve's delays and rise/fall (:func:`thrust_level`),
+    scaled by the tank's blowdown; the wheel bearing's friction acts on the rotor."""
     n = thrust.shape[0]
     u = np.zeros(n + 1)
     tau, clipped = clip_torque(tau_cmd, max_torque)  # the command is held over the call
@@ -165,16 +177,19 @@ def _advance_kernel(
             for i in range(n):
                 if opened[i]:
                     pulse_factor[i] = fresh_factor[i]
+        tank = blowdown_factor(blowdown, counters[_S_IMPULSE])
         for i in range(n):
-            u[1 + i] = thrust[i] * pulse_factor[i] if valve_on[i] else 0.0
+            u[1 + i] = thrust_level(i, tick, valve_on, last_switch, open_ticks, close_ticks, rise, fall,
+                                    level, thrust[i] * pulse_factor[i] * tank)
             counters[_S_IMPULSE] += u[1 + i] * dt
         t_eff, saturated = limit_wheel_speed(tau, x[6], max_speed)
         if saturated:
             counters[_S_SAT_TICKS] += 1.0
+            counters[_S_SAT_HI_TICKS if x[6] > 0.0 else _S_SAT_LO_TICKS] += 1.0
         if clipped:
             counters[_S_CLIP_TICKS] += 1.0
-        u[0] = t_eff
-        x[:] = rk4_step(x, u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia,
+        u[0] = t_eff * torque_gain - wheel_friction(x[6], viscous, coulomb)
+        x[:] = rk4_step(x, u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                         floor_scale, flat, heights, gx0, gy0, cell, bearings)
     fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, x[0], x[1], x[2])
     return floor_scale * fx, floor_scale * fy, floor_scale * mz
@@ -281,13 +296,13 @@ class Plant(PlantReadouts):
         self.rng = rng
         n = platform.n_thrusters
         dt = self.config.dt
-        valves = ThrusterSettings.of(platform, self.config.thrust_scale, dt)
-        self._thrust, self._min_on_ticks, self._min_off_ticks = valves.thrust, valves.min_on_ticks, valves.min_off_ticks
+        self._valves = ThrusterSettings.of(platform, self.config.thrust_scale, dt)
         self._floor_data = floor.kernel_data()
-        self._wrench = np.ascontiguousarray(platform.wrench_matrix)
+        self._wrench = np.ascontiguousarray(self.true_platform.wrench_matrix)
+        self._blowdown = 0.0
         self._fresh = np.ones(n)
         self._delay_ticks = int(round(self.config.latency / dt))
-        self._bearings = np.ascontiguousarray(platform.bearing_positions)
+        self._bearings = np.ascontiguousarray(self.true_platform.bearing_positions)
         self._x: np.ndarray | None = None  # set by reset()
 
     @property
@@ -307,8 +322,9 @@ class Plant(PlantReadouts):
         self._x = x = x0.copy()
         self._tick = 0
         self._bank = ValveBank.closed(n)
-        self._counters = np.zeros(3)
+        self._counters = np.zeros(_N_COUNTERS)
         self._pulse_factor = np.ones(n)
+        self._level = np.zeros(n)  # each thruster's thrust now (N), before noise and blowdown
         self._pending: deque = deque()  # (apply_tick, valves, tau) not yet acting
         self._applied_cmd = np.zeros(n, dtype=np.bool_)
         self._applied_tau = 0.0
@@ -353,14 +369,16 @@ class Plant(PlantReadouts):
         if self.config.thrust_noise > 0:  # factors for pulses that start during this call
             assert self.rng is not None  # __init__ refuses thrust_noise > 0 without rng
             self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(p.n_thrusters)
-        b = self._bank
+        b, v, w = self._bank, self._valves, p.wheel
         fw = _advance_kernel(
             x, b.valve_on, b.last_switch, b.last_cmd, b.openings, b.violations, b.switch_at, b.opened,
-            self._counters, self._pulse_factor, self._fresh,
-            cmd, tau, n_steps, self._tick, self.config.dt, self._min_on_ticks, self._min_off_ticks,
+            self._counters, self._pulse_factor, self._fresh, self._level,
+            cmd, tau, n_steps, self._tick, self.config.dt, v.min_on_ticks, v.min_off_ticks,
             self.config.enforce_valve_timing,
-            self._thrust, self._wrench, p.mass, p.body_inertia, p.wheel.inertia, p.wheel.max_torque,
-            p.wheel.max_speed, self.config.floor_scale, *self._floor_data, self._bearings,
+            v.thrust, v.open_ticks, v.close_ticks, v.rise, v.fall, self._blowdown,
+            self._wrench, p.mass, p.body_inertia, w.inertia, *p.center_of_mass, w.max_torque, w.max_speed,
+            w.torque_gain, w.viscous_friction, w.coulomb_friction, self.config.floor_scale, *self._floor_data,
+            self._bearings,
         )
         self._tick += n_steps
         self._floor_wrench = np.array(fw)
@@ -384,5 +402,7 @@ class Plant(PlantReadouts):
             impulse=float(self._counters[_S_IMPULSE]),
             valve_violations=self._bank.violations.copy(),
             wheel_saturated_s=float(self._counters[_S_SAT_TICKS] * dt),
+            wheel_saturated_high_s=float(self._counters[_S_SAT_HI_TICKS] * dt),
+            wheel_saturated_low_s=float(self._counters[_S_SAT_LO_TICKS] * dt),
             wheel_torque_clipped_s=float(self._counters[_S_CLIP_TICKS] * dt),
         )

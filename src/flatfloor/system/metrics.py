@@ -48,6 +48,8 @@ def actuation_metrics(stats, duration: float) -> dict[str, float | None]:
         "openings": int(openings.sum()),
         "impulse_Ns": float(stats.impulse),
         "wheel_saturated_s": float(stats.wheel_saturated_s),
+        "wheel_saturated_high_s": float(stats.wheel_saturated_high_s),
+        "wheel_saturated_low_s": float(stats.wheel_saturated_low_s),
         "wheel_torque_clipped_s": float(stats.wheel_torque_clipped_s),
         "valve_violations": int(np.asarray(stats.valve_violations).sum()),
     }
