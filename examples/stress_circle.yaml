@@ -8,12 +8,12 @@
 #   flatfloor run examples/stress_circle.yaml --preset paper --out runs/stress-paper
 scenario: circle
 floor: default
-plant:
+reality:                      # the true platform (docs/reality.md): fixed errors, nothing drawn
   floor_scale: 2.0
-  thrust_scale: [1.0, 1.015, 0.986, 0.955, 0.977, 0.95, 1.003, 1.067]
+  thrust_error: [0.0, 0.015, -0.014, -0.045, -0.023, -0.05, 0.003, 0.067]
   thrust_noise: 0.05
-  mass_scale: 1.1
-  latency: 0.02               # s
+  mass_error: 0.1
+  command_latency: 0.02       # s
 sensors:
   sigma_position: 0.003      # m
   sigma_angle: 0.005236      # rad (0.3 deg)

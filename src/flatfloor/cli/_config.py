@@ -1,6 +1,7 @@
 """Config resolution from command-line arguments, shared by every command that
 runs, plans, simulates, sweeps or checks: one set of options (``SCENARIO``,
-``--preset``, ``--set``, ``--floor``, ``--seed``, ``--platform``, ``--plant``) and one
+``--preset``, ``--set``, ``--floor``, ``--seed``, ``--platform``, ``--plant``, ``--reality``,
+``--reality-seed``) and one
 resolution (:func:`flatfloor.system.config.resolve_config`)."""
 
 from __future__ import annotations
@@ -41,6 +42,11 @@ def add_config_arguments(p: argparse.ArgumentParser, *, seed: bool = True, plant
     p.add_argument("--platform", metavar="FILE", help="platform YAML (default: the config's, else the ESA platform)")
     if seed:
         p.add_argument("--seed", type=int, help="seed of the run's generator (default: 0)")
+    p.add_argument("--reality", metavar="PRESET|FILE",
+                   help="the true platform the plant runs: ideal (the model), hardware (drawn), or a reality YAML "
+                        "(default: the config's, else ideal; docs/reality.md)")
+    p.add_argument("--reality-seed", type=int, metavar="N",
+                   help="seed of the reality's draw, independent of --seed (default: the config's, else 0)")
     if plant:
         from flatfloor.system.config import PLANT_BACKENDS
 
@@ -56,6 +62,15 @@ def overrides_from_args(args: argparse.Namespace) -> dict:
             overrides[key] = str(value) if key == "platform" else value
     if getattr(args, "plant", None) is not None:
         overrides.setdefault("plant", {})["backend"] = args.plant
+    reality, reality_seed = getattr(args, "reality", None), getattr(args, "reality_seed", None)
+    if reality is not None or reality_seed is not None:
+        section = overrides.get("reality")
+        section = {"preset": section} if isinstance(section, str) else dict(section or {})
+        if reality is not None:
+            section["preset"] = str(reality)
+        if reality_seed is not None:
+            section["seed"] = reality_seed
+        overrides["reality"] = section
     return overrides
 
 

@@ -25,6 +25,7 @@ from flatfloor.model.platform import Platform
 from flatfloor.planning.protocol import Plan
 from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
 from flatfloor.sim.plant import Plant, PlantConfig
+from flatfloor.sim.reality import PlantEffects, Reality, draw_reality, reality_spec
 from flatfloor.sim.sensors import SensorConfig, Sensors
 from flatfloor.sim.sensors.imu import floor_gravity
 from flatfloor.sim.streams import RandomStreams
@@ -50,6 +51,8 @@ class Setup:
     waypoints: Waypoints
     sensor_config: SensorConfig
     context: BuildContext
+    reality: Reality
+    """The true platform, floor and effects the plant and sensors run (never the tracker's)."""
 
 
 @dataclass
@@ -78,31 +81,39 @@ def build_setup(config: dict) -> Setup:
         waypoints = scenario_waypoints(str(config["scenario"]))
     sensor_config = SensorConfig.from_dict(config["sensors"])
     context = BuildContext(platform, sensor_config, float(config["plant"]["dt"]), floor)
-    return Setup(config, platform, floor, waypoints, sensor_config, context)
+    reality = draw_reality(reality_spec(config["reality"]), platform, floor)
+    return Setup(config, platform, floor, waypoints, sensor_config, context, reality)
 
 
 def make_plant(setup: Setup, rng: np.random.Generator | None = None):
-    """The plant backend the config names (``plant.backend``: native | mujoco);
-    ``rng`` is the run's generator (for per-pulse thrust noise)."""
+    """The plant backend the config names (``plant.backend``: native | mujoco) on the
+    setup's reality (true platform, floor and effects); ``rng`` is the run's ``plant``
+    stream (for per-pulse thrust noise)."""
     options = dict(setup.config["plant"])
     backend = options.pop("backend")
     plant_config = PlantConfig.from_dict(options)
+    reality = setup.reality
     if backend == "native":
-        return Plant(setup.platform, setup.floor, plant_config, rng=rng)
+        return Plant(reality.platform, reality.floor, plant_config, rng=rng, effects=reality.plant)
     if backend == "mujoco":
         try:
             from flatfloor.sim.mujoco_plant import MujocoPlant
         except ImportError as exc:
             raise ConfigError(f"plant.backend 'mujoco' needs the 'viz' extra (pip install flatfloor[viz]): {exc}") from exc
-        return MujocoPlant(setup.platform, setup.floor, plant_config)
+        if reality.plant != PlantEffects():
+            raise ConfigError(f"plant.backend 'mujoco' does not model {reality.plant} (reality "
+                              f"{reality.spec.preset!r}); use the native plant")
+        return MujocoPlant(reality.platform, reality.floor, plant_config)
     raise ConfigError(f"plant.backend must be one of {PLANT_BACKENDS}, got {backend!r}")
 
 
 def make_sensors(setup: Setup, streams: RandomStreams) -> Sensors:
-    """The run's sensor suite, each sensor on its own stream of ``streams``; the IMU's
-    accelerometer does not sense the floor's push (gravity along the slope)."""
-    floor_scale = float(setup.config.get("plant", {}).get("floor_scale", 1.0))
-    return Sensors(setup.sensor_config, streams, gravity=floor_gravity(setup.floor, setup.platform, floor_scale))
+    """The run's sensor suite, each sensor on its own stream of ``streams``, sampling the
+    setup's reality (its motion-capture effects; the IMU's accelerometer does not sense
+    the true floor's push, gravity along the slope)."""
+    reality = setup.reality
+    return Sensors(setup.sensor_config, streams, gravity=floor_gravity(reality.floor, reality.platform),
+                   mocap_effects=reality.mocap)
 
 
 def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, duration_s: float) -> dict:
@@ -255,6 +266,8 @@ def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, s
     bag = BagOptions.from_config(setup.config)
     with staged_run(path, overwrite=overwrite) as tmp:
         write_run(tmp, run_folder_config(setup, schedule), series, metrics)
+        if not setup.reality.ideal:  # truth/: the drawn platform, for the record (no controller reads it)
+            setup.reality.write_truth(tmp, setup.platform)
         plan.save(tmp / "plan.json")
         write_bag: Callable[[Path], Path] | None = None
         if bag.enabled and len(series["t"]):

@@ -189,8 +189,8 @@ class ValveBank:
 
 @dataclass(frozen=True)
 class ThrusterSettings:
-    """What both plants derive from the platform and the plant config for their valves:
-    each thruster's true thrust (N, the nominal times ``thrust_scale``), the dwell
+    """What both plants derive from the platform and the plant step for their valves:
+    each thruster's thrust (N), the dwell
     times in plant ticks, each valve's delays (ticks), and its rise and fall per step
     (``(n, 2)``: the fraction of the gap closed in a step, and the step's mean fraction;
     see :func:`thrust_level`)."""
@@ -210,14 +210,9 @@ class ThrusterSettings:
                     and (self.rise[:, 0] >= 1.0).all() and (self.fall[:, 0] >= 1.0).all())
 
     @classmethod
-    def of(cls, platform: Platform, thrust_scale: object, dt: float) -> ThrusterSettings:
-        """From ``platform``, ``plant.thrust_scale`` (None or one factor per thruster) and
-        the plant step ``dt`` (s); refuses a scale of the wrong length, and a valve delay
-        as long as the dwell time it must fit in."""
-        n = platform.n_thrusters
-        scale = np.ones(n) if thrust_scale is None else np.asarray(thrust_scale, float)
-        if scale.shape != (n,):
-            raise ConfigError(f"plant.thrust_scale must list {n} factors (one per thruster), got {scale.size}")
+    def of(cls, platform: Platform, dt: float) -> ThrusterSettings:
+        """From ``platform`` and the plant step ``dt`` (s); refuses a valve delay as long
+        as the dwell time it must fit in."""
         min_on, min_off = platform.valves.min_on_time, platform.valves.min_off_time
         for t in platform.thrusters:
             for key, dwell in (("open_delay", min_on), ("close_delay", min_off)):
@@ -232,7 +227,7 @@ class ThrusterSettings:
             return (closed, 1.0 - closed * tau / dt)
 
         ts = platform.thrusters
-        return cls(platform.thrust * scale, int(round(min_on / dt)), int(round(min_off / dt)),
+        return cls(platform.thrust.copy(), int(round(min_on / dt)), int(round(min_off / dt)),
                    np.array([int(round(t.open_delay / dt)) for t in ts], dtype=np.int64),
                    np.array([int(round(t.close_delay / dt)) for t in ts], dtype=np.int64),
                    np.array([lag(t.rise_time) for t in ts]).reshape(-1, 2),

@@ -165,13 +165,6 @@ class MujocoPlant(PlantReadouts):
         self.platform = platform
         self.floor = floor
         self.config = config or PlantConfig()
-        unsupported = [
-            name for name, default in (("thrust_noise", 0.0), ("mass_scale", 1.0), ("inertia_scale", 1.0), ("floor_scale", 1.0),
-                                  ("latency", 0.0))
-            if getattr(self.config, name) != default
-        ]
-        if unsupported:
-            raise ConfigError(f"plant.backend 'mujoco' does not model {unsupported}; use the native plant for model-error runs")
         if not platform.has_wheel:
             raise ConfigError(f"plant.backend 'mujoco': platform {platform.name!r} has no reaction wheel, which the "
                               "MuJoCo model needs (a rotor body); use the native plant")
@@ -181,7 +174,7 @@ class MujocoPlant(PlantReadouts):
                               "or wheel friction and torque gain; use the native plant")
         n = platform.n_thrusters
         dt = self.config.dt
-        valves = ThrusterSettings.of(platform, self.config.thrust_scale, dt)
+        valves = ThrusterSettings.of(platform, dt)
         if not valves.ideal:
             raise ConfigError(f"plant.backend 'mujoco' does not model platform {platform.name!r}'s valve delays or "
                               "thrust rise and fall; use the native plant")

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numba
@@ -46,6 +46,7 @@ from flatfloor.sim.actuators import (
     thrust_level,
     wheel_friction,
 )
+from flatfloor.sim.reality.draw import PlantEffects
 
 __all__ = ["PlantConfig", "PlantStats", "PlantBackend", "PlantReadouts", "Plant"]
 
@@ -54,7 +55,8 @@ __all__ = ["PlantConfig", "PlantStats", "PlantBackend", "PlantReadouts", "Plant"
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """Settings of the plant.
+    """Settings of the plant (how it integrates; what it integrates is the platform,
+    the floor and the :class:`~flatfloor.sim.reality.PlantEffects` it is given).
 
     Attributes
     ----------
@@ -62,54 +64,14 @@ class PlantConfig:
         Base integration step (s). 1 ms resolves the 100 ms minimum valve pulse to 1 %.
     enforce_valve_timing : bool
         Hold valves for their minimum on/off times (as the hardware driver does).
-    thrust_scale : tuple of float or None
-        Per-thruster factor on the nominal thrust (model error studies); None = all 1.
-    thrust_noise : float
-        Relative sigma of each pulse's thrust: every valve opening draws its own factor
-        ``1 + thrust_noise * N(0, 1)`` from the run's generator (valve repeatability).
-    mass_scale, inertia_scale : float
-        The true platform's mass and stack inertia relative to the model's (the
-        controller and observer keep the nominal values): model error studies.
-    floor_scale : float
-        Factor on the floor's push (a rougher or smoother floor than the map says).
-    latency : float
-        Delay (s) between a command reaching the plant and the valves and motor acting
-        on it (bus and driver latency); rounded to whole base steps.
     """
 
     dt: float = DEFAULT_PLANT_DT
     enforce_valve_timing: bool = True
-    thrust_scale: tuple[float, ...] | None = None
-    thrust_noise: float = 0.0
-    mass_scale: float = 1.0
-    inertia_scale: float = 1.0
-    floor_scale: float = 1.0
-    latency: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and math.isfinite(self.dt)):
             raise ConfigError(f"plant.dt must be a positive step in s (e.g. 0.001), got {self.dt}")
-        if not (0.0 <= self.thrust_noise < 1.0):
-            raise ConfigError(f"plant.thrust_noise must be a relative sigma in [0, 1), got {self.thrust_noise}")
-        for name in ("mass_scale", "inertia_scale"):
-            if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
-                raise ConfigError(f"plant.{name} must be a positive factor (1 = the model's value), got {getattr(self, name)}")
-        if not (self.latency >= 0 and math.isfinite(self.latency)):
-            raise ConfigError(f"plant.latency must be zero or a positive delay in s, got {self.latency}")
-        if not (self.floor_scale >= 0 and math.isfinite(self.floor_scale)):
-            raise ConfigError(f"plant.floor_scale must be zero or a positive factor, got {self.floor_scale}")
-
-    @property
-    def nominal(self) -> bool:
-        """True when the plant is the model itself (no model error, no thrust noise)."""
-        return (
-            self.thrust_scale is None
-            and self.thrust_noise == 0.0
-            and self.mass_scale == 1.0
-            and self.inertia_scale == 1.0
-            and self.floor_scale == 1.0
-            and self.latency == 0.0
-        )
 
     @classmethod
     def from_dict(cls, data: dict | None) -> PlantConfig:
@@ -195,16 +157,6 @@ def _advance_kernel(
     return floor_scale * fx, floor_scale * fy, floor_scale * mz
 
 
-def _scaled(platform: Platform, mass_scale: float, inertia_scale: float) -> Platform:
-    """The platform with its mass and stack inertia scaled (the rotor unchanged)."""
-    if mass_scale == 1.0 and inertia_scale == 1.0:
-        return platform
-    inertia = platform.inertia * inertia_scale
-    if inertia <= platform.wheel.inertia:
-        raise ConfigError(f"plant.inertia_scale = {inertia_scale} leaves the stack lighter than its rotor; use a factor near 1")
-    return replace(platform, mass=platform.mass * mass_scale, inertia=inertia)
-
-
 class PlantBackend(Protocol):
     """What the loop needs of a plant (:class:`Plant`, :class:`flatfloor.sim.mujoco_plant.MujocoPlant`)."""
 
@@ -266,12 +218,16 @@ class Plant(PlantReadouts):
     Parameters
     ----------
     platform : Platform
-        The model. With ``config.mass_scale`` / ``inertia_scale`` the true platform
-        differs from it (:attr:`true_platform`).
+        The true platform (a drawn reality's, :mod:`flatfloor.sim.reality`, or the model
+        itself): its mass, inertia, centre of mass, thrusters with their valve timing
+        and the wheel with its friction are what the plant integrates.
     floor : Floor
+        The true floor.
     config : PlantConfig
     rng : numpy.random.Generator, optional
-        The run's generator; needed when ``config.thrust_noise`` > 0.
+        The run's ``plant`` stream; needed when ``effects.thrust_noise`` > 0.
+    effects : PlantEffects, optional
+        Per-pulse thrust noise, tank blowdown and command latency (default none).
 
     Notes
     -----
@@ -286,23 +242,24 @@ class Plant(PlantReadouts):
         floor: Floor,
         config: PlantConfig | None = None,
         rng: np.random.Generator | None = None,
+        effects: PlantEffects | None = None,
     ) -> None:
         self.config = config or PlantConfig()
-        if self.config.thrust_noise > 0 and rng is None:
-            raise ConfigError("plant.thrust_noise > 0 needs the run's random generator: pass rng=")
+        self.effects = effects or PlantEffects()
+        if self.effects.thrust_noise > 0 and rng is None:
+            raise ConfigError("reality.thrust_noise > 0 needs the run's random generator: pass rng=")
         self.platform = platform
-        self.true_platform = _scaled(platform, self.config.mass_scale, self.config.inertia_scale)
         self.floor = floor
         self.rng = rng
         n = platform.n_thrusters
         dt = self.config.dt
-        self._valves = ThrusterSettings.of(platform, self.config.thrust_scale, dt)
+        self._valves = ThrusterSettings.of(platform, dt)
         self._floor_data = floor.kernel_data()
-        self._wrench = np.ascontiguousarray(self.true_platform.wrench_matrix)
-        self._blowdown = 0.0
+        self._wrench = np.ascontiguousarray(platform.wrench_matrix)
+        self._blowdown = float(self.effects.blowdown)
         self._fresh = np.ones(n)
-        self._delay_ticks = int(round(self.config.latency / dt))
-        self._bearings = np.ascontiguousarray(self.true_platform.bearing_positions)
+        self._delay_ticks = int(round(self.effects.command_latency / dt))
+        self._bearings = np.ascontiguousarray(platform.bearing_positions)
         self._x: np.ndarray | None = None  # set by reset()
 
     @property
@@ -328,15 +285,15 @@ class Plant(PlantReadouts):
         self._pending: deque = deque()  # (apply_tick, valves, tau) not yet acting
         self._applied_cmd = np.zeros(n, dtype=np.bool_)
         self._applied_tau = 0.0
-        self._floor_wrench = self.config.floor_scale * self.floor.wrench(x, self.true_platform)  # raises off the map
+        self._floor_wrench = self.floor.wrench(x, self.platform)  # raises off the map
         return self.state
 
     def advance(self, valves: np.ndarray, tau: float, n_steps: int = 1) -> np.ndarray:
         """Command valve states ``valves`` (n bools) and wheel torque ``tau`` (N m) and
         integrate ``n_steps`` base steps; returns the new true state (7,).
 
-        The command takes effect ``config.latency`` after it is given (at once by
-        default); until then the previous command holds."""
+        The command takes effect ``effects.command_latency`` after it is given (at once
+        by default); until then the previous command holds."""
         self._state("advance()")
         cmd = np.asarray(valves, dtype=np.bool_)
         if cmd.shape != (self.platform.n_thrusters,):
@@ -363,12 +320,12 @@ class Plant(PlantReadouts):
 
     def _integrate(self, cmd: np.ndarray, tau: float, n_steps: int) -> None:
         """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` applied."""
-        p = self.true_platform
+        p = self.platform
         x = self._state()  # the kernel integrates it in place
         x_before, t_before = x.copy(), self.time
-        if self.config.thrust_noise > 0:  # factors for pulses that start during this call
+        if self.effects.thrust_noise > 0:  # factors for pulses that start during this call
             assert self.rng is not None  # __init__ refuses thrust_noise > 0 without rng
-            self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(p.n_thrusters)
+            self._fresh = 1.0 + self.effects.thrust_noise * self.rng.standard_normal(p.n_thrusters)
         b, v, w = self._bank, self._valves, p.wheel
         fw = _advance_kernel(
             x, b.valve_on, b.last_switch, b.last_cmd, b.openings, b.violations, b.switch_at, b.opened,
@@ -377,7 +334,7 @@ class Plant(PlantReadouts):
             self.config.enforce_valve_timing,
             v.thrust, v.open_ticks, v.close_ticks, v.rise, v.fall, self._blowdown,
             self._wrench, p.mass, p.body_inertia, w.inertia, *p.center_of_mass, w.max_torque, w.max_speed,
-            w.torque_gain, w.viscous_friction, w.coulomb_friction, self.config.floor_scale, *self._floor_data,
+            w.torque_gain, w.viscous_friction, w.coulomb_friction, 1.0, *self._floor_data,
             self._bearings,
         )
         self._tick += n_steps

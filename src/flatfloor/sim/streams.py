@@ -24,8 +24,9 @@ STREAM_INDEX: dict[str, int] = {
     "mocap": 1,  # motion-capture pose and velocity noise
     "encoder": 2,  # wheel-speed noise
     "imu": 3,  # gyro and accelerometer biases and noise
-    "reality": 4,  # reserved: the true platform drawn from a preset
+    "reality": 4,  # the true platform drawn from a reality spec (of RandomStreams(reality.seed), not the run's)
     "faults": 5,  # reserved: injected faults
+    "mocap_gaps": 6,  # motion-capture dropouts and outliers (a drawn reality's)
 }
 
 

@@ -9,6 +9,7 @@ A run config (YAML)::
     seed: 0
     platform: default         # a shipped name (freeflyer, hex12, nowheel8) or a platform YAML path
     plant: {dt: 0.001, backend: native}     # PlantConfig's keys; backend: native | mujoco
+    reality: {preset: hardware, seed: 3}    # the true platform, drawn (flatfloor.sim.reality); default ideal
     sensors: {rate_hz: 100, sigma_position: 0.001, ...}   # SensorConfig's keys
     planner: {name: collocation, knots_per_segment: 21, R: 1.0}
     controller: {name: tvlqr, ...}          # from the preset unless given
@@ -39,6 +40,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.yamlio import load_yaml, read_yaml
+from flatfloor.sim.reality.spec import reality_section
 from flatfloor.system.config_model import config_error, model_from_dataclass, validate_options
 from flatfloor.system.registry import BUILTINS, KINDS, RATED_KINDS, check_rate, validate_section
 
@@ -90,6 +92,9 @@ class RunConfig(BaseModel):
     """Divergence bounds and size limits (:class:`flatfloor.system.guards.GuardConfig`)."""
     bag: dict[str, Any] | None = None
     """The run's ROS 2 bag: ``enabled``, ``epoch`` (:class:`flatfloor.io.bagoptions.BagOptions`)."""
+    reality: str | dict[str, Any] | None = None
+    """The reality the plant runs (:mod:`flatfloor.sim.reality`): a preset (``ideal``,
+    ``hardware``), a reality YAML file, or a mapping ``{preset, seed, <effect>: ...}``."""
 
     @field_validator("seed", mode="before")
     @classmethod
@@ -221,6 +226,7 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
     _fill(out["plant"], plant_models[1], "dt")
     sensor_models = _sensors_model()
     out["sensors"] = _settings_section(config.get("sensors"), "sensors", sensor_models, {})
+    out["reality"] = reality_section(config.get("reality"))
     _fill(out["sensors"], sensor_models[1], "rate_hz")
     for kind in KINDS:
         section = config.get(kind, out.get(kind) if kind != "planner" else top.planner)
@@ -287,12 +293,17 @@ def resolve_config(
     preset_data.pop("description", None)
     _check(preset_data, f"preset {preset_name!r}")
     config = deep_merge(_base_config(), preset_data)
-    config = deep_merge(config, scen)
-    config = deep_merge(config, overrides)
+    config = deep_merge(config, _reality_as_mapping(scen))
+    config = deep_merge(config, _reality_as_mapping(overrides))
     config["preset"] = preset_name
     if "waypoints" in config:
         config["scenario"] = scen.get("scenario", "custom")
     return validate_config(config)
 
 
-
+def _reality_as_mapping(layer: dict) -> dict:
+    """``reality: NAME`` as ``reality: {preset: NAME}``, so that a later layer's
+    ``reality.seed`` merges with an earlier layer's preset."""
+    if isinstance(layer.get("reality"), str):
+        return {**layer, "reality": {"preset": layer["reality"]}}
+    return layer

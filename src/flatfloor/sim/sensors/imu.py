@@ -103,13 +103,13 @@ class Imu:
         return {"gyro": np.array([gyro]), "accel": accel}
 
 
-def floor_gravity(floor, platform, floor_scale: float = 1.0) -> GravityField | None:
+def floor_gravity(floor, platform) -> GravityField | None:
     """The in-plane gravity a tilted floor exerts, per unit mass, as the plant applies it
-    (``floor_scale`` times the floor's push over the mass); None for a flat floor."""
-    if floor.is_flat or floor_scale == 0.0:
+    (the floor's push over the mass); None for a flat floor."""
+    if floor.is_flat:
         return None
 
     def gravity(x: np.ndarray) -> np.ndarray:
-        return floor_scale * floor.wrench(x, platform)[:2] / platform.mass
+        return floor.wrench(x, platform)[:2] / platform.mass
 
     return gravity

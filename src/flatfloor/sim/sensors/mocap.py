@@ -4,15 +4,33 @@ Position and linear velocity get 2-D noise added in the plane, the angular veloc
 additive noise, and the orientation is perturbed the way the paper does it: a noise
 angle is turned into a unit quaternion about z and composed with the true orientation,
 so the measured angle stays on the circle (wrapped to [-pi, pi)).
+
+A drawn reality (:class:`flatfloor.sim.reality.MocapEffects`) adds what real motion
+capture does beyond noise, from its own stream (``mocap_gaps``), so the noise draws
+stay those of the ideal sensor:
+
+- **latency**: each frame reports the state of ``round(latency * rate)`` frames ago;
+- **dropouts**: frames are lost in bursts (a two-state Markov chain: a burst starts
+  with probability ``rate / (burst (1 - rate))`` and ends with ``1 / burst`` per frame,
+  so the long-run loss is ``rate`` with a mean burst of ``burst`` frames). A lost
+  frame has no channels: the observer coasts on its prediction;
+- **outliers**: a fraction of frames gets a gross pose error (normal, the outlier
+  sigmas), e.g. a marker swapped or a reflection.
 """
 
 from __future__ import annotations
+
+from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from flatfloor.core.interfaces import Channel
 from flatfloor.sim.sensors.config import SensorConfig
 from flatfloor.sim.sensors.quaternion import compose_yaw
+
+if TYPE_CHECKING:
+    from flatfloor.sim.reality.draw import MocapEffects
 
 __all__ = ["Mocap"]
 
@@ -27,19 +45,61 @@ class Mocap:
         ``mocap_rate_hz`` (None = the suite's rate).
     rng : numpy.random.Generator
         This sensor's own stream (six normals per sample, in channel order).
+    effects : MocapEffects, optional
+        Latency, dropouts and outliers (a drawn reality's; default none).
+    gaps_rng : numpy.random.Generator, optional
+        The stream of the dropouts and outliers; needed with ``effects``.
     """
 
     channels: tuple[Channel, ...] = (Channel("pose", "m, m, rad", 3), Channel("velocity", "m/s, m/s, rad/s", 3))
 
-    def __init__(self, config: SensorConfig, rng: np.random.Generator) -> None:
+    def __init__(self, config: SensorConfig, rng: np.random.Generator, effects: MocapEffects | None = None,
+                 gaps_rng: np.random.Generator | None = None) -> None:
         self.rate_hz = config.mocap_rate_hz or config.rate_hz
         self.rng = rng
         self._sigmas = config.sigmas[:6]
+        self.effects = effects if effects is not None and not effects.ideal else None
+        self.dropped = 0
+        self.frames = 0
+        if self.effects is not None:
+            if gaps_rng is None:
+                raise ValueError("Mocap with effects needs gaps_rng, the stream of its dropouts and outliers")
+            e = self.effects
+            self._gaps = gaps_rng
+            self._lag = int(round(e.latency * self.rate_hz))
+            self._past: deque = deque(maxlen=self._lag + 1)
+            self._p_start = e.dropout_rate / (e.dropout_burst * (1.0 - e.dropout_rate)) if e.dropout_rate else 0.0
+            self._p_end = 1.0 / e.dropout_burst
+            self._in_burst = False
 
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
-        """Noisy pose and velocity of the true state ``x`` (7,)."""
+        """Noisy pose and velocity of the true state ``x`` (7,); no channels for a lost frame."""
+        if self.effects is not None:
+            return self._measure_real(x)
         noise = self.rng.standard_normal(6)
         noise *= self._sigmas
         sample = noise + x[:6]
         sample[2] = compose_yaw(float(x[2]), float(noise[2]))
+        return {"pose": sample[:3], "velocity": sample[3:]}
+
+    def _measure_real(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`measure` with the reality's latency, dropouts and outliers."""
+        e = self.effects
+        assert e is not None
+        self._past.append(np.array(x[:6]))
+        seen = self._past[0]  # the state ``lag`` frames ago (the oldest kept)
+        u = self._gaps.random(2)
+        self._in_burst = (u[0] >= self._p_end) if self._in_burst else (u[0] < self._p_start)
+        noise = self.rng.standard_normal(6)  # drawn for every frame, lost or not: the noise stays frame-aligned
+        self.frames += 1
+        if self._in_burst:
+            self.dropped += 1
+            return {}
+        noise *= self._sigmas
+        if u[1] < e.outlier_rate:
+            gross = self._gaps.standard_normal(3)
+            noise[:2] += e.outlier_position * gross[:2]
+            noise[2] += e.outlier_angle * gross[2]
+        sample = noise + seen
+        sample[2] = compose_yaw(float(seen[2]), float(noise[2]))
         return {"pose": sample[:3], "velocity": sample[3:]}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from flatfloor.sim.sensors.encoder import Encoder
 from flatfloor.sim.sensors.imu import GravityField, Imu
 from flatfloor.sim.sensors.mocap import Mocap
 from flatfloor.sim.streams import RandomStreams
+
+if TYPE_CHECKING:
+    from flatfloor.sim.reality.draw import MocapEffects
 
 __all__ = ["Sensors"]
 
@@ -40,6 +44,9 @@ class Sensors:
         Plug-in sensors (:class:`flatfloor.core.interfaces.Sensor`), built by the
         caller with their own generators; their channels appear in
         ``Measurement.channels`` under their names.
+    mocap_effects : MocapEffects, optional
+        A drawn reality's motion-capture latency, dropouts and outliers (stream
+        ``mocap_gaps``).
     """
 
     def __init__(
@@ -49,11 +56,13 @@ class Sensors:
         *,
         gravity: GravityField | None = None,
         extra: Sequence[tuple[str, Sensor]] = (),
+        mocap_effects: MocapEffects | None = None,
     ) -> None:
         self.config = config
         self.streams = rng if isinstance(rng, RandomStreams) else RandomStreams.from_generator(rng)
         parts: list[tuple[str, Sensor]] = [
-            ("mocap", Mocap(config, self.streams.generator("mocap"))),
+            ("mocap", Mocap(config, self.streams.generator("mocap"), mocap_effects,
+                            self.streams.generator("mocap_gaps") if mocap_effects is not None else None)),
             ("encoder", Encoder(config, self.streams.generator("encoder"))),
         ]
         if config.imu.enabled:

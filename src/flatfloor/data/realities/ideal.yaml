@@ -1,0 +1,2 @@
+# reality "ideal": the plant is the model itself (every effect off). The default.
+preset: ideal
