@@ -21,6 +21,7 @@ from flatfloor.estimation import KalmanObserver
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
 from flatfloor.sim.plant import Plant, PlantConfig
+from flatfloor.sim.reality import PlantEffects
 from flatfloor.sim.sensors import ImuConfig, SensorConfig, Sensors
 from flatfloor.sim.sensors.imu import floor_gravity
 from flatfloor.sim.streams import RandomStreams
@@ -31,14 +32,14 @@ X0 = np.array([0.5, 1.5, 0.4, 0.01, -0.02, 0.05, 3.0])
 TIGHT = {"accel_noise": 1e-6, "angular_accel_noise": 1e-6, "wheel_accel_noise": 1e-6}
 
 
-def _run(seed, sensor_config, options, seconds=6.0, floor=None, plant_config=None):
+def _run(seed, sensor_config, options, seconds=6.0, floor=None, effects=None):
     """Errors ``x_est - x_true`` (K, 7), covariances (K, 7, 7), the observer and the sensors."""
     platform = Platform.default()
     floor = Floor.flat() if floor is None else floor
-    plant_config = plant_config or PlantConfig()
+    plant_config = PlantConfig()
     streams = RandomStreams(seed)
-    plant = Plant(platform, floor, plant_config, rng=streams.generator("plant"))
-    sensors = Sensors(sensor_config, streams, gravity=floor_gravity(floor, platform, plant_config.floor_scale))
+    plant = Plant(platform, floor, plant_config, rng=streams.generator("plant"), effects=effects)
+    sensors = Sensors(sensor_config, streams, gravity=floor_gravity(floor, platform))
     observer = KalmanObserver(BuildContext(platform, sensor_config, plant_config.dt, floor), **options)
     commands = np.random.default_rng(10_000 + seed)
     x = plant.reset(X0)
@@ -87,7 +88,7 @@ def test_imu_beats_slow_mocap_on_the_rate():
     """Mocap at 10 Hz on the default map with thrust noise: the gyro cuts the filter's
     rate error well below mocap alone (the same mocap draws in both runs)."""
     config = SensorConfig(mocap_rate_hz=10.0, imu=ImuConfig(enabled=True))
-    kw = dict(seconds=10.0, floor=Floor.load("default"), plant_config=PlantConfig(thrust_noise=0.05))
+    kw = dict(seconds=10.0, floor=Floor.load("default"), effects=PlantEffects(thrust_noise=0.05))
     plain, _, _, _ = _run(3, config, {}, **kw)
     fused, _, observer, sensors = _run(3, config, {"use_imu": True}, **kw)
     skip = 100  # first second: priors settling

@@ -143,8 +143,8 @@ def test_bad_input_is_refused():
         plant.advance(np.zeros(7, bool), 0.0)
     with pytest.raises(ValueError, match="initial state must be 7 finite numbers"):
         plant.reset(np.zeros(6))
-    with pytest.raises(ValueError, match="thrust_scale must list 8"):
-        MujocoPlant(P, Floor.flat(), PlantConfig(thrust_scale=(1.0,)))
+    with pytest.raises(ValueError, match="centre-of-mass offset"):
+        MujocoPlant(Platform.from_dict({**P.to_dict(), "center_of_mass": [0.01, 0.0]}), Floor.flat())
 
 
 def test_both_plants_count_dwell_violations_the_same_way():

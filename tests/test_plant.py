@@ -11,6 +11,7 @@ from flatfloor import ConfigError, Platform
 from flatfloor.core.errors import OutOfMapError
 from flatfloor.model.floor import GRAVITY, Floor
 from flatfloor.sim.plant import Plant, PlantConfig
+from flatfloor.sim.reality import PlantEffects, draw_reality, reality_spec
 from flatfloor.sim.sensors import SensorConfig, Sensors
 from flatfloor.system.open_loop import DEMO_SCHEDULE, Pulse, simulate_schedule
 
@@ -162,8 +163,6 @@ def test_demo_schedule_logs_at_the_sensor_rate():
 def test_bad_plant_input():
     with pytest.raises(ConfigError, match="plant.dt must be a positive step"):
         PlantConfig(dt=0.0)
-    with pytest.raises(ConfigError, match="thrust_scale must list 8 factors"):
-        Plant(P, Floor.flat(), PlantConfig(thrust_scale=(1.0, 1.0)))
     with pytest.raises(ConfigError, match=r"unknown key\(s\) \['step'\]"):
         PlantConfig.from_dict({"step": 0.001})
     plant = Plant(P, Floor.flat())
@@ -177,7 +176,7 @@ def test_bad_plant_input():
 
 
 def test_per_pulse_thrust_noise_has_the_configured_spread():
-    plant = Plant(P, Floor.flat(), PlantConfig(thrust_noise=0.05), rng=np.random.default_rng(0))
+    plant = Plant(P, Floor.flat(), rng=np.random.default_rng(0), effects=PlantEffects(thrust_noise=0.05))
     plant.reset(np.zeros(7))
     impulses = []
     for _ in range(400):
@@ -189,25 +188,28 @@ def test_per_pulse_thrust_noise_has_the_configured_spread():
     assert factors.mean() == pytest.approx(1.0, abs=4 * 0.05 / 20)
     assert factors.std() == pytest.approx(0.05, rel=0.15)
     with pytest.raises(ConfigError, match="needs the run's random generator"):
-        Plant(P, Floor.flat(), PlantConfig(thrust_noise=0.05))
+        Plant(P, Floor.flat(), effects=PlantEffects(thrust_noise=0.05))
 
 
-def test_model_error_scales_the_true_platform_only():
-    plant = Plant(P, Floor.flat(), PlantConfig(mass_scale=1.1, inertia_scale=0.9))
-    assert plant.platform is P and plant.true_platform.mass == pytest.approx(1.1 * P.mass)
+def test_a_drawn_mass_and_inertia_error_acts_on_the_true_platform_only():
+    spec = reality_spec({"preset": "x", "mass_error": 0.1, "inertia_error": -0.1})
+    reality = draw_reality(spec, P, Floor.flat())
+    assert reality.platform.mass == pytest.approx(1.1 * P.mass) and P.mass == 221.67
+    plant = Plant(reality.platform, reality.floor)
     plant.reset(np.zeros(7))
     x = plant.advance(valves(0), 0.0, 1)
     # One thruster for 1 ms: the true (heavier, less inert) body responds.
     assert x[5] == pytest.approx(3.5e-3 / (0.9 * P.inertia - P.wheel.inertia), rel=1e-6)
     assert np.hypot(x[3], x[4]) == pytest.approx(10.0e-3 / (1.1 * P.mass), rel=1e-6)
-    with pytest.raises(ConfigError, match="plant.mass_scale must be a positive factor"):
-        PlantConfig(mass_scale=0.0)
+    with pytest.raises(ConfigError, match="mass or inertia is not physical"):
+        draw_reality(reality_spec({"mass_error": -1.0}), P, Floor.flat())
 
 
 def test_floor_scale_multiplies_the_push():
     floor = Floor.default()
     x0 = np.array([0.5, 1.5, 0.0, 0, 0, 0, 0])
-    base, doubled = Plant(P, floor), Plant(P, floor, PlantConfig(floor_scale=2.0))
+    doubled_floor = draw_reality(reality_spec({"floor_scale": 2.0}), P, floor).floor
+    base, doubled = Plant(P, floor), Plant(P, doubled_floor)
     base.reset(x0)
     doubled.reset(x0)
     np.testing.assert_allclose(doubled.floor_wrench, 2 * base.floor_wrench)
@@ -217,7 +219,7 @@ def test_floor_scale_multiplies_the_push():
 
 
 def test_latency_delays_commands_by_whole_steps():
-    plant = Plant(P, Floor.flat(), PlantConfig(latency=0.02))
+    plant = Plant(P, Floor.flat(), effects=PlantEffects(command_latency=0.02))
     plant.reset(np.zeros(7))
     plant.advance(valves(3, 6), 0.0, 10)  # ordered at t = 0, acts from t = 20 ms
     plant.advance(CLOSED, 0.0, 10)  # ordered at 10 ms, acts from 30 ms: held by the dwell time

@@ -211,7 +211,7 @@ def _noise_draws(thrust_noise, seed=4):
     from flatfloor.system.config import resolve_config
 
     config = resolve_config("line", overrides={"floor": "default", "seed": seed, "sensors": {"imu": {"enabled": True}},
-                                               "plant": {"thrust_noise": thrust_noise}})
+                                               "reality": {"thrust_noise": thrust_noise}})
     setup = build_setup(config)
     streams = RandomStreams(seed)
     sensors = make_sensors(setup, streams)

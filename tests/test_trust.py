@@ -21,7 +21,7 @@ from flatfloor.system.guards import GuardConfig
 from flatfloor.system.metrics import tracking_errors
 
 ABSURD_TRACKER = ["--set", "controller.Q=[1e-12,1e-12,1e-12,1e-12,1e-12,1e-12,1e-12]", "--set", "controller.R=1e6",
-                  "--set", "controller.feedforward=false", "--set", "plant.floor_scale=300"]
+                  "--set", "controller.feedforward=false", "--set", "reality.floor_scale=300"]
 """A tracker with negligible gains and no feedforward on a floor pushing 300x harder:
 it drifts off the plan within 2 s."""
 

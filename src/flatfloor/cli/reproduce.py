@@ -26,6 +26,10 @@ def register(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")
     p.add_argument("--no-bag", action="store_true", help="do not write the runs' ROS 2 bags")
     p.add_argument("--overwrite", action="store_true", help="replace existing run folders under --out whole")
+    p.add_argument("--reality", metavar="PRESET|FILE",
+                   help="run on a drawn reality (hardware, or a reality YAML): the line, semicircle and circle on "
+                        "the map, beside Table 2's hardware columns (default: ideal, the paper's simulated cases)")
+    p.add_argument("--reality-seed", type=int, metavar="N", help="seed of the reality's draw (default: 0)")
     p.set_defaults(func=_run)
 
 
@@ -33,16 +37,19 @@ def _run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from flatfloor.core.errors import ConfigError
-    from flatfloor.experiments.reproduce import CASES, format_table, reproduce
+    from flatfloor.experiments.reproduce import cases_for, format_table, reproduce
 
     presets = tuple(p for p in args.presets.split(",") if p)
-    cases = CASES
+    reality = _reality(args)
+    hardware = reality is not None and reality["preset"] != "ideal"
+    all_cases = cases_for(reality)
+    cases = all_cases
     if args.cases:
         wanted = args.cases.split(",")
-        unknown = sorted(set(wanted) - {c.name for c in CASES})
+        unknown = sorted(set(wanted) - {c.name for c in all_cases})
         if unknown:
-            raise ConfigError(f"--cases: unknown {unknown}; choose from {[c.name for c in CASES]}")
-        cases = tuple(c for c in CASES if c.name in wanted)
+            raise ConfigError(f"--cases: unknown {unknown}; choose from {[c.name for c in all_cases]}")
+        cases = tuple(c for c in all_cases if c.name in wanted)
     if args.seeds is not None:
         from flatfloor.cli.sweep import parse_seeds
 
@@ -50,7 +57,7 @@ def _run(args: argparse.Namespace) -> int:
             raise ConfigError("--seed and --seeds: give one of them (--seeds 0,1,2 for several seeds)")
         seeds = parse_seeds(args.seeds)
         if len(seeds) > 1:
-            return _run_seeds(args, presets, cases, seeds)
+            return _run_seeds(args, presets, cases, seeds, reality)
         args.seed = seeds[0]
     if args.seed is None:
         args.seed = 0
@@ -63,11 +70,16 @@ def _run(args: argparse.Namespace) -> int:
                   f"{m['firings_per_s']:4.2f} firings/s  ({m['real_time_factor']:.0f}x real time)", file=sys.stderr)
 
     table = reproduce(args.out, presets=presets, cases=cases, seed=args.seed, figures=not args.no_figures,
-                      on_result=done, overwrite=args.overwrite, bag=not args.no_bag)
+                      on_result=done, overwrite=args.overwrite, bag=not args.no_bag, reality=reality)
     bar.close()
-    print(f"Table 2 as published beside flatfloor's presets 'paper' and 'default' (seed {args.seed}; "
-          "line and semicircle: the paper's are hardware runs, ours simulated on the map)")
-    print(format_table(table), end="")
+    if hardware:
+        assert reality is not None
+        print(f"Table 2's hardware columns beside flatfloor's presets on the drawn reality {reality['preset']!r} "
+              f"(reality seed {reality.get('seed', 0)}, run seed {args.seed}; the circle has no hardware column)")
+    else:
+        print(f"Table 2 as published beside flatfloor's presets 'paper' and 'default' (seed {args.seed}; "
+              "line and semicircle: the paper's are hardware runs, ours simulated on the map)")
+    print(format_table(table, hardware=hardware), end="")
     print(f"runs and table2.json in {args.out}/")
     bad = [(p, c, m) for p, cs in table.items() for c, m in cs.items() if m.get("status", "ok") != "ok"]
     if bad:
@@ -82,7 +94,15 @@ def _run(args: argparse.Namespace) -> int:
 _TABLE_METRICS = ("e_x", "e_y", "e_xy", "e_theta_deg", "firings_per_s")
 
 
-def _run_seeds(args: argparse.Namespace, presets: tuple[str, ...], cases: tuple, seeds: list[int]) -> int:
+def _reality(args: argparse.Namespace) -> dict | None:
+    """The runs' reality section from ``--reality`` / ``--reality-seed`` (None: ideal)."""
+    if args.reality is None and args.reality_seed is None:
+        return None
+    return {"preset": args.reality or "ideal", "seed": args.reality_seed or 0}
+
+
+def _run_seeds(args: argparse.Namespace, presets: tuple[str, ...], cases: tuple, seeds: list[int],
+               reality: dict | None = None) -> int:
     """Every case for every preset and seed through the sweep machinery; medians."""
     import json
 
@@ -99,7 +119,10 @@ def _run_seeds(args: argparse.Namespace, presets: tuple[str, ...], cases: tuple,
     for preset in presets:
         for case in cases:
             for seed in seeds:
-                config = resolve_config(case.scenario, preset=preset, overrides={"floor": case.floor, "seed": seed})
+                overrides: dict = {"floor": case.floor, "seed": seed}
+                if reality is not None:
+                    overrides["reality"] = dict(reality)
+                config = resolve_config(case.scenario, preset=preset, overrides=overrides)
                 config["case"] = case.name
                 configs.append(config)
                 labels.append(f"preset {preset}, case {case.name}, seed {seed}")
@@ -122,7 +145,7 @@ def _run_seeds(args: argparse.Namespace, presets: tuple[str, ...], cases: tuple,
     seed_text = ",".join(map(str, seeds))
     print(f"Table 2 as published beside flatfloor's presets, medians over seeds {seed_text} "
           "(line and semicircle: the paper's are hardware runs, ours simulated on the map)")
-    print(format_table(medians), end="")
+    print(format_table(medians, hardware=reality is not None and reality["preset"] != "ideal"), end="")
     print(f"range over seeds {seed_text} (min - max): e_xy [cm], e_theta [deg], firings [1/s]")
     for preset, by_case in stats.items():
         for case, ms in by_case.items():

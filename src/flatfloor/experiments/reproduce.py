@@ -6,6 +6,12 @@ and the semicircle on the map. (The paper flew the last two on hardware; here th
 run in simulation on the map, which is the closest we can get without the platform.)
 Each preset runs every case with the same seed; one plan per waypoint set is shared
 by all runs that use it.
+
+On a drawn reality (``reality={"preset": "hardware", "seed": N}``) the cases are the
+ones the paper flew, on the map (:data:`HARDWARE_CASES`: the line, the semicircle and
+the circle), and the table puts them beside Table 2's hardware columns, with the
+mechanisms the paper names (wheel saturation at each end, the heading limit cycle,
+loops of the ground track).
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ from flatfloor.experiments.paper import PAPER_TABLE2
 from flatfloor.experiments.run import RunResult, build_setup, plan_waypoints, run_experiment
 from flatfloor.system.config import resolve_config
 
-__all__ = ["CASES", "Case", "reproduce", "format_table"]
+__all__ = ["CASES", "HARDWARE_CASES", "Case", "reproduce", "format_table", "cases_for"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,19 @@ CASES: tuple[Case, ...] = (
     Case("semicircle_map", "semicircle", "default"),
 )
 
+HARDWARE_CASES: tuple[Case, ...] = (
+    Case("line_map", "line", "default"),
+    Case("semicircle_map", "semicircle", "default"),
+    Case("circle_map", "circle", "default"),
+)
+"""The cases of a run on a drawn reality: the paper's two hardware runs, and the circle."""
+
+
+def cases_for(reality: dict | None) -> tuple[Case, ...]:
+    """The cases of :func:`reproduce` for a ``reality`` section (None: the ideal)."""
+    return HARDWARE_CASES if reality and reality.get("preset", "ideal") != "ideal" else CASES
+
+
 RunProgress = Callable[[str, str, float, float], None]
 """``progress(preset, case, sim_s, total_s)``."""
 
@@ -53,16 +72,21 @@ def reproduce(
     on_result: Callable[[str, str, RunResult], None] | None = None,
     overwrite: bool = False,
     bag: bool = True,
+    reality: dict | None = None,
 ) -> dict[str, dict[str, dict]]:
     """Run every case for every preset; returns ``{preset: {case: metrics}}`` and
     writes ``out/<preset>/<case>/`` run folders (existing ones only replaced with
-    ``overwrite``; ``bag=False``: without bags) and ``out/table2.json``."""
+    ``overwrite``; ``bag=False``: without bags) and ``out/table2.json``. ``reality``
+    is the runs' reality section (e.g. ``{"preset": "hardware", "seed": 0}``)."""
     plans = {}
     table: dict[str, dict[str, dict]] = {}
     for preset in presets:
         table[preset] = {}
         for case in cases:
-            config = resolve_config(case.scenario, preset=preset, overrides={"floor": case.floor, "seed": seed})
+            overrides: dict = {"floor": case.floor, "seed": seed}
+            if reality is not None:
+                overrides["reality"] = dict(reality)
+            config = resolve_config(case.scenario, preset=preset, overrides=overrides)
             config["case"] = case.name
             if not bag:
                 config["bag"] = {**(config.get("bag") or {}), "enabled": False}
@@ -85,25 +109,38 @@ def reproduce(
     return table
 
 
-def format_table(table: dict[str, dict[str, dict]]) -> str:
+def format_table(table: dict[str, dict[str, dict]], *, hardware: bool = False) -> str:
     """Table 2 as text: per case, the paper's published figures ("Table 2") beside
-    each preset's run."""
+    each preset's run. ``hardware``: runs on a drawn reality, beside the paper's
+    hardware columns only, with the mechanism metrics below each case."""
     rows = [("e_x", "m", 100.0, "cm"), ("e_y", "m", 100.0, "cm"), ("e_xy", "m", 100.0, "cm"),
             ("e_theta_deg", "deg", 1.0, "deg"), ("firings_per_s", "1/s", 1.0, "1/s")]
+    if hardware:
+        rows += [("wheel_saturated_s", "s", 1.0, "s"), ("wheel_saturated_high_s", "s", 1.0, "s"),
+                 ("wheel_saturated_low_s", "s", 1.0, "s"), ("limit_cycle_amplitude_deg", "deg", 1.0, "deg"),
+                 ("limit_cycle_period_s", "s", 1.0, "s"), ("loops", "", 1.0, "")]
+    labels = {"e_theta_deg": "e_theta", "firings_per_s": "firings", "wheel_saturated_s": "wheel sat",
+              "wheel_saturated_high_s": " at +limit", "wheel_saturated_low_s": " at -limit",
+              "limit_cycle_amplitude_deg": "cycle ampl", "limit_cycle_period_s": "cycle period"}
     presets = list(table)
     lines = []
-    for case in CASES:
+    for case in HARDWARE_CASES if hardware else CASES:
         if not any(case.name in table[p] for p in presets):
             continue
-        paper = PAPER_TABLE2.get(case.name, {})
+        paper = PAPER_TABLE2.get(case.name, {}) if not hardware or case.name in _PAPER_HARDWARE else {}
         header = f"{case.name:<16}" + f"{'Table 2':>10}" + "".join(f"{p:>10}" for p in presets)
         lines.append(header)
         for key, _, scale, unit in rows:
             cells = [f"{paper[key] * scale:10.2f}" if key in paper else f"{'-':>10}"]
             for p in presets:
                 m = table[p].get(case.name)
-                cells.append(f"{m[key] * scale:10.2f}" if m and key in m else f"{'-':>10}")
-            label = {"e_theta_deg": "e_theta", "firings_per_s": "firings"}.get(key, key)
-            lines.append(f"  {label + ' [' + unit + ']':<14}" + "".join(cells))
+                value = m.get(key) if m else None
+                cells.append(f"{value * scale:10.2f}" if isinstance(value, (int, float)) else f"{'-':>10}")
+            label = labels.get(key, key)
+            lines.append(f"  {label + (' [' + unit + ']' if unit else ''):<14}" + "".join(cells))
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
+
+
+#: The cases of Table 2 that are hardware runs.
+_PAPER_HARDWARE = ("line_map", "semicircle_map")

@@ -32,7 +32,7 @@ from flatfloor.sim.streams import RandomStreams
 from flatfloor.system.config import PLANT_BACKENDS, platform_of, validate_config
 from flatfloor.system.executor import LoopResult, run_closed_loop
 from flatfloor.system.guards import DivergenceGuard, GuardConfig, check_limits
-from flatfloor.system.metrics import actuation_metrics, tracking_errors
+from flatfloor.system.metrics import actuation_metrics, mechanism_metrics, tracking_errors
 from flatfloor.system.registry import build_component
 from flatfloor.system.schedule import Schedule, check_block_rate
 
@@ -122,6 +122,7 @@ def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, du
     return {
         **tracking_errors(series["t"], series["x_true"], series["x_ref"], trajectory.t0, trajectory.tf),
         **actuation_metrics(stats, duration_s),
+        **mechanism_metrics(series["t"], series["x_true"], series["x_ref"], platform_of(config).wheel.max_speed),
         "duration_s": duration_s,
         "plan_s": None,
         "controller_setup_s": None,
@@ -131,6 +132,8 @@ def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, du
         "preset": config.get("preset"),
         "scenario": config.get("scenario"),
         "floor": str(config.get("floor")),
+        "reality": (config.get("reality") or {}).get("preset", "ideal"),
+        "reality_seed": (config.get("reality") or {}).get("seed", 0),
         "plan_cost": None,
     }
 

@@ -8,6 +8,17 @@ is integrated, the plan's is planned), so a platform that spun a full turn away 
 its plan reads 360 deg, not 0 (wrapping made a tracker that spun the platform 8 times
 read 82 deg). ``revolutions`` is the platform's net rotation over the run in turns,
 ``e_theta_revolutions`` the largest heading error in turns.
+
+The paper's hardware failure mechanisms (:func:`mechanism_metrics`):
+
+- ``wheel_first_saturation_s``: when the wheel first reached its speed limit (the
+  time at each end is counted by the plant, ``wheel_saturated_high_s`` / ``_low_s``);
+- ``limit_cycle_amplitude_deg``, ``limit_cycle_period_s``: the heading error's
+  oscillation after that (half its peak-to-peak, and twice the mean time between
+  crossings of its mean); None without a saturation;
+- ``loops``: how often the ground track crossed itself around a loop at least
+  :data:`LOOP_MIN_SIZE` across, less the reference's own loops (the platform sliding
+  ahead and driving back to a stale reference draws a loop; hovering does not).
 """
 
 from __future__ import annotations
@@ -16,7 +27,11 @@ import math
 
 import numpy as np
 
-__all__ = ["tracking_errors", "actuation_metrics"]
+__all__ = ["tracking_errors", "actuation_metrics", "mechanism_metrics", "count_loops", "LOOP_MIN_SIZE"]
+
+#: Size (m, the diagonal of its bounding box) a loop of the ground track must have to
+#: count: a hover's millimetre crossings are not loops.
+LOOP_MIN_SIZE = 0.05
 
 
 def tracking_errors(t: np.ndarray, x_true: np.ndarray, x_ref: np.ndarray, t0: float, tf: float) -> dict[str, float]:
@@ -53,3 +68,61 @@ def actuation_metrics(stats, duration: float) -> dict[str, float | None]:
         "wheel_torque_clipped_s": float(stats.wheel_torque_clipped_s),
         "valve_violations": int(np.asarray(stats.valve_violations).sum()),
     }
+
+
+def count_loops(xy: np.ndarray, min_size: float = LOOP_MIN_SIZE, spacing: float = 0.005) -> int:
+    """Self-crossings of the planar track ``xy`` (K, 2) around a loop at least
+    ``min_size`` across; the track is resampled every ``spacing`` m of path first."""
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) < 4:
+        return 0
+    step = np.hypot(*np.diff(xy, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    if s[-1] < 2 * min_size:
+        return 0
+    grid = np.arange(0.0, s[-1], spacing)
+    p = np.column_stack([np.interp(grid, s, xy[:, 0]), np.interp(grid, s, xy[:, 1])])
+    a, b = p[:-1], p[1:]
+    gap = int(math.ceil(2 * min_size / spacing))  # a loop min_size across is at least twice that long
+    loops = 0
+    i = 0
+    while i < len(a) - gap:
+        j = np.arange(i + gap, len(a))
+        d1, d2 = b[i] - a[i], b[j] - a[j]
+        den = d1[0] * d2[:, 1] - d1[1] * d2[:, 0]
+        off = a[j] - a[i]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = (off[:, 0] * d2[:, 1] - off[:, 1] * d2[:, 0]) / den
+            v = (off[:, 0] * d1[1] - off[:, 1] * d1[0]) / den
+        hit = (den != 0) & (u >= 0) & (u < 1) & (v >= 0) & (v < 1)
+        big = [k for k in j[hit] if np.hypot(*np.ptp(p[i:k + 1], axis=0)) >= min_size]
+        if big:
+            loops += 1
+            i = int(big[0]) + 1  # continue after the crossing: one loop counted once
+        else:
+            i += 1
+    return loops
+
+
+def mechanism_metrics(t: np.ndarray, x_true: np.ndarray, x_ref: np.ndarray, max_wheel_speed: float) -> dict:
+    """The paper's hardware mechanisms (module docstring): first wheel saturation, the
+    heading limit cycle after it, and loops of the ground track."""
+    out: dict[str, float | int | None] = {"wheel_first_saturation_s": None, "limit_cycle_amplitude_deg": None,
+                                          "limit_cycle_period_s": None}
+    out["loops"] = max(0, count_loops(x_true[:, :2]) - count_loops(x_ref[:, :2]))
+    if max_wheel_speed <= 0 or len(t) < 3:
+        return out
+    at_limit = np.nonzero(np.abs(x_true[:, 6]) >= 0.999 * max_wheel_speed)[0]
+    if not len(at_limit):
+        return out
+    k = int(at_limit[0])
+    out["wheel_first_saturation_s"] = float(t[k] - t[0])
+    err = np.degrees(x_true[k:, 2] - x_ref[k:, 2])
+    if len(err) < 3:
+        return out
+    out["limit_cycle_amplitude_deg"] = float(0.5 * (err.max() - err.min()))
+    centred = err - err.mean()
+    crossings = np.nonzero(np.signbit(centred[1:]) != np.signbit(centred[:-1]))[0]
+    if len(crossings) >= 3:
+        out["limit_cycle_period_s"] = float(2.0 * np.mean(np.diff(t[k:][crossings])))
+    return out
