@@ -109,8 +109,7 @@ def _run_seeds(args: argparse.Namespace, presets: tuple[str, ...], cases: tuple,
     from tqdm import tqdm
 
     from flatfloor.core.errors import ConfigError
-    from flatfloor.experiments import resolve_config
-    from flatfloor.experiments.reproduce import format_table
+    from flatfloor.experiments.reproduce import case_config, format_table
     from flatfloor.experiments.sweep import run_configs, summarize
 
     if args.workers < 0:
@@ -119,11 +118,7 @@ def _run_seeds(args: argparse.Namespace, presets: tuple[str, ...], cases: tuple,
     for preset in presets:
         for case in cases:
             for seed in seeds:
-                overrides: dict = {"floor": case.floor, "seed": seed}
-                if reality is not None:
-                    overrides["reality"] = dict(reality)
-                config = resolve_config(case.scenario, preset=preset, overrides=overrides)
-                config["case"] = case.name
+                config = case_config(case, preset, seed, reality)
                 configs.append(config)
                 labels.append(f"preset {preset}, case {case.name}, seed {seed}")
     bar = tqdm(total=len(configs), desc="runs", unit="run", file=sys.stderr, leave=False)

@@ -25,7 +25,7 @@ from flatfloor.experiments.paper import PAPER_TABLE2
 from flatfloor.experiments.run import RunResult, build_setup, plan_waypoints, run_experiment
 from flatfloor.system.config import resolve_config
 
-__all__ = ["CASES", "HARDWARE_CASES", "Case", "reproduce", "format_table", "cases_for"]
+__all__ = ["CASES", "HARDWARE_CASES", "Case", "reproduce", "format_table", "cases_for", "case_config", "HARDWARE_GUARDS"]
 
 
 @dataclass(frozen=True)
@@ -52,9 +52,28 @@ HARDWARE_CASES: tuple[Case, ...] = (
 """The cases of a run on a drawn reality: the paper's two hardware runs, and the circle."""
 
 
+#: Divergence guards of the runs on a drawn reality: the paper's hardware errors (mean
+#: 32-44 cm, 24-51 deg) are beyond the simulation's default guards (0.25 m, 90 deg),
+#: and are what is to be measured; leaving the floor still ends a run.
+HARDWARE_GUARDS = {"max_position_error_m": 2.0, "max_heading_error_deg": 720.0}
+
+
 def cases_for(reality: dict | None) -> tuple[Case, ...]:
     """The cases of :func:`reproduce` for a ``reality`` section (None: the ideal)."""
     return HARDWARE_CASES if reality and reality.get("preset", "ideal") != "ideal" else CASES
+
+
+def case_config(case: Case, preset: str, seed: int, reality: dict | None = None) -> dict:
+    """The resolved config of one case for one preset and seed, on ``reality``
+    (a drawn one with :data:`HARDWARE_GUARDS`)."""
+    overrides: dict = {"floor": case.floor, "seed": seed}
+    if reality is not None:
+        overrides["reality"] = dict(reality)
+        if reality.get("preset", "ideal") != "ideal":
+            overrides["guards"] = dict(HARDWARE_GUARDS)
+    config = resolve_config(case.scenario, preset=preset, overrides=overrides)
+    config["case"] = case.name
+    return config
 
 
 RunProgress = Callable[[str, str, float, float], None]
@@ -83,11 +102,7 @@ def reproduce(
     for preset in presets:
         table[preset] = {}
         for case in cases:
-            overrides: dict = {"floor": case.floor, "seed": seed}
-            if reality is not None:
-                overrides["reality"] = dict(reality)
-            config = resolve_config(case.scenario, preset=preset, overrides=overrides)
-            config["case"] = case.name
+            config = case_config(case, preset, seed, reality)
             if not bag:
                 config["bag"] = {**(config.get("bag") or {}), "enabled": False}
             key = (case.scenario, json.dumps(config["planner"], sort_keys=True))

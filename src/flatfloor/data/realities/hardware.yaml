@@ -14,7 +14,7 @@ blowdown: 0.0001                # thrust lost per N s (1 % per 100 N s: regulato
 # body
 mass_error_sigma: 0.02          # 2 %: gas, cables, batteries off the model
 inertia_error_sigma: 0.05       # 5 %: the stack modelled as cylinders (Table 1)
-com_offset_sigma: 0.01          # m per axis, centre of mass off the marker frame
+com_offset_sigma: 0.02          # m per axis, centre of mass off the marker frame origin (set by hand)
 # reaction wheel
 wheel_viscous: 0.0001           # N m s/rad (6 mN m at 600 rpm)
 wheel_coulomb: 0.005            # N m
@@ -29,6 +29,6 @@ mocap_outlier_rate: 0.001       # 1 frame in 1000 ...
 mocap_outlier_position: 0.02    # ... off by 2 cm ...
 mocap_outlier_angle: 0.05       # ... and 3 deg
 # floor
-floor_scale: 1.0
+floor_scale: 1.7               # true relief 0.78 mm (ESA: within 0.8 mm) where the map has 0.46 mm
 floor_error: 0.00003            # m rms: the map's measurement error (30 um)
 floor_error_length: 0.3         # m correlation length

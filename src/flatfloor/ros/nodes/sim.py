@@ -38,7 +38,7 @@ import numpy as np
 
 from flatfloor.core.messages import ValveCommand
 from flatfloor.experiments.run import make_plant, make_sensors, run_folder_config, run_metrics
-from flatfloor.io.runfolder import write_run_files
+from flatfloor.io.runfolder import record_outputs, write_run_files
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox
@@ -357,6 +357,9 @@ class SimNode(RosNode):
                               "commands (see events.jsonl)") if self.failsafe_trips else None,
         }
         write_run_files(out, run_folder_config(self.setup, self.schedule), series, metrics)
+        if not self.setup.reality.ideal:  # the drawn platform, for the record (as run_experiment writes it)
+            truth = self.setup.reality.write_truth(out, self.setup.platform)
+            record_outputs(out, sorted(truth.iterdir()))  # listed in the manifest if it is written already
         write_events(out, self.events)
 
 
