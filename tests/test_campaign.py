@@ -130,9 +130,9 @@ def test_the_command_exits_on_the_verdict_and_refuses_bad_files(done, tmp_path, 
     assert main(["campaign", str(lenient), "--out", str(result.path), "--workers", "0", "--no-report"]) == 0
     assert "PASSED" in capsys.readouterr().out
     bad = tmp_path / "bad.yaml"
-    bad.write_text(yaml.safe_dump({"seeds": "0..2", "reality": {"preset": "hardware"}}))
+    bad.write_text(yaml.safe_dump({"seeds": "0..2", "reality": {"preset": "wobbly"}}))
     assert main(["campaign", str(bad), "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
-    assert "field 'reality.preset': 'hardware' is not available yet" in capsys.readouterr().err
+    assert "field 'reality.preset': unknown reality preset 'wobbly'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()  # refused before anything was written
     write_campaign(folder)  # restore the fixture's file
 

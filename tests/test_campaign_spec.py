@@ -80,6 +80,22 @@ def test_a_campaign_expands_to_the_product_with_stable_distinct_ids(scenario):
     assert not {r.run_id for r in changed.runs} & {r.run_id for r in camp.runs}  # the config is in the id
 
 
+def test_the_reality_axis_draws_one_platform_per_reality_seed_into_each_run_config(scenario):
+    raw = {"scenarios": [scenario], "floors": ["flat"], "seeds": "0..1",
+           "reality": {"preset": "hardware", "seeds": "3..5"}}
+    camp = parse_campaign(raw)
+    assert len(camp.runs) == 3 * 2 and len(camp.groups) == 1  # statistics over drawn platforms and seeds
+    assert camp.groups[0].endswith("reality=hardware")
+    assert [(r.params["reality_seed"], r.params["seed"]) for r in camp.runs] == [
+        (3, 0), (3, 1), (4, 0), (4, 1), (5, 0), (5, 1)]
+    assert all(r.config["reality"]["preset"] == "hardware" for r in camp.runs)
+    assert [r.config["reality"]["seed"] for r in camp.runs] == [3, 3, 4, 4, 5, 5]
+    assert camp.runs[0].config["reality"]["com_offset_sigma"] > 0  # the preset's effects, resolved
+    assert len({r.run_id for r in camp.runs}) == 6
+    ideal = parse_campaign({**raw, "reality": {"preset": "ideal"}})
+    assert not {r.run_id for r in ideal.runs} & {r.run_id for r in camp.runs}
+
+
 def test_the_shipped_example_is_a_40_run_campaign():
     camp = load_campaign(Path(__file__).parents[1] / "examples" / "verify_default.yaml")
     assert len(camp.runs) == 40 and len(camp.groups) == 4 and len(camp.criteria) == 4
@@ -97,9 +113,9 @@ def test_the_shipped_example_is_a_40_run_campaign():
     ({"grid": {"floor": ["flat"]}}, r"field 'grid': 'floor' is an axis of the campaign; list the floors in 'floors'"),
     ({"set": {"seed": 3}}, r"field 'set': 'seed' is an axis of the campaign; give it as 'seeds'"),
     ({"set": {"modulator.thresh": 0.7}}, r"modulator: unknown option\(s\) \['thresh'\]"),
-    ({"reality": {"preset": "hardware", "seeds": "0..199"}},
-     r"field 'reality.preset': 'hardware' is not available yet .*reality: \{preset: ideal\}"),
-    ({"reality": {"preset": "wobbly"}}, r"unknown reality preset 'wobbly'; available now: \['ideal'\]"),
+    ({"reality": {"preset": "wobbly"}}, r"unknown reality preset 'wobbly'; give one of \['ideal', 'hardware'\]"),
+    ({"reality": {"preset": "lab.yaml"}}, r"field 'reality.preset': reality file 'lab.yaml' not found"),
+    ({"reality": 3}, r"field 'reality': expected a mapping \{preset: NAME, seeds: RANGE\}"),
     ({"reality": {"preset": "ideal", "seeds": "0..3"}}, r"'ideal' reality draws nothing, so 4 reality seeds"),
     ({"reality": {"preset": "ideal", "seed": 1}}, r"field 'reality': unknown key\(s\) \['seed'\]"),
     ({"faults": [{"t": 3.0, "thruster": 2, "mode": "stuck_closed"}]},

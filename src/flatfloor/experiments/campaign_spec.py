@@ -10,7 +10,7 @@ A campaign file (YAML)::
     grid:                              # dotted config paths and their values (flatfloor sweep's grid)
       modulator.threshold: [0.7, 0.8]
     seeds: 0..19                       # run seeds: a range a..b (inclusive), a list, or both
-    reality: {preset: ideal, seeds: 0..0}   # the true platform: only 'ideal' is available yet
+    reality: {preset: hardware, seeds: 0..19}   # the true platform: ideal, hardware or a reality YAML
     faults: []                         # [{t, thruster, mode}]: not available yet
     criteria: ["e_xy_p95 <= 0.02", "firings_per_s_max <= 4"]
     diverged_e_xy: 0.5                 # m: a run whose largest error exceeds it diverged
@@ -46,6 +46,7 @@ from flatfloor.experiments.sweep import (
     _refuse,
     format_value,
 )
+from flatfloor.sim.reality import REALITY_PRESETS
 from flatfloor.system.config import deep_merge, resolve_config
 
 __all__ = ["CAMPAIGN_KEYS", "FAULT_MODES", "REALITY_PRESETS", "Campaign", "RunSpec", "load_campaign",
@@ -53,9 +54,6 @@ __all__ = ["CAMPAIGN_KEYS", "FAULT_MODES", "REALITY_PRESETS", "Campaign", "RunSp
 
 CAMPAIGN_KEYS = ("name", "description", "scenarios", "floors", "presets", "set", "grid", "seeds", "reality",
                  "faults", "criteria", "diverged_e_xy", "batch_size")
-REALITY_PRESETS = ("ideal",)
-"""Reality presets available now; drawn realities (e.g. ``hardware``) come with a later issue."""
-REALITY_PLANNED = ("hardware",)
 FAULT_MODES = ("stuck_open", "stuck_closed")
 
 _RANGE = re.compile(r"^\s*(\d+)\s*\.\.\s*(\d+)\s*$")
@@ -136,21 +134,33 @@ def _names(raw: Mapping, key: str, default: list[str]) -> list[str]:
     return list(value)
 
 
-def _reality(raw: Mapping) -> tuple[str, list[int]]:
-    value = raw.get("reality", {"preset": "ideal"})
+def _reality(raw: Mapping, base_dir: Path | None) -> tuple[str, list[int]] | None:
+    """The campaign's reality axis ``(preset or file, seeds)``, or None when the file
+    has no ``reality`` field (each scenario's own reality then applies)."""
+    if "reality" not in raw:
+        return None
+    value = raw["reality"]
+    if isinstance(value, str):
+        value = {"preset": value}
     if not isinstance(value, Mapping):
         raise ConfigError(f"field 'reality': expected a mapping {{preset: NAME, seeds: RANGE}}, got "
-                          f"{format_value(value)}; e.g. reality: {{preset: ideal}}")
+                          f"{format_value(value)}; e.g. reality: {{preset: hardware, seeds: 0..19}}")
     unknown = sorted(set(value) - {"preset", "seeds"})
     if unknown:
         raise ConfigError(f"field 'reality': unknown key(s) {unknown}; allowed: ['preset', 'seeds']")
     preset = value.get("preset", "ideal")
-    if preset in REALITY_PLANNED:
-        raise ConfigError(f"field 'reality.preset': {preset!r} is not available yet (drawn realities come with a "
-                          "later flatfloor release); use reality: {preset: ideal} or leave 'reality' out")
+    if not isinstance(preset, str) or not preset:
+        raise ConfigError(f"field 'reality.preset': expected a preset name {list(REALITY_PRESETS)} or a reality "
+                          f"YAML file, got {format_value(preset)}")
     if preset not in REALITY_PRESETS:
-        raise ConfigError(f"field 'reality.preset': unknown reality preset {preset!r}; available now: "
-                          f"{list(REALITY_PRESETS)} (planned: {list(REALITY_PLANNED)})")
+        if not preset.endswith((".yaml", ".yml")):
+            raise ConfigError(f"field 'reality.preset': unknown reality preset {preset!r}; give one of "
+                              f"{list(REALITY_PRESETS)} or a reality YAML file (docs/reality.md)")
+        candidate = base_dir / preset if base_dir is not None else Path(preset)
+        if not candidate.is_file() and not Path(preset).is_file():
+            raise ConfigError(f"field 'reality.preset': reality file {preset!r} not found (looked in "
+                              f"{base_dir or '.'} and the working directory)")
+        preset = str(candidate if candidate.is_file() else Path(preset))
     seeds = parse_seeds(value.get("seeds", 0), "field 'reality.seeds'")
     if preset == "ideal" and len(seeds) > 1:
         raise ConfigError(f"field 'reality.seeds': the 'ideal' reality draws nothing, so {len(seeds)} reality "
@@ -263,7 +273,8 @@ def _parse(raw: Any, source: str, base_dir: Path | None) -> Campaign:
         raise ConfigError("field 'grid': 'floor' is an axis of the campaign; list the floors in 'floors', "
                           "not in the grid")
     seeds = parse_seeds(raw["seeds"], "field 'seeds'")
-    reality_preset, reality_seeds = _reality(raw)
+    reality_axis = _reality(raw, base_dir)
+    reality_preset, reality_seeds = reality_axis or ("scenario", [None])
     faults = _faults(raw)
     criteria = parse_criteria(raw.get("criteria", []))
     campaign = Campaign(name=name, source=source, raw=dict(raw), grid_keys=[], criteria=criteria,
@@ -293,20 +304,22 @@ def _parse(raw: Any, source: str, base_dir: Path | None) -> Campaign:
                     except Exception as exc:  # noqa: BLE001 - any failure to build is the file's fault
                         raise _refuse(f"group {label}", exc) from exc
                     for r_seed in reality_seeds:
+                        drawn = {} if reality_axis is None else {"reality": {"preset": reality_preset, "seed": r_seed}}
                         reality = {"preset": reality_preset, "seed": r_seed, "faults": faults}
-                        group = label + (f", reality={reality_preset}" if reality_preset != "ideal" else "")
+                        group = label + (f", reality={Path(reality_preset).stem}"
+                                         if reality_axis is not None and reality_preset != "ideal" else "")
                         for seed in seeds:
                             run_config = resolve_config(scenario, preset=preset,
                                                         overrides=deep_merge(overrides, _overrides(
-                                                            {**point, "floor": floor, "seed": seed})))
+                                                            {**point, "floor": floor, "seed": seed}) | drawn))
                             rid = run_id(run_config, reality)
                             if rid in ids:
                                 raise ConfigError(f"runs {ids[rid]!r} and {group!r} seed {seed} resolve to the same "
                                                   "config; remove the duplicate value")
                             ids[rid] = f"{group} seed {seed}"
-                            campaign.runs.append(RunSpec(rid, group, {**params, "reality": reality_preset,
-                                                                      "reality_seed": r_seed, "seed": seed},
-                                                         run_config))
+                            campaign.runs.append(RunSpec(rid, group, {**params, "reality": run_config["reality"]["preset"],
+                                                                      "reality_seed": run_config["reality"]["seed"],
+                                                                      "seed": seed}, run_config))
     return campaign
 
 
