@@ -300,7 +300,7 @@ def test_tvlqr_cancels_an_estimated_disturbance():
 def test_bad_component_options_are_refused_by_name():
     with pytest.raises(ConfigError, match=r"controller: unknown option\(s\) \['gain'\]"):
         TVLQRController(CTX, gain=3)
-    with pytest.raises(ConfigError, match="controller.Q must list 7"):
+    with pytest.raises(ConfigError, match="controller.Q: must list 7"):
         TVLQRController(CTX, Q=[1, 2], R=1.0)
     with pytest.raises(ConfigError, match="modulator.pair_threshold must be in"):
         SigmaDeltaModulator(CTX, pairs=True, pair_threshold=0.2)

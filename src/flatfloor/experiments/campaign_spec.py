@@ -274,7 +274,7 @@ def _parse(raw: Any, source: str, base_dir: Path | None) -> Campaign:
                           "not in the grid")
     seeds = parse_seeds(raw["seeds"], "field 'seeds'")
     reality_axis = _reality(raw, base_dir)
-    reality_preset, reality_seeds = reality_axis or ("scenario", [None])
+    reality_preset, reality_seeds = reality_axis or ("scenario", [-1])  # -1: the scenario's own reality
     faults = _faults(raw)
     criteria = parse_criteria(raw.get("criteria", []))
     campaign = Campaign(name=name, source=source, raw=dict(raw), grid_keys=[], criteria=criteria,
