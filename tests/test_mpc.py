@@ -111,18 +111,20 @@ def test_mpc_and_tvlqr_track_the_plan_to_a_similar_error():
 
 def test_mpc_respects_the_thrust_bounds_when_it_saturates():
     """A push the thrusters cannot cancel (25 N against two 10 N thrusters per
-    direction, 30 N m against four 3.5 N m thrusters and the wheel): commands stay within bounds,
-    at the bounds."""
+    direction, 30 N m against four 3.5 N m thrusters and the 1.44 N m wheel): commands
+    stay within bounds and oppose the push with all the authority there is."""
     traj = _line()
     mpc = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, R=1.0, disturbance_feedforward=True, time_budget_s=10.0)
     mpc.reset(traj)
     x = traj.state_at(2.0)
+    most = {0: 20.0, 1: 20.0, 2: 4 * 0.35 * 10.0 + P.wheel.max_torque}
     for t, d in ((2.0, [25.0, 0.0, 0.0]), (2.1, [0.0, -25.0, 0.0]), (2.2, [0.0, 0.0, 30.0])):
         u = mpc.command(t, _estimate(x, d, t=t))
         assert np.all(u >= P.u_min) and np.all(u <= P.u_max)
-        assert np.isclose(u[1:].max(), P.thrust.max(), rtol=1e-6)  # the upper bound is reached
-        assert np.sum(u[1:] > 1e-2) <= 4  # no thrust wasted on thrusters pushing along (IPOPT leaves ~2 mN)
-    assert mpc.stats["solves"] == 3
+        axis = int(np.flatnonzero(d)[0])
+        against = -np.sign(d[axis]) * (P.wrench_matrix @ u)[axis]  # heading 0: body axes are world axes
+        assert against > 0.99 * most[axis]
+    assert mpc.stats["solves"] == 3 and mpc.stats["fallbacks"] == 0
 
 
 def test_mpc_predicts_with_the_estimated_disturbance():
@@ -133,14 +135,16 @@ def test_mpc_predicts_with_the_estimated_disturbance():
     plain.reset(traj)
     aware.reset(traj)
     x = traj.state_at(0.0)
-    nominal = P.dynamics(x, traj.control_at(0.0))[3:6]
+    planned = np.mean(traj.control_at(np.linspace(0.0, 0.1, 101)), axis=0)  # the plan's input over the period
+    nominal = P.dynamics(x, planned)[3:6]
     push = np.abs(d / np.array([P.mass, P.mass, P.body_inertia]))
-    # without the estimate the push goes unopposed on the first tick; with it, it is
-    # mostly cancelled (the tracking cost against the effort: measured 10-20 %)
+    # without the estimate the push goes unopposed on the first tick; with it, the
+    # input that cancels it is free, so it is cancelled as TVLQR's feed-forward does
+    # (measured: the force to 1e-8, the torque to 4 %: the wheel's share spins it up)
     off_plain = np.abs(P.dynamics(x, plain.command(0.0, _estimate(x, d)), d)[3:6] - nominal)
     off_aware = np.abs(P.dynamics(x, aware.command(0.0, _estimate(x, d)), d)[3:6] - nominal)
     np.testing.assert_allclose(off_plain, push, rtol=1e-3)
-    assert np.all(off_aware < 0.25 * push)
+    assert np.all(off_aware < 0.06 * push)
 
 
 # ---------------------------------------------------------------------- fallback and errors
@@ -162,8 +166,9 @@ def test_fallback_uses_the_previous_solution_shifted():
     mpc.command(0.0, _estimate(x))
     _, _, planned = mpc.last_solution
     mpc.time_budget_s = 1e-9
-    u = mpc.command(0.2, _estimate(x, t=0.2))  # knots are 0.2 s apart: the second knot of the last solve
-    np.testing.assert_allclose(u, planned[1], atol=1e-12)
+    u = mpc.command(0.2, _estimate(x, t=0.2))  # knots are 0.2 s apart: from the second knot of the last solve
+    # the mean of the last solve's first-order hold over the next period, [0.2 s, 0.3 s]
+    np.testing.assert_allclose(u, planned[1] + 0.25 * (planned[2] - planned[1]), atol=1e-12)
     assert mpc.fallbacks == 1 and mpc.failures == 0
 
 

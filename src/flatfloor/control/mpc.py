@@ -4,23 +4,44 @@ At every controller tick ``t`` (reference time ``tau``, the clock or, with
 ``retime``, :class:`~flatfloor.control.retime.ReferenceClock`), solve over the horizon
 ``[tau, tau + H]`` on ``N`` knots, from the estimated state:
 
-    min  sum_k w_k [(x_k - x_ref,k)' Q (x_k - x_ref,k) + (u_k - u_ref,k)' R (u_k - u_ref,k)]
+    min  sum_k w_k [(x_k - x_ref,k)' Q (x_k - x_ref,k) + (u_k - u_ref,k)' R_v (u_k - u_ref,k)]
          + (x_N - x_ref,N)' P (x_N - x_ref,N)
     s.t. Hermite-Simpson defects with the estimated world wrench ``w`` as a known input,
          x_0 = x_hat,  0 <= f_i <= f_max,  |tau_rw| <= max_torque,  state boxes,
 
 with ``w_k`` the trapezoidal weights (s), so ``Q, R`` are per second like a continuous
-LQR's, and ``P`` the continuous-time LQR cost-to-go at the plan's start (a terminal
-cost that makes the short horizon behave like the infinite one). The problem is a
-:class:`~flatfloor.planning.problem.SegmentProblem` with a free end and its NLP the
-planner's :class:`~flatfloor.planning.transcription.HermiteSimpson`: one copy of the
-transcription. The output is ``u_0``, within the input bounds by construction.
+LQR's. The problem is a :class:`~flatfloor.planning.problem.SegmentProblem` with a
+free end and a terminal weight given at each solve; its NLP is the planner's
+:class:`~flatfloor.planning.transcription.HermiteSimpson` (one copy of the
+transcription). Three choices make the unconstrained MPC the TVLQR of the same
+weights, so that the two agree wherever no bound is active:
 
-Each solve is warm-started from the previous solution shifted by the elapsed time
-(primal and multipliers, IPOPT's warm-start options). A solve that fails or exceeds
-``time_budget_s`` is not used: the previous solution, shifted, gives the command
-instead (or the clipped plan input if there is none), and :attr:`MPCController.stats`
-counts it (``fallbacks``).
+- ``P`` is the TVLQR cost-to-go along the plan (the discrete Riccati recursion of
+  :mod:`flatfloor.control.tvlqr` on the knot spacing), taken at the horizon's end;
+- the input is charged through what it does to the platform, ``v = G u`` (body force,
+  body torque and wheel torque): ``R_v = G' (G R^-1 G')^-1 G`` is the least ``u'Ru``
+  that gives ``v``, the metric TVLQR's unbounded inputs have (plus ``1 %`` of ``R``,
+  which picks the least-effort thrusts among those giving ``v``). With thrust bounds
+  ``[0, f_max]`` a pair of opposed thrusters costs what TVLQR's one signed thrust does;
+- with ``disturbance_feedforward`` the reference input includes the input that
+  cancels the estimated push (as TVLQR adds it), so that holding the plan against the
+  push costs nothing.
+
+The output is the continuous input over the next controller period (the mean of the
+first-order hold the transcription assumes), within the input bounds; the allocator
+and modulator downstream treat it as TVLQR's.
+
+``solver: rti`` (default) is a Gauss-Newton SQP on the transcription's local model
+(:attr:`HermiteSimpson.local_model`: defects, their Jacobian, the cost's gradient and
+Hessian): the states are eliminated through the linearised defects (condensing) and
+the QP in the inputs, with the input bounds and the state boxes, goes to CasADi's
+``daqp`` (a dual active-set solver for small dense QPs). It is linearised at the
+previous solution shifted by the elapsed time (the warm start), with one QP a tick
+(``max_iter = 1``: the real-time iteration, whose iterate converges over the ticks).
+``solver: ipopt`` solves the same NLP to convergence with IPOPT (warm-started too;
+slow, for comparison). A solve that fails or exceeds ``time_budget_s`` is not used:
+the previous solution, shifted, gives the command instead (or the clipped plan input
+if there is none), and :attr:`MPCController.stats` counts it (``fallbacks``).
 """
 
 from __future__ import annotations
@@ -34,6 +55,7 @@ import numpy as np
 import scipy.linalg
 
 from flatfloor.control.retime import ReferenceClock
+from flatfloor.control.tvlqr import discretize_zoh_batch, riccati_backward
 from flatfloor.control.weights import WeightOptions
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
@@ -44,7 +66,7 @@ from flatfloor.model.floor import Floor
 from flatfloor.planning.problem import SegmentProblem, state_bounds
 from flatfloor.planning.transcription import HermiteSimpson
 
-__all__ = ["MPCConfig", "MPCController", "MPC_IPOPT_OPTIONS", "SOLVERS"]
+__all__ = ["MPCConfig", "MPCController", "MPC_IPOPT_OPTIONS", "SOLVERS", "input_metric"]
 
 MPC_IPOPT_OPTIONS: dict = {
     "print_level": 0,
@@ -53,7 +75,6 @@ MPC_IPOPT_OPTIONS: dict = {
     "hessian_approximation": "exact",
     "tol": 1e-6,
     "acceptable_tol": 1e-4,
-    "max_iter": 50,
     "bound_relax_factor": 0.0,
     "warm_start_init_point": "yes",
     "mu_init": 1e-4,
@@ -61,25 +82,34 @@ MPC_IPOPT_OPTIONS: dict = {
     "warm_start_mult_bound_push": 1e-6,
     "warm_start_slack_bound_push": 1e-6,
 }
-"""IPOPT options of the controller's solves (warm-started, looser than the planner's:
-the command is re-solved a tick later anyway)."""
+"""IPOPT options of ``solver: ipopt`` (warm-started, looser than the planner's)."""
 
-SOLVERS = ("ipopt", "sqp")
-"""``ipopt`` (default): interior point with :data:`MPC_IPOPT_OPTIONS`; ``sqp``: CasADi's
-``sqpmethod`` with exact Hessians and the ``qrqp`` active-set QP. Warm-started, SQP
-needs 2.2 QPs a tick against IPOPT's 9.7 iterations, but each QP costs more: 51 ms CPU
-against 18 ms median per solve on 11 knots (docs/tuning.md, "Receding-horizon
-control"). ``fatrop`` is not offered: it wants ``x_{k+1} = F(x_k, u_k)`` stage by
-stage, which implicit Hermite-Simpson defects are not."""
+SOLVERS = ("rti", "ipopt")
+"""``rti``: Gauss-Newton SQP, condensed QPs on ``daqp``, ``max_iter`` QPs a tick
+(default 1); ``ipopt``: the NLP to convergence (default ``max_iter`` 30)."""
+
+DEFAULT_MAX_ITER = {"rti": 1, "ipopt": 30}
+"""``max_iter`` when the config leaves it out: SQP steps (QPs) or IPOPT iterations a tick."""
+
+THRUST_SPLIT_WEIGHT = 0.01
+"""Share of ``R`` in the input metric (:func:`input_metric`) that picks the thrusts
+among those giving the same body wrench."""
+
+QP_OPTIONS: dict = {"error_on_fail": False, "print_problem": False, "daqp": {"primal_tol": 1e-9}}
+"""CasADi ``conic`` options of the condensed QPs."""
 
 
-def _nlpsol_options(solver: str, max_iter: int, budget: float) -> tuple[str, dict]:
-    if solver == "ipopt":
-        ipopt = {**MPC_IPOPT_OPTIONS, "max_iter": max_iter, "max_wall_time": budget}
-        return "ipopt", {f"ipopt.{k}": v for k, v in ipopt.items()}
-    quiet = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}
-    return "sqpmethod", {"qpsol": "qrqp", "qpsol_options": quiet, "max_iter": max_iter, "tol_pr": 1e-8,
-                         "tol_du": 1e-6, "print_iteration": False, "print_header": False, "print_status": False}
+def input_metric(platform, r: np.ndarray, split_weight: float = THRUST_SPLIT_WEIGHT) -> np.ndarray:
+    """Input weight (nu, nu) charging ``u`` by what it does: ``v = G u``, ``G`` the body
+    wrench rows and the wheel torque; ``G' (G R^-1 G')^-1 G`` is the least ``u' R u``
+    giving ``v`` (TVLQR's metric), and ``split_weight R`` picks the least-effort ``u``
+    among those; scaled by ``1 / (1 + split_weight)`` so that the least cost of ``v``
+    is TVLQR's exactly."""
+    r = np.asarray(r, dtype=float)
+    g = np.vstack([platform.wrench_matrix, np.eye(platform.nu)[:1]])
+    r_inv = np.linalg.inv(r)
+    metric = g.T @ np.linalg.solve(g @ r_inv @ g.T, g) + split_weight * r
+    return 0.5 * (metric + metric.T) / (1.0 + split_weight)
 
 
 @dataclass(frozen=True)
@@ -97,17 +127,21 @@ class MPCConfig(WeightOptions):
     knots : int
         Knots ``N`` over the horizon (both ends), ``dt = H / (N - 1)``.
     terminal_cost : bool
-        Add the continuous LQR cost-to-go ``P`` at the last knot.
+        Add the TVLQR cost-to-go at the last knot.
     feedforward : bool
         Penalise the input's deviation from the plan's (True) or the input itself.
     disturbance_feedforward : bool
-        Predict with the observer's estimated world wrench (the floor's push).
+        Predict with the observer's estimated world wrench (the floor's push), and
+        count the input that cancels it as free.
     time_budget_s : float
         A solve taking longer than this (s) is discarded (IPOPT is also stopped at it).
-    solver : {"sqp", "ipopt"}
+    solver : {"rti", "ipopt"}
         NLP method (:data:`SOLVERS`).
-    max_iter : int
-        Iterations per solve (SQP steps or IPOPT iterations).
+    max_iter : int, optional
+        SQP steps (``rti``) or IPOPT iterations a tick; default
+        :data:`DEFAULT_MAX_ITER` of the solver.
+    warm_start : bool
+        Start from the previous solution shifted (True) or from the plan.
     retime : bool
         Index the plan by :class:`~flatfloor.control.retime.ReferenceClock`.
     retime_rate : float
@@ -117,17 +151,44 @@ class MPCConfig(WeightOptions):
     """
 
     rate_hz: float = 10.0
-    horizon_s: float = 2.0
-    knots: int = 11
+    horizon_s: float = 1.0
+    knots: int = 6
     terminal_cost: bool = True
     feedforward: bool = True
     disturbance_feedforward: bool = False
     time_budget_s: float = 0.05
-    solver: str = "ipopt"
-    max_iter: int = 30
+    solver: str = "rti"
+    max_iter: int | None = None
+    warm_start: bool = True
     retime: bool = False
     retime_rate: float = 1.0
     edge_margin: float = 0.0
+
+
+def _is_int(value: Any, least: int) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int) and value >= least
+
+
+class _Buffered:
+    """A CasADi Function evaluated on numpy arrays it owns (``inputs``, ``outputs``:
+    the dense nonzeros, column-major), without CasADi's conversion of every argument
+    (which costs more than a small function's evaluation)."""
+
+    def __init__(self, function) -> None:
+        self.function = function
+        self._buffer, self._evaluate = function.buffer()
+        self.inputs = {name: np.zeros(function.nnz_in(i)) for i, name in enumerate(function.name_in())}
+        self.outputs = {name: np.zeros(function.nnz_out(i)) for i, name in enumerate(function.name_out())}
+        for i, name in enumerate(function.name_in()):
+            self._buffer.set_arg(i, memoryview(self.inputs[name]))
+        for i, name in enumerate(function.name_out()):
+            self._buffer.set_res(i, memoryview(self.outputs[name]))
+
+    def __call__(self, **values: np.ndarray) -> dict[str, np.ndarray]:
+        for name, value in values.items():
+            self.inputs[name][:] = value
+        self._evaluate()
+        return self.outputs
 
 
 class MPCController:
@@ -140,7 +201,7 @@ class MPCController:
         self.platform = p = context.platform
         self.rate_hz = float(cfg.rate_hz)
         q, r = cfg.weights(p)
-        if isinstance(cfg.knots, bool) or not isinstance(cfg.knots, int) or cfg.knots < 2:
+        if not _is_int(cfg.knots, 2):
             raise ConfigError(f"controller.knots must be an integer >= 2 (both ends of the horizon), got {cfg.knots!r}")
         if not (isinstance(cfg.horizon_s, (int, float)) and cfg.horizon_s > 0 and math.isfinite(cfg.horizon_s)):
             raise ConfigError(f"controller.horizon_s must be a positive number of seconds, got {cfg.horizon_s!r}")
@@ -148,68 +209,121 @@ class MPCController:
             raise ConfigError(f"controller.time_budget_s must be a positive number of seconds, got {cfg.time_budget_s!r}")
         if cfg.solver not in SOLVERS:
             raise ConfigError(f"controller.solver must be one of {SOLVERS}, got {cfg.solver!r}")
+        max_iter = DEFAULT_MAX_ITER[cfg.solver] if cfg.max_iter is None else cfg.max_iter
+        if not _is_int(max_iter, 1):
+            raise ConfigError(f"controller.max_iter must be an integer >= 1 (iterations a tick), got {cfg.max_iter!r}")
+        if not (isinstance(cfg.edge_margin, (int, float)) and cfg.edge_margin >= 0):
+            raise ConfigError(f"controller.edge_margin must be a non-negative distance in m, got {cfg.edge_margin!r}")
+        self.max_iter = int(max_iter)
         self._q, self._r = np.diag(q), np.diag(r)
+        self._r_metric = input_metric(p, self._r)
+        # Weighted least-norm input for a wanted body wrench (what TVLQR adds to cancel a push).
+        w = p.wrench_matrix
+        r_inv = np.diag(1.0 / r)
+        self._wrench_to_input = r_inv @ w.T @ np.linalg.inv(w @ r_inv @ w.T)
+        # Without a wheel, omega_rw and tau leave the Riccati problem (as in TVLQR).
+        self._states = np.arange(NX) if p.has_wheel else np.arange(NX - 1)
+        self._inputs = np.arange(p.nu) if p.has_wheel else np.arange(1, p.nu)
         self.time_budget_s = float(cfg.time_budget_s)
         """Wall time (s) above which a solve is discarded (from the config; may be changed)."""
         floor = context.floor if context.floor is not None else Floor.default()
-        if not (isinstance(cfg.edge_margin, (int, float)) and cfg.edge_margin >= 0):
-            raise ConfigError(f"controller.edge_margin must be a non-negative distance in m, got {cfg.edge_margin!r}")
         self._x_min, self._x_max = state_bounds(p, floor.floor_area, cfg.edge_margin)
-        self.problem: SegmentProblem | None = None
-        """The horizon's problem (built by :meth:`reset`, whose plan sets the terminal cost)."""
-        self.transcription: HermiteSimpson | None = None
-        self._solver = None
+        self.problem = SegmentProblem(p, self._x_min, self._x_max, self._r_metric, cost_quadrature="trapezoid",
+                                      Q=self._q, fixed_end=False, known_wrench=True,
+                                      terminal_parameter=True)
+        """The horizon's problem (its terminal weight is given at each solve)."""
+        self.transcription = HermiteSimpson(self.problem, cfg.knots)
+        self._solver: Any = None
+        self._qp: Any = None
+        self._model: Any = None
         self._trajectory: Any = None
         self._clock: ReferenceClock | None = None
+        self._costs = np.zeros((1, NX, NX))
+        self._cost_dt = 1.0
         self._last: dict | None = None
         self._times: list[float] = []
         self._cpu_times: list[float] = []
         self._iterations: list[int] = []
         self.fallbacks = 0
-        """Ticks whose command did not come from a fresh, converged, in-budget solve."""
+        """Ticks whose command did not come from a fresh, in-budget solve."""
         self.failures = 0
-        """Solves that did not converge (a subset of the fallbacks)."""
+        """Solves that failed (a subset of the fallbacks)."""
+        self.relaxed = 0
+        """QPs whose state boxes could not be met from the estimate and were dropped."""
 
     # ------------------------------------------------------------------ set-up
     def reset(self, trajectory) -> None:
-        """Build the horizon NLP (terminal cost from the plan's start) and forget the
-        previous solution."""
+        """Compute the cost-to-go along the plan, build the solver (once) and forget
+        the previous solution."""
         cfg = self.config
         self._trajectory = trajectory
-        q_terminal = self._terminal_weight(trajectory) if cfg.terminal_cost else None
-        self.problem = SegmentProblem(self.platform, self._x_min, self._x_max, self._r,
-                                      cost_quadrature="trapezoid", Q=self._q, Q_terminal=q_terminal,
-                                      fixed_end=False, known_wrench=True)
-        self.transcription = HermiteSimpson(self.problem, cfg.knots)
-        plugin, options = _nlpsol_options(cfg.solver, int(cfg.max_iter), float(cfg.time_budget_s))
-        self._solver = self.transcription.solver("mpc_hermite_simpson", plugin, options)
+        if cfg.terminal_cost:
+            self._cost_to_go(trajectory)
+        else:
+            self._costs, self._cost_dt = np.zeros((1, NX, NX)), 1.0
+        if self._solver is None and self._qp is None:
+            self._build_solvers()
         self._clock = ReferenceClock(trajectory, cfg.retime_rate) if cfg.retime else None
         self._last = None
         self._times, self._cpu_times, self._iterations = [], [], []
-        self.fallbacks = self.failures = 0
+        self.fallbacks = self.failures = self.relaxed = 0
 
-    def _terminal_weight(self, trajectory) -> np.ndarray:
-        x_ref, u_ref = trajectory.sample(trajectory.t0)
-        a, b = self.platform.jacobians(x_ref, u_ref)
+    def _cost_to_go(self, trajectory) -> None:
+        """TVLQR's Riccati cost-to-go on the knot spacing along the plan (per-step
+        weights ``Q dt``, ``R dt``: the trapezoidal sum's), from the DARE at its end."""
+        dt = self.config.horizon_s / (self.config.knots - 1)
+        steps = max(int(math.ceil(trajectory.duration / dt - 1e-9)), 1)
+        times = np.minimum(trajectory.t0 + dt * np.arange(steps + 1), trajectory.tf)
+        x_ref, u_ref = trajectory.sample(times)
+        xs, us = self._states, self._inputs
+        a, b = self.platform.jacobians_along(x_ref, u_ref)
+        a_d, b_d = discretize_zoh_batch(a[:, xs][:, :, xs], b[:, xs][:, :, us], dt)
+        q = self._q[np.ix_(xs, xs)] * dt
+        r = self._r[np.ix_(us, us)] * dt
         try:
-            p = scipy.linalg.solve_continuous_are(a, b, self._q, self._r)
+            p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], q, r)
         except (np.linalg.LinAlgError, ValueError) as exc:
-            raise ConfigError(f"controller: no LQR cost-to-go at the plan's start ({exc}); check Q and R, "
+            raise ConfigError(f"controller: no LQR cost-to-go at the end of the plan ({exc}); check Q and R, "
                               "or set terminal_cost: false") from exc
-        return 0.5 * (p + p.T)
+        costs = np.empty((steps + 1, len(xs), len(xs)))
+        riccati_backward(a_d[:-1], b_d[:-1], q, r, 0.5 * (p_final + p_final.T), costs=costs)
+        self._costs = np.zeros((steps + 1, NX, NX))
+        self._costs[np.ix_(np.arange(steps + 1), xs, xs)] = costs
+        self._cost_dt = dt
+
+    def _build_solvers(self) -> None:
+        import casadi as ca
+
+        cfg, hs = self.config, self.transcription
+        if cfg.solver == "ipopt":
+            ipopt = {**MPC_IPOPT_OPTIONS, "max_iter": self.max_iter, "max_wall_time": float(cfg.time_budget_s)}
+            self._solver = hs.solver("mpc_hermite_simpson", "ipopt", {f"ipopt.{k}": v for k, v in ipopt.items()})
+            return
+        n, nx, nu = hs.knots, NX, self.platform.nu
+        finite = np.isfinite(self._x_min) | np.isfinite(self._x_max)
+        # state boxes of knots 1..N-1 as rows of the condensed QP (x_0 is the estimate)
+        self._box_rows = np.array([k * nx + i for k in range(1, n) for i in range(nx) if finite[i]], dtype=int)
+        n_u = n * nu
+        sparsity = {"h": ca.Sparsity.dense(n_u, n_u), "a": ca.Sparsity.dense(len(self._box_rows), n_u)}
+        self._qp = _Buffered(ca.conic("mpc_qp", "daqp", sparsity, QP_OPTIONS))
+        self._model = _Buffered(hs.local_model)
+        self._lift = np.zeros((hs.n_z, n_u))  # dz = lift @ du + offset
+        self._lift[n * nx:] = np.eye(n_u)
 
     # ------------------------------------------------------------------ statistics
     @property
     def stats(self) -> dict:
-        """Solver statistics since :meth:`reset`: solves, fallbacks, failures, solve wall
-        time median / p99 / max (s), its CPU time median / p99 (s: less sensitive to a
-        loaded machine), mean iterations. JSON-ready."""
+        """Solver statistics since :meth:`reset`: solves, fallbacks, failures, QPs with
+        the state boxes dropped, solve wall time median / p99 / max (s), its CPU time
+        median / p99 (s: less sensitive to a loaded machine), mean iterations. JSON-ready."""
         times = np.asarray(self._times)
         cpu = np.asarray(self._cpu_times)
         return {
+            "solver": self.config.solver,
             "solves": int(times.size),
             "fallbacks": int(self.fallbacks),
             "failures": int(self.failures),
+            "state_boxes_dropped": int(self.relaxed),
             "solve_s_median": float(np.median(times)) if times.size else None,
             "solve_s_p99": float(np.percentile(times, 99)) if times.size else None,
             "solve_s_max": float(times.max()) if times.size else None,
@@ -226,6 +340,11 @@ class MPCController:
         return self._last["times"], self._last["x"], self._last["u"]
 
     @property
+    def iterations(self) -> np.ndarray:
+        """Iterations (QPs, or IPOPT iterations) of every solve since :meth:`reset`."""
+        return np.asarray(self._iterations, dtype=int)
+
+    @property
     def solve_times(self) -> np.ndarray:
         """Wall time of every solve since :meth:`reset` (s)."""
         return np.asarray(self._times)
@@ -237,7 +356,20 @@ class MPCController:
             return float(t)
         return self._clock.update(t, estimate.x)
 
-    def _horizon_reference(self, tau: float, theta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def terminal_weight(self, tau_end: float) -> np.ndarray:
+        """The cost-to-go (7, 7) at plan time ``tau_end`` (interpolated on its grid; the
+        end's past the plan)."""
+        costs = self._costs
+        s = (tau_end - self._trajectory.t0) / self._cost_dt
+        if s >= len(costs) - 1:
+            return costs[-1]
+        if s <= 0.0:
+            return costs[0]
+        k = int(s)
+        a = s - k
+        return (1.0 - a) * costs[k] + a * costs[k + 1]
+
+    def _horizon_reference(self, tau: float, estimate: Estimate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         traj, cfg = self._trajectory, self.config
         times = tau + np.linspace(0.0, cfg.horizon_s, cfg.knots)
         x_ref, u_ref = traj.sample(np.clip(times, traj.t0, traj.tf))
@@ -246,55 +378,137 @@ class MPCController:
             x_ref[after, X.xdot:] = 0.0
             u_ref[after] = 0.0
         # the estimate's heading is continuous: bring the reference within pi of it
+        theta = float(estimate.x[X.theta])
         x_ref[:, X.theta] += 2.0 * math.pi * round((theta - x_ref[0, X.theta]) / (2.0 * math.pi))
         if not cfg.feedforward:
             u_ref = np.zeros_like(u_ref)
+        if cfg.disturbance_feedforward:  # the input that cancels the push, in each knot's body frame
+            d = np.asarray(estimate.disturbance, dtype=float)
+            c, s = np.cos(x_ref[:, X.theta]), np.sin(x_ref[:, X.theta])
+            body = -np.stack([c * d[0] + s * d[1], -s * d[0] + c * d[1], np.full_like(c, d[2])], axis=1)
+            u_ref = u_ref + body @ self._wrench_to_input.T
         return times, x_ref, u_ref
 
-    def _shifted_guess(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """Previous solution (states, inputs, multipliers) interpolated at ``times``."""
+    def _shifted_guess(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Previous solution (states, inputs) interpolated at ``times`` (held past its end)."""
         last = self._last
-        if last is None:
+        if last is None or not self.config.warm_start:
             return None
         t_prev = last["times"]
         s = np.clip(times, t_prev[0], t_prev[-1])
         xs = np.stack([np.interp(s, t_prev, last["x"][:, i]) for i in range(NX)], axis=1)
         us = np.stack([np.interp(s, t_prev, last["u"][:, i]) for i in range(last["u"].shape[1])], axis=1)
-        return xs, us, s
+        return xs, us
+
+    def _period_input(self, u: np.ndarray) -> np.ndarray:
+        """Mean over the next controller period of the first-order hold through the knot
+        inputs ``u`` (N, nu): the constant input with the same impulse."""
+        dt = self.config.horizon_s / (self.config.knots - 1)
+        span = min(1.0 / self.rate_hz, self.config.horizon_s)
+        full = int(span / dt + 1e-9)
+        total = sum(0.5 * dt * (u[k] + u[k + 1]) for k in range(full))
+        rest = span - full * dt
+        if rest > 1e-12:
+            end = u[full] + (rest / dt) * (u[full + 1] - u[full])
+            total = total + 0.5 * rest * (u[full] + end)
+        mean = total / span
+        return np.clip(mean, self.platform.u_min, self.platform.u_max)
 
     def command(self, t: float, estimate: Estimate) -> np.ndarray:
-        if self._trajectory is None or self.transcription is None:
+        if self._trajectory is None:
             raise ConfigError("controller: call reset(trajectory) before command()")
         hs, cfg = self.transcription, self.config
         x0 = np.asarray(estimate.x, dtype=float)
         tau = self.reference_time(t, estimate)
-        times, x_ref, u_ref = self._horizon_reference(tau, float(x0[X.theta]))
+        times, x_ref, u_ref = self._horizon_reference(tau, estimate)
         wrench = np.asarray(estimate.disturbance, dtype=float) if cfg.disturbance_feedforward else np.zeros(3)
-        p = hs.parameters(cfg.horizon_s, x_ref, u_ref, wrench)
+        p = hs.parameters(cfg.horizon_s, x_ref, u_ref, wrench, self.terminal_weight(times[-1]))
         lbz, ubz = hs.bounds(x0)
         shifted = self._shifted_guess(times)
-        if shifted is None or self._last is None:
-            xg, ug = x_ref.copy(), u_ref.copy()
-            xg[0] = x0
-            lam_x = lam_g = None
-        else:
-            xg, ug, _ = shifted
-            xg = xg.copy()
-            xg[0] = x0
-            lam_x, lam_g = self._last["lam_x"], self._last["lam_g"]
+        xg, ug = (x_ref.copy(), u_ref) if shifted is None else (shifted[0].copy(), shifted[1])
+        xg[0] = x0
         z0 = np.clip(hs.pack(xg, np.clip(ug, self.platform.u_min, self.platform.u_max)), lbz, ubz)
         start, cpu = time.perf_counter(), time.process_time()
-        sol = hs.solve(self._solver, z0, p, lbz, ubz, lam_x, lam_g)
+        if cfg.solver == "rti":
+            z, ok, iterations = self._sqp(z0, p, lbz, ubz)
+        else:
+            z, ok, iterations = self._ipopt(z0, p, lbz, ubz)
         elapsed = time.perf_counter() - start
         self._times.append(elapsed)
         self._cpu_times.append(time.process_time() - cpu)
-        self._iterations.append(sol.iterations)
-        if sol.success and elapsed <= self.time_budget_s:
-            self._last = {"times": times, "x": sol.x, "u": sol.u, "lam_x": sol.lam_x, "lam_g": sol.lam_g}
-            return np.clip(sol.u[0], self.platform.u_min, self.platform.u_max)  # rounding only
+        self._iterations.append(iterations)
+        if ok and elapsed <= self.time_budget_s:
+            x, u = hs.unpack(z)
+            self._last = {**(self._last or {}), "times": times, "x": x, "u": u}
+            return self._period_input(u)
         self.fallbacks += 1
-        if not sol.success:
+        if not ok:
             self.failures += 1
         if shifted is not None:
-            return np.clip(shifted[1][0], self.platform.u_min, self.platform.u_max)
+            return self._period_input(shifted[1])
         return np.clip(u_ref[0], self.platform.u_min, self.platform.u_max)
+
+    # ------------------------------------------------------------------ solvers
+    def _ipopt(self, z0, p, lbz, ubz) -> tuple[np.ndarray, bool, int]:
+        last = self._last if self.config.warm_start else None
+        lam_x = last.get("lam_x") if last else None
+        lam_g = last.get("lam_g") if last else None
+        sol = self.transcription.solve(self._solver, z0, p, lbz, ubz, lam_x, lam_g)
+        if sol.success:
+            self._last = {**(self._last or {}), "lam_x": sol.lam_x, "lam_g": sol.lam_g}
+        return sol.z, sol.success, sol.iterations
+
+    def _sqp(self, z, p, lbz, ubz, tol: float = 1e-6) -> tuple[np.ndarray, bool, int]:
+        """Gauss-Newton SQP from ``z``: up to ``max_iter`` condensed QPs; stops when a
+        step changes no entry of ``z`` by more than ``tol``."""
+        for iteration in range(1, self.max_iter + 1):
+            step = self._qp_step(z, p, lbz, ubz)
+            if step is None:
+                return z, False, iteration
+            z = z + step
+            if np.max(np.abs(step)) <= tol:
+                break
+        return z, True, iteration
+
+    def _qp_step(self, z, p, lbz, ubz) -> np.ndarray | None:
+        """One SQP step ``dz`` at ``z``: the defects linearised, the states eliminated
+        (``dz = L du + l``), the QP in ``du`` with the bounds; None if it fails."""
+        n, nx, n_z = self.transcription.knots, NX, z.size
+        nxz = n * nx
+        model = self._model(z=z, p=p)
+        grad, g = model["grad_f"], model["g"]
+        hess = model["hess_f"].reshape(n_z, n_z)  # symmetric: the order does not matter
+        jac = model["jac_g"].reshape(g.size, n_z, order="F")
+        # x_1..x_{N-1} from the linearised defects jac dz + g = 0 (x_0 is fixed)
+        solved = np.linalg.solve(jac[:, nx:nxz], np.hstack([jac[:, nxz:], g[:, None]]))
+        lift = self._lift
+        lift[nx:nxz] = -solved[:, :-1]
+        offset = np.zeros(n_z)
+        offset[nx:nxz] = -solved[:, -1]
+        h = lift.T @ hess @ lift
+        q = lift.T @ (hess @ offset + grad)
+        lbx, ubx = lbz[nxz:] - z[nxz:], ubz[nxz:] - z[nxz:]
+        rows = self._box_rows
+        base = z[rows] + offset[rows]
+        a = lift[rows]
+        lba, uba = lbz[rows] - base, ubz[rows] - base
+        qp = self._qp
+        du = qp(h=(0.5 * (h + h.T)).ravel(), g=q, a=a.ravel(order="F"), lba=lba, uba=uba, lbx=lbx, ubx=ubx)["x"]
+        if not _feasible(du, a, lba, uba, lbx, ubx):  # the state boxes cannot be met from here: drop them
+            self.relaxed += 1
+            du = qp(lba=np.full(rows.size, -np.inf), uba=np.full(rows.size, np.inf))["x"]
+            if not _feasible(du, a, None, None, lbx, ubx):
+                return None
+        return lift @ du + offset
+
+
+def _feasible(x, a, lba, uba, lbx, ubx, tol: float = 1e-6) -> bool:
+    """Whether the QP's answer meets its bounds (the solver's return code does not say)."""
+    scale = tol * (1.0 + np.abs(x))
+    if not (np.all(np.isfinite(x)) and np.all(x >= lbx - scale) and np.all(x <= ubx + scale)):
+        return False
+    if lba is None:
+        return True
+    ax = a @ x
+    scale = tol * (1.0 + np.abs(ax))
+    return bool(np.all(ax >= lba - scale) and np.all(ax <= uba + scale))

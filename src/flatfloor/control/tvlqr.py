@@ -91,13 +91,17 @@ def discretize_zoh_batch(a: np.ndarray, b: np.ndarray, period: float, order: int
     return result[:, :n, :n], result[:, :n, n:]
 
 
-def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray) -> np.ndarray:
+def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray,
+                     costs: np.ndarray | None = None) -> np.ndarray:
     """Gains ``K_k`` (N, m, n) of the finite-horizon discrete LQR with stage cost
     ``x'Qx + u'Ru`` and terminal cost ``x'P_final x``, for ``A_d, B_d`` of shape
-    (N, n, n), (N, n, m)."""
+    (N, n, n), (N, n, m). If given, ``costs`` (N + 1, n, n) receives the cost-to-go
+    ``P_k`` (``P_N = P_final``)."""
     steps, n, m = b_d.shape
     gains = np.empty((steps, m, n))
     p = p_final
+    if costs is not None:
+        costs[steps] = p_final
     for k in range(steps - 1, -1, -1):
         a, b = a_d[k], b_d[k]
         pb = p @ b
@@ -105,6 +109,8 @@ def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndar
         gains[k] = gain
         p = q + a.T @ p @ (a - b @ gain)
         p = 0.5 * (p + p.T)
+        if costs is not None:
+            costs[k] = p
     return gains
 
 

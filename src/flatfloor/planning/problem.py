@@ -72,6 +72,9 @@ class SegmentProblem:
         Tracking weight on the state error; None for the minimum-effort problem.
     Q_terminal : (7, 7) array or None
         Weight on the last knot's state error (tracking only); None for none.
+    terminal_parameter : bool
+        The terminal weight is a parameter of the transcription (given at each
+        solve) rather than ``Q_terminal`` (tracking only).
     fixed_end : bool
         The last state is given (a planned segment) rather than free.
     known_wrench : bool
@@ -88,6 +91,7 @@ class SegmentProblem:
     Q_terminal: np.ndarray | None = None
     fixed_end: bool = True
     known_wrench: bool = False
+    terminal_parameter: bool = False
 
     @property
     def nx(self) -> int:
@@ -133,11 +137,19 @@ class SegmentProblem:
         dx, du = x - x_ref, u - u_ref
         return ca.dot(dx, ca.mtimes(ca.DM(self.Q), dx)) + ca.dot(du, ca.mtimes(r, du))
 
-    def terminal_cost(self, x: Any, x_ref: Any) -> Any:
-        """Terminal cost at the last knot (0 without ``Q_terminal``)."""
+    def terminal_cost(self, x: Any, x_ref: Any, weight: Any = None) -> Any:
+        """Terminal cost at the last knot: ``weight`` (a symbolic (7, 7) matrix, with
+        ``terminal_parameter``), else ``Q_terminal``, else 0."""
         import casadi as ca
 
-        if not self.tracking or self.Q_terminal is None:
+        if not self.tracking:
             return 0.0
+        if self.terminal_parameter:
+            if weight is None:
+                raise ValueError("SegmentProblem.terminal_cost: terminal_parameter needs the weight")
+        elif self.Q_terminal is None:
+            return 0.0
+        else:
+            weight = ca.DM(self.Q_terminal)
         dx = x - x_ref
-        return ca.dot(dx, ca.mtimes(ca.DM(self.Q_terminal), dx))
+        return ca.dot(dx, ca.mtimes(weight, dx))

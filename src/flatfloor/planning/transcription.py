@@ -12,9 +12,14 @@ With ``N`` knots ``t_k = k dt``, ``dt = T / (N - 1)``, ``f_k = f(x_k, u_k, w)``:
 Decision vector ``z = [x_0, ..., x_{N-1}, u_0, ..., u_{N-1}]`` (states first, knot by
 knot). Boundary states enter as bounds on the first (and last) knot, so IPOPT takes
 them out as fixed variables. The parameter vector ``p`` holds what may change between
-solves without rebuilding: ``[T, x_ref (N*7), u_ref (N*nu), w (3)]``, the reference
-only for a tracking problem and ``w`` only when the problem has a known wrench
+solves without rebuilding: ``[T, x_ref (N*7), u_ref (N*nu), w (3), Q_N (49)]``, the
+reference only for a tracking problem, ``w`` only when the problem has a known wrench
+and ``Q_N`` only when its terminal weight is a parameter
 (:meth:`HermiteSimpson.parameters` packs it).
+
+Besides the NLP, :attr:`HermiteSimpson.local_model` gives the quadratic model an SQP
+step solves at a point: the cost's gradient and Hessian, the defects and their
+Jacobian (a receding-horizon controller's real-time iteration).
 
 This is the codebase's one copy of the defect equations.
 """
@@ -89,6 +94,9 @@ class HermiteSimpson:
         wrench = ca.SX.sym("w", 3) if problem.known_wrench else ca.SX.zeros(3)
         if problem.known_wrench:
             params.append(wrench)
+        terminal = ca.SX.sym("Q_N", nx, nx) if problem.tracking and problem.terminal_parameter else None
+        if terminal is not None:
+            params.append(ca.vec(terminal))
         dt = duration / (n - 1)
         fk = [f(xs[:, k], us[:, k], wrench) for k in range(n)]
         defects = []
@@ -100,7 +108,7 @@ class HermiteSimpson:
         weights = problem.knot_weights(n, duration)
         if problem.tracking:
             cost = sum(weights[k] * problem.stage_cost(xs[:, k], us[:, k], x_ref[:, k], u_ref[:, k]) for k in range(n))
-            cost = cost + problem.terminal_cost(xs[:, n - 1], x_ref[:, n - 1])
+            cost = cost + problem.terminal_cost(xs[:, n - 1], x_ref[:, n - 1], terminal)
         else:
             cost = sum(weights[k] * problem.stage_cost(xs[:, k], us[:, k]) for k in range(n))
         z = ca.veccat(xs, us)
@@ -111,14 +119,33 @@ class HermiteSimpson:
         self.n_p = int(p.numel())
         self.defects = ca.Function("hermite_simpson_defects", [z, p], [g], ["z", "p"], ["g"])
         """CasADi ``(z, p) -> defects ((N - 1) * 7)``: zero at any feasible point."""
+        self._model_expr = (z, p, cost, g)
+        self._local_model: Any = None
         self._lbz = np.concatenate([np.tile(problem.x_min, n), np.tile(problem.u_min, n)])
         self._ubz = np.concatenate([np.tile(problem.x_max, n), np.tile(problem.u_max, n)])
 
+    @property
+    def local_model(self):
+        """CasADi ``(z, p) -> (grad f, hess f, g, jac g)``, dense: the cost's gradient
+        (n_z,) and Hessian (n_z, n_z), the defects ((N - 1) * 7,) and their Jacobian
+        ((N - 1) * 7, n_z) at ``z``. Built on first use."""
+        if self._local_model is None:
+            import casadi as ca
+
+            z, p, cost, g = self._model_expr
+            hess, grad = ca.hessian(cost, z)
+            self._local_model = ca.Function(
+                "hermite_simpson_local_model", [z, p],
+                [ca.densify(grad), ca.densify(hess), ca.densify(g), ca.densify(ca.jacobian(g, z))],
+                ["z", "p"], ["grad_f", "hess_f", "g", "jac_g"])
+        return self._local_model
+
     # ------------------------------------------------------------------ numbers in
     def parameters(self, duration: float, x_ref: np.ndarray | None = None, u_ref: np.ndarray | None = None,
-                   wrench: np.ndarray | None = None) -> np.ndarray:
+                   wrench: np.ndarray | None = None, terminal_weight: np.ndarray | None = None) -> np.ndarray:
         """The parameter vector ``p``: duration (s), reference knots ``x_ref`` (N, 7) and
-        ``u_ref`` (N, nu) for a tracking problem, world wrench (3,) if the problem has one."""
+        ``u_ref`` (N, nu) for a tracking problem, world wrench (3,) if the problem has one,
+        terminal weight (7, 7) if it is a parameter."""
         parts = [np.array([float(duration)])]
         if self.problem.tracking:
             if x_ref is None or u_ref is None:
@@ -126,6 +153,10 @@ class HermiteSimpson:
             parts += [np.asarray(x_ref, dtype=float).ravel(), np.asarray(u_ref, dtype=float).ravel()]
         if self.problem.known_wrench:
             parts.append(np.zeros(3) if wrench is None else np.asarray(wrench, dtype=float).ravel())
+        if self.problem.tracking and self.problem.terminal_parameter:
+            if terminal_weight is None:
+                raise ValueError("HermiteSimpson.parameters: the terminal weight is a parameter: give terminal_weight")
+            parts.append(np.asarray(terminal_weight, dtype=float).ravel(order="F"))  # CasADi's column-major vec
         return np.concatenate(parts)
 
     def bounds(self, x_init: np.ndarray, x_final: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
