@@ -49,6 +49,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -96,7 +97,11 @@ THRUST_SPLIT_WEIGHT = 0.01
 among those giving the same body wrench."""
 
 QP_OPTIONS: dict = {"error_on_fail": False, "print_problem": False, "daqp": {"primal_tol": 1e-9}}
-"""CasADi ``conic`` options of the condensed QPs."""
+"""CasADi ``conic`` options of the condensed QPs (daqp's default primal tolerance
+leaves thrusts 1e-4 N below zero)."""
+
+FEASIBILITY_TOL = 1e-6
+"""Largest bound violation (N, N m, m, m/s, ...) of a QP answer taken as a solution."""
 
 
 def input_metric(platform, r: np.ndarray, split_weight: float = THRUST_SPLIT_WEIGHT) -> np.ndarray:
@@ -238,6 +243,7 @@ class MPCController:
         self._model: Any = None
         self._trajectory: Any = None
         self._clock: ReferenceClock | None = None
+        self._grid: tuple[float, np.ndarray, np.ndarray] | None = None
         self._costs = np.zeros((1, NX, NX))
         self._cost_dt = 1.0
         self._last: dict | None = None
@@ -264,6 +270,7 @@ class MPCController:
         if self._solver is None and self._qp is None:
             self._build_solvers()
         self._clock = ReferenceClock(trajectory, cfg.retime_rate) if cfg.retime else None
+        self._grid = None if cfg.retime else self._sample_grid(trajectory)
         self._last = None
         self._times, self._cpu_times, self._iterations = [], [], []
         self.fallbacks = self.failures = self.relaxed = 0
@@ -292,23 +299,22 @@ class MPCController:
         self._cost_dt = dt
 
     def _build_solvers(self) -> None:
-        import casadi as ca
-
         cfg, hs = self.config, self.transcription
         if cfg.solver == "ipopt":
             ipopt = {**MPC_IPOPT_OPTIONS, "max_iter": self.max_iter, "max_wall_time": float(cfg.time_budget_s)}
             self._solver = hs.solver("mpc_hermite_simpson", "ipopt", {f"ipopt.{k}": v for k, v in ipopt.items()})
             return
-        n, nx, nu = hs.knots, NX, self.platform.nu
+        import casadi as ca
+
+        n, n_u = hs.knots, hs.knots * self.platform.nu
         finite = np.isfinite(self._x_min) | np.isfinite(self._x_max)
-        # state boxes of knots 1..N-1 as rows of the condensed QP (x_0 is the estimate)
-        self._box_rows = np.array([k * nx + i for k in range(1, n) for i in range(nx) if finite[i]], dtype=int)
-        n_u = n * nu
-        sparsity = {"h": ca.Sparsity.dense(n_u, n_u), "a": ca.Sparsity.dense(len(self._box_rows), n_u)}
+        # the state boxes of knots 1..N-1 (x_0 is the estimate), as rows of the QP
+        self._box_rows = np.array([k * NX + i for k in range(1, n) for i in range(NX) if finite[i]], dtype=int)
+        sparsity = {"h": ca.Sparsity.dense(n_u, n_u), "a": ca.Sparsity.dense(self._box_rows.size, n_u)}
         self._qp = _Buffered(ca.conic("mpc_qp", "daqp", sparsity, QP_OPTIONS))
         self._model = _Buffered(hs.local_model)
-        self._lift = np.zeros((hs.n_z, n_u))  # dz = lift @ du + offset
-        self._lift[n * nx:] = np.eye(n_u)
+        self._lift = np.zeros((n * NX, n_u))  # dx = lift @ du + offset
+        self._offset = np.zeros(n * NX)
 
     # ------------------------------------------------------------------ statistics
     @property
@@ -372,7 +378,7 @@ class MPCController:
     def _horizon_reference(self, tau: float, estimate: Estimate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         traj, cfg = self._trajectory, self.config
         times = tau + np.linspace(0.0, cfg.horizon_s, cfg.knots)
-        x_ref, u_ref = traj.sample(np.clip(times, traj.t0, traj.tf))
+        x_ref, u_ref = self._plan_at(np.clip(times, traj.t0, traj.tf))
         after = times > traj.tf
         if np.any(after):  # past the end: hold the final state at rest
             x_ref[after, X.xdot:] = 0.0
@@ -389,15 +395,49 @@ class MPCController:
             u_ref = u_ref + body @ self._wrench_to_input.T
         return times, x_ref, u_ref
 
+    def _plan_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``trajectory.sample(times)``, read from the samples cached at :meth:`reset`
+        when every time is on their grid (the controller ticks and knot offsets, without
+        retime: the same numbers, fewer operations)."""
+        grid = self._grid
+        if grid is not None:
+            pos = (times - self._trajectory.t0) / grid[0]
+            k = np.rint(pos)
+            if np.all(np.abs(pos - k) < 1e-6):
+                index = k.astype(int)
+                return grid[1][index], grid[2][index]
+        return self._trajectory.sample(times)
+
+    def _sample_grid(self, trajectory) -> tuple[float, np.ndarray, np.ndarray] | None:
+        """The plan sampled every ``g`` seconds, ``g`` the largest step dividing both the
+        controller period and the knot spacing (None if that grid would be too fine)."""
+        period = Fraction(1.0 / self.rate_hz).limit_denominator(10**6)
+        spacing = Fraction(self.config.horizon_s / (self.config.knots - 1)).limit_denominator(10**6)
+        step = Fraction(math.gcd(period.numerator * spacing.denominator, spacing.numerator * period.denominator),
+                        period.denominator * spacing.denominator)
+        if not (math.isclose(float(period), 1.0 / self.rate_hz, rel_tol=1e-12)
+                and math.isclose(float(spacing), self.config.horizon_s / (self.config.knots - 1), rel_tol=1e-12)):
+            return None
+        count = int(math.floor(trajectory.duration / float(step) + 1e-9)) + 1
+        if count > 2_000_000:
+            return None
+        times = np.minimum(trajectory.t0 + float(step) * np.arange(count), trajectory.tf)
+        x, u = trajectory.sample(times)
+        return float(step), x, u
+
     def _shifted_guess(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Previous solution (states, inputs) interpolated at ``times`` (held past its end)."""
+        """Previous solution (states, inputs) linearly interpolated at ``times`` (held
+        past its end)."""
         last = self._last
         if last is None or not self.config.warm_start:
             return None
         t_prev = last["times"]
-        s = np.clip(times, t_prev[0], t_prev[-1])
-        xs = np.stack([np.interp(s, t_prev, last["x"][:, i]) for i in range(NX)], axis=1)
-        us = np.stack([np.interp(s, t_prev, last["u"][:, i]) for i in range(last["u"].shape[1])], axis=1)
+        n = t_prev.size
+        pos = (np.clip(times, t_prev[0], t_prev[-1]) - t_prev[0]) / (t_prev[-1] - t_prev[0]) * (n - 1)
+        i = np.minimum(pos.astype(int), n - 2)
+        w = (pos - i)[:, None]
+        xs = (1.0 - w) * last["x"][i] + w * last["x"][i + 1]
+        us = (1.0 - w) * last["u"][i] + w * last["u"][i + 1]
         return xs, us
 
     def _period_input(self, u: np.ndarray) -> np.ndarray:
@@ -471,44 +511,55 @@ class MPCController:
         return z, True, iteration
 
     def _qp_step(self, z, p, lbz, ubz) -> np.ndarray | None:
-        """One SQP step ``dz`` at ``z``: the defects linearised, the states eliminated
-        (``dz = L du + l``), the QP in ``du`` with the bounds; None if it fails."""
-        n, nx, n_z = self.transcription.knots, NX, z.size
-        nxz = n * nx
+        """One Gauss-Newton SQP step ``dz`` at ``z``; None if its QP fails.
+
+        The transcription's local model gives each knot's state from the one before
+        and the inputs, linearised: substituted forward from the fixed ``x_0``, the
+        states are ``dx = L du + l`` (condensing). The QP in ``du`` has the cost's
+        Hessian and gradient through ``L``, the input bounds and the state boxes as
+        rows; if the boxes cannot be met from here, it is solved without them
+        (counted in ``relaxed``)."""
+        n, nx, nu = self.transcription.knots, NX, self.platform.nu
+        nxz, n_u = n * nx, n * nu
         model = self._model(z=z, p=p)
-        grad, g = model["grad_f"], model["g"]
-        hess = model["hess_f"].reshape(n_z, n_z)  # symmetric: the order does not matter
-        jac = model["jac_g"].reshape(g.size, n_z, order="F")
-        # x_1..x_{N-1} from the linearised defects jac dz + g = 0 (x_0 is fixed)
-        solved = np.linalg.solve(jac[:, nx:nxz], np.hstack([jac[:, nxz:], g[:, None]]))
-        lift = self._lift
-        lift[nx:nxz] = -solved[:, :-1]
-        offset = np.zeros(n_z)
-        offset[nx:nxz] = -solved[:, -1]
-        h = lift.T @ hess @ lift
-        q = lift.T @ (hess @ offset + grad)
+        steps = model["steps"].reshape(nx, -1, order="F")
+        lift, offset = self._lift, self._offset  # rows of x_0 stay zero
+        width = nx + 2 * nu + 1
+        for k in range(n - 1):
+            block = steps[:, k * width:(k + 1) * width]
+            rows, prev = slice(nx * (k + 1), nx * (k + 2)), slice(nx * k, nx * (k + 1))
+            a_k = block[:, :nx]
+            lift[rows] = a_k @ lift[prev]
+            lift[rows, nu * k:nu * (k + 2)] += block[:, nx:nx + 2 * nu]
+            offset[rows] = a_k @ offset[prev] + block[:, -1]
+        grad = model["grad_f"]
+        h_xx = model["hess_xx"].reshape(nxz, nxz)  # symmetric: the order does not matter
+        h_xu = model["hess_xu"].reshape(nxz, n_u, order="F")
+        hl = h_xx @ lift
+        cross = lift.T @ h_xu
+        h = lift.T @ hl + model["hess_uu"].reshape(n_u, n_u) + cross + cross.T
+        q = hl.T @ offset + lift.T @ grad[:nxz] + h_xu.T @ offset + grad[nxz:]
         lbx, ubx = lbz[nxz:] - z[nxz:], ubz[nxz:] - z[nxz:]
         rows = self._box_rows
         base = z[rows] + offset[rows]
         a = lift[rows]
         lba, uba = lbz[rows] - base, ubz[rows] - base
-        qp = self._qp
-        du = qp(h=(0.5 * (h + h.T)).ravel(), g=q, a=a.ravel(order="F"), lba=lba, uba=uba, lbx=lbx, ubx=ubx)["x"]
+        du = self._qp(h=h.ravel(), g=q, a=a.T.ravel(), lba=lba, uba=uba, lbx=lbx, ubx=ubx)["x"]
         if not _feasible(du, a, lba, uba, lbx, ubx):  # the state boxes cannot be met from here: drop them
             self.relaxed += 1
-            du = qp(lba=np.full(rows.size, -np.inf), uba=np.full(rows.size, np.inf))["x"]
+            du = self._qp(lba=np.full(rows.size, -np.inf), uba=np.full(rows.size, np.inf))["x"]
             if not _feasible(du, a, None, None, lbx, ubx):
                 return None
-        return lift @ du + offset
+        return np.concatenate([lift @ du + offset, du])
 
 
-def _feasible(x, a, lba, uba, lbx, ubx, tol: float = 1e-6) -> bool:
-    """Whether the QP's answer meets its bounds (the solver's return code does not say)."""
-    scale = tol * (1.0 + np.abs(x))
-    if not (np.all(np.isfinite(x)) and np.all(x >= lbx - scale) and np.all(x <= ubx + scale)):
+def _feasible(x, a, lba, uba, lbx, ubx) -> bool:
+    """Whether a QP's answer meets its bounds to :data:`FEASIBILITY_TOL` (the solver's
+    return code does not say when it failed)."""
+    tol = FEASIBILITY_TOL
+    if not (np.all(np.isfinite(x)) and np.all(x >= lbx - tol) and np.all(x <= ubx + tol)):
         return False
     if lba is None:
         return True
     ax = a @ x
-    scale = tol * (1.0 + np.abs(ax))
-    return bool(np.all(ax >= lba - scale) and np.all(ax <= uba + scale))
+    return bool(np.all(ax >= lba - tol) and np.all(ax <= uba + tol))

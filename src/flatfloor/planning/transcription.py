@@ -18,8 +18,9 @@ and ``Q_N`` only when its terminal weight is a parameter
 (:meth:`HermiteSimpson.parameters` packs it).
 
 Besides the NLP, :attr:`HermiteSimpson.local_model` gives the quadratic model an SQP
-step solves at a point: the cost's gradient and Hessian, the defects and their
-Jacobian (a receding-horizon controller's real-time iteration).
+step solves at a point: the cost's gradient and Hessian, and the defects linearised
+and solved for the next knot, ``dx_{k+1} = A_k dx_k + B_k du_k + C_k du_{k+1} + c_k``
+(a receding-horizon controller's real-time iteration).
 
 This is the codebase's one copy of the defect equations.
 """
@@ -126,18 +127,36 @@ class HermiteSimpson:
 
     @property
     def local_model(self):
-        """CasADi ``(z, p) -> (grad f, hess f, g, jac g)``, dense: the cost's gradient
-        (n_z,) and Hessian (n_z, n_z), the defects ((N - 1) * 7,) and their Jacobian
-        ((N - 1) * 7, n_z) at ``z``. Built on first use."""
+        """CasADi ``(z, p) -> (grad_f, hess_xx, hess_uu, hess_xu, steps)``, dense, at ``z``:
+
+        - the cost's gradient (n_z,) and Hessian blocks: states (7N, 7N), inputs
+          (nu N, nu N), states-inputs (7N, nu N);
+        - ``steps`` (7, (N - 1)(7 + 2 nu + 1)): per segment ``k`` the block
+          ``[A_k, B_k, C_k, c_k]`` of the defects linearised at ``z`` and solved for the
+          next knot, ``dx_{k+1} = A_k dx_k + B_k du_k + C_k du_{k+1} + c_k`` (``c_k``
+          undoes the defect at ``z``). The 7 x 7 solves are symbolic, so an evaluation
+          needs no linear-algebra call.
+
+        Built on first use."""
         if self._local_model is None:
             import casadi as ca
 
             z, p, cost, g = self._model_expr
+            n, nx, nu = self.knots, self.problem.nx, self.problem.nu
             hess, grad = ca.hessian(cost, z)
-            self._local_model = ca.Function(
-                "hermite_simpson_local_model", [z, p],
-                [ca.densify(grad), ca.densify(hess), ca.densify(g), ca.densify(ca.jacobian(g, z))],
-                ["z", "p"], ["grad_f", "hess_f", "g", "jac_g"])
+            jac = ca.jacobian(g, z)
+            steps = []
+            for k in range(n - 1):
+                rows = slice(nx * k, nx * (k + 1))
+                u_k, u_next = n * nx + nu * k, n * nx + nu * (k + 1)
+                coupled = ca.horzcat(jac[rows, nx * k:nx * (k + 1)], jac[rows, u_k:u_k + nu],
+                                     jac[rows, u_next:u_next + nu], g[rows])
+                steps.append(-ca.solve(jac[rows, nx * (k + 1):nx * (k + 2)], coupled))
+            nxz = n * nx
+            outputs = [grad, hess[:nxz, :nxz], hess[nxz:, nxz:], hess[:nxz, nxz:],
+                       ca.horzcat(*steps) if steps else ca.SX(nx, 0)]
+            self._local_model = ca.Function("hermite_simpson_local_model", [z, p], [ca.densify(o) for o in outputs],
+                                            ["z", "p"], ["grad_f", "hess_xx", "hess_uu", "hess_xu", "steps"])
         return self._local_model
 
     # ------------------------------------------------------------------ numbers in
