@@ -57,14 +57,15 @@ def default_nodes(mode: str = "lockstep", respawn: tuple[str, ...] = ()) -> list
 
 def finalize_run(out: str | Path, *, figures: bool = True) -> dict:
     """Complete a run folder the nodes wrote: merge their figures (plan and controller
-    set-up times, plan cost) into ``metrics.json``, make ``bag/`` from the run folder
+    set-up times, plan cost, the controller's statistics) into ``metrics.json``, make ``bag/`` from the run folder
     unless a recorder node wrote one, draw the figures; returns the metrics."""
     out = Path(out)
     if not (out / "metrics.json").is_file():
         raise NodesRunError(f"{out}: the simulator wrote no metrics.json; see {out / 'nodes' / 'sim.log'}")
     with completing(out):
         metrics = json.loads((out / "metrics.json").read_text())
-        for name, keys in (("planner", ("plan_s", "plan_cost")), ("controller", ("controller_setup_s",))):
+        sidecars = (("planner", ("plan_s", "plan_cost")), ("controller", ("controller_setup_s", "controller_stats")))
+        for name, keys in sidecars:
             sidecar = out / "nodes" / f"{name}.json"
             if sidecar.is_file():
                 data = json.loads(sidecar.read_text())

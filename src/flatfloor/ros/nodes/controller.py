@@ -4,7 +4,8 @@ Subscribes ``estimate`` and the plan; publishes ``control`` at every controller 
 The configured controller (``controller:`` section) is reset on the plan once, at
 start (its offline work, timed into ``controller_setup_s``); at a controller tick it
 runs :func:`flatfloor.system.ticks.control` (the controller, then the allocator if the
-config names one), as the in-process loop does.
+config names one), as the in-process loop does. A controller with ``stats`` (MPC) has
+them written to the run's ``controller_stats`` when the node stops.
 An estimate stamped with a controller tick is answered with that tick's input; an
 estimate repeated for the last tick is answered again with the same input.
 """
@@ -62,6 +63,9 @@ class ControllerNode(RosNode):
             for msg in msgs:
                 self._handle(msg)
             self.spin(0.1)
+        stats = getattr(self.controller, "stats", None)
+        if isinstance(stats, dict):  # e.g. MPC: solves, fallbacks, solve times (as the in-process run reports)
+            self.write_sidecar({"controller_setup_s": self.setup_s, "controller_stats": stats})
         return 0
 
     def _newest_control_tick(self, msgs: list) -> list:
