@@ -72,11 +72,13 @@ def _track(ctrl, traj, offset, seconds=20.0, allocate=True):
 
 # ---------------------------------------------------------------------- against TVLQR
 def test_mpc_and_tvlqr_commands_agree_where_no_bound_is_active():
-    """With thrust well inside its bounds both minimise the same quadratic cost, so the
-    body wrench they ask for agrees (up to the horizon's knot spacing)."""
-    traj = _line(bias=2.0)
+    """Both minimise the same quadratic cost: on the default short horizon (1 s, 6
+    knots) the terminal cost is TVLQR's cost-to-go, and the input is charged by the
+    wrench it makes, so the body wrench they ask for agrees (measured: within 3-6 % of
+    the feedback, the rest the knot spacing and the first-order hold)."""
+    traj = _line()
     tvlqr = TVLQRController(CTX, rate_hz=10.0, Q=Q, R=1.0)
-    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, horizon_s=3.0, knots=31, time_budget_s=10.0)
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, time_budget_s=10.0)
     tvlqr.reset(traj)
     mpc.reset(traj)
     w = P.wrench_matrix
@@ -88,6 +90,14 @@ def test_mpc_and_tvlqr_commands_agree_where_no_bound_is_active():
         assert feedback > 0.05  # the offset asks for a real correction
         assert np.linalg.norm(w_mpc - w_lqr) < 0.1 * feedback
     assert mpc.stats["fallbacks"] == 0
+    without = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, time_budget_s=10.0, terminal_cost=False)
+    without.reset(traj)
+    x = traj.state_at(2.0) + np.array([0.02, -0.01, 0.03, 0, 0, 0, 0])
+    w_short = w @ without.command(2.0, _estimate(x, t=2.0))
+    tvlqr.reset(traj)
+    w_lqr = w @ tvlqr.command(2.0, _estimate(x, t=2.0))
+    # without the cost-to-go a 1 s horizon is too short to see the error's cost (measured 82 % off)
+    assert np.linalg.norm(w_short - w_lqr) > 0.5 * np.linalg.norm(w_lqr - w @ traj.control_at(2.0))
 
 
 def test_mpc_and_tvlqr_track_the_plan_to_a_similar_error():
@@ -145,6 +155,45 @@ def test_mpc_predicts_with_the_estimated_disturbance():
     off_aware = np.abs(P.dynamics(x, aware.command(0.0, _estimate(x, d)), d)[3:6] - nominal)
     np.testing.assert_allclose(off_plain, push, rtol=1e-3)
     assert np.all(off_aware < 0.06 * push)
+
+
+def _heading_off_ticks(traj, n=20):
+    """Estimates near the plan with the heading 0.3 rad off: the thrusters' directions
+    differ from the plan's, so the transcription is nonlinear where it is solved."""
+    rng = np.random.default_rng(1)
+    ticks = []
+    for k in range(n):
+        t = 2.0 + 0.1 * k
+        x = traj.state_at(t) + np.r_[rng.normal(0, 0.01, 2), 0.3 + rng.normal(0, 0.01), rng.normal(0, 0.002, 3), 0]
+        ticks.append((t, _estimate(x, t=t)))
+    return ticks
+
+
+def test_warm_start_reduces_iterations():
+    """From the previous solution shifted, IPOPT needs about half the iterations
+    (measured 6.0 against 11.9 a tick), and the real-time iteration's one QP lands
+    next to the converged solution (measured 0.001 N against 0.036 N from the plan)."""
+    traj = _line()
+    ticks = _heading_off_ticks(traj)
+
+    def run(**options):
+        mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, time_budget_s=10.0, **options)
+        mpc.reset(traj)
+        commands = np.array([mpc.command(t, est) for t, est in ticks])
+        assert mpc.stats["fallbacks"] == 0
+        return commands, mpc.iterations
+
+    _, warm = run(solver="ipopt", warm_start=True)
+    _, cold = run(solver="ipopt", warm_start=False)
+    assert warm.mean() < 0.7 * cold.mean()
+    converged, iterations = run(max_iter=30)
+    assert np.all(iterations > 1)  # converging takes several QPs: the problem is nonlinear here
+    error = {}
+    for warm_start in (True, False):
+        commands, iterations = run(warm_start=warm_start)  # one QP a tick
+        assert np.all(iterations == 1)
+        error[warm_start] = np.median(np.linalg.norm(P.wrench_matrix @ (commands - converged).T, axis=0))
+    assert error[True] < 0.1 * error[False]
 
 
 # ---------------------------------------------------------------------- fallback and errors
