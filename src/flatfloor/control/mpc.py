@@ -185,9 +185,9 @@ class _Buffered:
         self.inputs = {name: np.zeros(function.nnz_in(i)) for i, name in enumerate(function.name_in())}
         self.outputs = {name: np.zeros(function.nnz_out(i)) for i, name in enumerate(function.name_out())}
         for i, name in enumerate(function.name_in()):
-            self._buffer.set_arg(i, memoryview(self.inputs[name]))
+            self._buffer.set_arg(i, self.inputs[name].data)
         for i, name in enumerate(function.name_out()):
-            self._buffer.set_res(i, memoryview(self.outputs[name]))
+            self._buffer.set_res(i, self.outputs[name].data)
 
     def __call__(self, **values: np.ndarray) -> dict[str, np.ndarray]:
         for name, value in values.items():
@@ -527,11 +527,11 @@ class MPCController:
         width = nx + 2 * nu + 1
         for k in range(n - 1):
             block = steps[:, k * width:(k + 1) * width]
-            rows, prev = slice(nx * (k + 1), nx * (k + 2)), slice(nx * k, nx * (k + 1))
+            now, prev = slice(nx * (k + 1), nx * (k + 2)), slice(nx * k, nx * (k + 1))
             a_k = block[:, :nx]
-            lift[rows] = a_k @ lift[prev]
-            lift[rows, nu * k:nu * (k + 2)] += block[:, nx:nx + 2 * nu]
-            offset[rows] = a_k @ offset[prev] + block[:, -1]
+            lift[now] = a_k @ lift[prev]
+            lift[now, nu * k:nu * (k + 2)] += block[:, nx:nx + 2 * nu]
+            offset[now] = a_k @ offset[prev] + block[:, -1]
         grad = model["grad_f"]
         h_xx = model["hess_xx"].reshape(nxz, nxz)  # symmetric: the order does not matter
         h_xu = model["hess_xu"].reshape(nxz, n_u, order="F")
