@@ -220,6 +220,8 @@ class MPCController:
         if not (isinstance(cfg.edge_margin, (int, float)) and cfg.edge_margin >= 0):
             raise ConfigError(f"controller.edge_margin must be a non-negative distance in m, got {cfg.edge_margin!r}")
         self.max_iter = int(max_iter)
+        self._u_min, self._u_max = p.u_min, p.u_max
+        self._knot_offsets = np.linspace(0.0, cfg.horizon_s, cfg.knots)
         self._q, self._r = np.diag(q), np.diag(r)
         self._r_metric = input_metric(p, self._r)
         # Weighted least-norm input for a wanted body wrench (what TVLQR adds to cancel a push).
@@ -377,7 +379,7 @@ class MPCController:
 
     def _horizon_reference(self, tau: float, estimate: Estimate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         traj, cfg = self._trajectory, self.config
-        times = tau + np.linspace(0.0, cfg.horizon_s, cfg.knots)
+        times = tau + self._knot_offsets
         x_ref, u_ref = self._plan_at(np.clip(times, traj.t0, traj.tf))
         after = times > traj.tf
         if np.any(after):  # past the end: hold the final state at rest
@@ -452,7 +454,7 @@ class MPCController:
             end = u[full] + (rest / dt) * (u[full + 1] - u[full])
             total = total + 0.5 * rest * (u[full] + end)
         mean = total / span
-        return np.clip(mean, self.platform.u_min, self.platform.u_max)
+        return np.clip(mean, self._u_min, self._u_max)
 
     def command(self, t: float, estimate: Estimate) -> np.ndarray:
         if self._trajectory is None:
@@ -467,7 +469,7 @@ class MPCController:
         shifted = self._shifted_guess(times)
         xg, ug = (x_ref.copy(), u_ref) if shifted is None else (shifted[0].copy(), shifted[1])
         xg[0] = x0
-        z0 = np.clip(hs.pack(xg, np.clip(ug, self.platform.u_min, self.platform.u_max)), lbz, ubz)
+        z0 = np.clip(hs.pack(xg, np.clip(ug, self._u_min, self._u_max)), lbz, ubz)
         start, cpu = time.perf_counter(), time.process_time()
         if cfg.solver == "rti":
             z, ok, iterations = self._sqp(z0, p, lbz, ubz)
@@ -486,7 +488,7 @@ class MPCController:
             self.failures += 1
         if shifted is not None:
             return self._period_input(shifted[1])
-        return np.clip(u_ref[0], self.platform.u_min, self.platform.u_max)
+        return np.clip(u_ref[0], self._u_min, self._u_max)
 
     # ------------------------------------------------------------------ solvers
     def _ipopt(self, z0, p, lbz, ubz) -> tuple[np.ndarray, bool, int]:
