@@ -72,9 +72,9 @@ def _track(ctrl, traj, offset, seconds=20.0, allocate=True):
 
 # ---------------------------------------------------------------------- against TVLQR
 def test_mpc_and_tvlqr_commands_agree_where_no_bound_is_active():
-    """Both minimise the same quadratic cost: on the default short horizon (1 s, 6
+    """Both minimise the same quadratic cost: on the default short horizon (0.6 s, 4
     knots) the terminal cost is TVLQR's cost-to-go, and the input is charged by the
-    wrench it makes, so the body wrench they ask for agrees (measured: within 3-6 % of
+    wrench it makes, so the body wrench they ask for agrees (measured: within 4-5 % of
     the feedback, the rest the knot spacing and the first-order hold)."""
     traj = _line()
     tvlqr = TVLQRController(CTX, rate_hz=10.0, Q=Q, R=1.0)
@@ -96,7 +96,7 @@ def test_mpc_and_tvlqr_commands_agree_where_no_bound_is_active():
     w_short = w @ without.command(2.0, _estimate(x, t=2.0))
     tvlqr.reset(traj)
     w_lqr = w @ tvlqr.command(2.0, _estimate(x, t=2.0))
-    # without the cost-to-go a 1 s horizon is too short to see the error's cost (measured 82 % off)
+    # without the cost-to-go a 0.6 s horizon is too short to see the error's cost (measured 92 % off)
     assert np.linalg.norm(w_short - w_lqr) > 0.5 * np.linalg.norm(w_lqr - w @ traj.control_at(2.0))
 
 
@@ -171,8 +171,8 @@ def _heading_off_ticks(traj, n=20):
 
 def test_warm_start_reduces_iterations():
     """From the previous solution shifted, IPOPT needs about half the iterations
-    (measured 6.0 against 11.9 a tick), and the real-time iteration's one QP lands
-    next to the converged solution (measured 0.001 N against 0.036 N from the plan)."""
+    (measured 6.3 against 11.6 a tick), and the real-time iteration's one QP lands
+    next to the converged solution (measured 0.001 N against 0.038 N from the plan)."""
     traj = _line()
     ticks = _heading_off_ticks(traj)
 

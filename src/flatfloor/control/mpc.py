@@ -138,8 +138,9 @@ class MPCConfig(WeightOptions):
     disturbance_feedforward : bool
         Predict with the observer's estimated world wrench (the floor's push), and
         count the input that cancels it as free.
-    time_budget_s : float
-        A solve taking longer than this (s) is discarded (IPOPT is also stopped at it).
+    time_budget_s : float, optional
+        A solve taking longer than this (s of wall time) is discarded (IPOPT is also
+        stopped at it); default one controller period (a later answer is stale).
     solver : {"rti", "ipopt"}
         NLP method (:data:`SOLVERS`).
     max_iter : int, optional
@@ -156,12 +157,12 @@ class MPCConfig(WeightOptions):
     """
 
     rate_hz: float = 10.0
-    horizon_s: float = 1.0
-    knots: int = 6
+    horizon_s: float = 0.6
+    knots: int = 4
     terminal_cost: bool = True
     feedforward: bool = True
     disturbance_feedforward: bool = False
-    time_budget_s: float = 0.05
+    time_budget_s: float | None = None
     solver: str = "rti"
     max_iter: int | None = None
     warm_start: bool = True
@@ -204,13 +205,16 @@ class MPCController:
     def __init__(self, context: BuildContext, **options) -> None:
         cfg = self.config = make_config(MPCConfig, options, "controller")
         self.platform = p = context.platform
+        if isinstance(cfg.rate_hz, bool) or not (isinstance(cfg.rate_hz, (int, float)) and cfg.rate_hz > 0):
+            raise ConfigError(f"controller.rate_hz must be a positive number (Hz), got {cfg.rate_hz!r}")
         self.rate_hz = float(cfg.rate_hz)
         q, r = cfg.weights(p)
         if not _is_int(cfg.knots, 2):
             raise ConfigError(f"controller.knots must be an integer >= 2 (both ends of the horizon), got {cfg.knots!r}")
         if not (isinstance(cfg.horizon_s, (int, float)) and cfg.horizon_s > 0 and math.isfinite(cfg.horizon_s)):
             raise ConfigError(f"controller.horizon_s must be a positive number of seconds, got {cfg.horizon_s!r}")
-        if not (isinstance(cfg.time_budget_s, (int, float)) and cfg.time_budget_s > 0):
+        budget = 1.0 / self.rate_hz if cfg.time_budget_s is None else cfg.time_budget_s
+        if isinstance(budget, bool) or not (isinstance(budget, (int, float)) and budget > 0):
             raise ConfigError(f"controller.time_budget_s must be a positive number of seconds, got {cfg.time_budget_s!r}")
         if cfg.solver not in SOLVERS:
             raise ConfigError(f"controller.solver must be one of {SOLVERS}, got {cfg.solver!r}")
@@ -231,7 +235,7 @@ class MPCController:
         # Without a wheel, omega_rw and tau leave the Riccati problem (as in TVLQR).
         self._states = np.arange(NX) if p.has_wheel else np.arange(NX - 1)
         self._inputs = np.arange(p.nu) if p.has_wheel else np.arange(1, p.nu)
-        self.time_budget_s = float(cfg.time_budget_s)
+        self.time_budget_s = float(budget)
         """Wall time (s) above which a solve is discarded (from the config; may be changed)."""
         floor = context.floor if context.floor is not None else Floor.default()
         self._x_min, self._x_max = state_bounds(p, floor.floor_area, cfg.edge_margin)
@@ -303,7 +307,7 @@ class MPCController:
     def _build_solvers(self) -> None:
         cfg, hs = self.config, self.transcription
         if cfg.solver == "ipopt":
-            ipopt = {**MPC_IPOPT_OPTIONS, "max_iter": self.max_iter, "max_wall_time": float(cfg.time_budget_s)}
+            ipopt = {**MPC_IPOPT_OPTIONS, "max_iter": self.max_iter, "max_wall_time": self.time_budget_s}
             self._solver = hs.solver("mpc_hermite_simpson", "ipopt", {f"ipopt.{k}": v for k, v in ipopt.items()})
             return
         import casadi as ca
