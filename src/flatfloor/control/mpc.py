@@ -32,10 +32,10 @@ first-order hold the transcription assumes), within the input bounds; the alloca
 and modulator downstream treat it as TVLQR's.
 
 ``solver: rti`` (default) is a Gauss-Newton SQP on the transcription's local model
-(:attr:`HermiteSimpson.local_model`: defects, their Jacobian, the cost's gradient and
-Hessian): the states are eliminated through the linearised defects (condensing) and
-the QP in the inputs, with the input bounds and the state boxes, goes to CasADi's
-``daqp`` (a dual active-set solver for small dense QPs). It is linearised at the
+(:attr:`HermiteSimpson.local_model`: the cost's gradient and Hessian, the defects
+linearised and solved for the next knot): the states are substituted out forward from
+the estimate (condensing) and the QP in the inputs, with the input bounds and the
+state boxes, goes to CasADi's ``daqp`` (a dual active-set solver for small dense QPs). It is linearised at the
 previous solution shifted by the elapsed time (the warm start), with one QP a tick
 (``max_iter = 1``: the real-time iteration, whose iterate converges over the ticks).
 ``solver: ipopt`` solves the same NLP to convergence with IPOPT (warm-started too;
