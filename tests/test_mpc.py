@@ -137,6 +137,21 @@ def test_mpc_respects_the_thrust_bounds_when_it_saturates():
     assert mpc.stats["solves"] == 3 and mpc.stats["fallbacks"] == 0
 
 
+def test_mpc_without_a_wheel_keeps_its_state_boxes():
+    """Without a wheel ``omega_rw`` is pinned to 0 (its box is one value no input moves):
+    the QP must not count that as a box it cannot meet."""
+    platform = Platform.load("nowheel8")
+    ctx = BuildContext(platform, SensorConfig(), 1e-3, Floor.flat())
+    traj = _line()
+    mpc = MPCController(ctx, rate_hz=10.0, time_budget_s=10.0)
+    mpc.reset(traj)
+    for k in range(5):
+        t = 1.0 + 0.1 * k
+        u = mpc.command(t, _estimate(traj.state_at(t) + np.r_[0.01, -0.01, 0.02, 0, 0, 0, 0], t=t))
+        assert u[0] == 0.0 and np.all(u >= platform.u_min) and np.all(u <= platform.u_max)
+    assert mpc.stats["state_boxes_dropped"] == 0 and mpc.stats["fallbacks"] == 0
+
+
 def test_mpc_predicts_with_the_estimated_disturbance():
     traj = _line(bias=2.0)
     d = np.array([0.4, -0.2, 0.05])

@@ -313,8 +313,9 @@ class MPCController:
         import casadi as ca
 
         n, n_u = hs.knots, hs.knots * self.platform.nu
-        finite = np.isfinite(self._x_min) | np.isfinite(self._x_max)
-        # the state boxes of knots 1..N-1 (x_0 is the estimate), as rows of the QP
+        # the state boxes of knots 1..N-1 (x_0 is the estimate), as rows of the QP; not a
+        # state pinned to one value (a platform without a wheel: omega_rw, which no input moves)
+        finite = (np.isfinite(self._x_min) | np.isfinite(self._x_max)) & (self._x_max > self._x_min)
         self._box_rows = np.array([k * NX + i for k in range(1, n) for i in range(NX) if finite[i]], dtype=int)
         sparsity = {"h": ca.Sparsity.dense(n_u, n_u), "a": ca.Sparsity.dense(self._box_rows.size, n_u)}
         self._qp = _Buffered(ca.conic("mpc_qp", "daqp", sparsity, QP_OPTIONS))
