@@ -114,7 +114,7 @@ def test_mpc_and_tvlqr_track_the_plan_to_a_similar_error():
         err = x - traj.state_at(20.0)
         assert np.hypot(err[0], err[1]) < 0.05 * start and abs(err[2]) < 0.05 * 0.05  # 5.8 cm -> under 3 mm
     rms_l, rms_m = np.sqrt(np.mean(e_l**2)), np.sqrt(np.mean(e_m**2))
-    assert 0.75 < rms_m / rms_l < 1.33  # measured: 2.43 cm and 2.50 cm
+    assert 0.9 < rms_m / rms_l < 1.1  # measured: 2.430 cm and 2.434 cm
     # the MPC's own command is realisable as it stands: no allocator needed
     assert np.all(u_m >= P.u_min) and np.all(u_m <= P.u_max)
 
