@@ -72,11 +72,13 @@ def _track(ctrl, traj, offset, seconds=20.0, allocate=True):
 
 # ---------------------------------------------------------------------- against TVLQR
 def test_mpc_and_tvlqr_commands_agree_where_no_bound_is_active():
-    """With thrust well inside its bounds both minimise the same quadratic cost, so the
-    body wrench they ask for agrees (up to the horizon's knot spacing)."""
-    traj = _line(bias=2.0)
+    """Both minimise the same quadratic cost: on the default short horizon (0.6 s, 4
+    knots) the terminal cost is TVLQR's cost-to-go, and the input is charged by the
+    wrench it makes, so the body wrench they ask for agrees (measured: within 4-5 % of
+    the feedback, the rest the knot spacing and the first-order hold)."""
+    traj = _line()
     tvlqr = TVLQRController(CTX, rate_hz=10.0, Q=Q, R=1.0)
-    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, horizon_s=3.0, knots=31, time_budget_s=10.0)
+    mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, time_budget_s=10.0)
     tvlqr.reset(traj)
     mpc.reset(traj)
     w = P.wrench_matrix
@@ -88,6 +90,14 @@ def test_mpc_and_tvlqr_commands_agree_where_no_bound_is_active():
         assert feedback > 0.05  # the offset asks for a real correction
         assert np.linalg.norm(w_mpc - w_lqr) < 0.1 * feedback
     assert mpc.stats["fallbacks"] == 0
+    without = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, time_budget_s=10.0, terminal_cost=False)
+    without.reset(traj)
+    x = traj.state_at(2.0) + np.array([0.02, -0.01, 0.03, 0, 0, 0, 0])
+    w_short = w @ without.command(2.0, _estimate(x, t=2.0))
+    tvlqr.reset(traj)
+    w_lqr = w @ tvlqr.command(2.0, _estimate(x, t=2.0))
+    # without the cost-to-go a 0.6 s horizon is too short to see the error's cost (measured 92 % off)
+    assert np.linalg.norm(w_short - w_lqr) > 0.5 * np.linalg.norm(w_lqr - w @ traj.control_at(2.0))
 
 
 def test_mpc_and_tvlqr_track_the_plan_to_a_similar_error():
@@ -104,25 +114,42 @@ def test_mpc_and_tvlqr_track_the_plan_to_a_similar_error():
         err = x - traj.state_at(20.0)
         assert np.hypot(err[0], err[1]) < 0.05 * start and abs(err[2]) < 0.05 * 0.05  # 5.8 cm -> under 3 mm
     rms_l, rms_m = np.sqrt(np.mean(e_l**2)), np.sqrt(np.mean(e_m**2))
-    assert 0.75 < rms_m / rms_l < 1.33  # measured: 2.43 cm and 2.50 cm
+    assert 0.9 < rms_m / rms_l < 1.1  # measured: 2.430 cm and 2.434 cm
     # the MPC's own command is realisable as it stands: no allocator needed
     assert np.all(u_m >= P.u_min) and np.all(u_m <= P.u_max)
 
 
 def test_mpc_respects_the_thrust_bounds_when_it_saturates():
     """A push the thrusters cannot cancel (25 N against two 10 N thrusters per
-    direction, 30 N m against four 3.5 N m thrusters and the wheel): commands stay within bounds,
-    at the bounds."""
+    direction, 30 N m against four 3.5 N m thrusters and the 1.44 N m wheel): commands
+    stay within bounds and oppose the push with all the authority there is."""
     traj = _line()
     mpc = MPCController(CTX, rate_hz=10.0, Q=Q_PRESET, R=1.0, disturbance_feedforward=True, time_budget_s=10.0)
     mpc.reset(traj)
     x = traj.state_at(2.0)
+    most = {0: 20.0, 1: 20.0, 2: 4 * 0.35 * 10.0 + P.wheel.max_torque}
     for t, d in ((2.0, [25.0, 0.0, 0.0]), (2.1, [0.0, -25.0, 0.0]), (2.2, [0.0, 0.0, 30.0])):
         u = mpc.command(t, _estimate(x, d, t=t))
         assert np.all(u >= P.u_min) and np.all(u <= P.u_max)
-        assert np.isclose(u[1:].max(), P.thrust.max(), rtol=1e-6)  # the upper bound is reached
-        assert np.sum(u[1:] > 1e-2) <= 4  # no thrust wasted on thrusters pushing along (IPOPT leaves ~2 mN)
-    assert mpc.stats["solves"] == 3
+        axis = int(np.flatnonzero(d)[0])
+        against = -np.sign(d[axis]) * (P.wrench_matrix @ u)[axis]  # heading 0: body axes are world axes
+        assert against > 0.99 * most[axis]
+    assert mpc.stats["solves"] == 3 and mpc.stats["fallbacks"] == 0
+
+
+def test_mpc_without_a_wheel_keeps_its_state_boxes():
+    """Without a wheel ``omega_rw`` is pinned to 0 (its box is one value no input moves):
+    the QP must not count that as a box it cannot meet."""
+    platform = Platform.load("nowheel8")
+    ctx = BuildContext(platform, SensorConfig(), 1e-3, Floor.flat())
+    traj = _line()
+    mpc = MPCController(ctx, rate_hz=10.0, time_budget_s=10.0)
+    mpc.reset(traj)
+    for k in range(5):
+        t = 1.0 + 0.1 * k
+        u = mpc.command(t, _estimate(traj.state_at(t) + np.r_[0.01, -0.01, 0.02, 0, 0, 0, 0], t=t))
+        assert u[0] == 0.0 and np.all(u >= platform.u_min) and np.all(u <= platform.u_max)
+    assert mpc.stats["state_boxes_dropped"] == 0 and mpc.stats["fallbacks"] == 0
 
 
 def test_mpc_predicts_with_the_estimated_disturbance():
@@ -133,14 +160,55 @@ def test_mpc_predicts_with_the_estimated_disturbance():
     plain.reset(traj)
     aware.reset(traj)
     x = traj.state_at(0.0)
-    nominal = P.dynamics(x, traj.control_at(0.0))[3:6]
+    planned = np.mean(traj.control_at(np.linspace(0.0, 0.1, 101)), axis=0)  # the plan's input over the period
+    nominal = P.dynamics(x, planned)[3:6]
     push = np.abs(d / np.array([P.mass, P.mass, P.body_inertia]))
-    # without the estimate the push goes unopposed on the first tick; with it, it is
-    # mostly cancelled (the tracking cost against the effort: measured 10-20 %)
+    # without the estimate the push goes unopposed on the first tick; with it, the
+    # input that cancels it is free, so it is cancelled as TVLQR's feed-forward does
+    # (measured: the force to 1e-8, the torque to 4 %: the wheel's share spins it up)
     off_plain = np.abs(P.dynamics(x, plain.command(0.0, _estimate(x, d)), d)[3:6] - nominal)
     off_aware = np.abs(P.dynamics(x, aware.command(0.0, _estimate(x, d)), d)[3:6] - nominal)
     np.testing.assert_allclose(off_plain, push, rtol=1e-3)
-    assert np.all(off_aware < 0.25 * push)
+    assert np.all(off_aware < 0.06 * push)
+
+
+def _heading_off_ticks(traj, n=20):
+    """Estimates near the plan with the heading 0.3 rad off: the thrusters' directions
+    differ from the plan's, so the transcription is nonlinear where it is solved."""
+    rng = np.random.default_rng(1)
+    ticks = []
+    for k in range(n):
+        t = 2.0 + 0.1 * k
+        x = traj.state_at(t) + np.r_[rng.normal(0, 0.01, 2), 0.3 + rng.normal(0, 0.01), rng.normal(0, 0.002, 3), 0]
+        ticks.append((t, _estimate(x, t=t)))
+    return ticks
+
+
+def test_warm_start_reduces_iterations():
+    """From the previous solution shifted, IPOPT needs about half the iterations
+    (measured 6.3 against 11.6 a tick), and the real-time iteration's one QP lands
+    next to the converged solution (measured 0.001 N against 0.038 N from the plan)."""
+    traj = _line()
+    ticks = _heading_off_ticks(traj)
+
+    def run(**options):
+        mpc = MPCController(CTX, rate_hz=10.0, Q=Q, R=1.0, time_budget_s=10.0, **options)
+        mpc.reset(traj)
+        commands = np.array([mpc.command(t, est) for t, est in ticks])
+        assert mpc.stats["fallbacks"] == 0
+        return commands, mpc.iterations
+
+    _, warm = run(solver="ipopt", warm_start=True)
+    _, cold = run(solver="ipopt", warm_start=False)
+    assert warm.mean() < 0.7 * cold.mean()
+    converged, iterations = run(max_iter=30)
+    assert np.all(iterations > 1)  # converging takes several QPs: the problem is nonlinear here
+    error = {}
+    for warm_start in (True, False):
+        commands, iterations = run(warm_start=warm_start)  # one QP a tick
+        assert np.all(iterations == 1)
+        error[warm_start] = np.median(np.linalg.norm(P.wrench_matrix @ (commands - converged).T, axis=0))
+    assert error[True] < 0.1 * error[False]
 
 
 # ---------------------------------------------------------------------- fallback and errors
@@ -162,8 +230,9 @@ def test_fallback_uses_the_previous_solution_shifted():
     mpc.command(0.0, _estimate(x))
     _, _, planned = mpc.last_solution
     mpc.time_budget_s = 1e-9
-    u = mpc.command(0.2, _estimate(x, t=0.2))  # knots are 0.2 s apart: the second knot of the last solve
-    np.testing.assert_allclose(u, planned[1], atol=1e-12)
+    u = mpc.command(0.2, _estimate(x, t=0.2))  # knots are 0.2 s apart: from the second knot of the last solve
+    # the mean of the last solve's first-order hold over the next period, [0.2 s, 0.3 s]
+    np.testing.assert_allclose(u, planned[1] + 0.25 * (planned[2] - planned[1]), atol=1e-12)
     assert mpc.fallbacks == 1 and mpc.failures == 0
 
 
