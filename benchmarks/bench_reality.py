@@ -1,5 +1,6 @@
 """A run on the hardware reality against the same run on the ideal one: the paper's
-200 s circle on the default map, default preset, same plan. Target (issue 11): the
+200 s circle on the default map (``--quick``: the 40 s line, two repeats), default
+preset, same plan. Target (issue 11): the
 hardware run is >= 100x real time. Medians over repeats, interleaved (ideal, hardware,
 ideal, ...) so a shared machine's load hits both alike; the ratio is the figure to
 compare between machines.
@@ -18,12 +19,13 @@ TARGET = 100.0
 
 
 def main(argv: list[str]) -> int:
-    repeats = 2 if "--quick" in argv else 5
-    base = resolve_config("circle", preset="default", overrides={"floor": "default"})
+    quick = "--quick" in argv
+    repeats, scenario = (2, "line") if quick else (5, "circle")
+    base = resolve_config(scenario, preset="default", overrides={"floor": "default"})
     plan, _ = plan_waypoints(build_setup(base))
     configs = {
         "ideal": base,
-        "hardware": resolve_config("circle", preset="default",
+        "hardware": resolve_config(scenario, preset="default",
                                    overrides={"floor": "default", "reality": {"preset": "hardware", "seed": 0}}),
     }
     for cfg in configs.values():  # compile and warm up once

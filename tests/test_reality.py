@@ -178,3 +178,17 @@ def test_loops_count_self_crossings_of_the_ground_track():
     assert count_loops(np.vstack([line[:100] * 0.3, loop + [0.3, 0]])) == 1
     jitter = np.random.default_rng(0).normal(0, 1e-3, (500, 2))  # a hover: crossings without a loop
     assert count_loops(jitter) == 0
+
+
+def test_the_hardware_table_sits_beside_table_2s_hardware_columns():
+    from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config, format_table
+
+    m = {"e_x": 0.1, "e_y": 0.1, "e_xy": 0.2, "e_theta_deg": 20.0, "firings_per_s": 1.5, "wheel_saturated_s": 3.0,
+         "wheel_saturated_high_s": 2.0, "wheel_saturated_low_s": 1.0, "limit_cycle_amplitude_deg": None, "loops": 1}
+    text = format_table({"paper": {c.name: m for c in HARDWARE_CASES}}, hardware=True)
+    line = text.split("semicircle_map")[0]
+    assert "32.50" in line and "23.80" in line and "wheel sat" in line and " at -limit" in line
+    circle = text.split("circle_map")[-1]
+    assert "7.59" not in circle  # the circle has no hardware column: not the simulated DEM figure
+    config = case_config(HARDWARE_CASES[0], "paper", 0, {"preset": "hardware", "seed": 1})
+    assert config["guards"]["max_position_error_m"] == 2.0 and config["reality"]["seed"] == 1
