@@ -192,3 +192,17 @@ def test_the_hardware_table_sits_beside_table_2s_hardware_columns():
     assert "7.59" not in circle  # the circle has no hardware column: not the simulated DEM figure
     config = case_config(HARDWARE_CASES[0], "paper", 0, {"preset": "hardware", "seed": 1})
     assert config["guards"]["max_position_error_m"] == 2.0 and config["reality"]["seed"] == 1
+
+
+def test_a_pinned_reality_platform_keeps_the_drawn_instance_whatever_the_tracker_is_given(tmp_path):
+    from flatfloor.experiments.run import build_setup
+
+    other = tmp_path / "identified.yaml"
+    data = P.to_dict()
+    data["mass"] = 230.0  # e.g. an identified file
+    Platform.from_dict(data).save(other)
+    reality = {"preset": "hardware", "seed": 5, "platform": "default"}
+    nominal = build_setup(resolve_config("line", overrides={"reality": reality}))
+    identified = build_setup(resolve_config("line", overrides={"reality": reality, "platform": str(other)}))
+    assert identified.platform.mass == 230.0 and nominal.platform.mass == P.mass
+    assert identified.reality.platform == nominal.reality.platform

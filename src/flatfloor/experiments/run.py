@@ -81,7 +81,12 @@ def build_setup(config: dict) -> Setup:
         waypoints = scenario_waypoints(str(config["scenario"]))
     sensor_config = SensorConfig.from_dict(config["sensors"])
     context = BuildContext(platform, sensor_config, float(config["plant"]["dt"]), floor)
-    reality = draw_reality(reality_spec(config["reality"]), platform, floor)
+    spec = reality_spec(config["reality"])
+    base = platform if spec.platform is None else Platform.load(spec.platform)
+    if spec.ideal and base != platform:
+        raise ConfigError(f"reality.platform = {spec.platform!r} differs from the run's platform, but the reality "
+                          "is ideal (the plant would run the tracker's platform); draw a reality or drop reality.platform")
+    reality = draw_reality(spec, base, floor)
     return Setup(config, platform, floor, waypoints, sensor_config, context, reality)
 
 

@@ -45,6 +45,10 @@ class RealitySpec:
         The preset the values started from (``ideal``, ``hardware`` or a file path).
     seed : int
         Seed of the draw; independent of the run's ``seed`` (one platform, many runs).
+    platform : str or None
+        The nominal platform the reality is drawn around (a shipped name or a platform
+        file); None = the run's ``platform``. Pin it to give the tracker another platform
+        file (e.g. an identified one) on the same drawn instance.
     thrust_error : float or tuple of float
         Fixed relative thrust error, one value for all thrusters or one per thruster.
     thrust_error_sigma : float
@@ -99,6 +103,7 @@ class RealitySpec:
 
     preset: str = "ideal"
     seed: int = 0
+    platform: str | None = None
     thrust_error: float | tuple[float, ...] = 0.0
     thrust_error_sigma: float = 0.0
     direction_error_deg: float = 0.0
@@ -134,7 +139,7 @@ class RealitySpec:
             raise ConfigError(f"reality.seed must be a non-negative integer, got {self.seed!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("preset", "seed"):
+            if f.name in ("preset", "seed", "platform"):
                 continue
             values = value if isinstance(value, tuple) else (value,)
             for v in values:
@@ -160,7 +165,7 @@ class RealitySpec:
         """True when every effect is off: the reality is the model."""
         base = RealitySpec()
         return all(getattr(self, f.name) == getattr(base, f.name) for f in fields(self)
-                   if f.name not in ("preset", "seed"))
+                   if f.name not in ("preset", "seed", "platform"))
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as plain config data."""
