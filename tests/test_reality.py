@@ -206,3 +206,29 @@ def test_a_pinned_reality_platform_keeps_the_drawn_instance_whatever_the_tracker
     identified = build_setup(resolve_config("line", overrides={"reality": reality, "platform": str(other)}))
     assert identified.platform.mass == 230.0 and nominal.platform.mass == P.mass
     assert identified.reality.platform == nominal.reality.platform
+
+
+#: sha256 of the series of the open-loop demo below, computed with the code before the
+#: reality existed (commit 5dff2c9: ``Plant(Platform.default(), Floor.load("default"))``
+#: and ``Sensors(SensorConfig(), RandomStreams(3))``): the ideal reality must give it
+#: bit for bit.
+IDEAL_DEMO_SHA256 = "a9dc26de7d99950037b88199339370b784699a4140761369eb21364963d45175"
+
+
+def test_the_ideal_reality_reproduces_the_series_of_before_bit_for_bit():
+    import hashlib
+
+    from flatfloor.experiments.run import build_setup, make_plant, make_sensors
+    from flatfloor.sim.streams import RandomStreams
+    from flatfloor.system.open_loop import DEMO_SCHEDULE, simulate_schedule
+
+    setup = build_setup(resolve_config("line", overrides={"floor": "default", "seed": 3, "reality": "ideal"}))
+    streams = RandomStreams(3)
+    sensors = make_sensors(setup, streams)
+    plant = make_plant(setup, streams.generator("plant"))
+    series = simulate_schedule(plant, sensors, np.array([0, 1.0, 0, 0, 0, 0, 0]), 14.0, DEMO_SCHEDULE).series
+    digest = hashlib.sha256()
+    for key in sorted(series):
+        digest.update(key.encode())
+        digest.update(np.ascontiguousarray(series[key]).tobytes())
+    assert digest.hexdigest() == IDEAL_DEMO_SHA256
