@@ -11,7 +11,7 @@ import argparse
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.yamlio import parse_value
 
-__all__ = ["parse_set", "add_config_arguments", "overrides_from_args", "config_from_args"]
+__all__ = ["parse_set", "add_config_arguments", "add_reality_arguments", "overrides_from_args", "config_from_args"]
 
 
 def parse_set(items: list[str]) -> dict:
@@ -42,15 +42,20 @@ def add_config_arguments(p: argparse.ArgumentParser, *, seed: bool = True, plant
     p.add_argument("--platform", metavar="FILE", help="platform YAML (default: the config's, else the ESA platform)")
     if seed:
         p.add_argument("--seed", type=int, help="seed of the run's generator (default: 0)")
+    add_reality_arguments(p)
+    if plant:
+        from flatfloor.system.config import PLANT_BACKENDS
+
+        p.add_argument("--plant", choices=PLANT_BACKENDS, help="plant backend (default: native)")
+
+
+def add_reality_arguments(p: argparse.ArgumentParser) -> None:
+    """``--reality`` and ``--reality-seed`` (read by :func:`overrides_from_args`)."""
     p.add_argument("--reality", metavar="PRESET|FILE",
                    help="the true platform the plant runs: ideal (the model), hardware (drawn), or a reality YAML "
                         "(default: the config's, else ideal; docs/reality.md)")
     p.add_argument("--reality-seed", type=int, metavar="N",
                    help="seed of the reality's draw, independent of --seed (default: the config's, else 0)")
-    if plant:
-        from flatfloor.system.config import PLANT_BACKENDS
-
-        p.add_argument("--plant", choices=PLANT_BACKENDS, help="plant backend (default: native)")
 
 
 def overrides_from_args(args: argparse.Namespace) -> dict:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from flatfloor.cli._config import config_from_args
+from flatfloor.cli._config import add_reality_arguments, config_from_args
 
 
 def register(sub) -> None:
@@ -22,6 +22,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, help="seed of the run's generator (default: 0)")
     p.add_argument("--preset", help="default or paper, or a preset YAML (default: default)")
     p.add_argument("--plant", choices=("native", "mujoco"), help="plant backend (default: native)")
+    add_reality_arguments(p)
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value, e.g. --set controller.rate_hz=20 (repeatable)")
     p.add_argument("--no-figures", action="store_true", help="skip drawing the figures")

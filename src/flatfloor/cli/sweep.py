@@ -95,6 +95,9 @@ def register(sub) -> None:
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value of every run, e.g. --set controller.rate_hz=20 (repeatable)")
     p.add_argument("--platform", metavar="FILE", help="platform YAML (default: the config's, else the ESA platform)")
+    from flatfloor.cli._config import add_reality_arguments
+
+    add_reality_arguments(p)
     p.add_argument("--out", help="folder for sweep.json and summary.json (default: write nothing)")
     p.set_defaults(func=_run)
 
