@@ -232,3 +232,15 @@ def test_the_ideal_reality_reproduces_the_series_of_before_bit_for_bit():
         digest.update(key.encode())
         digest.update(np.ascontiguousarray(series[key]).tobytes())
     assert digest.hexdigest() == IDEAL_DEMO_SHA256
+
+
+def test_a_lost_frame_crosses_ros_as_nan_and_comes_back_as_a_missing_channel():
+    from flatfloor.ros import codec
+
+    y = np.arange(7, dtype=float)
+    lost = Measurement(1.0, y, {"wheel_speed": y[6:]})
+    back = codec.measurement_from(*codec.measurement_messages(lost, 10**9), 1.0)
+    assert not back.fresh("pose") and not back.fresh("velocity") and back.fresh("wheel_speed")
+    assert back.y[6] == 6.0
+    whole = codec.measurement_from(*codec.measurement_messages(Measurement(1.0, y), 10**9), 1.0)
+    assert whole.channels is None and np.allclose(whole.y, y)

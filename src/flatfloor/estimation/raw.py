@@ -6,7 +6,7 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ValveCommand
 from flatfloor.core.signals import NX
 
 __all__ = ["MeasurementObserver"]
@@ -31,5 +31,11 @@ class MeasurementObserver:
         return self._last
 
     def update(self, measurement: Measurement) -> Estimate:
-        self._last = Estimate(measurement.t, measurement.y.copy(), self._cov, np.zeros(3))
+        """The fresh channels of ``measurement``; a channel not sampled holds its last value."""
+        y = measurement.y.copy()
+        if measurement.channels is not None:
+            for name, rows in Y_CHANNELS.items():
+                if not measurement.fresh(name):
+                    y[list(rows)] = self._last.x[list(rows)]
+        self._last = Estimate(measurement.t, y, self._cov, np.zeros(3))
         return self._last

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ValveCommand
 from flatfloor.core.signals import NX, X
 from flatfloor.core.trajectory import Trajectory
 from flatfloor.ros.typestore import typestore
@@ -156,8 +156,15 @@ def _twist(vx: float, vy: float, wz: float):
 def measurement_messages(measurement: Measurement, ns: int) -> tuple:
     """Mocap and encoder sample -> ``(PoseStamped, TwistStamped, JointState)``: pose and
     velocity in ``world``, the wheel's speed relative to the body as the velocity of
-    joint ``reaction_wheel``."""
+    joint ``reaction_wheel``. A channel that was not sampled (a lost mocap frame) is
+    sent as NaN, as mocap drivers report a lost rigid body; :func:`measurement_from`
+    turns it back into a missing channel."""
     y = measurement.y
+    if measurement.channels is not None and not all(measurement.fresh(name) for name in Y_CHANNELS):
+        y = y.copy()
+        for name, rows in Y_CHANNELS.items():
+            if not measurement.fresh(name):
+                y[list(rows)] = np.nan
     hdr = header(ns, WORLD_FRAME)
     pose = _t("geometry_msgs/msg/PoseStamped")(hdr, _pose(y[X.x], y[X.y], y[X.theta]))
     twist = _t("geometry_msgs/msg/TwistStamped")(hdr, _twist(y[X.xdot], y[X.ydot], y[X.thetadot]))
@@ -179,7 +186,10 @@ def measurement_from(pose, twist, joint, t: float) -> Measurement:
     except ValueError:
         raise ValueError(f"joint_states: no joint named {WHEEL_JOINT!r} (got {list(joint.name)})") from None
     y[X.omega_rw] = joint.velocity[index]
-    return Measurement(t, y)
+    if np.all(np.isfinite(y)):
+        return Measurement(t, y)
+    fresh = {name: y[list(rows)] for name, rows in Y_CHANNELS.items() if np.all(np.isfinite(y[list(rows)]))}
+    return Measurement(t, y, fresh)  # NaN channels were not sampled (a lost mocap frame)
 
 
 _POSE_ROWS = np.array([X.x, X.y, X.theta])
