@@ -244,3 +244,13 @@ def test_a_lost_frame_crosses_ros_as_nan_and_comes_back_as_a_missing_channel():
     assert back.y[6] == 6.0
     whole = codec.measurement_from(*codec.measurement_messages(Measurement(1.0, y), 10**9), 1.0)
     assert whole.channels is None and np.allclose(whole.y, y)
+
+
+def test_the_open_loop_demo_on_a_drawn_reality_writes_its_truth(tmp_path):
+    from flatfloor.experiments.demo import run_demo
+    from flatfloor.io.runfolder import read_run
+
+    config = resolve_config(overrides={"reality": {"preset": "hardware", "seed": 1}})
+    run_demo(tmp_path / "demo", config=config, duration=1.0, figures=False)
+    assert Platform.load(tmp_path / "demo" / "truth" / "platform.yaml") == hardware(1).platform
+    assert read_run(tmp_path / "demo").config["reality"]["seed"] == 1

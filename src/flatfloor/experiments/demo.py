@@ -82,12 +82,15 @@ def run_demo(
             "platform_source": platform.source,
             "sensors": asdict(setup.sensor_config),
             "plant": setup.config["plant"],
+            "reality": setup.config["reality"],
             "pulses": [asdict(p) for p in DEMO_SCHEDULE],
             # No controller or modulator: the pulse table's command is sampled at the sensor rate.
             "schedule": open_loop_schedule(plant.dt, setup.sensor_config.rate_hz, duration).to_dict(),
         }
         with staged_run(out, overwrite=overwrite) as tmp:
             write_run(tmp, config, result.series, metrics)
+            if not setup.reality.ideal:  # truth/: the drawn platform, as run_experiment writes it
+                setup.reality.write_truth(tmp, platform)
             if figures:
                 from flatfloor.viz.figures import plot_run
 
