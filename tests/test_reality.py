@@ -178,3 +178,79 @@ def test_loops_count_self_crossings_of_the_ground_track():
     assert count_loops(np.vstack([line[:100] * 0.3, loop + [0.3, 0]])) == 1
     jitter = np.random.default_rng(0).normal(0, 1e-3, (500, 2))  # a hover: crossings without a loop
     assert count_loops(jitter) == 0
+
+
+def test_the_hardware_table_sits_beside_table_2s_hardware_columns():
+    from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config, format_table
+
+    m = {"e_x": 0.1, "e_y": 0.1, "e_xy": 0.2, "e_theta_deg": 20.0, "firings_per_s": 1.5, "wheel_saturated_s": 3.0,
+         "wheel_saturated_high_s": 2.0, "wheel_saturated_low_s": 1.0, "limit_cycle_amplitude_deg": None, "loops": 1}
+    text = format_table({"paper": {c.name: m for c in HARDWARE_CASES}}, hardware=True)
+    line = text.split("semicircle_map")[0]
+    assert "32.50" in line and "23.80" in line and "wheel sat" in line and " at -limit" in line
+    circle = text.split("circle_map")[-1]
+    assert "7.59" not in circle  # the circle has no hardware column: not the simulated DEM figure
+    config = case_config(HARDWARE_CASES[0], "paper", 0, {"preset": "hardware", "seed": 1})
+    assert config["guards"]["max_position_error_m"] == 2.0 and config["reality"]["seed"] == 1
+
+
+def test_a_pinned_reality_platform_keeps_the_drawn_instance_whatever_the_tracker_is_given(tmp_path):
+    from flatfloor.experiments.run import build_setup
+
+    other = tmp_path / "identified.yaml"
+    data = P.to_dict()
+    data["mass"] = 230.0  # e.g. an identified file
+    Platform.from_dict(data).save(other)
+    reality = {"preset": "hardware", "seed": 5, "platform": "default"}
+    nominal = build_setup(resolve_config("line", overrides={"reality": reality}))
+    identified = build_setup(resolve_config("line", overrides={"reality": reality, "platform": str(other)}))
+    assert identified.platform.mass == 230.0 and nominal.platform.mass == P.mass
+    assert identified.reality.platform == nominal.reality.platform
+
+
+#: sha256 of the series of the open-loop demo below, computed with the code before the
+#: reality existed (commit 5dff2c9: ``Plant(Platform.default(), Floor.load("default"))``
+#: and ``Sensors(SensorConfig(), RandomStreams(3))``): the ideal reality must give it
+#: bit for bit.
+IDEAL_DEMO_SHA256 = "a9dc26de7d99950037b88199339370b784699a4140761369eb21364963d45175"
+
+
+def test_the_ideal_reality_reproduces_the_series_of_before_bit_for_bit():
+    import hashlib
+
+    from flatfloor.experiments.run import build_setup, make_plant, make_sensors
+    from flatfloor.sim.streams import RandomStreams
+    from flatfloor.system.open_loop import DEMO_SCHEDULE, simulate_schedule
+
+    setup = build_setup(resolve_config("line", overrides={"floor": "default", "seed": 3, "reality": "ideal"}))
+    streams = RandomStreams(3)
+    sensors = make_sensors(setup, streams)
+    plant = make_plant(setup, streams.generator("plant"))
+    series = simulate_schedule(plant, sensors, np.array([0, 1.0, 0, 0, 0, 0, 0]), 14.0, DEMO_SCHEDULE).series
+    digest = hashlib.sha256()
+    for key in sorted(series):
+        digest.update(key.encode())
+        digest.update(np.ascontiguousarray(series[key]).tobytes())
+    assert digest.hexdigest() == IDEAL_DEMO_SHA256
+
+
+def test_a_lost_frame_crosses_ros_as_nan_and_comes_back_as_a_missing_channel():
+    from flatfloor.ros import codec
+
+    y = np.arange(7, dtype=float)
+    lost = Measurement(1.0, y, {"wheel_speed": y[6:]})
+    back = codec.measurement_from(*codec.measurement_messages(lost, 10**9), 1.0)
+    assert not back.fresh("pose") and not back.fresh("velocity") and back.fresh("wheel_speed")
+    assert back.y[6] == 6.0
+    whole = codec.measurement_from(*codec.measurement_messages(Measurement(1.0, y), 10**9), 1.0)
+    assert whole.channels is None and np.allclose(whole.y, y)
+
+
+def test_the_open_loop_demo_on_a_drawn_reality_writes_its_truth(tmp_path):
+    from flatfloor.experiments.demo import run_demo
+    from flatfloor.io.runfolder import read_run
+
+    config = resolve_config(overrides={"reality": {"preset": "hardware", "seed": 1}})
+    run_demo(tmp_path / "demo", config=config, duration=1.0, figures=False)
+    assert Platform.load(tmp_path / "demo" / "truth" / "platform.yaml") == hardware(1).platform
+    assert read_run(tmp_path / "demo").config["reality"]["seed"] == 1
