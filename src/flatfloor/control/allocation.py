@@ -5,9 +5,9 @@ A feedback law gives ``u = [tau, f_0, ...]`` whose thrusts may be negative or ab
 and torque the body receives. :class:`PairAllocator` instead keeps the body wrench the
 input asks for: it computes that wrench, solves for one signed force per
 counter-facing pair (least norm), and gives each sign to the thruster of the pair that
-pushes that way. When the wheel cannot deliver its share of torque (motor limit, or
-the wheel at its speed limit), the thrusters take it. :class:`NNLSAllocator` does the
-same for any layout, by non-negative least squares; :class:`BoundedAllocator` also
+pushes that way. The wheel takes the body torque within its motor limit, the thrusters
+the rest, and near its speed limit the thrusters unload it (:class:`WheelShareConfig`).
+:class:`NNLSAllocator` does the same for any layout, by non-negative least squares; :class:`BoundedAllocator` also
 spreads the thrust over redundant thrusters (least thrust, each scaled by its own
 ``f_max``). :func:`auto_allocator` (``allocator: {name: auto}``) picks pairs when the
 layout is made of counter-facing pairs and the bounded allocator otherwise.
@@ -28,7 +28,7 @@ from flatfloor.core.options import make_config
 from flatfloor.model.platform import Platform
 
 __all__ = ["ClipAllocator", "PairAllocator", "NNLSAllocator", "BoundedAllocator", "auto_allocator",
-           "find_counter_facing_pairs", "pairs_span_wrenches"]
+           "find_counter_facing_pairs", "pairs_span_wrenches", "WheelShareConfig", "wheel_share"]
 
 
 class ClipAllocator:
@@ -81,10 +81,66 @@ def pairs_span_wrenches(platform: Platform) -> bool:
 
 @dataclass(frozen=True)
 class WheelShareConfig:
-    """How much torque the wheel keeps. ``speed_margin``: fraction of the speed limit
-    beyond which torque that would spin the wheel further goes to the thrusters."""
+    """How the body torque is split between the wheel and the thrusters, and how the
+    wheel's momentum is unloaded (as a spacecraft dumps wheel momentum with thrusters).
+
+    The wheel takes the whole body torque asked for (the controller's wheel and thruster
+    shares together) within its motor limit; the thrusters take the rest. Above
+    ``unload_start`` of its speed limit the wheel is unloaded, with a share ``s`` rising
+    linearly from 0 there to 1 at ``speed_margin``: its torque in the direction that
+    spins it further is capped at ``(1 - s) max_torque``, and ``s unload_torque
+    max_torque`` is added against its spin. Either way the body wrench is kept (the
+    thrusters take what the wheel gives up), so the wheel settles inside the band under a
+    steady torque demand and never reaches its speed limit. The share is continuous in
+    the wheel speed, so the torque does not switch at a threshold.
+
+    Attributes
+    ----------
+    speed_margin : float
+        Fraction of the speed limit at which the wheel takes no torque that would spin
+        it further (in (0, 1]).
+    unload_start : float
+        Fraction of the speed limit at which unloading begins (in (0, speed_margin]);
+        the planner keeps the wheel below its own margin, ``planner.wheel_speed_margin``
+        (0.8 by default), so that a plan never asks for unloading.
+    unload_torque : float
+        Torque against the spin at ``speed_margin``, as a fraction of ``max_torque``
+        (in [0, 1]; 0: only the cap).
+    """
 
     speed_margin: float = 0.9
+    unload_start: float = 0.8
+    unload_torque: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.speed_margin <= 1.0:
+            raise ConfigError(f"allocator.speed_margin must be in (0, 1] (fraction of the wheel's speed limit), "
+                              f"got {self.speed_margin}")
+        if not 0.0 < self.unload_start <= self.speed_margin:
+            raise ConfigError(f"allocator.unload_start must be in (0, speed_margin = {self.speed_margin}] (fraction of "
+                              f"the wheel's speed limit), got {self.unload_start}")
+        if not 0.0 <= self.unload_torque <= 1.0:
+            raise ConfigError(f"allocator.unload_torque must be in [0, 1] (fraction of the wheel's torque limit), "
+                              f"got {self.unload_torque}")
+
+
+def wheel_share(tau_wanted: float, omega: float, max_torque: float, max_speed: float,
+                config: WheelShareConfig) -> float:
+    """Wheel torque (N m) for a wanted wheel torque ``tau_wanted`` (the whole body
+    torque asked for, as wheel torque: the wheel's body torque is ``-tau``) at wheel
+    speed ``omega`` (rad/s), by the rule of :class:`WheelShareConfig`."""
+    if max_torque <= 0.0:
+        return 0.0
+    lo, hi = config.unload_start * max_speed, config.speed_margin * max_speed
+    if abs(omega) >= hi:
+        share = 1.0
+    else:  # hi > lo here, as abs(omega) < hi and lo <= hi
+        share = max(abs(omega) - lo, 0.0) / (hi - lo)
+    spin = 1.0 if omega >= 0.0 else -1.0
+    tau = tau_wanted - spin * share * config.unload_torque * max_torque
+    tau = min(max(tau, -max_torque), max_torque)
+    cap = (1.0 - share) * max_torque  # torque that spins the wheel further
+    return min(tau, cap) if spin > 0 else max(tau, -cap)
 
 
 class _WrenchAllocator:
@@ -101,17 +157,14 @@ class _WrenchAllocator:
 
     def allocate(self, u: np.ndarray, estimate: Estimate) -> np.ndarray:
         wheel = self.platform.wheel
-        tau = float(u[0])
-        tau_ok = min(max(tau, -wheel.max_torque), wheel.max_torque)
-        omega = float(estimate.x[6])
-        limit = self.config.speed_margin * wheel.max_speed
-        if (omega >= limit and tau_ok > 0) or (omega <= -limit and tau_ok < 0):
-            tau_ok = 0.0
         body = self._w_thr @ u[1:]
-        # Body torque of the wheel is -tau: what the wheel does not deliver, thrusters do.
-        body[2] += tau_ok - tau
+        # Body torque of the wheel is -tau: the wheel takes the whole torque it can,
+        # the thrusters the rest.
+        tau_wanted = float(u[0]) - body[2]
+        tau = wheel_share(tau_wanted, float(estimate.x[6]), wheel.max_torque, wheel.max_speed, self.config)
+        body[2] = tau - tau_wanted
         out = np.empty_like(u)
-        out[0] = tau_ok
+        out[0] = tau
         out[1:] = self._thrusts(body)
         return out
 

@@ -94,6 +94,7 @@ class WrenchSigmaDeltaModulator:
     def reset(self) -> None:
         n = self.platform.n_thrusters
         self._owed = np.zeros(3)
+        self._momentum = np.zeros(1)
         self._on = np.zeros(n, dtype=bool)
         self._held = np.full(n, 10**6, dtype=np.int64)
 
@@ -102,11 +103,17 @@ class WrenchSigmaDeltaModulator:
         """Body impulse still owed ``[J_x, J_y, L_z]`` (N s, N s, N m s), a copy."""
         return self._owed.copy()
 
+    @property
+    def momentum(self) -> float:
+        """Angular momentum the commanded wheel torque has given the rotor since
+        :meth:`reset`, ``sum tau T`` (N m s)."""
+        return float(self._momentum[0])
+
     def modulate(self, t: float, u: np.ndarray) -> ValveCommand:
         tau_max = self.platform.wheel.max_torque
         new_on = np.empty_like(self._on)
         tau = _modulate_kernel(
-            self._owed, self._on, self._held, new_on, np.asarray(u, dtype=np.float64),
+            self._owed, self._momentum, self._on, self._held, new_on, np.asarray(u, dtype=np.float64),
             self._f_max, self._w_thr, self._tick_impulse, self._tick_norm2, self._metric, self._bound,
             self._period, self._min_on, self._min_off, self.config.threshold,
             self.config.wheel_absorbs_torque, tau_max,
@@ -116,15 +123,18 @@ class WrenchSigmaDeltaModulator:
 
 
 @numba.njit(cache=True)
-def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
+def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
                      period, min_on, min_off, threshold, wheel_absorbs, tau_max):  # pragma: no cover - compiled
-    """One modulator period, in place on ``owed`` (3,), ``held`` (n,); writes the new
-    valve states into ``new_on`` and returns the wheel torque (see the module notes)."""
+    """One modulator period, in place on ``owed`` (3,), ``momentum`` (1,), ``held`` (n,);
+    writes the new valve states into ``new_on`` and returns the wheel torque (see the
+    module notes)."""
     n = f_max.shape[0]
+    asked_torque = 0.0  # torque impulse asked of the thrusters this period (N m s)
     for i in range(n):
         f = min(max(u[1 + i], 0.0), f_max[i])
         for r in range(3):
             owed[r] += w_thr[r, i] * f * period
+        asked_torque += w_thr[2, i] * f * period
     free = owed.copy()
     forced = np.empty(n, dtype=np.bool_)
     candidate = np.empty(n, dtype=np.bool_)
@@ -155,7 +165,14 @@ def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick
                 for r in range(3):
                     gain += metric[r] * free[r] * tick_impulse[r, i]
                 score = gain / (tick_norm2[i] * min_on)  # share of the pulse that helps
-                if score >= threshold and (best < 0 or score > best_score):  # ties: lowest index
+                if score < threshold:
+                    continue
+                # Ties (mirror-image pulses, e.g. one force from either end of a pair): the one
+                # whose torque, which the wheel takes in the end, turns the wheel's momentum
+                # back towards zero. Free momentum management: the pulse fires anyway.
+                tie = best >= 0 and abs(score - best_score) <= 1e-9 * best_score
+                if best < 0 or (score > best_score and not tie) or (
+                        tie and tick_impulse[2, i] * momentum[0] < tick_impulse[2, best] * momentum[0]):
                     best_score = score
                     best = i
         if best < 0:
@@ -169,13 +186,18 @@ def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick
             for r in range(3):
                 owed[r] -= tick_impulse[r, i]
     tau = min(max(u[0], -tau_max), tau_max)
-    if wheel_absorbs:
-        # The wheel's body torque is -tau: clear the owed torque within the limit.
-        tau_new = min(max(tau - owed[2] / period, -tau_max), tau_max)
-        owed[2] += (tau_new - tau) * period
-        tau = tau_new
+    if wheel_absorbs and tau_max > 0.0 and owed[2] * asked_torque <= 0.0:
+        # Torque the pulses delivered beyond what was asked of the thrusters: the wheel
+        # (body torque -tau) counters it in the same period, within its limit, and the
+        # rest is left to the feedback (the observer is told the torque applied).
+        # Repaying it later from the accumulator would fight the controller, which
+        # already sees its effect, and hold the wheel at its limit long after the pulse.
+        # Torque still owed in the direction asked stays for the thrusters (unloading).
+        tau = min(max(tau - owed[2] / period, -tau_max), tau_max)
+        owed[2] = 0.0
     for r in range(3):
         owed[r] = min(max(owed[r], -bound[r]), bound[r])
+    momentum[0] += tau * period
     for i in range(n):
         held[i] = held[i] + 1 if new_on[i] == on[i] else 1
     return tau

@@ -19,7 +19,8 @@ over the segment (what Drake's ``AddRunningCost`` adds), which has no dip.
 
 Bounds: thrust in ``[0, f_max]`` per thruster (the binary valves relaxed to a
 continuous range), wheel torque within ``+-max_torque``, wheel speed within
-``+-max_speed``, ``x, y`` inside the floor area (shrunk by ``edge_margin``), ``xdot,
+``+-wheel_speed_margin max_speed`` (80 % of the limit by default, headroom for the
+tracker), ``x, y`` inside the floor area (shrunk by ``edge_margin``), ``xdot,
 ydot`` within ``+-limits.speed`` and ``thetadot`` within ``+-limits.rate``; ``theta``
 is free.
 
@@ -151,6 +152,11 @@ class CollocationPlanner:
     edge_margin : float, m
         Keep the centre of mass this far inside ``floor_area`` (e.g. the platform's
         radius, 0.35 m, to keep its footprint on the floor); default 0.
+    wheel_speed_margin : float
+        Plan the wheel to at most this fraction of its speed limit (in (0, 1]; default
+        0.8). The tracker needs headroom above the plan: feedback, the floor's torque and
+        the torque of lone thruster pulses all spin the wheel, and the allocator unloads
+        it with the thrusters from ``allocator.unload_start`` (0.8) of the limit.
     warm_start : bool
         Start each solve from the previous successful segment's controls and IPOPT
         multipliers (default True; :meth:`plan` starts afresh). Off: every solve is
@@ -175,6 +181,7 @@ class CollocationPlanner:
         *,
         cost_quadrature: Literal["sum", "trapezoid"] = "sum",
         edge_margin: float = 0.0,
+        wheel_speed_margin: float = 0.8,
         warm_start: bool = True,
         ipopt_options: Mapping[str, Any] | None = None,
     ) -> None:
@@ -196,9 +203,15 @@ class CollocationPlanner:
         if 2 * edge_margin >= min(x1 - x0, y1 - y0):
             raise ConfigError(f"planner: edge_margin {edge_margin} m leaves no room on the floor area {self.floor_area}")
         self.edge_margin = float(edge_margin)
+        if isinstance(wheel_speed_margin, bool) or not isinstance(wheel_speed_margin, (int, float)) or not (
+                0.0 < wheel_speed_margin <= 1.0):
+            raise ConfigError(f"planner: wheel_speed_margin must be a fraction of the wheel's speed limit in (0, 1], "
+                              f"got {wheel_speed_margin!r}")
+        self.wheel_speed_margin = float(wheel_speed_margin)
         self._warm_start = bool(warm_start)
         self.ipopt_options = {**DEFAULT_IPOPT_OPTIONS, **dict(ipopt_options or {})}
-        self.x_min, self.x_max = state_bounds(platform, self.floor_area, self.edge_margin)
+        self.x_min, self.x_max = state_bounds(platform, self.floor_area, self.edge_margin,
+                                                self.wheel_speed_margin)
         self.u_min, self.u_max = platform.u_min, platform.u_max
         self._a_max, self._alpha_max, self._h_rate = self._authority()
         self.problem = SegmentProblem(platform, self.x_min, self.x_max, self.R, cost_quadrature=cost_quadrature)
@@ -211,11 +224,11 @@ class CollocationPlanner:
     @classmethod
     def from_config(cls, platform: Platform, config: Mapping[str, Any] | None, **overrides: Any) -> CollocationPlanner:
         """Build from a ``planner:`` mapping (keys ``name``, ``knots_per_segment``,
-        ``R``, ``cost_quadrature``, ``floor_area``, ``edge_margin``, ``warm_start``,
+        ``R``, ``cost_quadrature``, ``floor_area``, ``edge_margin``, ``wheel_speed_margin``, ``warm_start``,
         ``ipopt_options``); keyword ``overrides`` that are not None win over it."""
         config = dict(config or {})
-        allowed = {"name", "knots_per_segment", "R", "cost_quadrature", "floor_area", "edge_margin", "warm_start",
-                   "ipopt_options"}
+        allowed = {"name", "knots_per_segment", "R", "cost_quadrature", "floor_area", "edge_margin",
+                   "wheel_speed_margin", "warm_start", "ipopt_options"}
         unknown = sorted(set(config) - allowed)
         if unknown:
             raise ConfigError(f"planner: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
@@ -235,6 +248,7 @@ class CollocationPlanner:
             "cost_quadrature": self.cost_quadrature,
             "floor_area": list(self.floor_area),
             "edge_margin": self.edge_margin,
+            "wheel_speed_margin": self.wheel_speed_margin,
             "platform": self.platform.name,
             "transcription": "Hermite-Simpson, eq. (5)",
             "solver": "ipopt",
@@ -299,7 +313,8 @@ class CollocationPlanner:
                     fix = (f"keep it inside the floor area {self.floor_area} (less edge_margin "
                            f"{self.edge_margin} m), or pass a larger floor_area")
                 elif i == X.omega_rw:
-                    fix = "keep the wheel within reaction_wheel.max_speed of the platform file"
+                    fix = ("keep the wheel within planner.wheel_speed_margin of reaction_wheel.max_speed "
+                           "(the platform file)")
                 else:
                     fix = "lower it, or raise limits.speed / limits.rate in the platform file"
                 raise InfeasiblePlanError(

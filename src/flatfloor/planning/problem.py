@@ -13,7 +13,8 @@ What is optimised (in the spirit of rockit: the problem is data, the transcripti
     ``l = (x - x_ref)' Q (x - x_ref) + (u - u_ref)' R (u - u_ref)``, plus a terminal
     ``(x_N - x_ref,N)' Q_N (x_N - x_ref,N)``;
 
-- box bounds on states (floor area, speeds, rate, wheel speed) and inputs (thrust in
+- box bounds on states (floor area, speeds, rate, wheel speed within a margin of its
+  limit) and inputs (thrust in
   ``[0, f_max]``, wheel torque within ``+-max_torque``);
 - boundary conditions: the first state always given; the last one given too
   (``fixed_end``, a planned segment) or free (a controller's horizon).
@@ -35,10 +36,12 @@ Quadrature = Literal["sum", "trapezoid"]
 
 
 def state_bounds(platform: Platform, floor_area: tuple[float, float, float, float],
-                 edge_margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                 edge_margin: float = 0.0, wheel_speed_margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """State box (7,), (7,): ``x, y`` inside ``floor_area`` shrunk by ``edge_margin``
     (m), ``xdot, ydot`` within ``+-limits.speed``, ``thetadot`` within ``+-limits.rate``,
-    the wheel within ``+-max_speed``; ``theta`` free. Read-only arrays."""
+    the wheel within ``+-wheel_speed_margin max_speed`` (a planner keeps headroom for
+    the tracker: :class:`~flatfloor.planning.collocation.CollocationPlanner`);
+    ``theta`` free. Read-only arrays."""
     x0, x1, y0, y1 = floor_area
     m = edge_margin
     lo = np.full(NX, -np.inf)
@@ -46,7 +49,7 @@ def state_bounds(platform: Platform, floor_area: tuple[float, float, float, floa
     lo[X.x], hi[X.x] = x0 + m, x1 - m
     lo[X.y], hi[X.y] = y0 + m, y1 - m
     for i, lim in ((X.xdot, platform.limits.speed), (X.ydot, platform.limits.speed), (X.thetadot, platform.limits.rate),
-                   (X.omega_rw, platform.wheel.max_speed)):
+                   (X.omega_rw, wheel_speed_margin * platform.wheel.max_speed)):
         lo[i], hi[i] = -lim, lim
     lo.setflags(write=False)
     hi.setflags(write=False)
