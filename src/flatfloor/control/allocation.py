@@ -134,8 +134,10 @@ def wheel_share(tau_wanted: float, omega: float, max_torque: float, max_speed: f
     lo, hi = config.unload_start * max_speed, config.speed_margin * max_speed
     if abs(omega) >= hi:
         share = 1.0
-    else:  # hi > lo here, as abs(omega) < hi and lo <= hi
+    elif hi > lo:
         share = max(abs(omega) - lo, 0.0) / (hi - lo)
+    else:  # no band: a cut at the margin
+        share = 0.0
     spin = 1.0 if omega >= 0.0 else -1.0
     tau = tau_wanted - spin * share * config.unload_torque * max_torque
     tau = min(max(tau, -max_torque), max_torque)

@@ -15,7 +15,11 @@ The weights come from the accuracy wanted (Bryson's rule, :mod:`flatfloor.contro
 against each other). A platform without a reaction wheel drops ``omega_rw`` and
 ``tau`` from the Riccati problem (their gains are zero).
 
-Online: ``u = u_ref(t_k) - K_k (x_hat - x_ref(t_k))`` with the angle error wrapped,
+Online: ``u = u_ref(t_k) - K_k (x_hat - x_ref(t_k))`` with the angle error wrapped
+(with ``retime``, ``t_k`` is the reference time of
+:class:`~flatfloor.control.retime.ReferenceClock`: the plan point the platform is at
+along the path, advancing at a bounded rate, so a platform pushed ahead is not driven
+back to a stale point),
 plus (optionally) the input that cancels the observer's estimate of the external
 wrench (the floor's push), distributed with the same input weights ``R``.
 Output is the continuous input, clipped to the model's bounds only if asked
@@ -30,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from flatfloor.control.retime import ReferenceClock, RetimeOptions
 from flatfloor.control.weights import WeightOptions
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
@@ -45,9 +50,10 @@ bounds the temporaries (~40 kB a step) and lets Ctrl-C through between batches."
 
 
 @dataclass(frozen=True)
-class TVLQRConfig(WeightOptions):
+class TVLQRConfig(WeightOptions, RetimeOptions):
     """Settings of :class:`TVLQRController`: the weights of
-    :class:`~flatfloor.control.weights.WeightOptions`, and
+    :class:`~flatfloor.control.weights.WeightOptions`, re-timing
+    (:class:`~flatfloor.control.retime.RetimeOptions`), and
 
     Attributes
     ----------
@@ -135,6 +141,7 @@ class TVLQRController:
         self._x_ref = np.zeros((1, NX))
         self._u_ref = np.zeros((1, nu))
         self._gains = np.zeros((1, nu, NX))
+        self._clock: ReferenceClock | None = None
 
     @property
     def gains(self) -> np.ndarray:
@@ -166,16 +173,23 @@ class TVLQRController:
         self._t0 = trajectory.t0
         self._x_ref = x_ref
         self._u_ref = u_ref
+        self._clock = self.config.clock(trajectory)
 
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Reference state and input held on the controller grid at time ``t``."""
-        k = int(round((t - self._t0) * self.rate_hz))
-        k = min(max(k, 0), len(self._x_ref) - 1)
+        """Reference state and input held on the controller grid at (plan) time ``t``."""
+        k = self._step(t)
         return self._x_ref[k], self._u_ref[k]
 
-    def command(self, t: float, estimate: Estimate) -> np.ndarray:
+    def reference_time(self, t: float, estimate: Estimate) -> float:
+        """The plan time tracked at clock time ``t`` (the clock itself without retime)."""
+        return float(t) if self._clock is None else self._clock.update(t, estimate.x)
+
+    def _step(self, t: float) -> int:
         k = int(round((t - self._t0) * self.rate_hz))
-        k = min(max(k, 0), len(self._x_ref) - 1)
+        return min(max(k, 0), len(self._x_ref) - 1)
+
+    def command(self, t: float, estimate: Estimate) -> np.ndarray:
+        k = self._step(self.reference_time(t, estimate))
         dx = estimate.x - self._x_ref[k]
         dx[X.theta] = (dx[X.theta] + math.pi) % (2.0 * math.pi) - math.pi
         u = -self._gains[k] @ dx

@@ -15,11 +15,26 @@ and, at each period, opens the valve whose minimum pulse reduces ``E`` most, in 
 norm ``|E|^2 = J_x^2 + J_y^2 + (w L_z / r)^2`` (``r`` the mean thruster arm, ``w`` the
 ``torque_weight``), repeating while a pulse still helps by at least ``threshold`` of its
 own size; an open valve past its minimum on-time stays open while one more period still
-helps. With ``wheel_absorbs_torque`` the wheel takes the torque the pulses leave over
-(within its torque limit), so a lone thruster can give a pure force; on a platform
-without a wheel that limit is 0 and the thrusters clear the torque too (a
-``torque_weight`` below 1 then only trades heading error for fewer pulses). Valve dwell
-times are honoured. It works for any thruster layout the platform file accepts.
+helps. Valve dwell times are honoured. It works for any thruster layout the platform
+file accepts.
+
+The wheel (``wheel_absorbs_torque``, on a platform with one). A lone thruster can give
+a pure force when the wheel counters its torque. The wheel does so in the periods the
+valve is open, within its motor limit (on the ESA platform a pulse's 3.5 N m is more
+than the wheel's 1.44 N m), and the torque it could not counter is left to the
+controller, which sees its effect through the observer (fed the torque applied). It is
+not repaid from the accumulator afterwards: that held the wheel at its limit for
+several periods after each pulse while the controller, seeing the same error, asked for
+the opposite, and the torque then jumped from one limit to the other (22-41 % of the
+samples at the limit, issue 12). Torque the allocator asks of the thrusters (the
+wheel's unloading near its speed limit, :mod:`flatfloor.control.allocation`) stays
+owed for the thrusters and is not handed back to the wheel. Of two mirror-image pulses
+(the same force from either end of a pair) the one is fired whose torque, taken by the
+wheel in the end, brings the wheel's momentum back towards zero (the momentum the
+commanded torque has given it, :attr:`WrenchSigmaDeltaModulator.momentum`): momentum
+management at no cost in pulses. On a platform without a wheel the thrusters clear the
+torque too (a ``torque_weight`` below 1 then only trades heading error for fewer
+pulses).
 """
 
 from __future__ import annotations
@@ -55,8 +70,8 @@ class WrenchSigmaDeltaConfig:
         ``r`` N m s counts as 1 N s). Below 1, a lone thruster's pulse (its torque left
         to the wheel) beats the torque-free pair; at 1 they tie and pairs fire.
     wheel_absorbs_torque : bool
-        Add to the wheel torque what clears the owed torque impulse, within the motor
-        limit.
+        The wheel counters, within its motor limit, the torque the open valves deliver
+        beyond what was asked of the thrusters (see the module notes).
     """
 
     rate_hz: float = 50.0

@@ -31,7 +31,7 @@ from flatfloor.sim.streams import RandomStreams
 from flatfloor.system.config import PLANT_BACKENDS, platform_of, validate_config
 from flatfloor.system.executor import LoopResult, run_closed_loop
 from flatfloor.system.guards import DivergenceGuard, GuardConfig, check_limits
-from flatfloor.system.metrics import actuation_metrics, tracking_errors
+from flatfloor.system.metrics import actuation_metrics, backtracking, tracking_errors, wheel_metrics
 from flatfloor.system.registry import build_component
 from flatfloor.system.schedule import Schedule, check_block_rate
 
@@ -105,12 +105,18 @@ def make_sensors(setup: Setup, streams: RandomStreams) -> Sensors:
     return Sensors(setup.sensor_config, streams, gravity=floor_gravity(setup.floor, setup.platform, floor_scale))
 
 
-def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, duration_s: float) -> dict:
-    """The metrics of a tracking run: Table 2 errors over the trajectory, actuation
-    counts, times, and what was run (seed, preset, scenario, floor)."""
+def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, duration_s: float,
+                wheel=None) -> dict:
+    """The metrics of a tracking run: Table 2 errors over the trajectory, loops back
+    along the path, actuation
+    counts, the reaction ``wheel``'s momentum and limits (when given), times, and what
+    was run (seed, preset, scenario, floor)."""
+    wheel_figures = {} if wheel is None else wheel_metrics(series["t"], series["x_true"][:, 6], series["tau"], wheel)
     return {
         **tracking_errors(series["t"], series["x_true"], series["x_ref"], trajectory.t0, trajectory.tf),
+        **backtracking(series["t"], series["x_true"], trajectory),
         **actuation_metrics(stats, duration_s),
+        **wheel_figures,
         "duration_s": duration_s,
         "plan_s": None,
         "controller_setup_s": None,
@@ -236,7 +242,7 @@ def run_experiment(
                            allocator=allocator, progress=progress,
                            stop=lambda log, row: guard.check(float(log.t[row]), log.x_true[row]))
     s = loop.series
-    metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s)
+    metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s, plant.platform.wheel)
     metrics.update(plan_s=plan_s or 0.0, controller_setup_s=controller_s, plan_cost=plan.total_cost,
                    status=loop.status, status_reason=loop.reason, started_unix_ns=started_ns)
     if isinstance(getattr(controller, "stats", None), dict):  # e.g. MPC: solves, fallbacks, solve times

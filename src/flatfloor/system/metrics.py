@@ -8,6 +8,15 @@ is integrated, the plan's is planned), so a platform that spun a full turn away 
 its plan reads 360 deg, not 0 (wrapping made a tracker that spun the platform 8 times
 read 82 deg). ``revolutions`` is the platform's net rotation over the run in turns,
 ``e_theta_revolutions`` the largest heading error in turns.
+
+The wheel's figures (:func:`wheel_metrics`) come from the logged series: its momentum
+``h = I_w omega_rw`` (the rotor's momentum relative to the body, on the speed the
+encoder measures and the speed limit bounds), the time at each end of its speed range
+and the time its applied torque sits at the motor limit.
+
+``loops`` and ``backtrack_m`` (:func:`backtracking`) say whether the platform drove
+back along its path, to a point it had passed (the paper's hardware run slid ahead
+and looped back to a stale reference).
 """
 
 from __future__ import annotations
@@ -16,7 +25,7 @@ import math
 
 import numpy as np
 
-__all__ = ["tracking_errors", "actuation_metrics"]
+__all__ = ["tracking_errors", "actuation_metrics", "wheel_metrics", "sign_reversals", "backtracking"]
 
 
 def tracking_errors(t: np.ndarray, x_true: np.ndarray, x_ref: np.ndarray, t0: float, tf: float) -> dict[str, float]:
@@ -51,3 +60,103 @@ def actuation_metrics(stats, duration: float) -> dict[str, float | None]:
         "wheel_torque_clipped_s": float(stats.wheel_torque_clipped_s),
         "valve_violations": int(np.asarray(stats.valve_violations).sum()),
     }
+
+
+AT_LIMIT_TOLERANCE = 1e-3
+"""Relative distance to a limit that counts as at it (torque and speed)."""
+
+
+def sign_reversals(x: np.ndarray, band: float) -> int:
+    """How often ``x`` goes from above ``band`` to below ``-band`` or back (a sign
+    change with hysteresis: wandering around zero inside the band does not count)."""
+    side = np.where(x > band, 1, np.where(x < -band, -1, 0))
+    side = side[side != 0]
+    return int(np.count_nonzero(side[1:] != side[:-1]))
+
+
+def wheel_metrics(t: np.ndarray, omega: np.ndarray, tau: np.ndarray, wheel) -> dict[str, float | None]:
+    """The wheel's momentum and limits over a run, from its logged series.
+
+    Parameters
+    ----------
+    t : (N,) s
+        Sample times (uniform).
+    omega : (N,) rad/s
+        Wheel speed relative to the body (the true state's ``omega_rw``).
+    tau : (N,) N m
+        Wheel torque commanded to the motor (after the modulator), held over a sample.
+    wheel : ReactionWheel
+        Its ``inertia``, ``max_torque`` and ``max_speed``; without a wheel (zero
+        limits) every figure is None.
+
+    Returns
+    -------
+    dict
+        ``wheel_momentum_peak_Nms`` and ``wheel_momentum_rms_Nms`` (``|I_w omega|``),
+        ``wheel_speed_peak_frac`` (largest ``|omega| / max_speed``),
+        ``wheel_at_max_speed_s`` / ``wheel_at_min_speed_s`` (time at ``+max_speed`` and
+        at ``-max_speed``), ``wheel_torque_at_limit_s`` (time with ``|tau|`` at
+        ``max_torque``) and ``wheel_torque_reversals_per_s`` (sign changes of the
+        torque beyond 10 % of ``max_torque``, per second).
+    """
+    keys = ("wheel_momentum_peak_Nms", "wheel_momentum_rms_Nms", "wheel_speed_peak_frac", "wheel_at_max_speed_s",
+            "wheel_at_min_speed_s", "wheel_torque_at_limit_s", "wheel_torque_reversals_per_s")
+    if len(t) < 2 or not (wheel.max_speed > 0 and wheel.max_torque > 0):
+        return dict.fromkeys(keys)
+    dt = float(np.median(np.diff(t)))
+    duration = dt * len(t)
+    h = wheel.inertia * omega
+    near = 1.0 - AT_LIMIT_TOLERANCE
+    return {
+        "wheel_momentum_peak_Nms": float(np.max(np.abs(h))),
+        "wheel_momentum_rms_Nms": float(np.sqrt(np.mean(h**2))),
+        "wheel_speed_peak_frac": float(np.max(np.abs(omega)) / wheel.max_speed),
+        "wheel_at_max_speed_s": float(np.count_nonzero(omega >= near * wheel.max_speed) * dt),
+        "wheel_at_min_speed_s": float(np.count_nonzero(omega <= -near * wheel.max_speed) * dt),
+        "wheel_torque_at_limit_s": float(np.count_nonzero(np.abs(tau) >= near * wheel.max_torque) * dt),
+        "wheel_torque_reversals_per_s": sign_reversals(tau, 0.1 * wheel.max_torque) / duration,
+    }
+
+
+def backtracking(t: np.ndarray, x_true: np.ndarray, trajectory, threshold: float = 0.02,
+                 window: float = 10.0, step: float = 0.05) -> dict[str, float | int]:
+    """Episodes of driving back along the planned path.
+
+    Each sample's along-track position ``s`` is the arclength (m) of the nearest point
+    of the planned path among the plan times within ``window`` s of the sample's time
+    (so a closed path is not matched across its start). An episode starts when ``s``
+    falls more than ``threshold`` m behind the farthest it had reached, and ends when it
+    is back within half of that.
+
+    Returns
+    -------
+    dict
+        ``loops``: the number of episodes; ``backtrack_m``: the sum of their depths (m).
+    """
+    grid = np.arange(trajectory.t0, trajectory.tf + 0.5 * step, step)
+    ref = trajectory.state_at(grid)[:, :2]
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref, axis=0).T))])
+    half = int(round(window / step))
+    mask = (t >= trajectory.t0 - 1e-9) & (t <= trajectory.tf + 1e-9)
+    tt, pos = t[mask], x_true[mask, :2]
+    centre = np.clip(np.round((tt - trajectory.t0) / step).astype(np.int64), 0, len(grid) - 1)
+    offsets = np.arange(-half, half + 1)
+    along = np.empty(len(tt))
+    for lo in range(0, len(tt), 2048):  # bounded temporaries
+        idx = np.clip(centre[lo:lo + 2048, None] + offsets[None, :], 0, len(grid) - 1)
+        d2 = ((ref[idx] - pos[lo:lo + 2048, None, :]) ** 2).sum(axis=2)
+        along[lo:lo + 2048] = arc[idx[np.arange(len(idx)), np.argmin(d2, axis=1)]]
+    loops, depth_sum, reached, depth, inside = 0, 0.0, -np.inf, 0.0, False
+    for s in along:
+        reached = max(reached, s)
+        behind = reached - s
+        if not inside and behind > threshold:
+            inside, depth, loops = True, behind, loops + 1
+        elif inside:
+            depth = max(depth, behind)
+            if behind < 0.5 * threshold:
+                inside = False
+                depth_sum += depth
+    if inside:
+        depth_sum += depth
+    return {"loops": loops, "backtrack_m": float(depth_sum)}

@@ -345,7 +345,7 @@ class SimNode(RosNode):
         traj = self.trajectory
         # plan_s, controller_setup_s and plan_cost are merged in by finalize_run.
         metrics = {
-            **run_metrics(self.config, series, self.plant.stats, traj, wall, duration),
+            **run_metrics(self.config, series, self.plant.stats, traj, wall, duration, self.plant.platform.wheel),
             "nodes": True,
             "ros_mode": self.settings.mode,
             "failsafe_trips": self.failsafe_trips,
