@@ -5,7 +5,9 @@
 # - the body-frame force and torque allocated to the thrusters the layout has
 #   (counter-facing pairs where every thruster has one, bounded least squares otherwise);
 # - a wrench-space Sigma-Delta modulator at 50 Hz: one accumulator for the body impulse
-#   owed, lone pulses whose torque the wheel absorbs (when there is one), dwell times honoured;
+#   owed, lone pulses whose torque the wheel counters while they fire (when there is one),
+#   mirror-image pulses chosen to unload the wheel, dwell times honoured;
+# - the wheel unloaded by the thrusters from 80 % of its speed limit (allocator);
 # - a Kalman filter that also estimates the floor's push (force and torque).
 # Tuned on the ESA platform, 40-state circle, flat floor and default map, seed 0
 # (docs/tuning.md); checked on other platforms in docs/platforms.md.
@@ -24,6 +26,11 @@ controller:
   wheel_speed_tolerance: 1.592357   # fraction of the wheel's speed limit (100 rad/s on ESA's 62.8)
   wheel_cost: 0.0020736             # full wheel torque vs one thruster's full thrust (1.44^2 / 1000)
   disturbance_feedforward: true
+  # Re-timing (control/retime.py): beyond 1 cm of along-track error the reference time
+  # follows the platform (never backwards, at most 5x the clock when it is ahead), so a
+  # platform that slid ahead is not driven back to a point it passed. On a run that
+  # goes to plan it never acts (the ideal circle is bit for bit the same).
+  retime: true
 allocator:
   name: auto
 modulator:
