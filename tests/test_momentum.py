@@ -262,4 +262,5 @@ def test_backtracking_counts_a_loop_on_a_ground_track():
     x = x.copy()
     x[(t > 10) & (t < 14), 0] -= 0.1 * np.sin(np.pi * (t[(t > 10) & (t < 14)] - 10) / 4)  # 10 cm back and forth
     out = backtracking(t, x, traj)
-    assert out["loops"] == 1 and out["backtrack_m"] > 0.05
+    # The plan moves on 12 cm meanwhile: the platform goes back about 5 cm from its farthest.
+    assert out["loops"] == 1 and 0.03 < out["backtrack_m"] < 0.1

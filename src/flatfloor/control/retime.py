@@ -110,6 +110,21 @@ class ReferenceClock:
         """The last reference time (s)."""
         return self._tau
 
+    def _beyond_deadband(self, tau: float, p: np.ndarray) -> np.ndarray | None:
+        """The position to re-time on: ``p`` moved back along the path by the deadband,
+        or None when its along-track error at ``tau`` is within the deadband (or the
+        plan is at rest there)."""
+        traj = self.trajectory
+        ref = traj.state_at(min(max(tau, traj.t0), traj.tf))
+        v = np.array([ref[X.xdot], ref[X.ydot]])
+        speed = float(np.hypot(v[0], v[1]))
+        if speed < self.min_speed:
+            return None
+        along = float((p - ref[[X.x, X.y]]) @ v) / speed
+        if abs(along) <= self.deadband:
+            return None
+        return p - math.copysign(self.deadband, along) * v / speed
+
     def update(self, t: float, x: np.ndarray) -> float:
         """Reference time at clock time ``t`` for the estimated state ``x`` (7,)."""
         traj = self.trajectory
@@ -117,18 +132,15 @@ class ReferenceClock:
         nominal = self._tau + dt
         tau = nominal
         p = np.array([x[X.x], x[X.y]])
-        speed = 0.0
-        for _ in range(2):
+        # The first deadband m of along-track error is the feedback's.
+        target = self._beyond_deadband(nominal, p) if self.deadband > 0.0 else p
+        for _ in range(2 if target is not None else 0):
             ref = traj.state_at(min(max(tau, traj.t0), traj.tf))
             v = np.array([ref[X.xdot], ref[X.ydot]])
             speed2 = float(v @ v)
             if speed2 < self.min_speed**2:
                 break
-            tau += float((p - ref[[X.x, X.y]]) @ v) / speed2
-            speed = math.sqrt(speed2)
-        if self.deadband > 0.0 and speed > 0.0:  # the first deadband m of along-track error: the feedback's
-            shift = tau - nominal
-            tau = nominal + math.copysign(max(abs(shift) - self.deadband / speed, 0.0), shift)
+            tau += float((target - ref[[X.x, X.y]]) @ v) / speed2
         tau = min(max(tau, self._tau + (1.0 - self.max_rate_change) * dt), self._tau + (1.0 + self.max_ahead) * dt)
         if not math.isfinite(tau):
             tau = nominal
