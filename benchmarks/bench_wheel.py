@@ -8,8 +8,8 @@ wheel's peak speed as a fraction of its limit, the time it spends at either end 
 speed range and with its torque at the motor limit (share of the run), torque
 reversals beyond 10 % of the limit per second, and loops back along the path.
 
-Targets (issue 12): no time at either end of the speed range, peak speed <= 0.91 of
-the limit (the unloading band ends at 0.9) and no loops; on the circle and the square,
+Targets (issue 12): no time at either end of the speed range, peak speed <= 0.96 of
+the limit (the unloading band ends at 0.95) and no loops; on the circle and the square,
 whose plans ask little of the wheel, its torque at the limit for <= 15 % of the run
 (the wheel counters lone pulses at its limit while they fire). Exit status 1 if one is
 missed.
@@ -59,7 +59,7 @@ def main(argv: list[str]) -> int:
         m = run_experiment(_config(case, floor, seed), None, figures=False).metrics
         ends = m["wheel_at_max_speed_s"] + m["wheel_at_min_speed_s"]
         at_limit = m["wheel_torque_at_limit_s"] / m["duration_s"]
-        ok = ends == 0.0 and m["wheel_speed_peak_frac"] <= 0.91 and m["loops"] == 0
+        ok = ends == 0.0 and m["wheel_speed_peak_frac"] <= 0.96 and m["loops"] == 0
         ok = ok and (at_limit <= 0.15 or case not in ("circle", "square"))
         status |= 0 if ok else 1
         print(f"{case:<9} {100 * m['e_xy']:8.3f} {m['e_theta_deg']:8.3f} {m['firings_per_s']:7.2f} "

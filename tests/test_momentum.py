@@ -68,7 +68,7 @@ def test_unloading_keeps_the_wheel_off_its_limit_on_a_long_hold_and_keeps_the_wr
         assert wrench_error < 1e-9
         return peak
 
-    assert hold() <= 0.9 * W.max_speed
+    assert hold() <= WheelShareConfig().speed_margin * W.max_speed
     assert hold(unload_start=1.0, speed_margin=1.0) == pytest.approx(W.max_speed)
 
 
@@ -131,7 +131,7 @@ def test_a_long_hold_against_the_floor_torque_keeps_the_wheel_off_its_limits_and
     m = run_experiment(config, None, figures=False).metrics
     assert m["status"] == "ok" and m["e_xy"] < 0.003
     assert m["wheel_saturated_s"] == 0.0 and m["wheel_at_max_speed_s"] == 0.0 and m["wheel_at_min_speed_s"] == 0.0
-    assert m["wheel_speed_peak_frac"] < 0.9 + 0.01
+    assert m["wheel_speed_peak_frac"] < WheelShareConfig().speed_margin + 0.01
 
 
 def test_the_wheel_torque_is_at_its_limit_only_while_lone_pulses_fire():
@@ -148,10 +148,10 @@ def test_the_wheel_torque_is_at_its_limit_only_while_lone_pulses_fire():
 
 
 # ---------------------------------------------------------------------- planner: wheel-speed margin
-@pytest.mark.parametrize("margin", [0.8, 1.0])
+@pytest.mark.parametrize("margin", [0.7, 1.0])
 def test_the_planner_keeps_its_wheel_speed_margin(margin):
     """A quarter turn in 4 s needs more than the wheel: the plan uses it to the margin,
-    not beyond (at margin 1 it goes past 0.8, so the bound is what holds it)."""
+    not beyond (at margin 1 it goes past 0.85, so the bound is what holds it)."""
     planner = CollocationPlanner(P, knots_per_segment=15, warm_start=False, wheel_speed_margin=margin)
     x0, xf = np.zeros(7), np.zeros(7)
     x0[[X.x, X.y]] = xf[[X.x, X.y]] = (0.5, 2.0)
@@ -192,6 +192,29 @@ def test_wheel_metrics_mean_what_they_say():
 def test_sign_reversals_ignore_wandering_inside_the_band():
     x = np.array([0.05, -0.05, 0.05, 0.5, 0.05, -0.05, -0.5, 0.02, 0.6])
     assert sign_reversals(x, 0.1) == 2
+
+
+# ---------------------------------------------------------------------- TVLQR: heading feedback by the wheel
+def test_heading_feedback_goes_to_the_wheel_and_the_wrench_is_kept():
+    """With ``wheel_feedback_torque`` the feedback's torque on heading and rate errors is
+    the wheel's (no thruster torque), its torque on the wheel-speed error stays with the
+    thrusters (momentum management), and the body wrench commanded is unchanged."""
+    traj = _slow_line()
+    plain = TVLQRController(CTX, rate_hz=10.0)
+    wheel = TVLQRController(CTX, rate_hz=10.0, wheel_feedback_torque=True)
+    plain.reset(traj)
+    wheel.reset(traj)
+    x_ref, u_ref = plain.reference(12.0)
+    w = P.wrench_matrix
+    for error in ([0.01, -0.02, 0.05, 0.0, 0.01, -0.02, 0.0], [0, 0, 0, 0, 0, 0, 20.0]):
+        x = x_ref + np.array(error)
+        a, b = plain.command(12.0, _estimate(x)), wheel.command(12.0, _estimate(x))
+        np.testing.assert_allclose(w @ b, w @ a, atol=1e-9)
+        thruster_torque = w[2, 1:] @ (b - u_ref)[1:]
+        if error[6] == 0.0:
+            assert abs(thruster_torque) < 1e-9 and abs(w[2, 1:] @ (a - u_ref)[1:]) > 1e-3
+        else:
+            assert thruster_torque == pytest.approx(w[2, 1:] @ (a - u_ref)[1:])
 
 
 # ---------------------------------------------------------------------- re-timing

@@ -5,8 +5,9 @@ A feedback law gives ``u = [tau, f_0, ...]`` whose thrusts may be negative or ab
 and torque the body receives. :class:`PairAllocator` instead keeps the body wrench the
 input asks for: it computes that wrench, solves for one signed force per
 counter-facing pair (least norm), and gives each sign to the thruster of the pair that
-pushes that way. The wheel takes the body torque within its motor limit, the thrusters
-the rest, and near its speed limit the thrusters unload it (:class:`WheelShareConfig`).
+pushes that way. The wheel takes its share of the torque within its motor limit, the
+thrusters the rest, and near its speed limit the thrusters unload it
+(:class:`WheelShareConfig`).
 :class:`NNLSAllocator` does the same for any layout, by non-negative least squares; :class:`BoundedAllocator` also
 spreads the thrust over redundant thrusters (least thrust, each scaled by its own
 ``f_max``). :func:`auto_allocator` (``allocator: {name: auto}``) picks pairs when the
@@ -84,8 +85,8 @@ class WheelShareConfig:
     """How the body torque is split between the wheel and the thrusters, and how the
     wheel's momentum is unloaded (as a spacecraft dumps wheel momentum with thrusters).
 
-    The wheel takes the whole body torque asked for (the controller's wheel and thruster
-    shares together) within its motor limit; the thrusters take the rest. Above
+    The wheel takes the torque the controller asks of it within its motor limit; the
+    thrusters take the rest, and the torque asked of them. Above
     ``unload_start`` of its speed limit the wheel is unloaded, with a share ``s`` rising
     linearly from 0 there to 1 at ``speed_margin``: its torque in the direction that
     spins it further is capped at ``(1 - s) max_torque``, and ``s unload_torque
@@ -100,16 +101,19 @@ class WheelShareConfig:
         Fraction of the speed limit at which the wheel takes no torque that would spin
         it further (in (0, 1]).
     unload_start : float
-        Fraction of the speed limit at which unloading begins (in (0, speed_margin]);
-        the planner keeps the wheel below its own margin, ``planner.wheel_speed_margin``
-        (0.8 by default), so that a plan never asks for unloading.
+        Fraction of the speed limit at which unloading begins (in (0, speed_margin]).
+        The planner keeps the wheel below its own margin, ``planner.wheel_speed_margin``
+        (0.7 by default): the 15 % between them is the tracker's headroom above the plan,
+        more than the speed one lone pulse's torque gives the wheel (``r f_max t_on /
+        I_w``, 7.4 rad/s = 12 % on the ESA platform), so a run that goes to plan does
+        not unload.
     unload_torque : float
         Torque against the spin at ``speed_margin``, as a fraction of ``max_torque``
         (in [0, 1]; 0: only the cap).
     """
 
-    speed_margin: float = 0.9
-    unload_start: float = 0.8
+    speed_margin: float = 0.95
+    unload_start: float = 0.85
     unload_torque: float = 0.5
 
     def __post_init__(self) -> None:
@@ -126,9 +130,8 @@ class WheelShareConfig:
 
 def wheel_share(tau_wanted: float, omega: float, max_torque: float, max_speed: float,
                 config: WheelShareConfig) -> float:
-    """Wheel torque (N m) for a wanted wheel torque ``tau_wanted`` (the whole body
-    torque asked for, as wheel torque: the wheel's body torque is ``-tau``) at wheel
-    speed ``omega`` (rad/s), by the rule of :class:`WheelShareConfig`."""
+    """Wheel torque (N m) for a wanted wheel torque ``tau_wanted`` at wheel speed
+    ``omega`` (rad/s), by the rule of :class:`WheelShareConfig`."""
     if max_torque <= 0.0:
         return 0.0
     lo, hi = config.unload_start * max_speed, config.speed_margin * max_speed
@@ -160,11 +163,10 @@ class _WrenchAllocator:
     def allocate(self, u: np.ndarray, estimate: Estimate) -> np.ndarray:
         wheel = self.platform.wheel
         body = self._w_thr @ u[1:]
-        # Body torque of the wheel is -tau: the wheel takes the whole torque it can,
-        # the thrusters the rest.
-        tau_wanted = float(u[0]) - body[2]
-        tau = wheel_share(tau_wanted, float(estimate.x[6]), wheel.max_torque, wheel.max_speed, self.config)
-        body[2] = tau - tau_wanted
+        wanted = float(u[0])
+        tau = wheel_share(wanted, float(estimate.x[6]), wheel.max_torque, wheel.max_speed, self.config)
+        # Body torque of the wheel is -tau: what the wheel does not deliver, thrusters do.
+        body[2] += tau - wanted
         out = np.empty_like(u)
         out[0] = tau
         out[1:] = self._thrusts(body)

@@ -65,12 +65,19 @@ class TVLQRConfig(WeightOptions, RetimeOptions):
         Cancel the observer's estimated external wrench.
     clip : bool
         Clip the output to the model's input bounds (thrust in [0, f_max]).
+    wheel_feedback_torque : bool
+        Give the feedback's body torque to the wheel: the thrusters' share of
+        ``-K dx`` in torque is moved to the wheel torque (their forces kept), so that
+        heading corrections cost no pulses; the plan's own split (``u_ref``) is kept. The
+        wheel's momentum is then managed by the allocator's unloading and the
+        modulator's choice of pulses. No effect without a wheel.
     """
 
     rate_hz: float = 10.0
     feedforward: bool = True
     disturbance_feedforward: bool = False
     clip: bool = False
+    wheel_feedback_torque: bool = False
 
 
 def discretize_zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
@@ -136,6 +143,9 @@ class TVLQRController:
         w = self.platform.wrench_matrix
         r_inv = np.diag(1.0 / r)
         self._wrench_to_input = r_inv @ w.T @ np.linalg.inv(w @ r_inv @ w.T)
+        # Thrusts of the least-norm pure body torque of 1 N m, to move a torque off the thrusters.
+        self._unit_torque_thrust = np.linalg.pinv(w[:, 1:]) @ np.array([0.0, 0.0, 1.0])
+        self._torque_row = w[2, 1:].copy()
         self._period = 1.0 / self.rate_hz
         self._t0 = 0.0
         self._x_ref = np.zeros((1, NX))
@@ -193,6 +203,13 @@ class TVLQRController:
         dx = estimate.x - self._x_ref[k]
         dx[X.theta] = (dx[X.theta] + math.pi) % (2.0 * math.pi) - math.pi
         u = -self._gains[k] @ dx
+        if self.config.wheel_feedback_torque and self.platform.has_wheel:
+            # The thrusters' body torque in the feedback on everything but the wheel speed
+            # (whose feedback is the LQR's momentum management, and stays with them).
+            heading = -self._gains[k][1:, :X.omega_rw] @ dx[:X.omega_rw]
+            torque = float(self._torque_row @ heading)
+            u[1:] -= torque * self._unit_torque_thrust
+            u[0] -= torque  # the wheel's body torque is -tau
         if self.config.feedforward:
             u += self._u_ref[k]
         if self.config.disturbance_feedforward:

@@ -19,7 +19,7 @@ over the segment (what Drake's ``AddRunningCost`` adds), which has no dip.
 
 Bounds: thrust in ``[0, f_max]`` per thruster (the binary valves relaxed to a
 continuous range), wheel torque within ``+-max_torque``, wheel speed within
-``+-wheel_speed_margin max_speed`` (80 % of the limit by default, headroom for the
+``+-wheel_speed_margin max_speed`` (70 % of the limit by default, headroom for the
 tracker), ``x, y`` inside the floor area (shrunk by ``edge_margin``), ``xdot,
 ydot`` within ``+-limits.speed`` and ``thetadot`` within ``+-limits.rate``; ``theta``
 is free.
@@ -154,9 +154,9 @@ class CollocationPlanner:
         radius, 0.35 m, to keep its footprint on the floor); default 0.
     wheel_speed_margin : float
         Plan the wheel to at most this fraction of its speed limit (in (0, 1]; default
-        0.8). The tracker needs headroom above the plan: feedback, the floor's torque and
+        0.7). The tracker needs headroom above the plan: feedback, the floor's torque and
         the torque of lone thruster pulses all spin the wheel, and the allocator unloads
-        it with the thrusters from ``allocator.unload_start`` (0.8) of the limit.
+        it with the thrusters from ``allocator.unload_start`` (0.85) of the limit.
     warm_start : bool
         Start each solve from the previous successful segment's controls and IPOPT
         multipliers (default True; :meth:`plan` starts afresh). Off: every solve is
@@ -181,7 +181,7 @@ class CollocationPlanner:
         *,
         cost_quadrature: Literal["sum", "trapezoid"] = "sum",
         edge_margin: float = 0.0,
-        wheel_speed_margin: float = 0.8,
+        wheel_speed_margin: float = 0.7,
         warm_start: bool = True,
         ipopt_options: Mapping[str, Any] | None = None,
     ) -> None:

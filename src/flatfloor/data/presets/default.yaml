@@ -7,7 +7,8 @@
 # - a wrench-space Sigma-Delta modulator at 50 Hz: one accumulator for the body impulse
 #   owed, lone pulses whose torque the wheel counters while they fire (when there is one),
 #   mirror-image pulses chosen to unload the wheel, dwell times honoured;
-# - the wheel unloaded by the thrusters from 80 % of its speed limit (allocator);
+# - the wheel unloaded by the thrusters from 85 % of its speed limit (allocator; the
+#   planner keeps it below 70 %);
 # - a Kalman filter that also estimates the floor's push (force and torque).
 # Tuned on the ESA platform, 40-state circle, flat floor and default map, seed 0
 # (docs/tuning.md); checked on other platforms in docs/platforms.md.
@@ -23,7 +24,11 @@ controller:
   angle_tolerance: 0.1414214        # rad    (1/sqrt(50), 8.1 deg)
   velocity_tolerance: 2.236068      # m/s    (sqrt(5))
   rate_tolerance: 0.6324555         # rad/s  (1/sqrt(2.5))
-  wheel_speed_tolerance: 1.592357   # fraction of the wheel's speed limit (100 rad/s on ESA's 62.8)
+  # The wheel-speed feedback is the LQR's momentum management (its torque stays with the
+  # thrusters, wheel_feedback_torque below): weak, 5x the speed limit, so that it does not
+  # fire pulses for a wheel that is far from its limits (the allocator unloads it from
+  # 85 %). It was 1.592357 (100 rad/s on ESA's 62.8) before issue 12.
+  wheel_speed_tolerance: 5.0        # fraction of the wheel's speed limit
   wheel_cost: 0.0020736             # full wheel torque vs one thruster's full thrust (1.44^2 / 1000)
   disturbance_feedforward: true
   # Re-timing (control/retime.py): beyond 1 cm of along-track error the reference time
@@ -31,6 +36,10 @@ controller:
   # platform that slid ahead is not driven back to a point it passed. On a run that
   # goes to plan it never acts (the ideal circle is bit for bit the same).
   retime: true
+  # Heading corrections by the wheel: the feedback's torque goes to the wheel, the plan's
+  # split between wheel and thrusters is kept (the allocator and the modulator manage
+  # the wheel's momentum).
+  wheel_feedback_torque: true
 allocator:
   name: auto
 modulator:
