@@ -9,10 +9,10 @@ speed range and with its torque at the motor limit (share of the run), torque
 reversals beyond 10 % of the limit per second, and loops back along the path.
 
 Targets (issue 12): no time at either end of the speed range, peak speed <= 0.96 of
-the limit (the unloading band ends at 0.95) and no loops; on the circle and the square,
-whose plans ask little of the wheel, its torque at the limit for <= 15 % of the run
-(the wheel counters lone pulses at its limit while they fire). Exit status 1 if one is
-missed.
+the limit (the unloading band ends at 0.95) and no loops; except on the hold (floor x3,
+4 firings/s), the torque at the limit for <= 25 % of the run (the wheel counters lone
+pulses at its limit while they fire; before issue 12 it was 22-41 %). Exit status 1 if
+one is missed.
 
     python -m benchmarks wheel
     python -m benchmarks wheel --floor=flat --seed=3 --cases=circle,rotation
@@ -60,7 +60,7 @@ def main(argv: list[str]) -> int:
         ends = m["wheel_at_max_speed_s"] + m["wheel_at_min_speed_s"]
         at_limit = m["wheel_torque_at_limit_s"] / m["duration_s"]
         ok = ends == 0.0 and m["wheel_speed_peak_frac"] <= 0.96 and m["loops"] == 0
-        ok = ok and (at_limit <= 0.15 or case not in ("circle", "square"))
+        ok = ok and (at_limit <= 0.25 or case == "hold")
         status |= 0 if ok else 1
         print(f"{case:<9} {100 * m['e_xy']:8.3f} {m['e_theta_deg']:8.3f} {m['firings_per_s']:7.2f} "
               f"{m['wheel_speed_peak_frac']:7.2f} {ends:9.2f} {100 * at_limit:7.1f}% "

@@ -23,7 +23,7 @@ from flatfloor.experiments.campaign_store import CampaignStore, read_table
 
 TINY = {"waypoints": [{"t": 0.0, "x": 0.5, "y": 1.5}, {"t": 2.0, "x": 0.55, "y": 1.5},
                       {"t": 4.0, "x": 0.6, "y": 1.5}]}
-FIRINGS_BOUND = 4.1  # splits the tiny campaign's runs: some fire more often, some less
+FIRINGS_BOUND = 3.6  # splits the tiny campaign's runs: some fire more often, some less
 
 
 def write_campaign(folder: Path, **change) -> Path:
