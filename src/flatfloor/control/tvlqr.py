@@ -15,7 +15,11 @@ The weights come from the accuracy wanted (Bryson's rule, :mod:`flatfloor.contro
 against each other). A platform without a reaction wheel drops ``omega_rw`` and
 ``tau`` from the Riccati problem (their gains are zero).
 
-Online: ``u = u_ref(t_k) - K_k (x_hat - x_ref(t_k))`` with the angle error wrapped,
+Online: ``u = u_ref(t_k) - K_k (x_hat - x_ref(t_k))`` with the angle error wrapped
+(with ``retime``, ``t_k`` is the reference time of
+:class:`~flatfloor.control.retime.ReferenceClock`: the plan point the platform is at
+along the path, advancing at a bounded rate, so a platform pushed ahead is not driven
+back to a stale point),
 plus (optionally) the input that cancels the observer's estimate of the external
 wrench (the floor's push), distributed with the same input weights ``R``.
 Output is the continuous input, clipped to the model's bounds only if asked
@@ -30,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from flatfloor.control.retime import ReferenceClock, RetimeOptions
 from flatfloor.control.weights import WeightOptions
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
@@ -45,9 +50,10 @@ bounds the temporaries (~40 kB a step) and lets Ctrl-C through between batches."
 
 
 @dataclass(frozen=True)
-class TVLQRConfig(WeightOptions):
+class TVLQRConfig(WeightOptions, RetimeOptions):
     """Settings of :class:`TVLQRController`: the weights of
-    :class:`~flatfloor.control.weights.WeightOptions`, and
+    :class:`~flatfloor.control.weights.WeightOptions`, re-timing
+    (:class:`~flatfloor.control.retime.RetimeOptions`), and
 
     Attributes
     ----------
@@ -59,12 +65,19 @@ class TVLQRConfig(WeightOptions):
         Cancel the observer's estimated external wrench.
     clip : bool
         Clip the output to the model's input bounds (thrust in [0, f_max]).
+    wheel_feedback_torque : bool
+        Give the feedback's body torque to the wheel: the thrusters' share of
+        ``-K dx`` in torque is moved to the wheel torque (their forces kept), so that
+        heading corrections cost no pulses; the plan's own split (``u_ref``) is kept. The
+        wheel's momentum is then managed by the allocator's unloading and the
+        modulator's choice of pulses. No effect without a wheel.
     """
 
     rate_hz: float = 10.0
     feedforward: bool = True
     disturbance_feedforward: bool = False
     clip: bool = False
+    wheel_feedback_torque: bool = False
 
 
 def discretize_zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
@@ -136,11 +149,15 @@ class TVLQRController:
         w = self.platform.wrench_matrix
         r_inv = np.diag(1.0 / r)
         self._wrench_to_input = r_inv @ w.T @ np.linalg.inv(w @ r_inv @ w.T)
+        # Thrusts of the least-norm pure body torque of 1 N m, to move a torque off the thrusters.
+        self._unit_torque_thrust = np.linalg.pinv(w[:, 1:]) @ np.array([0.0, 0.0, 1.0])
+        self._torque_row = w[2, 1:].copy()
         self._period = 1.0 / self.rate_hz
         self._t0 = 0.0
         self._x_ref = np.zeros((1, NX))
         self._u_ref = np.zeros((1, nu))
         self._gains = np.zeros((1, nu, NX))
+        self._clock: ReferenceClock | None = None
 
     @property
     def gains(self) -> np.ndarray:
@@ -172,19 +189,33 @@ class TVLQRController:
         self._t0 = trajectory.t0
         self._x_ref = x_ref
         self._u_ref = u_ref
+        self._clock = self.config.clock(trajectory)
 
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Reference state and input held on the controller grid at time ``t``."""
-        k = int(round((t - self._t0) * self.rate_hz))
-        k = min(max(k, 0), len(self._x_ref) - 1)
+        """Reference state and input held on the controller grid at (plan) time ``t``."""
+        k = self._step(t)
         return self._x_ref[k], self._u_ref[k]
 
-    def command(self, t: float, estimate: Estimate) -> np.ndarray:
+    def reference_time(self, t: float, estimate: Estimate) -> float:
+        """The plan time tracked at clock time ``t`` (the clock itself without retime)."""
+        return float(t) if self._clock is None else self._clock.update(t, estimate.x)
+
+    def _step(self, t: float) -> int:
         k = int(round((t - self._t0) * self.rate_hz))
-        k = min(max(k, 0), len(self._x_ref) - 1)
+        return min(max(k, 0), len(self._x_ref) - 1)
+
+    def command(self, t: float, estimate: Estimate) -> np.ndarray:
+        k = self._step(self.reference_time(t, estimate))
         dx = estimate.x - self._x_ref[k]
         dx[X.theta] = (dx[X.theta] + math.pi) % (2.0 * math.pi) - math.pi
         u = -self._gains[k] @ dx
+        if self.config.wheel_feedback_torque and self.platform.has_wheel:
+            # The thrusters' body torque in the feedback on everything but the wheel speed
+            # (whose feedback is the LQR's momentum management, and stays with them).
+            heading = -self._gains[k][1:, :X.omega_rw] @ dx[:X.omega_rw]
+            torque = float(self._torque_row @ heading)
+            u[1:] -= torque * self._unit_torque_thrust
+            u[0] -= torque  # the wheel's body torque is -tau
         if self.config.feedforward:
             u += self._u_ref[k]
         if self.config.disturbance_feedforward:

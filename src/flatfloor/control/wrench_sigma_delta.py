@@ -15,11 +15,26 @@ and, at each period, opens the valve whose minimum pulse reduces ``E`` most, in 
 norm ``|E|^2 = J_x^2 + J_y^2 + (w L_z / r)^2`` (``r`` the mean thruster arm, ``w`` the
 ``torque_weight``), repeating while a pulse still helps by at least ``threshold`` of its
 own size; an open valve past its minimum on-time stays open while one more period still
-helps. With ``wheel_absorbs_torque`` the wheel takes the torque the pulses leave over
-(within its torque limit), so a lone thruster can give a pure force; on a platform
-without a wheel that limit is 0 and the thrusters clear the torque too (a
-``torque_weight`` below 1 then only trades heading error for fewer pulses). Valve dwell
-times are honoured. It works for any thruster layout the platform file accepts.
+helps. Valve dwell times are honoured. It works for any thruster layout the platform
+file accepts.
+
+The wheel (``wheel_absorbs_torque``, on a platform with one). A lone thruster can give
+a pure force when the wheel counters its torque. The wheel does so in the periods the
+valve is open, within its motor limit (on the ESA platform a pulse's 3.5 N m is more
+than the wheel's 1.44 N m), and the torque it could not counter is left to the
+controller, which sees its effect through the observer (fed the torque applied). It is
+not repaid from the accumulator afterwards: that held the wheel at its limit for
+several periods after each pulse while the controller, seeing the same error, asked for
+the opposite, and the torque then jumped from one limit to the other (22-41 % of the
+samples at the limit, issue 12). Torque the allocator asks of the thrusters (the
+wheel's unloading near its speed limit, :mod:`flatfloor.control.allocation`) stays
+owed for the thrusters and is not handed back to the wheel. Of two mirror-image pulses
+(the same force from either end of a pair) the one is fired whose torque, taken by the
+wheel in the end, brings the wheel's momentum back towards zero (the momentum the
+commanded torque has given it, :attr:`WrenchSigmaDeltaModulator.momentum`): momentum
+management at no cost in pulses. On a platform without a wheel the thrusters clear the
+torque too (a ``torque_weight`` below 1 then only trades heading error for fewer
+pulses).
 """
 
 from __future__ import annotations
@@ -55,8 +70,8 @@ class WrenchSigmaDeltaConfig:
         ``r`` N m s counts as 1 N s). Below 1, a lone thruster's pulse (its torque left
         to the wheel) beats the torque-free pair; at 1 they tie and pairs fire.
     wheel_absorbs_torque : bool
-        Add to the wheel torque what clears the owed torque impulse, within the motor
-        limit.
+        The wheel counters, within its motor limit, the torque the open valves deliver
+        beyond what was asked of the thrusters (see the module notes).
     """
 
     rate_hz: float = 50.0
@@ -105,6 +120,7 @@ class WrenchSigmaDeltaModulator:
     def reset(self) -> None:
         n = self.platform.n_thrusters
         self._owed = np.zeros(3)
+        self._momentum = np.zeros(1)
         self._on = np.zeros(n, dtype=bool)
         self._held = np.full(n, 10**6, dtype=np.int64)
 
@@ -113,11 +129,17 @@ class WrenchSigmaDeltaModulator:
         """Body impulse still owed ``[J_x, J_y, L_z]`` (N s, N s, N m s), a copy."""
         return self._owed.copy()
 
+    @property
+    def momentum(self) -> float:
+        """Angular momentum the commanded wheel torque has given the rotor since
+        :meth:`reset`, ``sum tau T`` (N m s)."""
+        return float(self._momentum[0])
+
     def modulate(self, t: float, u: np.ndarray) -> ValveCommand:
         tau_max = self.platform.wheel.max_torque
         new_on = np.empty_like(self._on)
         tau = _modulate_kernel(
-            self._owed, self._on, self._held, new_on, np.asarray(u, dtype=np.float64),
+            self._owed, self._momentum, self._on, self._held, new_on, np.asarray(u, dtype=np.float64),
             self._f_max, self._w_thr, self._tick_impulse, self._tick_norm2, self._metric, self._bound,
             self._period, self._min_on, self._min_off, self.config.threshold,
             self._wheel_absorbs, tau_max, self._usable,
@@ -127,18 +149,20 @@ class WrenchSigmaDeltaModulator:
 
 
 @numba.njit(cache=True)
-def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
+def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
                      period, min_on, min_off, threshold, wheel_absorbs, tau_max, usable):  # pragma: no cover
-    """One modulator period, in place on ``owed`` (3,), ``held`` (n,); writes the new
-    valve states into ``new_on`` and returns the wheel torque (see the module notes).
-    Only ``usable`` (n,) valves are opened, and only their demand counts."""
+    """One modulator period, in place on ``owed`` (3,), ``momentum`` (1,), ``held`` (n,);
+    writes the new valve states into ``new_on`` and returns the wheel torque (see the
+    module notes). Only ``usable`` (n,) valves are opened, and only their demand counts."""
     n = f_max.shape[0]
+    asked_torque = 0.0  # torque impulse asked of the thrusters this period (N m s)
     for i in range(n):
         if not usable[i]:
             continue
         f = min(max(u[1 + i], 0.0), f_max[i])
         for r in range(3):
             owed[r] += w_thr[r, i] * f * period
+        asked_torque += w_thr[2, i] * f * period
     free = owed.copy()
     forced = np.empty(n, dtype=np.bool_)
     candidate = np.empty(n, dtype=np.bool_)
@@ -169,7 +193,14 @@ def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick
                 for r in range(3):
                     gain += metric[r] * free[r] * tick_impulse[r, i]
                 score = gain / (tick_norm2[i] * min_on)  # share of the pulse that helps
-                if score >= threshold and (best < 0 or score > best_score):  # ties: lowest index
+                if score < threshold:
+                    continue
+                # Ties (mirror-image pulses, e.g. one force from either end of a pair): the one
+                # whose torque, which the wheel takes in the end, turns the wheel's momentum
+                # back towards zero. Free momentum management: the pulse fires anyway.
+                tie = best >= 0 and abs(score - best_score) <= 1e-9 * best_score
+                if best < 0 or (score > best_score and not tie) or (
+                        tie and tick_impulse[2, i] * momentum[0] < tick_impulse[2, best] * momentum[0]):
                     best_score = score
                     best = i
         if best < 0:
@@ -183,13 +214,18 @@ def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick
             for r in range(3):
                 owed[r] -= tick_impulse[r, i]
     tau = min(max(u[0], -tau_max), tau_max)
-    if wheel_absorbs:
-        # The wheel's body torque is -tau: clear the owed torque within the limit.
-        tau_new = min(max(tau - owed[2] / period, -tau_max), tau_max)
-        owed[2] += (tau_new - tau) * period
-        tau = tau_new
+    if wheel_absorbs and tau_max > 0.0 and owed[2] * asked_torque <= 0.0:
+        # Torque the pulses delivered beyond what was asked of the thrusters: the wheel
+        # (body torque -tau) counters it in the same period, within its limit, and the
+        # rest is left to the feedback (the observer is told the torque applied).
+        # Repaying it later from the accumulator would fight the controller, which
+        # already sees its effect, and hold the wheel at its limit long after the pulse.
+        # Torque still owed in the direction asked stays for the thrusters (unloading).
+        tau = min(max(tau - owed[2] / period, -tau_max), tau_max)
+        owed[2] = 0.0
     for r in range(3):
         owed[r] = min(max(owed[r], -bound[r]), bound[r])
+    momentum[0] += tau * period
     for i in range(n):
         held[i] = held[i] + 1 if new_on[i] == on[i] else 1
     return tau

@@ -34,7 +34,7 @@ from flatfloor.system.config import PLANT_BACKENDS, platform_of, validate_config
 from flatfloor.system.executor import LoopResult, run_closed_loop
 from flatfloor.system.fault_response import FaultResponse
 from flatfloor.system.guards import DivergenceGuard, GuardConfig, check_limits
-from flatfloor.system.metrics import actuation_metrics, mechanism_metrics, tracking_errors
+from flatfloor.system.metrics import actuation_metrics, backtracking, mechanism_metrics, tracking_errors, wheel_metrics
 from flatfloor.system.registry import build_component
 from flatfloor.system.schedule import Schedule, check_block_rate
 
@@ -124,13 +124,19 @@ def make_sensors(setup: Setup, streams: RandomStreams) -> Sensors:
                    mocap_effects=reality.mocap)
 
 
-def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, duration_s: float) -> dict:
-    """The metrics of a tracking run: Table 2 errors over the trajectory, actuation
-    counts, times, and what was run (seed, preset, scenario, floor)."""
+def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, duration_s: float,
+                wheel=None) -> dict:
+    """The metrics of a tracking run: Table 2 errors over the trajectory, loops back
+    along the path, actuation
+    counts, the reaction ``wheel``'s momentum and limits (when given), times, and what
+    was run (seed, preset, scenario, floor)."""
+    wheel_figures = {} if wheel is None else wheel_metrics(series["t"], series["x_true"][:, 6], series["tau"], wheel)
     return {
         **tracking_errors(series["t"], series["x_true"], series["x_ref"], trajectory.t0, trajectory.tf),
+        **backtracking(series["t"], series["x_true"], trajectory),
         **actuation_metrics(stats, duration_s),
         **mechanism_metrics(series["t"], series["x_true"], series["x_ref"], platform_of(config).wheel.max_speed),
+        **wheel_figures,
         "duration_s": duration_s,
         "plan_s": None,
         "controller_setup_s": None,
@@ -318,7 +324,7 @@ def run_experiment(
                            allocator=allocator, progress=progress,
                            stop=lambda log, row: guard.check(float(log.t[row]), log.x_true[row]), response=response)
     s = loop.series
-    metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s)
+    metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s, plant.platform.wheel)
     if detector is not None or config.get("faults"):
         metrics.update(fault_metrics(parse_faults(config.get("faults"), setup.platform), response, s,
                                      [t.name for t in setup.platform.thrusters]))

@@ -19,6 +19,15 @@ The paper's hardware failure mechanisms (:func:`mechanism_metrics`):
 - ``loops``: how often the ground track crossed itself around a loop at least
   :data:`LOOP_MIN_SIZE` across, less the reference's own loops (the platform sliding
   ahead and driving back to a stale reference draws a loop; hovering does not).
+
+The wheel's figures (:func:`wheel_metrics`) come from the logged series: its momentum
+``h = I_w omega_rw`` (the rotor's momentum relative to the body, on the speed the
+encoder measures and the speed limit bounds), the time at each end of its speed range
+and the time its applied torque sits at the motor limit.
+
+``backtracks`` and ``backtrack_m`` (:func:`backtracking`) say whether the platform drove
+back along its path, to a point it had passed (the paper's hardware run slid ahead
+and looped back to a stale reference).
 """
 
 from __future__ import annotations
@@ -27,7 +36,8 @@ import math
 
 import numpy as np
 
-__all__ = ["tracking_errors", "actuation_metrics", "mechanism_metrics", "count_loops", "LOOP_MIN_SIZE"]
+__all__ = ["tracking_errors", "actuation_metrics", "mechanism_metrics", "count_loops", "LOOP_MIN_SIZE",
+           "wheel_metrics", "sign_reversals", "backtracking"]
 
 #: Size (m, the diagonal of its bounding box) a loop of the ground track must have to
 #: count: a hover's millimetre crossings are not loops.
@@ -126,3 +136,101 @@ def mechanism_metrics(t: np.ndarray, x_true: np.ndarray, x_ref: np.ndarray, max_
     if len(crossings) >= 3:
         out["limit_cycle_period_s"] = float(2.0 * np.mean(np.diff(t[k:][crossings])))
     return out
+
+
+AT_LIMIT_TOLERANCE = 1e-3
+"""Relative distance to a limit that counts as at it (torque and speed)."""
+
+
+def sign_reversals(x: np.ndarray, band: float) -> int:
+    """How often ``x`` goes from above ``band`` to below ``-band`` or back (a sign
+    change with hysteresis: wandering around zero inside the band does not count)."""
+    side = np.where(x > band, 1, np.where(x < -band, -1, 0))
+    side = side[side != 0]
+    return int(np.count_nonzero(side[1:] != side[:-1]))
+
+
+def wheel_metrics(t: np.ndarray, omega: np.ndarray, tau: np.ndarray, wheel) -> dict[str, float | None]:
+    """The wheel's momentum and limits over a run, from its logged series.
+
+    Parameters
+    ----------
+    t : (N,) s
+        Sample times (uniform).
+    omega : (N,) rad/s
+        Wheel speed relative to the body (the true state's ``omega_rw``).
+    tau : (N,) N m
+        Wheel torque commanded to the motor (after the modulator), held over a sample.
+    wheel : ReactionWheel
+        Its ``inertia``, ``max_torque`` and ``max_speed``; without a wheel (zero
+        limits) every figure is None.
+
+    Returns
+    -------
+    dict
+        ``wheel_momentum_peak_Nms`` and ``wheel_momentum_rms_Nms`` (``|I_w omega|``),
+        ``wheel_speed_peak_frac`` (largest ``|omega| / max_speed``; the time at each end of
+        the speed range is the plant's, ``wheel_saturated_high_s`` / ``_low_s``),
+        ``wheel_torque_at_limit_s`` (time with ``|tau|`` at
+        ``max_torque``) and ``wheel_torque_reversals_per_s`` (sign changes of the
+        torque beyond 10 % of ``max_torque``, per second).
+    """
+    keys = ("wheel_momentum_peak_Nms", "wheel_momentum_rms_Nms", "wheel_speed_peak_frac", "wheel_torque_at_limit_s",
+            "wheel_torque_reversals_per_s")
+    if len(t) < 2 or not (wheel.max_speed > 0 and wheel.max_torque > 0):
+        return dict.fromkeys(keys)
+    dt = float(np.median(np.diff(t)))
+    duration = dt * len(t)
+    h = wheel.inertia * omega
+    near = 1.0 - AT_LIMIT_TOLERANCE
+    return {
+        "wheel_momentum_peak_Nms": float(np.max(np.abs(h))),
+        "wheel_momentum_rms_Nms": float(np.sqrt(np.mean(h**2))),
+        "wheel_speed_peak_frac": float(np.max(np.abs(omega)) / wheel.max_speed),
+        "wheel_torque_at_limit_s": float(np.count_nonzero(np.abs(tau) >= near * wheel.max_torque) * dt),
+        "wheel_torque_reversals_per_s": sign_reversals(tau, 0.1 * wheel.max_torque) / duration,
+    }
+
+
+def backtracking(t: np.ndarray, x_true: np.ndarray, trajectory, threshold: float = 0.02,
+                 window: float = 10.0, step: float = 0.05) -> dict[str, float | int]:
+    """Episodes of driving back along the planned path.
+
+    Each sample's along-track position ``s`` is the arclength (m) of the nearest point
+    of the planned path among the plan times within ``window`` s of the sample's time
+    (so a closed path is not matched across its start). An episode starts when ``s``
+    falls more than ``threshold`` m behind the farthest it had reached, and ends when it
+    is back within half of that.
+
+    Returns
+    -------
+    dict
+        ``backtracks``: the number of episodes; ``backtrack_m``: the sum of their depths (m).
+    """
+    grid = np.arange(trajectory.t0, trajectory.tf + 0.5 * step, step)
+    ref = trajectory.state_at(grid)[:, :2]
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref, axis=0).T))])
+    half = int(round(window / step))
+    mask = (t >= trajectory.t0 - 1e-9) & (t <= trajectory.tf + 1e-9)
+    tt, pos = t[mask], x_true[mask, :2]
+    centre = np.clip(np.round((tt - trajectory.t0) / step).astype(np.int64), 0, len(grid) - 1)
+    offsets = np.arange(-half, half + 1)
+    along = np.empty(len(tt))
+    for lo in range(0, len(tt), 2048):  # bounded temporaries
+        idx = np.clip(centre[lo:lo + 2048, None] + offsets[None, :], 0, len(grid) - 1)
+        d2 = ((ref[idx] - pos[lo:lo + 2048, None, :]) ** 2).sum(axis=2)
+        along[lo:lo + 2048] = arc[idx[np.arange(len(idx)), np.argmin(d2, axis=1)]]
+    loops, depth_sum, reached, depth, inside = 0, 0.0, -np.inf, 0.0, False
+    for s in along:
+        reached = max(reached, s)
+        behind = reached - s
+        if not inside and behind > threshold:
+            inside, depth, loops = True, behind, loops + 1
+        elif inside:
+            depth = max(depth, behind)
+            if behind < 0.5 * threshold:
+                inside = False
+                depth_sum += depth
+    if inside:
+        depth_sum += depth
+    return {"backtracks": loops, "backtrack_m": float(depth_sum)}
