@@ -361,6 +361,26 @@ def test_schedule_comes_from_the_config_and_names_what_is_missing_or_wrong():
         Schedule.from_config({**config, "plant": {"dt": 0}}, 1.0)
 
 
+def _stepped_events(schedule):
+    """The event ticks by :meth:`Schedule.next_tick`, with their flags and gaps."""
+    out, tick = [], 0
+    while True:
+        nxt = schedule.next_tick(tick) if tick < schedule.n_total else tick
+        out.append((tick, schedule.measures(tick), schedule.controls(tick), schedule.modulates(tick), nxt - tick))
+        if tick == schedule.n_total:
+            return out
+        tick = nxt
+
+
+@pytest.mark.parametrize("periods", [(8, 40, 20), (10, 20, 20), (3, 4, 7), (1, 1, 1), (997, 991, 983)])
+@pytest.mark.parametrize("n_total", [0, 1, 39, 40, 41, 1003, 20_000])
+def test_the_tabulated_event_cycle_gives_the_ticks_of_stepping_event_by_event(periods, n_total):
+    # the executor's hot loop iterates Schedule.events(); it must be the schedule itself,
+    # also for a run that ends inside a cycle and for a cycle too long to tabulate
+    schedule = Schedule(1e-3, *periods, n_total)
+    assert list(schedule.events()) == _stepped_events(schedule)
+
+
 def test_the_observer_predicts_between_event_ticks_with_the_command_applied_there():
     # event ticks 16, 20 (modulator), 24, 32 (mocap), 40 (all): each stretch with the
     # command of the latest modulator tick at its start

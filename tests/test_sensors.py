@@ -79,7 +79,8 @@ from flatfloor.model.platform import Platform  # noqa: E402
 from flatfloor.sim.plant import Plant, PlantConfig  # noqa: E402
 from flatfloor.sim.sensors import Encoder, Imu, ImuConfig, Mocap  # noqa: E402
 from flatfloor.sim.sensors.imu import floor_gravity  # noqa: E402
-from flatfloor.sim.streams import STREAM_INDEX, RandomStreams  # noqa: E402
+from flatfloor.sim.sensors.quaternion import compose_yaw  # noqa: E402
+from flatfloor.sim.streams import STREAM_INDEX, NormalBlocks, RandomStreams  # noqa: E402
 
 QUIET_IMU = ImuConfig(enabled=True, gyro_sigma=0.0, gyro_bias_sigma=0.0, accel_sigma=0.0, accel_bias_sigma=0.0)
 
@@ -272,3 +273,33 @@ def test_plug_in_sensors_join_the_suite_at_their_rate():
         Sensors(SensorConfig(), RandomStreams(0), extra=[("odometer", _Odometer(50.0, name="pose"))])
     with pytest.raises(ConfigError, match="two sensors are named 'mocap'"):
         Sensors(SensorConfig(), RandomStreams(0), extra=[("mocap", _Odometer(50.0))])
+
+
+def test_noise_drawn_in_blocks_is_the_per_sample_draws_bit_for_bit():
+    # mocap and encoder draw their noise a block of samples at a time: the run must
+    # not change, whatever the block size, across block boundaries
+    scale = np.array([1e-3, 2e-3, 3e-3, 4e-3, 5e-3, 6e-3])
+    for block in (1, 7, 256):
+        blocks = NormalBlocks(np.random.default_rng(11), scale, block=block)
+        one_by_one = np.random.default_rng(11)
+        for _ in range(600):
+            expected = one_by_one.standard_normal(6)
+            expected *= scale
+            assert np.array_equal(blocks.next(), expected)
+    with pytest.raises(ValueError, match="block must be at least 1"):
+        NormalBlocks(np.random.default_rng(0), 1.0, block=0)
+
+
+def test_mocap_and_encoder_samples_are_those_of_per_sample_draws():
+    config = SensorConfig()
+    x = np.array([0.3, -0.2, 3.1, 0.01, -0.02, 0.003, 5.0])
+    mocap, encoder = Mocap(config, np.random.default_rng(4)), Encoder(config, np.random.default_rng(5))
+    rng_m, rng_e = np.random.default_rng(4), np.random.default_rng(5)
+    for k in range(300):
+        got = mocap.measure(0.01 * k, x)
+        noise = rng_m.standard_normal(6) * config.sigmas[:6]
+        assert np.array_equal(got["velocity"], noise[3:] + x[3:6])
+        assert np.array_equal(got["pose"][:2], noise[:2] + x[:2])
+        assert got["pose"][2] == compose_yaw(x[2], noise[2])
+        assert np.array_equal(encoder.measure(0.01 * k, x)["wheel_speed"],
+                              rng_e.standard_normal(1) * config.sigma_wheel + x[6])

@@ -45,6 +45,8 @@ from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
 from flatfloor.model.kernels import NO_FLOOR, rk4_step
 
+_Y_NAMES = frozenset(Y_CHANNELS)
+
 __all__ = ["KalmanConfig", "KalmanObserver"]
 
 
@@ -88,12 +90,18 @@ class KalmanConfig:
 
 
 @numba.njit(cache=True)
-def _predict(z, p, u, dt, q_rate, has_d, wrench, mass, body_inertia, wheel_inertia):  # pragma: no cover - compiled
-    """In place: ``z <- step(z)``, ``P <- Phi P Phi' + Q dt`` with ``Phi = d step / dz``.
+def _predict(z, p, thrust, valves, tau, dt, q_rate, has_d, wrench, mass, body_inertia,
+             wheel_inertia):  # pragma: no cover - compiled
+    """In place: ``z <- step(z)``, ``P <- Phi P Phi' + Q dt`` with ``Phi = d step / dz``,
+    the input ``u = [tau, thrust * valves]`` held over ``dt``.
 
     The first 7 entries of ``z`` are the platform state, the next 3 the disturbance when
     ``has_d``; any further entries (IMU biases) are random walks (identity rows)."""
     nz = z.shape[0]
+    u = np.empty(thrust.shape[0] + 1)
+    u[0] = tau
+    for i in range(thrust.shape[0]):
+        u[1 + i] = thrust[i] if valves[i] else 0.0
     n_dyn = 10 if has_d else 7
 
     def step(zz):
@@ -206,6 +214,7 @@ class KalmanObserver:
         self._q_rate = np.diag(q)
         self._z = np.zeros(self._nz)
         self._p = np.eye(self._nz)
+        self._use_imu = bool(cfg.use_imu)
         self._t = 0.0
         self._reset_imu_window()
 
@@ -216,8 +225,9 @@ class KalmanObserver:
         self._imu_dt = 0.0
 
     def _estimate(self) -> Estimate:
-        d = self._z[NX:NX + 3].copy() if self._has_d else np.zeros(3)
-        return Estimate(self._t, self._z[:NX].copy(), self._p[:NX, :NX].copy(), d)
+        z = self._z.copy()  # one copy; x and d are views of it
+        d = z[NX:NX + 3] if self._has_d else np.zeros(3)
+        return Estimate(self._t, z[:NX], self._p[:NX, :NX].copy(), d)
 
     @property
     def imu_bias(self) -> np.ndarray:
@@ -249,22 +259,25 @@ class KalmanObserver:
         return self._estimate()
 
     def predict(self, dt: float, command: ValveCommand) -> Estimate:
-        u = np.empty(self.platform.nu)
-        u[0] = command.tau
-        u[1:] = self._thrust * command.valves
         theta0 = self._z[X.theta]
-        _predict(self._z, self._p, u, dt, self._q_rate, self._has_d, *self._model)
+        _predict(self._z, self._p, self._thrust, np.asarray(command.valves, dtype=np.bool_), float(command.tau), dt,
+                 self._q_rate, self._has_d, *self._model)
         self._t += dt
-        self._imu_dtheta += self._z[X.theta] - theta0
-        self._imu_impulse += (self._force_per_input @ u) * dt
-        self._imu_dt += dt
+        if self._use_imu:  # the IMU period's predicted increments
+            u = np.empty(self.platform.nu)
+            u[0] = command.tau
+            u[1:] = self._thrust * command.valves
+            self._imu_dtheta += self._z[X.theta] - theta0
+            self._imu_impulse += (self._force_per_input @ u) * dt
+            self._imu_dt += dt
         return self._estimate()
 
     def update(self, measurement: Measurement) -> Estimate:
         """Fuse the fresh channels of ``measurement`` (all of ``y`` for a measurement
         without channels)."""
         rate_predicted = self._z[X.thetadot]  # before this update: the IMU's delta is the prediction's
-        if measurement.channels is None or all(measurement.fresh(name) for name in Y_CHANNELS):
+        channels = measurement.channels
+        if channels is None or _Y_NAMES <= channels.keys():
             _update(self._z, self._p, measurement.y, self._measured, self._r, self._angle_row)
         else:
             rows = [i for name, part in self._channel_rows.items() if measurement.fresh(name) for i in part]
@@ -273,7 +286,7 @@ class KalmanObserver:
                 angle_row = rows.index(X.theta) if X.theta in rows else -1
                 _update(self._z, self._p, measurement.y, measured, np.diag(self._r_diag[measured]),
                         angle_row)
-        if self.config.use_imu and measurement.fresh("gyro"):
+        if self._use_imu and measurement.fresh("gyro"):
             self._fuse_imu(measurement, rate_predicted)
         self._t = measurement.t
         return self._estimate()

@@ -349,7 +349,7 @@ class Plant(PlantReadouts):
         """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` applied."""
         p = self.true_platform
         x = self._state()  # the kernel integrates it in place
-        x_before, t_before = x.copy(), self.time
+        x_before, tick_before = x.copy(), self._tick
         if self.config.thrust_noise > 0:  # factors for pulses that start during this call
             assert self.rng is not None  # __init__ refuses thrust_noise > 0 without rng
             self._fresh = 1.0 + self.config.thrust_noise * self.rng.standard_normal(p.n_thrusters)
@@ -364,16 +364,15 @@ class Plant(PlantReadouts):
         )
         self._tick += n_steps
         self._floor_wrench = np.array(fw)
-        if not np.all(np.isfinite(x)) and not self.floor.is_flat:  # the kernel's floor read-out is NaN off the map
+        if math.isfinite(x.sum()) or np.all(np.isfinite(x)):  # one reduction on the hot path
+            return
+        if not self.floor.is_flat:  # the kernel's floor read-out is NaN off the map
             raise OutOfMapError(
-                f"an air bearing left the floor map {self.floor.name} between t = {t_before:.3f} s and "
+                f"an air bearing left the floor map {self.floor.name} between t = {tick_before * self.config.dt:.3f} s and "
                 f"t = {self.time:.3f} s, from (x = {x_before[0]:.3f} m, y = {x_before[1]:.3f} m, "
                 f"theta = {x_before[2]:.3f} rad); keep the plan on the map or use a larger map"
             )
-        if not np.all(np.isfinite(x)):
-            raise FloatingPointError(
-                f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {x}"
-            )
+        raise FloatingPointError(f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {x}")
 
     @property
     def stats(self) -> PlantStats:

@@ -16,7 +16,7 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 
-__all__ = ["STREAM_INDEX", "RandomStreams"]
+__all__ = ["STREAM_INDEX", "RandomStreams", "NormalBlocks"]
 
 #: Stable spawn index per component name. Append only: changing an entry changes runs.
 STREAM_INDEX: dict[str, int] = {
@@ -74,3 +74,41 @@ class RandomStreams:
         if name not in self._generators:
             self._generators[name] = np.random.default_rng(self.seed_sequence(name))
         return self._generators[name]
+
+
+class NormalBlocks:
+    """Scaled standard normals of one stream, ``width`` per sample, drawn a block of
+    samples at a time (one generator call per block instead of one per sample).
+
+    Sample ``k`` (:meth:`next`) is bit for bit ``rng.standard_normal(width) * scale``
+    of the ``k``-th per-sample draw: a Generator fills an array in order, so a block is
+    the samples drawn one after another. Drawing in blocks changes no run, only its
+    cost, as long as ``rng`` is this consumer's own stream (:class:`RandomStreams`);
+    another consumer of the same generator would see it advanced by a whole block.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    scale : float or (width,) array
+        Multiplies each sample (per entry).
+    block : int
+        Samples drawn per generator call.
+    """
+
+    def __init__(self, rng: np.random.Generator, scale: float | np.ndarray, block: int = 256) -> None:
+        self.rng = rng
+        self.scale = np.atleast_1d(np.asarray(scale, dtype=float)).copy()
+        self.block = int(block)
+        if self.block < 1:
+            raise ValueError(f"block must be at least 1 sample, got {block}")
+        self._rows = np.empty((0, self.scale.size))
+        self._next = 0
+
+    def next(self) -> np.ndarray:
+        """The next sample (width,): a row of the current block (do not write to it)."""
+        k = self._next
+        if k == len(self._rows):
+            self._rows = self.rng.standard_normal((self.block, self.scale.size)) * self.scale
+            k = 0
+        self._next = k + 1
+        return self._rows[k]

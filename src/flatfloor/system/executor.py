@@ -109,16 +109,15 @@ def run_closed_loop(
     steps = 0  # ticks integrated since the last event tick
     status, reason = "ok", None
     try:
-        while True:
+        for tick, measures, controls, modulates, gap in schedule.events():
             t = t0 + tick * dt
-            measures = tick % schedule.measure == 0
             if tick > 0:
                 if measures:
                     meas = sense(sensors, t, x_true)
                 est = estimate(observer, dt, ((steps, command),), meas if measures else None, est)
-            if tick % schedule.control == 0:
+            if controls:
                 u = control(controller, allocator, t, est)
-            if tick % schedule.modulate == 0:
+            if modulates:
                 command = modulate(modulator, t, u)
             if measures:
                 row = log_row(log, plant, tick, t, x_true, meas, command, est, u)
@@ -126,15 +125,13 @@ def run_closed_loop(
                     status = "diverged"
                     reason = verdict if isinstance(verdict, str) else f"the stop check ended the run at t = {t:.3f} s"
                     break
-            if tick == n_total:
+            if gap == 0:  # tick == n_total
                 break
-            nxt = schedule.next_tick(tick)
-            steps = nxt - tick
+            steps = gap
             x_true = actuate(plant, command, steps)
-            tick = nxt
-            if progress is not None and tick >= next_report:
-                progress(tick * dt, n_total * dt)
-                next_report = tick + report_every
+            if progress is not None and tick + steps >= next_report:
+                progress((tick + steps) * dt, n_total * dt)
+                next_report = tick + steps + report_every
     except KeyboardInterrupt:
         status, reason = "interrupted", f"interrupted (Ctrl-C) at t = {t0 + tick * dt:.3f} s"
     except OutOfMapError as exc:

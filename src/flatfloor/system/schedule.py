@@ -11,11 +11,16 @@ records it (``config.yaml``, section ``schedule``).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from flatfloor.core.errors import ConfigError
 
 __all__ = ["Schedule", "period_ticks", "check_block_rate", "BLOCK_RATE_KEYS"]
+
+_MAX_CYCLE_EVENTS = 4096
+"""Longest event pattern :meth:`Schedule.events` tabulates (else it steps by :meth:`Schedule.next_tick`)."""
 
 BLOCK_RATE_KEYS = (("sensors", "measure"), ("controller", "control"), ("modulator", "modulate"))
 """Config section of each block's ``rate_hz`` and the :class:`Schedule` field it sets."""
@@ -106,6 +111,37 @@ class Schedule:
         """The first event tick after ``tick`` (at most ``n_total``)."""
         nxt = min(tick + p - tick % p for p in (self.measure, self.control, self.modulate))
         return min(nxt, self.n_total)
+
+    def events(self) -> Iterator[tuple[int, bool, bool, bool, int]]:
+        """Every event tick of the run in order, and ``n_total`` last, as ``(tick,
+        measures, controls, modulates, steps)``: which blocks run there and the ticks to
+        the next event tick (0 for ``n_total``). The same ticks and flags as stepping by
+        :meth:`next_tick` and testing :meth:`measures` etc.; the pattern of one cycle
+        (the periods' least common multiple) is tabulated once, for the hot loop."""
+        m, c, u, n = self.measure, self.control, self.modulate, self.n_total
+        cycle = math.lcm(m, c, u)
+        offsets = [0]
+        while offsets[-1] < cycle and len(offsets) <= _MAX_CYCLE_EVENTS:
+            k = offsets[-1]
+            offsets.append(min(k + p - k % p for p in (m, c, u)))
+        if offsets[-1] != cycle:  # a very long cycle: step event by event
+            tick = 0
+            while tick < n:
+                nxt = self.next_tick(tick)
+                yield tick, tick % m == 0, tick % c == 0, tick % u == 0, nxt - tick
+                tick = nxt
+        else:
+            pattern = [(k, k % m == 0, k % c == 0, k % u == 0, b - k) for k, b in zip(offsets, offsets[1:])]
+            base = 0
+            while base + cycle <= n:
+                for k, me, co, mo, gap in pattern:
+                    yield base + k, me, co, mo, gap
+                base += cycle
+            for k, me, co, mo, gap in pattern:  # the last, partial cycle
+                if base + k >= n:
+                    break
+                yield base + k, me, co, mo, min(gap, n - base - k)
+        yield n, n % m == 0, n % c == 0, n % u == 0, 0
 
     def last_control(self, tick: int) -> int:
         """The latest controller tick at or before ``tick``."""

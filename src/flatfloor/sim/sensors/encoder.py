@@ -7,6 +7,7 @@ import numpy as np
 from flatfloor.core.interfaces import Channel
 from flatfloor.core.signals import X
 from flatfloor.sim.sensors.config import SensorConfig
+from flatfloor.sim.streams import NormalBlocks
 
 __all__ = ["Encoder"]
 
@@ -19,7 +20,8 @@ class Encoder:
     config : SensorConfig
         ``sigma_wheel`` and ``encoder_rate_hz`` (None = the suite's rate).
     rng : numpy.random.Generator
-        This sensor's own stream (one normal per sample).
+        This sensor's own stream (one normal per sample, drawn in blocks of samples:
+        :class:`~flatfloor.sim.streams.NormalBlocks`).
     """
 
     channels: tuple[Channel, ...] = (Channel("wheel_speed", "rad/s", 1),)
@@ -27,11 +29,8 @@ class Encoder:
     def __init__(self, config: SensorConfig, rng: np.random.Generator) -> None:
         self.rate_hz = config.encoder_rate_hz or config.rate_hz
         self.rng = rng
-        self._sigma = config.sigma_wheel
+        self._noise = NormalBlocks(rng, config.sigma_wheel)
 
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """Noisy wheel speed of the true state ``x`` (7,)."""
-        sample = self.rng.standard_normal(1)
-        sample *= self._sigma
-        sample += x[X.omega_rw]
-        return {"wheel_speed": sample}
+        return {"wheel_speed": self._noise.next() + x[X.omega_rw]}

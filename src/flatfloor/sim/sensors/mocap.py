@@ -13,6 +13,7 @@ import numpy as np
 from flatfloor.core.interfaces import Channel
 from flatfloor.sim.sensors.config import SensorConfig
 from flatfloor.sim.sensors.quaternion import compose_yaw
+from flatfloor.sim.streams import NormalBlocks
 
 __all__ = ["Mocap"]
 
@@ -26,7 +27,8 @@ class Mocap:
         ``sigma_position``, ``sigma_angle``, ``sigma_velocity``, ``sigma_rate`` and
         ``mocap_rate_hz`` (None = the suite's rate).
     rng : numpy.random.Generator
-        This sensor's own stream (six normals per sample, in channel order).
+        This sensor's own stream (six normals per sample, in channel order, drawn in
+        blocks of samples: :class:`~flatfloor.sim.streams.NormalBlocks`).
     """
 
     channels: tuple[Channel, ...] = (Channel("pose", "m, m, rad", 3), Channel("velocity", "m/s, m/s, rad/s", 3))
@@ -34,12 +36,11 @@ class Mocap:
     def __init__(self, config: SensorConfig, rng: np.random.Generator) -> None:
         self.rate_hz = config.mocap_rate_hz or config.rate_hz
         self.rng = rng
-        self._sigmas = config.sigmas[:6]
+        self._noise = NormalBlocks(rng, config.sigmas[:6])
 
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """Noisy pose and velocity of the true state ``x`` (7,)."""
-        noise = self.rng.standard_normal(6)
-        noise *= self._sigmas
+        noise = self._noise.next()
         sample = noise + x[:6]
         sample[2] = compose_yaw(float(x[2]), float(noise[2]))
         return {"pose": sample[:3], "velocity": sample[3:]}
