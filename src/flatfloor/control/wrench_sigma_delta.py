@@ -27,11 +27,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.jit import njit
 from flatfloor.core.messages import ValveCommand
 from flatfloor.core.options import make_config
 
@@ -115,7 +115,7 @@ class WrenchSigmaDeltaModulator:
         return ValveCommand(new_on.copy(), tau)
 
 
-@numba.njit(cache=True)
+@njit
 def _modulate_kernel(owed, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
                      period, min_on, min_off, threshold, wheel_absorbs, tau_max):  # pragma: no cover - compiled
     """One modulator period, in place on ``owed`` (3,), ``held`` (n,); writes the new

@@ -35,11 +35,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.jit import njit
 from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ValveCommand
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
@@ -89,7 +89,7 @@ class KalmanConfig:
     use_imu: bool = False
 
 
-@numba.njit(cache=True)
+@njit
 def _predict(z, p, thrust, valves, tau, dt, q_rate, has_d, wrench, mass, body_inertia,
              wheel_inertia):  # pragma: no cover - compiled
     """In place: ``z <- step(z)``, ``P <- Phi P Phi' + Q dt`` with ``Phi = d step / dz``,
@@ -126,7 +126,7 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, has_d, wrench, mass, body_in
     p[:, :] = phi @ p @ phi.T + q_rate * dt
 
 
-@numba.njit(cache=True)
+@njit
 def _update_linear(z, p, innovation, h, r):  # pragma: no cover - compiled
     """In place: Kalman update with innovation (m,), measurement matrix ``h`` (m, nz)
     and noise ``r`` (m, m) (Joseph form)."""
@@ -139,7 +139,7 @@ def _update_linear(z, p, innovation, h, r):  # pragma: no cover - compiled
     p[:, :] = i_kh @ p @ i_kh.T + gain @ r @ gain.T
 
 
-@numba.njit(cache=True)
+@njit
 def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
     """In place: Kalman update with ``H`` selecting ``measured`` states (Joseph form);
     the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi)."""

@@ -61,11 +61,11 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numba
 import numpy as np
 import yaml
 
 from flatfloor.core.errors import MapError, OutOfMapError
+from flatfloor.core.jit import njit
 from flatfloor.core.yamlio import safe_load
 
 if TYPE_CHECKING:
@@ -92,7 +92,7 @@ _GRAYSCALE_MODES = {"L": 255, "I;16": 65535, "I;16B": 65535, "I;16L": 65535, "I"
 
 
 # ---------------------------------------------------------------------- compiled core
-@numba.njit(cache=True)
+@njit
 def _grid_value(heights, j, i):
     """Height node ``heights[j, i]``, with Keys' linear-extrapolated ghost nodes for
     ``i`` or ``j`` equal to ``-1`` or to the size (a ghost corner extrapolates twice)."""
@@ -108,7 +108,7 @@ def _grid_value(heights, j, i):
     return _grid_column(heights, j, i)
 
 
-@numba.njit(cache=True)
+@njit
 def _grid_column(heights, j, i):
     ny = heights.shape[0]
     if j < 0:
@@ -118,7 +118,7 @@ def _grid_column(heights, j, i):
     return heights[j, i]
 
 
-@numba.njit(cache=True)
+@njit
 def _catmull_rom_weights(t):
     """Keys (a = -0.5) weights of nodes -1, 0, 1, 2 at ``t`` in [0, 1], and their
     derivatives with respect to ``t``."""
@@ -135,7 +135,7 @@ def _catmull_rom_weights(t):
     return w0, w1, w2, w3, d0, d1, d2, d3
 
 
-@numba.njit(cache=True)
+@njit
 def height_gradient_at(
     heights: np.ndarray, x0: float, y0: float, cell: float, px: float, py: float
 ) -> tuple[float, float, float]:
@@ -199,7 +199,7 @@ def height_gradient_at(
     return h, hx / cell, hy / cell
 
 
-@numba.njit(cache=True)
+@njit
 def floor_wrench_at(
     flat: bool,
     heights: np.ndarray,
@@ -258,7 +258,7 @@ def floor_wrench_at(
     return fx, fy, mz
 
 
-@numba.njit(cache=True)
+@njit
 def _sample_many(flat, heights, x0, y0, cell, points):
     """Rows ``(h, dh/dx, dh/dy)`` at each row of ``points`` (n, 2); zeros if flat."""
     n = points.shape[0]
@@ -273,7 +273,7 @@ def _sample_many(flat, heights, x0, y0, cell, points):
     return out
 
 
-@numba.njit(cache=True)
+@njit
 def _wrench_many(flat, heights, x0, y0, cell, bearings, mass, poses):
     """Rows ``(F_x, F_y, M_z)`` for each row ``(x, y, theta, ...)`` of ``poses``."""
     n = poses.shape[0]

@@ -6,19 +6,19 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from flatfloor.core.jit import njit
 from flatfloor.model.floor import floor_wrench_at
 from flatfloor.model.platform import rigid_body_rhs
 
-rhs = numba.njit(cache=True)(rigid_body_rhs)
+rhs = njit(rigid_body_rhs)
 
 #: The trailing arguments of :func:`rk4_step` for "no floor": scale 0, flat, a dummy grid.
 NO_FLOOR = (0.0, True, np.zeros((4, 4)), 0.0, 0.0, 1.0, np.zeros((1, 2)))
 
 
-@numba.njit(cache=True)
+@njit
 def rk4_step(
     x, u, wx, wy, wz, dt, wrench, mass, body_inertia, wheel_inertia,
     floor_scale, flat, heights, gx0, gy0, cell, bearings,
@@ -46,14 +46,14 @@ def rk4_step(
     return out
 
 
-@numba.njit(cache=True)
+@njit
 def _axpy(x, h, k):  # pragma: no cover - compiled
     """``x + h k`` for 7-tuples."""
     return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
             x[4] + h * k[4], x[5] + h * k[5], x[6] + h * k[6])
 
 
-@numba.njit(cache=True)
+@njit
 def _slope(xs, u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia,
            floor_scale, flat, heights, gx0, gy0, cell, bearings):  # pragma: no cover - compiled
     """The state derivative at ``xs`` with the floor's push at that pose."""

@@ -23,10 +23,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.jit import njit
 
 if TYPE_CHECKING:
     from flatfloor.model.platform import Platform
@@ -38,7 +38,7 @@ __all__ = ["NEVER", "ValveBank", "ThrusterSettings", "plan_valve_switches", "app
 NEVER = -1
 
 
-@numba.njit(cache=True)
+@njit
 def plan_valve_switches(cmd, valve_on, last_cmd, last_switch, violations, tick0, min_on, min_off, enforce,
                         switch_at):  # pragma: no cover - compiled
     """Plan the switches of a command held from tick ``tick0``; counts violations.
@@ -74,7 +74,7 @@ def plan_valve_switches(cmd, valve_on, last_cmd, last_switch, violations, tick0,
         last_cmd[i] = cmd[i]
 
 
-@numba.njit(cache=True)
+@njit
 def apply_valve_switches(tick, cmd, switch_at, valve_on, last_switch, openings, opened):  # pragma: no cover - compiled
     """Switch the valves planned for ``tick``; ``opened`` (n,) bool out marks the valves
     that opened now (a new pulse). Returns the number of valves switched."""
@@ -91,7 +91,7 @@ def apply_valve_switches(tick, cmd, switch_at, valve_on, last_switch, openings, 
     return switched
 
 
-@numba.njit(cache=True)
+@njit
 def clip_torque(tau, max_torque):  # pragma: no cover - compiled
     """Motor torque within ``+-max_torque`` (N m); returns ``(tau, clipped)``."""
     if tau > max_torque:
@@ -101,7 +101,7 @@ def clip_torque(tau, max_torque):  # pragma: no cover - compiled
     return tau, False
 
 
-@numba.njit(cache=True)
+@njit
 def limit_wheel_speed(tau, omega, max_speed):  # pragma: no cover - compiled
     """The torque a wheel at speed ``omega`` (rad/s) takes: zero when at its speed limit
     and ``tau`` would spin it further; returns ``(tau, saturated)``."""

@@ -25,11 +25,11 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
-import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError, OutOfMapError
 from flatfloor.core.interfaces import DEFAULT_PLANT_DT
+from flatfloor.core.jit import njit
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX
 from flatfloor.model.floor import Floor, floor_wrench_at
@@ -144,7 +144,7 @@ class PlantStats:
 _S_IMPULSE, _S_SAT_TICKS, _S_CLIP_TICKS = 0, 1, 2
 
 
-@numba.njit(cache=True)
+@njit
 def _advance_kernel(
     x, valve_on, last_switch, last_cmd, openings, violations, switch_at, opened, counters, pulse_factor,
     fresh_factor, cmd, tau_cmd, n_steps, tick0, dt, min_on_ticks, min_off_ticks, enforce,
