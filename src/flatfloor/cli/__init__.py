@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
@@ -50,21 +51,40 @@ def exit_for_status(command: str, metrics: dict, where: str | None = None) -> in
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code: 0, 2 for a usage or input error,
-    and for a run that did not end ``ok`` :data:`RUN_STATUS_EXIT` (3 diverged, 4
-    fail-safe, 130 interrupted)."""
+    for a run that did not end ``ok`` :data:`RUN_STATUS_EXIT` (3 diverged, 4
+    fail-safe, 130 interrupted), and 143 after SIGTERM (:mod:`flatfloor.cli._signals`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from flatfloor.cli._signals import EXIT_TERMINATED, Terminated, kill_descendants, terminate_on_sigterm
+
     try:
-        return int(args.func(args) or 0)
+        with terminate_on_sigterm(args.command):
+            return int(args.func(args) or 0)
     except FlatfloorError as exc:
         print(f"flatfloor {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"flatfloor {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return _ended(130, argv)
+    except Terminated as exc:
+        kill_descendants()  # any worker the unwinding did not close
+        print(exc, file=sys.stderr)
+        return _ended(EXIT_TERMINATED, argv)
+
+
+def _ended(code: int, argv: list[str] | None) -> int:
+    """The exit code of an interrupted or terminated command. Run as the program
+    (``argv`` None), end it here, after flushing, without the interpreter's teardown:
+    that takes about a second (numba, CasADi) and would crash on a CasADi solver build
+    abandoned in a worker thread (:func:`flatfloor.planning.interrupt.call_interruptibly`)."""
+    if argv is None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 if __name__ == "__main__":

@@ -287,7 +287,14 @@ def _bag_beside_figures(write_bag: Callable, folder: Path) -> None:
         write_bag(folder)
         plot_run(read_run(folder))
         return
-    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork")) as pool:
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork"))
+    try:
         pending = pool.submit(write_bag, folder)
         plot_run(read_run(folder))
         pending.result()  # re-raises the bag writer's error here
+    except BaseException:  # Ctrl-C, SIGTERM, a figure's error: do not wait for the bag
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()

@@ -198,6 +198,12 @@ def _move_into_place(tmp: Path, path: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def staging_folders() -> list[Path]:
+    """The temporary folders :func:`staged_run` is writing into now (for a last-resort
+    clean-up when the process must end at once)."""
+    return sorted(_STAGING)
+
+
 def _is_staging(path: Path) -> bool:
     return path.resolve() in _STAGING
 

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from flatfloor.planning.interrupt import call_interruptibly, reraise_signals
 from flatfloor.planning.problem import SegmentProblem
 
 __all__ = ["HermiteSimpson", "TranscriptionSolution"]
@@ -151,23 +152,26 @@ class HermiteSimpson:
     # ------------------------------------------------------------------ solving
     def solver(self, name: str, plugin: str = "ipopt", options: Mapping[str, Any] | None = None):
         """A CasADi ``nlpsol`` on this NLP (``options`` are nlpsol options, e.g.
-        ``{"ipopt.tol": 1e-10}``); build once, call many times."""
+        ``{"ipopt.tol": 1e-10}``); build once, call many times. Ctrl-C or SIGTERM while
+        it is built takes effect within 0.1 s (:mod:`flatfloor.planning.interrupt`)."""
         import casadi as ca
 
         opts = {"print_time": False, "expand": True, "error_on_fail": False, **dict(options or {})}
-        return ca.nlpsol(name, plugin, self.nlp, opts)
+        return call_interruptibly(ca.nlpsol, name, plugin, self.nlp, opts)
 
     def solve(self, solver, z0: np.ndarray, p: np.ndarray, lbz: np.ndarray, ubz: np.ndarray,
               lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> TranscriptionSolution:
         """One call of ``solver`` (from :meth:`solver`), timed; non-finite entries of a
-        failed solve's iterate are zeroed."""
+        failed solve's iterate are zeroed. Ctrl-C or SIGTERM during it ends it and is
+        raised from here (not reported as a failed solve)."""
         extra = {}
         if lam_x0 is not None:
             extra["lam_x0"] = lam_x0
         if lam_g0 is not None:
             extra["lam_g0"] = lam_g0
         start = time.perf_counter()
-        sol = solver(x0=z0, p=p, lbx=lbz, ubx=ubz, lbg=0.0, ubg=0.0, **extra)
+        with reraise_signals():  # CasADi stops on Ctrl-C or SIGTERM but would swallow it
+            sol = solver(x0=z0, p=p, lbx=lbz, ubx=ubz, lbg=0.0, ubg=0.0, **extra)
         elapsed = time.perf_counter() - start
         stats = solver.stats()
         status = str(stats.get("return_status", "unknown"))
