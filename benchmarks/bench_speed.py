@@ -1,0 +1,88 @@
+"""Both speed targets, and this tree against a baseline tree in the same minutes.
+
+1. The closed loop on the ESA circle (200 s, default preset, default map; plant 1 kHz,
+   mocap 100 Hz, TVLQR and modulator 50 Hz): x real time (target >= 150x), from the
+   loop's wall time and from its CPU time (``time.process_time``; on a machine shared
+   with other jobs the CPU time is the steadier figure, near the wall time of an idle
+   machine).
+2. The whole ``flatfloor run circle --out DIR`` (imports, planning, TVLQR set-up, loop,
+   npz, figures, bag, atomic write) over the loop's wall time (target <= 3x), as
+   ``benchmarks runcmd`` measures it.
+
+The loop is timed in a fresh process per tree, the trees alternating, each timing the
+median of ``REPEATS`` runs of one plan. The baseline is the source tree named by
+``FLATFLOOR_BASELINE_SRC`` (default ``/tmp/base/src``; make it with
+``git archive 1f67e82 | tar -x -C /tmp/base``, the code before the one-executor
+redesign); without it only this tree is timed. ``--no-runcmd`` skips part 2.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+REPEATS = 3
+ROUNDS = 2
+
+_CHILD = """
+import json, statistics, sys, time
+import flatfloor.experiments.run as R
+from flatfloor.experiments import resolve_config, run_experiment
+inner = R.run_closed_loop
+times = []
+def timed(*args, **kwargs):
+    c, w = time.process_time(), time.perf_counter()
+    out = inner(*args, **kwargs)
+    times.append((time.perf_counter() - w, time.process_time() - c))
+    return out
+R.run_closed_loop = timed
+config = resolve_config("circle", preset="default")
+plan = R.plan_waypoints(R.build_setup(config))[0]
+run_experiment(config, None, plan=plan, figures=False)  # warm: numba kernels loaded
+times.clear()
+for _ in range(int(sys.argv[1])):
+    metrics = run_experiment(config, None, plan=plan, figures=False).metrics
+print(json.dumps({"wall": statistics.median(t[0] for t in times), "cpu": statistics.median(t[1] for t in times),
+                  "duration": metrics["duration_s"], "e_xy_cm": 100 * metrics["e_xy"]}))
+"""
+
+
+def _loop(src: Path) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    done = subprocess.run([sys.executable, "-c", _CHILD, str(REPEATS)], env=env, capture_output=True, text=True,
+                          check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str]) -> int:
+    here = Path(__file__).resolve().parents[1] / "src"
+    base = Path(os.environ.get("FLATFLOOR_BASELINE_SRC", "/tmp/base/src"))
+    trees = {"this tree": here, **({"baseline": base} if (base / "flatfloor").is_dir() else {})}
+    rows: dict[str, list[dict]] = {name: [] for name in trees}
+    for _ in range(ROUNDS):
+        for name, src in trees.items():
+            rows[name].append(_loop(src))
+    status = 0
+    summary = {}
+    for name, runs in rows.items():
+        wall = statistics.median(r["wall"] for r in runs)
+        cpu = statistics.median(r["cpu"] for r in runs)
+        duration = runs[0]["duration"]
+        summary[name] = (wall, cpu)
+        print(f"closed loop, {name}: {duration:.0f} s circle in {wall:.2f} s wall = {duration / wall:.0f}x real time, "
+              f"{cpu:.2f} s CPU = {duration / cpu:.0f}x (target >= 150x); e_xy {runs[0]['e_xy_cm']:.3f} cm")
+        if name == "this tree" and duration / cpu < 150:
+            status = 1
+    if "baseline" in summary:
+        (w, c), (bw, bc) = summary["this tree"], summary["baseline"]
+        print(f"  this tree / baseline ({base}): wall {w / bw:.2f}, CPU {c / bc:.2f} (below 1: faster)")
+    print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    if "--no-runcmd" not in argv:
+        from benchmarks import bench_runcmd
+
+        status |= bench_runcmd.main(argv)
+    return status
