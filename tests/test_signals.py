@@ -112,3 +112,16 @@ def test_sigterm_ends_any_command_within_2_s_leaving_nothing_behind(name, tmp_pa
     assert not leftovers, f"{name} left {leftovers}"
     if name in ("plan", "run"):
         assert not out.exists() and not Path(f"{out}.json").exists()
+
+
+def test_sigterm_in_process_raises_terminated_and_leaves_the_caller_alive():
+    # main() called in-process (a script, a test): SIGTERM unwinds it with exit code 143;
+    # the hard-exit timer is cancelled once it has unwound, so the caller lives on
+    from flatfloor.cli._signals import DEADLINE_S, Terminated, terminate_on_sigterm
+
+    with pytest.raises(Terminated, match="terminated"):
+        with terminate_on_sigterm("test"):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5.0)
+    time.sleep(DEADLINE_S + 0.5)  # still here
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL

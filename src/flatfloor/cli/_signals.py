@@ -8,7 +8,8 @@ folders are removed (:func:`flatfloor.io.runfolder.staged_run`), clusters and po
 close, and the command line exits with 143. A CasADi solve or solver build in progress
 ends within a second (:mod:`flatfloor.planning.interrupt`). Should the unwinding take
 longer than :data:`DEADLINE_S`, a timer finishes the job: it kills the command's
-descendant processes, removes the staged folders and exits with 143 at once.
+descendant processes, removes the staged folders and exits with 143 at once (the
+timer is cancelled when the unwinding leaves the context in time).
 """
 
 from __future__ import annotations
@@ -80,11 +81,13 @@ def terminate_on_sigterm(command: str) -> Iterator[None]:
         yield
         return
     message = f"flatfloor {command}: terminated (SIGTERM)"
+    timers: list[threading.Timer] = []
 
     def on_sigterm(signum: int, frame: Any) -> None:
         timer = threading.Timer(DEADLINE_S, _hard_exit, args=(message + "; ended hard after the grace period",))
         timer.daemon = True
         timer.start()
+        timers.append(timer)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough; the timer guards the rest
         raise Terminated(message)
 
@@ -92,5 +95,7 @@ def terminate_on_sigterm(command: str) -> Iterator[None]:
     try:
         yield
     finally:
+        for timer in timers:  # unwound in time: no hard exit (the caller may live on)
+            timer.cancel()
         if signal.getsignal(signal.SIGTERM) in (on_sigterm, signal.SIG_IGN):
             signal.signal(signal.SIGTERM, previous)
