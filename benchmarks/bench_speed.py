@@ -7,7 +7,9 @@
    machine).
 2. The whole ``flatfloor run circle --out DIR`` (imports, planning, TVLQR set-up, loop,
    npz, figures, bag, atomic write) over the loop's wall time (target <= 3x), as
-   ``benchmarks runcmd`` measures it.
+   ``benchmarks runcmd`` measures it; and the same in CPU time (the command's process
+   and its children, the bag writer forked beside the figures, over the loop's CPU
+   time): an upper bound of the wall ratio on an idle machine with a core to spare.
 
 The loop is timed in a fresh process per tree, the trees alternating, each timing the
 median of ``REPEATS`` runs of one plan. The baseline is the source tree named by
@@ -58,6 +60,26 @@ def _loop(src: Path) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+_COMMAND_CPU = """
+import json, resource, sys, tempfile, time, types
+import flatfloor.system.executor as ex
+ex._time = types.SimpleNamespace(perf_counter=time.process_time)  # metrics wall_s: the loop's CPU time
+from flatfloor.cli import main
+out = tempfile.mkdtemp() + "/run"
+main(["run", "circle", "--out", out])
+me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+m = json.load(open(out + "/metrics.json"))
+print(json.dumps({"cpu": me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime,
+                  "children": kids.ru_utime + kids.ru_stime, "loop": m["wall_s"]}))
+"""
+
+
+def _command_cpu(src: Path) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    done = subprocess.run([sys.executable, "-c", _COMMAND_CPU], env=env, capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 def main(argv: list[str]) -> int:
     here = Path(__file__).resolve().parents[1] / "src"
     base = Path(os.environ.get("FLATFLOOR_BASELINE_SRC", "/tmp/base/src"))
@@ -83,6 +105,10 @@ def main(argv: list[str]) -> int:
     print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     if "--no-runcmd" not in argv:
         from benchmarks import bench_runcmd
+
+        c = _command_cpu(here)
+        print(f"flatfloor run circle --out DIR, CPU time: whole command {c['cpu']:.1f} s ({c['children']:.1f} s in "
+              f"child processes), loop {c['loop']:.1f} s: {c['cpu'] / c['loop']:.1f}x")
 
         status |= bench_runcmd.main(argv)
     return status
