@@ -42,11 +42,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.jit import njit
 from flatfloor.core.messages import ThrusterHealth, ValveCommand
 from flatfloor.core.options import make_config
 
@@ -148,7 +148,7 @@ class WrenchSigmaDeltaModulator:
         return ValveCommand(new_on.copy(), tau)
 
 
-@numba.njit(cache=True)
+@njit
 def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
                      period, min_on, min_off, threshold, wheel_absorbs, tau_max, usable):  # pragma: no cover
     """One modulator period, in place on ``owed`` (3,), ``momentum`` (1,), ``held`` (n,);

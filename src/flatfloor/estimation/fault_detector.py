@@ -40,11 +40,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.jit import njit
 from flatfloor.core.messages import Estimate, FaultDetection, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import X
@@ -131,7 +131,7 @@ class FaultDetectorConfig:
             raise ConfigError(f"detector.open_above must be in (0, 1), got {self.open_above}")
 
 
-@numba.njit(cache=True)
+@njit
 def _accumulate(nominal, m, w, theta, valves, stuck, eff, usable, dt):  # pragma: no cover - compiled
     """In place: add an interval of ``dt`` s to the predicted momentum change ``nominal``
     (3,) and to its sensitivity ``m`` (3, 2n) to each hypothesis (module notes)."""
@@ -156,7 +156,7 @@ def _accumulate(nominal, m, w, theta, valves, stuck, eff, usable, dt):  # pragma
             m[2, n + i] += wz * (dt - on_time)
 
 
-@numba.njit(cache=True)
+@njit
 def _update_kernel(x, p, sens, a, c, nominal, m, period, q_rate, r, z):  # pragma: no cover - compiled
     """In place: the no-fault filter's prediction over ``period`` (s) and its update with
     the measured momentum ``z`` (3,); each hypothesis's signature ``sens`` (onsets, 6, h)
@@ -193,7 +193,7 @@ def _update_kernel(x, p, sens, a, c, nominal, m, period, q_rate, r, z):  # pragm
         sens[o] -= gain @ g
 
 
-@numba.njit(cache=True)
+@njit
 def _best_onsets(a, c, llr, theta):  # pragma: no cover - compiled
     """Per hypothesis, the onset with the largest likelihood ratio ``a^2 / c`` among those
     whose least-squares ``theta = a / c`` is positive: writes it and its ``theta``."""

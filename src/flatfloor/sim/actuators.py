@@ -34,10 +34,10 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.jit import njit
 
 if TYPE_CHECKING:
     from flatfloor.model.platform import Platform
@@ -54,7 +54,7 @@ COULOMB_SMOOTHING = 0.01
 NEVER = -1
 
 
-@numba.njit(cache=True)
+@njit
 def plan_valve_switches(cmd, valve_on, last_cmd, last_switch, violations, tick0, min_on, min_off, enforce,
                         switch_at):  # pragma: no cover - compiled
     """Plan the switches of a command held from tick ``tick0``; counts violations.
@@ -90,7 +90,7 @@ def plan_valve_switches(cmd, valve_on, last_cmd, last_switch, violations, tick0,
         last_cmd[i] = cmd[i]
 
 
-@numba.njit(cache=True)
+@njit
 def apply_valve_switches(tick, cmd, switch_at, valve_on, last_switch, openings, opened):  # pragma: no cover - compiled
     """Switch the valves planned for ``tick``; ``opened`` (n,) bool out marks the valves
     that opened now (a new pulse). Returns the number of valves switched."""
@@ -107,7 +107,7 @@ def apply_valve_switches(tick, cmd, switch_at, valve_on, last_switch, openings, 
     return switched
 
 
-@numba.njit(cache=True)
+@njit
 def clip_torque(tau, max_torque):  # pragma: no cover - compiled
     """Motor torque within ``+-max_torque`` (N m); returns ``(tau, clipped)``."""
     if tau > max_torque:
@@ -117,7 +117,7 @@ def clip_torque(tau, max_torque):  # pragma: no cover - compiled
     return tau, False
 
 
-@numba.njit(cache=True)
+@njit
 def limit_wheel_speed(tau, omega, max_speed):  # pragma: no cover - compiled
     """The torque a wheel at speed ``omega`` (rad/s) takes: zero when at its speed limit
     and ``tau`` would spin it further; returns ``(tau, saturated)``."""
@@ -126,7 +126,7 @@ def limit_wheel_speed(tau, omega, max_speed):  # pragma: no cover - compiled
     return tau, False
 
 
-@numba.njit(cache=True)
+@njit
 def thrust_level(i, tick, valve_on, last_switch, open_ticks, close_ticks, rise, fall, level,
                  target):  # pragma: no cover - compiled
     """Thruster ``i``'s mean thrust (N) over the base step at ``tick``; updates ``level[i]``.
@@ -148,14 +148,14 @@ def thrust_level(i, tick, valve_on, last_switch, open_ticks, close_ticks, rise, 
     return mean
 
 
-@numba.njit(cache=True)
+@njit
 def blowdown_factor(blowdown, impulse):  # pragma: no cover - compiled
     """The fraction of nominal thrust a tank delivers after ``impulse`` (N s) at a loss
     of ``blowdown`` per N s (0 = a regulated, constant supply)."""
     return max(0.0, 1.0 - blowdown * impulse)
 
 
-@numba.njit(cache=True)
+@njit
 def wheel_friction(omega, viscous, coulomb):  # pragma: no cover - compiled
     """Bearing friction torque on the rotor (N m, opposing ``omega``, rad/s):
     ``viscous * omega + coulomb * sign(omega)``, the sign ramped below

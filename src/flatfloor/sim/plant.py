@@ -25,11 +25,11 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
 
-import numba
 import numpy as np
 
 from flatfloor.core.errors import ConfigError, OutOfMapError
 from flatfloor.core.interfaces import DEFAULT_PLANT_DT
+from flatfloor.core.jit import njit
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX
 from flatfloor.model.floor import Floor, floor_wrench_at
@@ -117,7 +117,7 @@ _S_IMPULSE, _S_SAT_TICKS, _S_CLIP_TICKS, _S_SAT_HI_TICKS, _S_SAT_LO_TICKS = 0, 1
 _N_COUNTERS = 5
 
 
-@numba.njit(cache=True)
+@njit
 def _advance_kernel(
     x, valve_on, last_switch, last_cmd, openings, violations, switch_at, opened, counters, pulse_factor,
     fresh_factor, level, cmd, tau_cmd, n_steps, tick0, dt, min_on_ticks, min_off_ticks, enforce,
@@ -340,7 +340,7 @@ class Plant(PlantReadouts):
         """Run the kernel for ``n_steps`` with ``cmd``, ``tau`` and true thrusts ``thrust`` (n,)."""
         p = self.platform
         x = self._state()  # the kernel integrates it in place
-        x_before, t_before = x.copy(), self.time
+        x_before, tick_before = x.copy(), self._tick
         b, v, w = self._bank, self._valves, p.wheel
         fw = _advance_kernel(
             x, b.valve_on, b.last_switch, b.last_cmd, b.openings, b.violations, b.switch_at, b.opened,
@@ -354,16 +354,15 @@ class Plant(PlantReadouts):
         )
         self._tick += n_steps
         self._floor_wrench = np.array(fw)
-        if not np.all(np.isfinite(x)) and not self.floor.is_flat:  # the kernel's floor read-out is NaN off the map
+        if math.isfinite(x.sum()) or np.all(np.isfinite(x)):  # one reduction on the hot path
+            return
+        if not self.floor.is_flat:  # the kernel's floor read-out is NaN off the map
             raise OutOfMapError(
-                f"an air bearing left the floor map {self.floor.name} between t = {t_before:.3f} s and "
+                f"an air bearing left the floor map {self.floor.name} between t = {tick_before * self.config.dt:.3f} s and "
                 f"t = {self.time:.3f} s, from (x = {x_before[0]:.3f} m, y = {x_before[1]:.3f} m, "
                 f"theta = {x_before[2]:.3f} rad); keep the plan on the map or use a larger map"
             )
-        if not np.all(np.isfinite(x)):
-            raise FloatingPointError(
-                f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {x}"
-            )
+        raise FloatingPointError(f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {x}")
 
     @property
     def stats(self) -> PlantStats:

@@ -28,6 +28,7 @@ import numpy as np
 from flatfloor.core.interfaces import Channel
 from flatfloor.sim.sensors.config import SensorConfig
 from flatfloor.sim.sensors.quaternion import compose_yaw
+from flatfloor.sim.streams import NormalBlocks
 
 if TYPE_CHECKING:
     from flatfloor.sim.reality.draw import MocapEffects
@@ -44,7 +45,8 @@ class Mocap:
         ``sigma_position``, ``sigma_angle``, ``sigma_velocity``, ``sigma_rate`` and
         ``mocap_rate_hz`` (None = the suite's rate).
     rng : numpy.random.Generator
-        This sensor's own stream (six normals per sample, in channel order).
+        This sensor's own stream (six normals per sample, in channel order, drawn in
+        blocks of samples: :class:`~flatfloor.sim.streams.NormalBlocks`).
     effects : MocapEffects, optional
         Latency, dropouts and outliers (a drawn reality's; default none).
     gaps_rng : numpy.random.Generator, optional
@@ -57,7 +59,7 @@ class Mocap:
                  gaps_rng: np.random.Generator | None = None) -> None:
         self.rate_hz = config.mocap_rate_hz or config.rate_hz
         self.rng = rng
-        self._sigmas = config.sigmas[:6]
+        self._noise = NormalBlocks(rng, config.sigmas[:6])
         self.effects = effects if effects is not None and not effects.ideal else None
         self.dropped = 0
         self.frames = 0
@@ -76,8 +78,7 @@ class Mocap:
         """Noisy pose and velocity of the true state ``x`` (7,); no channels for a lost frame."""
         if self.effects is not None:
             return self._measure_real(x)
-        noise = self.rng.standard_normal(6)
-        noise *= self._sigmas
+        noise = self._noise.next()
         sample = noise + x[:6]
         sample[2] = compose_yaw(float(x[2]), float(noise[2]))
         return {"pose": sample[:3], "velocity": sample[3:]}
@@ -90,12 +91,11 @@ class Mocap:
         seen = self._past[0]  # the state ``lag`` frames ago (the oldest kept)
         u = self._gaps.random(2)
         self._in_burst = (u[0] >= self._p_end) if self._in_burst else (u[0] < self._p_start)
-        noise = self.rng.standard_normal(6)  # drawn for every frame, lost or not: the noise stays frame-aligned
+        noise = self._noise.next().copy()  # drawn for every frame, lost or not: the noise stays frame-aligned
         self.frames += 1
         if self._in_burst:
             self.dropped += 1
             return {}
-        noise *= self._sigmas
         if u[1] < e.outlier_rate:
             gross = self._gaps.standard_normal(3)
             noise[:2] += e.outlier_position * gross[:2]
