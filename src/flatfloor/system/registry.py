@@ -70,6 +70,7 @@ BUILTINS: dict[str, dict[str, str]] = {
     "modulator": {
         "sigma_delta": "flatfloor.control.sigma_delta:SigmaDeltaModulator",
         "wrench_sigma_delta": "flatfloor.control.wrench_sigma_delta:WrenchSigmaDeltaModulator",
+        "excitation": "flatfloor.control.excitation:ExcitationModulator",
     },
     "observer": {
         "kalman": "flatfloor.estimation.kalman:KalmanObserver",
@@ -85,7 +86,8 @@ BUILTIN_OPTIONS: dict[str, dict[str, str | None]] = {
                   "bounded": "flatfloor.control.allocation:BoundedAllocator",  # its signature, then WheelShareConfig
                   "auto": "flatfloor.control.allocation:WheelShareConfig"},  # what pairs and bounded share
     "modulator": {"sigma_delta": "flatfloor.control.sigma_delta:SigmaDeltaConfig",
-                  "wrench_sigma_delta": "flatfloor.control.wrench_sigma_delta:WrenchSigmaDeltaConfig"},
+                  "wrench_sigma_delta": "flatfloor.control.wrench_sigma_delta:WrenchSigmaDeltaConfig",
+                  "excitation": "flatfloor.control.excitation:ExcitationConfig"},
     "observer": {"kalman": "flatfloor.estimation.kalman:KalmanConfig", "raw": None},
 }
 """Where each built-in's options are declared: a settings dataclass, a class whose

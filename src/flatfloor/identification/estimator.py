@@ -1,0 +1,568 @@
+"""Identify a platform from its log: data in (:class:`~flatfloor.identification.data.IdentLog`),
+estimates out (:class:`Identification`). No I/O.
+
+Model (the rigid-body model of :mod:`flatfloor.model.platform`, written for least squares)
+------------------------------------------------------------------------------------------
+Motion capture tracks the marker; the centre of mass sits at ``c`` in the marker frame,
+so ``p_marker = p_com - R(theta) c``. Thruster ``i`` pushes with the body acceleration
+``g_i = F_i / m`` while its thrust flows: from ``d_open,i`` after its valve command opens
+to ``d_close,i`` after it closes (effective delays: a first-order rise or decay of time
+constant ``T`` weighs like ``T`` more delay; pose data cannot tell the two apart). Then
+
+    p_marker(t) = P0 + V0 t + B t^2 / 2 + sum_i  g_i-weighted  iint R(theta) a_i  - R(theta(t)) c
+
+with ``a_i(t)`` in {0, 1} the thrust's flow. The total angular momentum
+``I thetadot + I_w omega`` changes only by the thrusters' and the floor's torques (the
+wheel's motor and bearing friction are internal), so with ``phi = int omega``:
+
+    theta(t) + rho phi(t) = Theta0 + W0 t + Beta t^2 / 2 + sum_i q_i iint a_i,   rho = I_w / I,  q_i = tau_i / I
+
+and the rotor's absolute angle ``psi = theta + phi`` obeys
+``I_w psiddot = k tau_cmd - b omega - c_f sign(omega)`` (motor gain, viscous and Coulomb friction).
+
+The floor's push
+----------------
+The push the map predicts (``floor``) is subtracted; what the map misses is a constant
+world-frame acceleration (and angular acceleration) per window of ``window`` seconds:
+the ``B`` and ``Beta`` above, one per window, with ``P0, V0, Theta0, W0``. Each window's
+nuisance terms are projected out, so they cost nothing to estimate. The excitation keeps
+station, so over a window the unknown rest of the push hardly changes; pulses at four
+headings separate the body-frame thrust from the world-frame push.
+
+Estimation
+----------
+For fixed delays the model is linear in ``g, c, rho, q``; the delays enter through the
+flow's edges, so Gauss-Newton with the edge derivatives (a ramp per edge) converges in a
+few iterations. The wheel's rotor equation is a separate linear fit. The rotor inertia
+``I_w`` (a datasheet figure) and the thruster mount points (marker frame) are taken from
+the nominal platform: they set the scales, as the mass and stack inertia cannot be told
+from the forces by motion alone. Then ``I = I_w / rho``, ``tau_i = I q_i`` and
+``m = argmin sum_i (tau_i - m (p_i - c) x g_i)^2``.
+
+Uncertainty: a bootstrap over windows (resampled with replacement, ``bootstrap``
+replicates of the last linearised step), so correlated residuals within a window
+(floor, noise) count as they are.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.ndimage import median_filter
+
+from flatfloor.identification.data import IdentificationError, IdentLog
+from flatfloor.model.platform import Platform
+
+__all__ = ["IdentifyConfig", "Identification", "identify", "check_excitation"]
+
+
+@dataclass(frozen=True)
+class IdentifyConfig:
+    """Settings of :func:`identify`.
+
+    Attributes
+    ----------
+    window : float
+        Length (s) of the windows over which the unmodelled floor push is a constant.
+    floor_drift : int
+        0: the unmodelled push is a constant per window; 1: it may also change
+        linearly over the window (a cubic in time for the position).
+    fine_dt : float
+        Step (s) of the grid the thrust is integrated on (edges resolved to a fraction of it).
+    iterations : int
+        Gauss-Newton iterations at most (stops when the delays move less than 1 us).
+    bootstrap : int
+        Bootstrap replicates for the uncertainties.
+    outlier_sigma : float
+        Pose samples further than this many robust sigmas from their neighbours' median
+        are dropped (motion-capture outliers).
+    min_pulses : int
+        Pulses each thruster must have fired (with two lengths or more), else an error.
+    min_rotation_deg : float
+        Span of headings the log must cover (the centre of mass shows in rotation).
+    seed : int
+        Seed of the bootstrap's generator.
+    """
+
+    window: float = 20.0
+    floor_drift: int = 0
+    fine_dt: float = 5e-3
+    iterations: int = 8
+    bootstrap: int = 200
+    outlier_sigma: float = 6.0
+    min_pulses: int = 5
+    min_rotation_deg: float = 60.0
+    seed: int = 0
+
+
+@dataclass
+class Identification:
+    """Estimates (and 1-sigma bootstrap uncertainties, ``*_sigma``)."""
+
+    mass: float
+    inertia: float
+    center_of_mass: np.ndarray            # (2,) m, marker frame
+    force: np.ndarray                     # (n, 2) N, body frame
+    torque: np.ndarray                    # (n,) N m about the centre of mass
+    open_delay: np.ndarray                # (n,) s, effective (delay + rise)
+    close_delay: np.ndarray               # (n,) s, effective (delay + fall)
+    torque_gain: float | None
+    viscous_friction: float | None
+    coulomb_friction: float | None
+    sigma: dict[str, np.ndarray | float] = field(default_factory=dict)
+    residual_rms: dict[str, float] = field(default_factory=dict)
+    info: dict[str, float | int | str] = field(default_factory=dict)
+
+    @property
+    def thrust(self) -> np.ndarray:
+        """Thrust magnitude per thruster (N)."""
+        return np.hypot(self.force[:, 0], self.force[:, 1])
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit force direction per thruster, body frame, (n, 2)."""
+        return self.force / self.thrust[:, None]
+
+    def platform_dict(self, nominal: Platform) -> dict:
+        """The identified platform as a platform-file mapping: ``nominal`` with the
+        estimates in place (mount points, bearings, limits and modules kept)."""
+        d = nominal.to_dict()
+        d["name"] = f"{nominal.name} (identified)"
+        d["mass"] = float(self.mass)
+        d["inertia"] = float(self.inertia)
+        d["center_of_mass"] = [float(v) for v in self.center_of_mass]
+        for i, t in enumerate(d["thrusters"]):
+            t["direction"] = [float(v) for v in self.direction[i]]
+            t["force"] = float(self.thrust[i])
+            t["open_delay"] = float(max(self.open_delay[i], 0.0))
+            t["close_delay"] = float(max(self.close_delay[i], 0.0))
+            for k in ("rise_time", "fall_time"):
+                t.pop(k, None)
+        if d.get("reaction_wheel") is not None and self.torque_gain is not None:
+            d["reaction_wheel"]["torque_gain"] = float(self.torque_gain)
+            d["reaction_wheel"]["viscous_friction"] = float(max(self.viscous_friction or 0.0, 0.0))
+            d["reaction_wheel"]["coulomb_friction"] = float(max(self.coulomb_friction or 0.0, 0.0))
+        return d
+
+
+# ---------------------------------------------------------------------- preprocessing
+def _clean_pose(log: IdentLog, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unwrapped pose with dropouts (NaN, repeated samples) and outliers marked invalid."""
+    pose = np.array(log.pose, dtype=float)
+    valid = np.all(np.isfinite(pose), axis=1)
+    same = np.zeros(valid.size, dtype=bool)
+    same[1:] = np.all(pose[1:] == pose[:-1], axis=1)  # a held (repeated) sample is no sample
+    valid &= ~same
+    idx = np.flatnonzero(valid)
+    if idx.size < 100:
+        raise IdentificationError(f"log {log.source}: fewer than 100 valid pose samples")
+    th = pose[idx, 2]
+    pose[idx, 2] = np.unwrap(th)
+    for k in range(3):
+        v = pose[idx, k]
+        med = median_filter(v, size=9, mode="nearest")
+        dev = v - med
+        s = 1.4826 * np.median(np.abs(dev)) + 1e-12
+        bad = np.abs(dev) > sigma * s
+        valid[idx[bad]] = False
+    idx = np.flatnonzero(valid)
+    pose[idx, 2] = np.unwrap(pose[idx, 2])
+    return pose, valid
+
+
+def _pulses(log: IdentLog) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per thruster, the commanded open intervals ``(starts, stops)`` (s)."""
+    v = np.asarray(log.valves, dtype=bool)
+    t = np.asarray(log.cmd_t, dtype=float)
+    end = float(max(log.t[-1], t[-1] if t.size else log.t[-1]))
+    out = []
+    for i in range(v.shape[1]):
+        d = np.diff(np.concatenate([[False], v[:, i], [False]]).astype(np.int8))
+        on = np.flatnonzero(d == 1)
+        off = np.flatnonzero(d == -1)
+        starts = t[on]
+        stops = np.where(off < t.size, t[np.minimum(off, t.size - 1)], end)
+        out.append((starts, stops))
+    return out
+
+
+def check_excitation(log: IdentLog, platform: Platform, config: IdentifyConfig = IdentifyConfig()) -> None:
+    """Refuse a log that lacks what a parameter needs, naming it (before any fit)."""
+    where = f"log {log.source}"
+    if log.n_thrusters != platform.n_thrusters:
+        raise IdentificationError(f"{where}: {log.n_thrusters} valve channels, the platform has "
+                                  f"{platform.n_thrusters} thrusters; pass the platform file of this platform")
+    problems = []
+    for i, (s, e) in enumerate(_pulses(log)):
+        name = platform.thrusters[i].name or f"T{i}"
+        if s.size == 0:
+            problems.append(f"thruster {i} ({name}) never fires")
+        elif s.size < config.min_pulses:
+            problems.append(f"thruster {i} ({name}) fires only {s.size} pulses (need {config.min_pulses})")
+        elif np.ptp(np.round(e - s, 3)) < 0.05:
+            problems.append(f"thruster {i} ({name}) fires pulses of one length only ({np.median(e - s):.3f} s): "
+                            "its thrust and valve delays cannot be told apart; fire pulses of several lengths")
+    th = np.asarray(log.pose[:, 2], dtype=float)
+    th = np.unwrap(th[np.isfinite(th)])
+    span = math.degrees(float(np.ptp(th))) if th.size else 0.0
+    if span < config.min_rotation_deg:
+        problems.append(f"no rotation: the heading spans {span:.1f} deg (need {config.min_rotation_deg:g}); "
+                        "the centre of mass shows only when the platform turns")
+    if platform.has_wheel:
+        if log.wheel_t.size < 100:
+            problems.append("no wheel speed samples (encoder)")
+        else:
+            dt_cmd = np.diff(np.append(log.cmd_t, log.cmd_t[-1]))
+            driven = float(np.sum(dt_cmd[np.abs(log.tau) > 0.05 * platform.wheel.max_torque]))
+            w = np.asarray(log.wheel_speed)
+            coast = np.interp(log.wheel_t, log.cmd_t, np.abs(log.tau), left=0.0) < 1e-9
+            coasting = float(np.sum(np.abs(w[coast]) > 0.1 * platform.wheel.max_speed)) * float(np.median(np.diff(log.wheel_t)))
+            if driven < 1.0:
+                problems.append(f"the wheel is driven only {driven:.2f} s (need 1 s of spin-up: the motor gain)")
+            if coasting < 2.0:
+                problems.append(f"the wheel coasts at speed only {coasting:.2f} s (need 2 s with zero torque above "
+                                "10 % of its speed limit: the friction)")
+    if problems:
+        raise IdentificationError(f"{where}: not enough excitation: " + "; ".join(problems)
+                                  + " (record the excitation of 'flatfloor identify --excite')")
+
+
+# ---------------------------------------------------------------------- integration on a fine grid
+class _Grid:
+    """A uniform grid from the log's start; double integrals of piecewise signals,
+    read at the pose sample times."""
+
+    def __init__(self, t0: float, t1: float, dt: float, t_samples: np.ndarray) -> None:
+        self.t0, self.dt = t0, dt
+        self.k = int(math.ceil((t1 - t0) / dt)) + 1
+        self.nodes = t0 + dt * np.arange(self.k + 1)
+        self.mid = self.nodes[:-1] + 0.5 * dt
+        pos = (t_samples - t0) / dt
+        self.i0 = np.clip(np.floor(pos).astype(np.int64), 0, self.k - 1)
+        self.frac = pos - self.i0
+
+    def on_fraction(self, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+        """The fraction of each cell within the union of ``[starts, stops)`` (sorted, disjoint)."""
+        dur = np.maximum(stops - starts, 0.0)
+        cum = np.concatenate([[0.0], np.cumsum(dur)])
+        t = self.nodes
+        j = np.searchsorted(stops, t, side="left")
+        part = np.zeros_like(t)
+        ok = j < starts.size
+        part[ok] = np.clip(t[ok] - starts[j[ok]], 0.0, dur[j[ok]])
+        c = cum[j] + part
+        return np.diff(c) / self.dt
+
+    def double(self, a: np.ndarray) -> np.ndarray:
+        """``iint a`` at the samples, ``a`` (..., k) per cell (piecewise constant)."""
+        dt = self.dt
+        v = np.concatenate([np.zeros(a.shape[:-1] + (1,)), np.cumsum(a, axis=-1) * dt], axis=-1)
+        p = np.concatenate([np.zeros(a.shape[:-1] + (1,)), np.cumsum(v[..., :-1] * dt + 0.5 * a * dt * dt, axis=-1)],
+                           axis=-1)
+        lo = p[..., self.i0]
+        hi = p[..., self.i0 + 1]
+        return lo + (hi - lo) * self.frac
+
+
+def _ramps(t: np.ndarray, edges: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``sum_k w_k max(t - e_k, 0)`` at times ``t``; ``w`` (m, K) weights -> (m, N)."""
+    if edges.size == 0:
+        return np.zeros((w.shape[0], t.size))
+    order = np.argsort(edges)
+    e, w = edges[order], w[:, order]
+    cw = np.concatenate([np.zeros((w.shape[0], 1)), np.cumsum(w, axis=1)], axis=1)
+    cwe = np.concatenate([np.zeros((w.shape[0], 1)), np.cumsum(w * e, axis=1)], axis=1)
+    j = np.searchsorted(e, t, side="left")
+    return t * cw[:, j] - cwe[:, j]
+
+
+def _cumtrapz2(t: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Double cumulative trapezoid of ``a`` (..., N) over the times ``t`` (N,)."""
+    dt = np.diff(t)
+    v = np.concatenate([np.zeros(a.shape[:-1] + (1,)), np.cumsum(0.5 * (a[..., 1:] + a[..., :-1]) * dt, axis=-1)], axis=-1)
+    return np.concatenate([np.zeros(a.shape[:-1] + (1,)), np.cumsum(0.5 * (v[..., 1:] + v[..., :-1]) * dt, axis=-1)],
+                          axis=-1)
+
+
+# ---------------------------------------------------------------------- windows
+class _Windows:
+    """Windows of the valid samples, and the projection that removes a polynomial in
+    time of each window (its nuisance terms) from data and regressors."""
+
+    def __init__(self, t: np.ndarray, valid: np.ndarray, length: float, degree: int, t0: float) -> None:
+        wid = np.floor((t - t0) / length).astype(np.int64)
+        self.rows = np.flatnonzero(valid)
+        self.wid = wid[self.rows]
+        self.n_windows = int(wid.max()) + 1 if wid.size else 0
+        tau = t[self.rows] - (t0 + (self.wid + 0.5) * length)
+        self.basis = np.stack([tau**k for k in range(degree + 1)], axis=1) / np.array([length**k for k in range(degree + 1)])
+        nb = self.basis.shape[1]
+        # rows are in time order, so each window's rows are one contiguous run
+        self.bounds = np.searchsorted(self.wid, np.arange(self.n_windows + 1))
+        counts = np.diff(self.bounds)
+        self.usable = counts > 2 * nb
+        self._inv = np.empty((self.n_windows, nb, nb))
+        for w in range(self.n_windows):
+            b = self.basis[self.bounds[w]:self.bounds[w + 1]]
+            self._inv[w] = np.linalg.inv(b.T @ b) if self.usable[w] else np.eye(nb)
+
+    def project(self, m: np.ndarray) -> np.ndarray:
+        """``m`` (rows, k) at the valid samples minus its per-window polynomial fit."""
+        out = m.copy()
+        for w in range(self.n_windows):
+            sl = slice(self.bounds[w], self.bounds[w + 1])
+            if not self.usable[w]:
+                out[sl] = 0.0
+                continue
+            b = self.basis[sl]
+            out[sl] -= b @ (self._inv[w] @ (b.T @ m[sl]))
+        return out
+
+    def normal_equations(self, a: np.ndarray, z: np.ndarray, blocks: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Per-window ``A'A`` (w, k, k) and ``A'z`` (w, k) of rows stacked as ``blocks``
+        copies of the valid samples (e.g. x, y and heading)."""
+        n = self.rows.size
+        k = a.shape[1]
+        ata = np.zeros((self.n_windows, k, k))
+        atz = np.zeros((self.n_windows, k))
+        for blk in range(blocks):
+            for w in range(self.n_windows):
+                sl = slice(blk * n + self.bounds[w], blk * n + self.bounds[w + 1])
+                # einsum, not BLAS: thousands of small products, where BLAS threads only contend
+                ata[w] += np.einsum("lk,lj->kj", a[sl], a[sl])
+                atz[w] += np.einsum("lk,l->k", a[sl], z[sl])
+        return ata, atz
+
+
+def _cluster_covariance(ata: np.ndarray, atz: np.ndarray, sol: np.ndarray) -> np.ndarray:
+    """Covariance of a least-squares solution with residuals correlated within a window
+    (a cluster-robust sandwich): ``M^-1 (sum_w s_w s_w') M^-1`` with ``M = sum_w A_w'A_w``
+    and the window's score ``s_w = A_w'(z_w - A_w sol)``."""
+    m = ata.sum(axis=0)
+    score = atz - np.einsum("wab,b->wa", ata, sol)
+    meat = score.T @ score
+    d = np.sqrt(np.maximum(np.diag(m), 1e-300))
+    minv = np.linalg.inv(m / d[:, None] / d[None, :]) / d[:, None] / d[None, :]
+    nw = ata.shape[0]
+    cov = minv @ meat @ minv * (nw / max(nw - 1, 1))
+    return 0.5 * (cov + cov.T)
+
+
+def _solve_normal(ata: np.ndarray, atz: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
+    """The least-squares solution from per-window normal equations (weighted by
+    ``counts``, a bootstrap draw), with the columns scaled to unit norm."""
+    m = ata.sum(axis=0) if counts is None else np.einsum("w,wab->ab", counts, ata)
+    v = atz.sum(axis=0) if counts is None else np.einsum("w,wa->a", counts, atz)
+    d = np.sqrt(np.maximum(np.diag(m), 1e-300))
+    return np.linalg.solve(m / d[:, None] / d[None, :], v / d) / d
+
+
+# ---------------------------------------------------------------------- the fit
+def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfig = IdentifyConfig()) -> Identification:
+    """Estimate the platform from ``log`` (see the module notes); ``floor`` is the map
+    the platform ran on (its push is subtracted), None for none."""
+    check_excitation(log, nominal, config)
+    n = nominal.n_thrusters
+    pose, valid = _clean_pose(log, config.outlier_sigma)
+    t = np.asarray(log.t, dtype=float)
+    vidx = np.flatnonzero(valid)
+    tv = t[vidx]
+    # heading at every sample (interpolated over dropouts), smoothed for the rotation matrices
+    th_all = np.interp(t, tv, pose[vidx, 2])
+    from scipy.signal import savgol_filter
+
+    th_s = savgol_filter(th_all, 11, 2) if th_all.size > 11 else th_all
+    grid = _Grid(float(t[0]), float(t[-1]), config.fine_dt, tv)
+    th_mid = np.interp(grid.mid, t, th_s)
+    cos_m, sin_m = np.cos(th_mid), np.sin(th_mid)
+    pulses = _pulses(log)
+    # wheel angle phi = int omega at the valid samples
+    if nominal.has_wheel:
+        wt, ws = np.asarray(log.wheel_t, float), np.asarray(log.wheel_speed, float)
+        ok = np.isfinite(ws)
+        wt, ws = wt[ok], ws[ok]
+        phi_w = np.concatenate([[0.0], np.cumsum(0.5 * (ws[1:] + ws[:-1]) * np.diff(wt))])
+        phi = np.interp(tv, wt, phi_w)
+    else:
+        phi = np.zeros(tv.size)
+    # the map's push (acceleration, angular acceleration), double-integrated
+    floor_acc = np.zeros((3, tv.size))
+    if floor is not None and not getattr(floor, "is_flat", True):
+        states = np.zeros((tv.size, 7))
+        states[:, :3] = np.column_stack([pose[vidx, 0], pose[vidx, 1], th_s[vidx]])
+        w = floor.wrench(states, nominal)
+        floor_acc = _cumtrapz2(tv, np.vstack([w[:, 0] / nominal.mass, w[:, 1] / nominal.mass, w[:, 2] / nominal.inertia]))
+    win = _Windows(t, valid, config.window, 2 + config.floor_drift, float(t[0]))
+    px, py, th = pose[vidx, 0], pose[vidx, 1], pose[vidx, 2]
+    cos_s, sin_s = np.cos(th_s[vidx]), np.sin(th_s[vidx])
+
+    d_open = np.zeros(n)
+    d_close = np.zeros(n)
+    # parameter layout: g (2n), c (2), rho, q (n), d_open (n), d_close (n)
+    ig, ic, ir, iq, io, ix = 0, 2 * n, 2 * n + 2, 2 * n + 3, 3 * n + 3, 4 * n + 3
+    n_par = 5 * n + 3
+    g = np.zeros((n, 2))
+    q = np.zeros(n)
+    sig_p, sig_th = 1e-3, math.radians(0.1)
+    z = np.concatenate([px - floor_acc[0], py - floor_acc[1], th - floor_acc[2]])
+    n_s = tv.size
+    history = []
+    for it in range(config.iterations):
+        dc2 = np.zeros((n, n_s))
+        ds2 = np.zeros((n, n_s))
+        a2 = np.zeros((n, n_s))
+        for i, (s, e) in enumerate(pulses):
+            a = grid.on_fraction(s + d_open[i], np.maximum(e + d_close[i], s + d_open[i]))
+            dc2[i], ds2[i], a2[i] = grid.double(np.vstack([a * cos_m, a * sin_m, a]))
+        jac = np.zeros((3 * n_s, n_par))
+        X, Y, T = slice(0, n_s), slice(n_s, 2 * n_s), slice(2 * n_s, 3 * n_s)
+        for i in range(n):
+            jac[X, ig + 2 * i] = dc2[i]
+            jac[X, ig + 2 * i + 1] = -ds2[i]
+            jac[Y, ig + 2 * i] = ds2[i]
+            jac[Y, ig + 2 * i + 1] = dc2[i]
+            jac[T, iq + i] = a2[i]
+        jac[X, ic] = -cos_s
+        jac[X, ic + 1] = sin_s
+        jac[Y, ic] = -sin_s
+        jac[Y, ic + 1] = -cos_s
+        jac[T, ir] = -phi
+        if it > 0:
+            for i, (s, e) in enumerate(pulses):
+                for col, edges, sign in ((io + i, s + d_open[i], -1.0), (ix + i, e + d_close[i], 1.0)):
+                    ce = np.interp(edges, t, np.cos(th_s))
+                    se = np.interp(edges, t, np.sin(th_s))
+                    wx = sign * (g[i, 0] * ce - g[i, 1] * se)
+                    wy = sign * (g[i, 0] * se + g[i, 1] * ce)
+                    r = _ramps(tv, edges, np.vstack([wx, wy, sign * q[i] * np.ones(edges.size)]))
+                    jac[X, col], jac[Y, col], jac[T, col] = r
+        jp = np.vstack([win.project(jac[X]), win.project(jac[Y]), win.project(jac[T])])
+        zp = np.concatenate([win.project(z[X, None])[:, 0], win.project(z[Y, None])[:, 0], win.project(z[T, None])[:, 0]])
+        w_rows = np.concatenate([np.full(2 * n_s, 1.0 / sig_p), np.full(n_s, 1.0 / sig_th)])
+        active = np.arange(n_par) if it > 0 else np.arange(io)
+        base = np.zeros(n_par)
+        if it > 0:
+            base[io:] = np.concatenate([d_open, d_close])
+        # model: z = J_lin p_lin + J_delay (d - d_cur)
+        a_mat = jp[:, active] * w_rows[:, None]
+        ata, atb = win.normal_equations(a_mat, zp * w_rows, blocks=3)
+        sol = _solve_normal(ata, atb)
+        p = base.copy()
+        p[active] = sol + (base[active] if it > 0 else 0.0) * np.isin(active, np.arange(io, n_par))
+        res = zp - jp[:, active] @ sol
+        sig_p = float(np.sqrt(np.mean(res[: 2 * n_s] ** 2))) or sig_p
+        sig_th = float(np.sqrt(np.mean(res[2 * n_s:] ** 2))) or sig_th
+        g = p[ig:ic].reshape(n, 2)
+        q = p[iq:io]
+        step = np.abs(np.concatenate([p[io:ix] - d_open, p[ix:] - d_close])).max() if it > 0 else np.inf
+        if it > 0:
+            d_open, d_close = p[io:ix].copy(), p[ix:].copy()
+        history.append(step)
+        if it > 1 and step < 1e-6:
+            break
+    c = p[ic:ir]
+    rho = p[ir]
+    # uncertainty: window-clustered (sandwich) covariance of the last linearised step,
+    # propagated to the derived quantities by sampling
+    rng = np.random.default_rng(config.seed)
+    cov = _cluster_covariance(ata, atb, sol)
+    reps = []
+    for draw in rng.multivariate_normal(np.zeros(active.size), cov, size=config.bootstrap, method="eigh"):
+        pb = p.copy()
+        pb[active] += draw
+        reps.append(pb)
+    reps_a = np.array(reps) if reps else p[None, :]
+
+    wheel = _wheel_fit(log, nominal, pose, valid, t, config, rng) if nominal.has_wheel else None
+
+    def derive(pv: np.ndarray, wheel_pv: np.ndarray | None) -> dict[str, np.ndarray]:
+        gg = pv[ig:ic].reshape(n, 2)
+        cc = pv[ic:ir]
+        inertia = nominal.wheel.inertia / pv[ir] if nominal.has_wheel else float("nan")
+        tq = inertia * pv[iq:io]
+        pos = np.array([th_.position for th_ in nominal.thrusters])
+        arm = (pos[:, 0] - cc[0]) * gg[:, 1] - (pos[:, 1] - cc[1]) * gg[:, 0]
+        mass = float(np.dot(tq, arm) / np.dot(arm, arm))
+        return {"mass": np.array(mass), "inertia": np.array(inertia), "com": cc, "force": mass * gg, "torque": tq,
+                "open": pv[io:ix], "close": pv[ix:]}
+
+    if not nominal.has_wheel:
+        raise IdentificationError(f"platform {nominal.name}: no reaction wheel; the stack inertia and mass need the "
+                                  "rotor as their reference (see docs/identification.md)")
+    est = derive(p, None)
+    boot = [derive(r, None) for r in reps_a]
+    sigma: dict[str, np.ndarray | float] = {k: np.std(np.array([b[k] for b in boot]), axis=0) for k in est}
+    thrust_b = np.array([np.hypot(b["force"][:, 0], b["force"][:, 1]) for b in boot])
+    ang_b = np.array([np.arctan2(b["force"][:, 1], b["force"][:, 0]) for b in boot])
+    sigma["thrust"] = np.std(thrust_b, axis=0)
+    sigma["direction_rad"] = np.std(np.unwrap(ang_b, axis=0), axis=0)
+    gain = visc = coul = None
+    if wheel is not None:
+        (gain, visc, coul), wsig, wres = wheel
+        sigma.update(torque_gain=wsig[0], viscous_friction=wsig[1], coulomb_friction=wsig[2])
+    out = Identification(
+        mass=float(est["mass"]), inertia=float(est["inertia"]), center_of_mass=np.asarray(est["com"]),
+        force=np.asarray(est["force"]), torque=np.asarray(est["torque"]), open_delay=np.asarray(est["open"]),
+        close_delay=np.asarray(est["close"]), torque_gain=gain, viscous_friction=visc, coulomb_friction=coul,
+        sigma=sigma,
+        residual_rms={"position_m": sig_p, "heading_rad": sig_th, **({"rotor_rad": wheel[2]} if wheel else {})},
+        info={"iterations": len(history), "windows": int(win.n_windows), "samples": int(n_s),
+              "dropped_samples": int(t.size - n_s), "duration_s": float(t[-1] - t[0])},
+    )
+    _check_observable(out, nominal, log.source)
+    return out
+
+
+def _wheel_fit(log: IdentLog, nominal: Platform, pose: np.ndarray, valid: np.ndarray, t: np.ndarray,
+               config: IdentifyConfig, rng: np.random.Generator):
+    """Rotor equation ``I_w psiddot = k tau - b omega - c sign(omega)`` by linear least
+    squares over windows (nuisance: angle and rate per window); returns
+    ``((k, b, c), sigmas, residual rms)``."""
+    w = nominal.wheel
+    wt, ws = np.asarray(log.wheel_t, float), np.asarray(log.wheel_speed, float)
+    ok = np.isfinite(ws)
+    wt, ws = wt[ok], ws[ok]
+    # samples where pose and encoder are both valid: the encoder interpolated to the pose times
+    sat_t = wt[np.abs(ws) >= 0.97 * w.max_speed]
+    use = valid.copy()
+    if sat_t.size:
+        near = np.abs(t[:, None] - sat_t[None, :]).min(axis=1) if sat_t.size < 2000 else np.zeros(t.size)
+        use &= near > config.window
+    tv = t[use]
+    phi_w = np.concatenate([[0.0], np.cumsum(0.5 * (ws[1:] + ws[:-1]) * np.diff(wt))])
+    psi = pose[use, 2] + np.interp(tv, wt, phi_w)
+    grid = _Grid(float(t[0]), float(t[-1]), config.fine_dt, tv)
+    idx = np.clip(np.searchsorted(log.cmd_t, grid.mid, side="right") - 1, 0, log.cmd_t.size - 1)
+    tau = np.clip(np.asarray(log.tau, float)[idx], -w.max_torque, w.max_torque)
+    tau[grid.mid < log.cmd_t[0]] = 0.0
+    om = np.interp(grid.mid, wt, ws)
+    sgn = om / np.maximum(np.abs(om), 0.05)
+    cols = grid.double(np.vstack([tau, -om, -sgn])).T / w.inertia
+    win = _Windows(t, use, config.window, 1, float(t[0]))
+    a = win.project(cols)
+    b = win.project(psi[:, None])[:, 0]
+    ata, atb = win.normal_equations(a, b)
+    sol = _solve_normal(ata, atb)
+    res = b - a @ sol
+    sig = np.sqrt(np.diag(_cluster_covariance(ata, atb, sol)))
+    return (float(sol[0]), float(sol[1]), float(sol[2])), sig, float(np.sqrt(np.mean(res**2)))
+
+
+def _check_observable(out: Identification, nominal: Platform, source: str) -> None:
+    """Refuse an estimate that is not finite or whose uncertainty says it was not excited."""
+    bad = []
+    values = {"mass": out.mass, "inertia": out.inertia}
+    for k, v in values.items():
+        s = float(out.sigma.get(k, 0.0))
+        if not (math.isfinite(v) and v > 0 and math.isfinite(s) and s < 0.2 * v):
+            bad.append(f"{k} ({v:.4g} +- {s:.2g})")
+    thrust = out.thrust
+    for i, th in enumerate(thrust):
+        s = float(np.asarray(out.sigma["thrust"])[i])
+        if not (math.isfinite(th) and th > 0 and math.isfinite(s) and s < 0.2 * th):
+            bad.append(f"thruster {i} thrust ({th:.4g} +- {s:.2g} N)")
+    if bad:
+        raise IdentificationError(f"log {source}: these estimates are not determined by the log: {', '.join(bad)}; "
+                                  "record the excitation of 'flatfloor identify --excite'")

@@ -1,0 +1,142 @@
+"""The excitation scenario: a run (``flatfloor run`` accepts it) whose log makes every
+parameter the identification estimates observable, while the platform stays on the floor.
+
+The platform keeps station at one point of the floor under the default tracker, and
+turns on the spot through four headings (0, 90, 180, 270 deg), holding each for a
+quarter of the run. At every heading the excitation modulator
+(:mod:`flatfloor.control.excitation`) fires a scripted program over the station keeping:
+
+- **thruster blocks**: each thruster alone, then its torque partner (the thruster whose
+  force is most parallel and whose torque most opposite, so that the block leaves
+  little spin for the wheel), ``gap`` s apart, every pulse length of
+  :data:`PULSE_LENGTHS` in turn (lengths apart separate the thrust from the valve
+  delays: the impulse is ``F (L + d_close - d_open)``, the curvature during a pulse is
+  ``F / m``); the order within a pair alternates;
+- **wheel block**: spin up, coast, spin the other way, coast, spin back to rest
+  (motor gain from the spin-ups, friction from the coasts, the stack inertia from the
+  momentum exchange); symmetric, so the body turns back to about where it began.
+
+Pulses at four headings separate the body-frame thrust vectors from the world-frame
+floor push, and the turns (with the wheel block's swing) move the marker about the
+centre of mass, which shows the CoM offset. The floor push is handled by the estimator:
+the map's push is subtracted, the rest is a constant per short window (see
+:mod:`flatfloor.identification.estimator`); keeping station keeps that rest nearly
+constant.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from flatfloor.core.errors import ConfigError
+from flatfloor.model.platform import Platform
+
+__all__ = ["PULSE_LENGTHS", "torque_partners", "excitation_program", "excitation_scenario"]
+
+PULSE_LENGTHS = (0.2, 0.5, 0.3, 0.8, 0.1, 0.6, 0.4, 1.0)
+"""Scripted pulse lengths (s), used in this order (spread to decorrelate them from time)."""
+
+HEADINGS_DEG = (0.0, 90.0, 180.0, 270.0)
+
+
+def torque_partners(platform: Platform) -> list[int]:
+    """For each thruster, the one that pushes most nearly the same way with the most
+    opposite torque (the partner that cancels a pulse's spin)."""
+    w = platform.wrench_matrix[:, 1:]
+    arm = float(np.mean(np.abs(w[2]))) or 1.0
+    out = []
+    for i in range(platform.n_thrusters):
+        score = [(-np.inf if j == i else float(w[0, i] * w[0, j] + w[1, i] * w[1, j] - abs(w[2, i] + w[2, j]) / arm))
+                 for j in range(platform.n_thrusters)]
+        out.append(int(np.argmax(score)))
+    return out
+
+
+def excitation_program(platform: Platform, duration: float, *, gap: float = 0.4, settle: float = 4.0,
+                       wheel_torque: float | None = None, guard: float = 0.3) -> list[dict[str, Any]]:
+    """The excitation modulator's program for a run of ``duration`` s (see module notes)."""
+    n = platform.n_thrusters
+    partners = torque_partners(platform)
+    quarter = duration / len(HEADINGS_DEG)
+    turn = _turn_time(platform)
+    program: list[dict[str, Any]] = []
+    pairs = [(i, partners[i]) for i in range(n)]
+    k = 0
+    for h in range(len(HEADINGS_DEG)):
+        t = h * quarter + (turn if h else 0.0) + settle
+        end = (h + 1) * quarter - 1.0
+        if platform.has_wheel:
+            t = _wheel_block(program, platform, t, wheel_torque) + settle
+        while True:
+            i, j = pairs[k % n]
+            if (k // n) % 2:
+                i, j = j, i
+            length = PULSE_LENGTHS[(k // 2 + h) % len(PULSE_LENGTHS)]
+            block = guard + 2 * length + gap + guard
+            if t + block + settle > end:
+                break
+            a = t + guard
+            program.append({"start": _r(a), "stop": _r(a + length), "thrusters": [i]})
+            b = a + length + gap
+            program.append({"start": _r(b), "stop": _r(b + length), "thrusters": [j]})
+            t += block + settle * (0.5 + length)
+            k += 1
+    return program
+
+
+def _turn_time(platform: Platform) -> float:
+    """Seconds given to a 90 degree turn on the spot (the planner's segment)."""
+    return 20.0
+
+
+def _wheel_block(program: list[dict[str, Any]], platform: Platform, t: float, torque: float | None) -> float:
+    """Append a symmetric spin-up / coast / reverse / coast / back block from ``t``; its end."""
+    w = platform.wheel
+    tau = torque if torque is not None else 0.35 * w.max_torque
+    spin = 0.35 * w.max_speed * w.inertia / tau  # to 35 % of the speed limit
+    coast = 5.0
+    for dt_, torque_ in ((spin, tau), (coast, 0.0), (2 * spin, -tau), (coast, 0.0), (spin, tau), (1.0, 0.0)):
+        program.append({"start": _r(t), "stop": _r(t + dt_), "tau": float(torque_)})
+        t += dt_
+    return t
+
+
+def _r(t: float) -> float:
+    """Times on the 20 ms modulator grid (the edges fall on its ticks)."""
+    return round(round(t / 0.02) * 0.02, 6)
+
+
+def excitation_scenario(platform: Platform | str = "default", duration: float = 600.0,
+                        station: tuple[float, float] = (0.0, 0.0), floor: str = "default") -> dict[str, Any]:
+    """The scenario mapping (YAML-ready) for ``flatfloor run``: station keeping at
+    ``station`` through four headings, the excitation modulator's program over it."""
+    if not (duration >= 120.0 and math.isfinite(duration)):
+        raise ConfigError(f"--duration {duration:g}: the excitation needs at least 120 s (four headings); "
+                          "10 minutes (600) is the design length")
+    p = platform if isinstance(platform, Platform) else Platform.load(platform)
+    quarter = duration / len(HEADINGS_DEG)
+    turn = _turn_time(p)
+    x, y = float(station[0]), float(station[1])
+    waypoints = [{"t": 0.0, "x": x, "y": y, "theta": 0.0}]
+    for h, deg in enumerate(HEADINGS_DEG):
+        th = math.radians(deg)
+        if h:
+            waypoints.append({"t": round(h * quarter + turn, 6), "x": x, "y": y, "theta": th})
+        waypoints.append({"t": round((h + 1) * quarter, 6), "x": x, "y": y, "theta": th})
+    scenario: dict[str, Any] = {
+        "scenario": "excitation",
+        "description": f"identification excitation: station keeping at ({x:g}, {y:g}) through four headings, "
+                       "scripted single-thruster pulses and wheel spin-ups (flatfloor identify --excite)",
+        "waypoints": waypoints,
+        "floor": floor,
+        "modulator": {"name": "excitation", "rate_hz": 50, "guard": 0.3,
+                      "base": {"threshold": 0.8, "torque_weight": 0.5, "wheel_absorbs_torque": True},
+                      "program": excitation_program(p, duration)},
+        "guards": {"max_position_error_m": 1.0, "max_heading_error_deg": 180.0},
+    }
+    if not isinstance(platform, str) or platform != "default":
+        scenario["platform"] = p.source if p.source and p.source not in ("dict",) else p.to_dict()
+    return scenario
