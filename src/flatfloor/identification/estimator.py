@@ -320,43 +320,67 @@ class _Windows:
             out[sl] -= b @ (self._inv[w] @ (b.T @ m[sl]))
         return out
 
-    def normal_equations(self, a: np.ndarray, z: np.ndarray, blocks: int = 1) -> tuple[np.ndarray, np.ndarray]:
-        """Per-window ``A'A`` (w, k, k) and ``A'z`` (w, k) of rows stacked as ``blocks``
-        copies of the valid samples (e.g. x, y and heading)."""
+    def window_sums(self, m: np.ndarray, blocks: int = 1) -> np.ndarray:
+        """Per-window sums (w, k) of the rows of ``m``, stacked as ``blocks`` copies of
+        the valid samples (e.g. x, y and heading)."""
         n = self.rows.size
-        k = a.shape[1]
-        ata = np.zeros((self.n_windows, k, k))
-        atz = np.zeros((self.n_windows, k))
+        out = np.zeros((self.n_windows, m.shape[1]))
         for blk in range(blocks):
-            for w in range(self.n_windows):
-                sl = slice(blk * n + self.bounds[w], blk * n + self.bounds[w + 1])
-                # einsum, not BLAS: thousands of small products, where BLAS threads only contend
-                ata[w] += np.einsum("lk,lj->kj", a[sl], a[sl])
-                atz[w] += np.einsum("lk,l->k", a[sl], z[sl])
-        return ata, atz
+            c = np.vstack([np.zeros((1, m.shape[1])), np.cumsum(m[blk * n:(blk + 1) * n], axis=0)])
+            out += c[self.bounds[1:]] - c[self.bounds[:-1]]
+        return out
 
 
-def _cluster_covariance(ata: np.ndarray, atz: np.ndarray, sol: np.ndarray) -> np.ndarray:
-    """Covariance of a least-squares solution with residuals correlated within a window
-    (a cluster-robust sandwich): ``M^-1 (sum_w s_w s_w') M^-1`` with ``M = sum_w A_w'A_w``
-    and the window's score ``s_w = A_w'(z_w - A_w sol)``."""
-    m = ata.sum(axis=0)
-    score = atz - np.einsum("wab,b->wa", ata, sol)
-    meat = score.T @ score
-    d = np.sqrt(np.maximum(np.diag(m), 1e-300))
-    minv = np.linalg.inv(m / d[:, None] / d[None, :]) / d[:, None] / d[None, :]
-    nw = ata.shape[0]
-    cov = minv @ meat @ minv * (nw / max(nw - 1, 1))
-    return 0.5 * (cov + cov.T)
+def _gram(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a' b`` by einsum (one thread): on a shared machine multi-threaded BLAS spends its
+    time in contended threads (measured 3.2 s against 0.9 s wall for 120 000 x 34
+    rows under load)."""
+    return np.einsum("rk,rj->kj", a, b)
 
 
-def _solve_normal(ata: np.ndarray, atz: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
-    """The least-squares solution from per-window normal equations (weighted by
-    ``counts``, a bootstrap draw), with the columns scaled to unit norm."""
-    m = ata.sum(axis=0) if counts is None else np.einsum("w,wab->ab", counts, ata)
-    v = atz.sum(axis=0) if counts is None else np.einsum("w,wa->a", counts, atz)
-    d = np.sqrt(np.maximum(np.diag(m), 1e-300))
-    return np.linalg.solve(m / d[:, None] / d[None, :], v / d) / d
+def _joint_lsq(blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], win: _Windows,
+               n_par: int) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Least squares over several row blocks sharing parameters: each block is
+    ``(J, z, columns, copies)`` (``J`` holds the block's columns ``columns`` of the
+    full parameter vector, its rows ``copies`` stacks of the valid samples). Returns
+    the solution (n_par,), its window-clustered covariance (see :func:`_lsq`) and each
+    block's residuals."""
+    m = np.zeros((n_par, n_par))
+    v = np.zeros(n_par)
+    for j, z, cols, _ in blocks:
+        m[np.ix_(cols, cols)] += _gram(j, j)
+        v[cols] += _gram(j, z[:, None])[:, 0]
+    used = np.flatnonzero(np.diag(m) > 0)
+    d = np.sqrt(np.diag(m)[used])
+    minv = np.zeros((n_par, n_par))
+    minv[np.ix_(used, used)] = np.linalg.inv(m[np.ix_(used, used)] / d[:, None] / d[None, :]) / d[:, None] / d[None, :]
+    x = minv @ v
+    score = np.zeros((win.n_windows, n_par))
+    residuals = []
+    for j, z, cols, copies in blocks:
+        r = z - j @ x[cols]
+        residuals.append(r)
+        score[:, cols] += win.window_sums(j * r[:, None], copies)
+    nw = max(int(np.count_nonzero(win.usable)), 2)
+    cov = minv @ (score.T @ score) @ minv * (nw / (nw - 1))
+    return x, 0.5 * (cov + cov.T), residuals
+
+
+def _lsq(a: np.ndarray, z: np.ndarray, win: _Windows, blocks: int) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares ``a x = z`` (columns scaled to unit norm) and the covariance of ``x``
+    with residuals correlated within a window (a cluster-robust sandwich:
+    ``M^-1 (sum_w s_w s_w') M^-1``, ``M = a'a``, ``s_w`` the window's score ``a_w' r_w``)."""
+    d = np.sqrt(np.maximum(np.einsum("rk,rk->k", a, a), 1e-300))
+    an = a / d
+    m = an.T @ an
+    minv = np.linalg.inv(m)
+    x = minv @ (an.T @ z)
+    r = z - an @ x
+    score = win.window_sums(an * r[:, None], blocks)
+    nw = max(int(np.count_nonzero(win.usable)), 2)
+    cov = minv @ (score.T @ score) @ minv * (nw / (nw - 1))
+    cov = 0.5 * (cov + cov.T)
+    return x / d, cov / d[:, None] / d[None, :]
 
 
 # ---------------------------------------------------------------------- the fit
@@ -398,6 +422,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     px, py, th = pose[vidx, 0], pose[vidx, 1], pose[vidx, 2]
     cos_s, sin_s = np.cos(th_s[vidx]), np.sin(th_s[vidx])
 
+    n_s = tv.size
     d_open = np.zeros(n)
     d_close = np.zeros(n)
     # parameter layout: g (2n), c (2), rho, q (n), d_open (n), d_close (n)
@@ -406,68 +431,63 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     g = np.zeros((n, 2))
     q = np.zeros(n)
     sig_p, sig_th = 1e-3, math.radians(0.1)
-    z = np.concatenate([px - floor_acc[0], py - floor_acc[1], th - floor_acc[2]])
-    n_s = tv.size
+    # what does not change between iterations, projected once: data, CoM and wheel columns
+    zxy = win.project(np.column_stack([px - floor_acc[0], py - floor_acc[1]]))
+    zx = np.concatenate([zxy[:, 0], zxy[:, 1]])
+    zt = win.project((th - floor_acc[2])[:, None])[:, 0]
+    com_x = win.project(np.column_stack([-cos_s, sin_s]))
+    com_y = win.project(np.column_stack([-sin_s, -cos_s]))
+    phi_p = win.project(-phi[:, None])[:, 0]
+    cos_t, sin_t = np.cos(th_s), np.sin(th_s)
     history = []
     for it in range(config.iterations):
-        dc2 = np.zeros((n, n_s))
-        ds2 = np.zeros((n, n_s))
-        a2 = np.zeros((n, n_s))
+        delays = it > 0
+        tcols = np.r_[ig:ir, io:n_par] if delays else np.r_[ig:ir]
+        rcols = np.r_[ir:io, io:n_par] if delays else np.r_[ir:io]
+        jx = np.empty((2 * n_s, tcols.size), order="F")
+        jr = np.empty((n_s, rcols.size), order="F")
         for i, (s, e) in enumerate(pulses):
             a = grid.on_fraction(s + d_open[i], np.maximum(e + d_close[i], s + d_open[i]))
-            dc2[i], ds2[i], a2[i] = grid.double(np.vstack([a * cos_m, a * sin_m, a]))
-        jac = np.zeros((3 * n_s, n_par))
-        X, Y, T = slice(0, n_s), slice(n_s, 2 * n_s), slice(2 * n_s, 3 * n_s)
-        for i in range(n):
-            jac[X, ig + 2 * i] = dc2[i]
-            jac[X, ig + 2 * i + 1] = -ds2[i]
-            jac[Y, ig + 2 * i] = ds2[i]
-            jac[Y, ig + 2 * i + 1] = dc2[i]
-            jac[T, iq + i] = a2[i]
-        jac[X, ic] = -cos_s
-        jac[X, ic + 1] = sin_s
-        jac[Y, ic] = -sin_s
-        jac[Y, ic + 1] = -cos_s
-        jac[T, ir] = -phi
-        if it > 0:
+            pr = win.project(grid.double(np.vstack([a * cos_m, a * sin_m, a])).T)
+            jx[:n_s, 2 * i], jx[:n_s, 2 * i + 1] = pr[:, 0], -pr[:, 1]
+            jx[n_s:, 2 * i], jx[n_s:, 2 * i + 1] = pr[:, 1], pr[:, 0]
+            jr[:, 1 + i] = pr[:, 2]
+        jx[:n_s, ic:ir], jx[n_s:, ic:ir] = com_x, com_y
+        jr[:, 0] = phi_p
+        if delays:
             for i, (s, e) in enumerate(pulses):
-                for col, edges, sign in ((io + i, s + d_open[i], -1.0), (ix + i, e + d_close[i], 1.0)):
-                    ce = np.interp(edges, t, np.cos(th_s))
-                    se = np.interp(edges, t, np.sin(th_s))
+                for off, edges, sign in ((0, s + d_open[i], -1.0), (n, e + d_close[i], 1.0)):
+                    ce, se = np.interp(edges, t, cos_t), np.interp(edges, t, sin_t)
                     wx = sign * (g[i, 0] * ce - g[i, 1] * se)
                     wy = sign * (g[i, 0] * se + g[i, 1] * ce)
-                    r = _ramps(tv, edges, np.vstack([wx, wy, sign * q[i] * np.ones(edges.size)]))
-                    jac[X, col], jac[Y, col], jac[T, col] = r
-        jp = np.vstack([win.project(jac[X]), win.project(jac[Y]), win.project(jac[T])])
-        zp = np.concatenate([win.project(z[X, None])[:, 0], win.project(z[Y, None])[:, 0], win.project(z[T, None])[:, 0]])
-        w_rows = np.concatenate([np.full(2 * n_s, 1.0 / sig_p), np.full(n_s, 1.0 / sig_th)])
-        active = np.arange(n_par) if it > 0 else np.arange(io)
+                    r = win.project(_ramps(tv, edges, np.vstack([wx, wy, sign * q[i] * np.ones(edges.size)])).T)
+                    col = ir + off + i  # position of the delay column in jx (after g, c)
+                    jx[:n_s, col], jx[n_s:, col] = r[:, 0], r[:, 1]
+                    jr[:, 1 + n + off + i] = r[:, 2]
+        # model: z = J_lin p_lin + J_delay (d - d_cur); both blocks weighted by their noise
+        sol, cov, (res_x, res_t) = _joint_lsq([(jx / sig_p, zx / sig_p, tcols, 2), (jr / sig_th, zt / sig_th, rcols, 1)],
+                                             win, n_par)
+        sig_p = float(np.sqrt(np.mean(res_x**2))) * sig_p or sig_p
+        sig_th = float(np.sqrt(np.mean(res_t**2))) * sig_th or sig_th
+        active = np.union1d(tcols, rcols)
         base = np.zeros(n_par)
-        if it > 0:
-            base[io:] = np.concatenate([d_open, d_close])
-        # model: z = J_lin p_lin + J_delay (d - d_cur)
-        a_mat = jp[:, active] * w_rows[:, None]
-        ata, atb = win.normal_equations(a_mat, zp * w_rows, blocks=3)
-        sol = _solve_normal(ata, atb)
+        base[io:ix], base[ix:] = d_open, d_close
         p = base.copy()
-        p[active] = sol + (base[active] if it > 0 else 0.0) * np.isin(active, np.arange(io, n_par))
-        res = zp - jp[:, active] @ sol
-        sig_p = float(np.sqrt(np.mean(res[: 2 * n_s] ** 2))) or sig_p
-        sig_th = float(np.sqrt(np.mean(res[2 * n_s:] ** 2))) or sig_th
+        p[active] = sol[active] + (base[active] if delays else 0.0)
         g = p[ig:ic].reshape(n, 2)
         q = p[iq:io]
-        step = np.abs(np.concatenate([p[io:ix] - d_open, p[ix:] - d_close])).max() if it > 0 else np.inf
-        if it > 0:
+        step = np.abs(np.concatenate([p[io:ix] - d_open, p[ix:] - d_close])).max() if delays else np.inf
+        if delays:
             d_open, d_close = p[io:ix].copy(), p[ix:].copy()
         history.append(step)
-        if it > 1 and step < 1e-6:
+        if it > 1 and step < 1e-5:
             break
+    cov = cov[np.ix_(active, active)]
     c = p[ic:ir]
     rho = p[ir]
     # uncertainty: window-clustered (sandwich) covariance of the last linearised step,
     # propagated to the derived quantities by sampling
     rng = np.random.default_rng(config.seed)
-    cov = _cluster_covariance(ata, atb, sol)
     reps = []
     for draw in rng.multivariate_normal(np.zeros(active.size), cov, size=config.bootstrap, method="eigh"):
         pb = p.copy()
@@ -543,10 +563,9 @@ def _wheel_fit(log: IdentLog, nominal: Platform, pose: np.ndarray, valid: np.nda
     win = _Windows(t, use, config.window, 1, float(t[0]))
     a = win.project(cols)
     b = win.project(psi[:, None])[:, 0]
-    ata, atb = win.normal_equations(a, b)
-    sol = _solve_normal(ata, atb)
+    sol, cov = _lsq(a, b, win, 1)
     res = b - a @ sol
-    sig = np.sqrt(np.diag(_cluster_covariance(ata, atb, sol)))
+    sig = np.sqrt(np.diag(cov))
     return (float(sol[0]), float(sol[1]), float(sol[2])), sig, float(np.sqrt(np.mean(res**2)))
 
 
