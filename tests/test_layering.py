@@ -20,7 +20,7 @@ ROOT = Path(flatfloor.__file__).parent
 
 LAYERS = {
     "core": 0, "model": 1, "sim": 2, "control": 3, "estimation": 3, "planning": 3, "system": 4, "io": 5,
-    "experiments": 6, "ros": 6, "viz": 6, "cli": 7,
+    "experiments": 6, "ros": 6, "viz": 6, "identification": 6, "cli": 7,
 }
 """Rank of each subpackage: a module may import its own rank and below."""
 

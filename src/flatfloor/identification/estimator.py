@@ -50,10 +50,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import median_filter
+from scipy.signal import savgol_filter
 
 from flatfloor.identification.data import IdentificationError, IdentLog
 from flatfloor.model.platform import Platform
+from flatfloor.sim.actuators import COULOMB_SMOOTHING
 
 __all__ = ["IdentifyConfig", "Identification", "identify", "check_excitation"]
 
@@ -108,6 +109,7 @@ class Identification:
     torque: np.ndarray                    # (n,) N m about the centre of mass
     open_delay: np.ndarray                # (n,) s, effective (delay + rise)
     close_delay: np.ndarray               # (n,) s, effective (delay + fall)
+    blowdown: float                       # thrust lost per N s spent (fraction)
     torque_gain: float | None
     viscous_friction: float | None
     coulomb_friction: float | None
@@ -162,8 +164,7 @@ def _clean_pose(log: IdentLog, sigma: float) -> tuple[np.ndarray, np.ndarray]:
     pose[idx, 2] = np.unwrap(th)
     for k in range(3):
         v = pose[idx, k]
-        med = median_filter(v, size=9, mode="nearest")
-        dev = v - med
+        dev = v - savgol_filter(v, 11, 2) if v.size > 11 else np.zeros(v.size)
         s = 1.4826 * np.median(np.abs(dev)) + 1e-12
         bad = np.abs(dev) > sigma * s
         valid[idx[bad]] = False
@@ -395,8 +396,6 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     tv = t[vidx]
     # heading at every sample (interpolated over dropouts), smoothed for the rotation matrices
     th_all = np.interp(t, tv, pose[vidx, 2])
-    from scipy.signal import savgol_filter
-
     th_s = savgol_filter(th_all, 11, 2) if th_all.size > 11 else th_all
     grid = _Grid(float(t[0]), float(t[-1]), config.fine_dt, tv)
     th_mid = np.interp(grid.mid, t, th_s)
@@ -425,11 +424,13 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     n_s = tv.size
     d_open = np.zeros(n)
     d_close = np.zeros(n)
-    # parameter layout: g (2n), c (2), rho, q (n), d_open (n), d_close (n)
-    ig, ic, ir, iq, io, ix = 0, 2 * n, 2 * n + 2, 2 * n + 3, 3 * n + 3, 4 * n + 3
-    n_par = 5 * n + 3
+    beta = 0.0
+    # parameter layout: g (2n), c (2), rho, q (n), d_open (n), d_close (n), blowdown
+    ig, ic, ir, iq, io, ix, ib = 0, 2 * n, 2 * n + 2, 2 * n + 3, 3 * n + 3, 4 * n + 3, 5 * n + 3
+    n_par = 5 * n + 4
     g = np.zeros((n, 2))
     q = np.zeros(n)
+    thrust = nominal.thrust.copy()
     sig_p, sig_th = 1e-3, math.radians(0.1)
     # what does not change between iterations, projected once: data, CoM and wheel columns
     zxy = win.project(np.column_stack([px - floor_acc[0], py - floor_acc[1]]))
@@ -441,44 +442,61 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     cos_t, sin_t = np.cos(th_s), np.sin(th_s)
     history = []
     for it in range(config.iterations):
-        delays = it > 0
-        tcols = np.r_[ig:ir, io:n_par] if delays else np.r_[ig:ir]
-        rcols = np.r_[ir:io, io:n_par] if delays else np.r_[ir:io]
+        nonlinear = it > 0  # delays and blowdown from the second pass on (they need g and q)
+        tcols = np.r_[ig:ir, io:n_par] if nonlinear else np.r_[ig:ir]
+        rcols = np.r_[ir:io, io:n_par] if nonlinear else np.r_[ir:io]
         jx = np.empty((2 * n_s, tcols.size), order="F")
         jr = np.empty((n_s, rcols.size), order="F")
-        for i, (s, e) in enumerate(pulses):
-            a = grid.on_fraction(s + d_open[i], np.maximum(e + d_close[i], s + d_open[i]))
-            pr = win.project(grid.double(np.vstack([a * cos_m, a * sin_m, a])).T)
+        flows = [grid.on_fraction(s + d_open[i], np.maximum(e + d_close[i], s + d_open[i]))
+                 for i, (s, e) in enumerate(pulses)]
+        # impulse spent so far (N s) and the thrust left (the tank blows down)
+        spent = np.concatenate([[0.0], np.cumsum(thrust @ np.array(flows)) * grid.dt])[:-1]
+        left = 1.0 - beta * spent
+        bx = np.zeros(grid.k)
+        by = np.zeros(grid.k)
+        bt = np.zeros(grid.k)
+        for i, a in enumerate(flows):
+            pr = win.project(grid.double(np.vstack([a * left * cos_m, a * left * sin_m, a * left])).T)
             jx[:n_s, 2 * i], jx[:n_s, 2 * i + 1] = pr[:, 0], -pr[:, 1]
             jx[n_s:, 2 * i], jx[n_s:, 2 * i + 1] = pr[:, 1], pr[:, 0]
             jr[:, 1 + i] = pr[:, 2]
+            if nonlinear:
+                aj = a * spent
+                bx -= aj * (g[i, 0] * cos_m - g[i, 1] * sin_m)
+                by -= aj * (g[i, 0] * sin_m + g[i, 1] * cos_m)
+                bt -= aj * q[i]
         jx[:n_s, ic:ir], jx[n_s:, ic:ir] = com_x, com_y
         jr[:, 0] = phi_p
-        if delays:
+        if nonlinear:
+            left_t = np.interp(t, grid.mid, left)
             for i, (s, e) in enumerate(pulses):
                 for off, edges, sign in ((0, s + d_open[i], -1.0), (n, e + d_close[i], 1.0)):
                     ce, se = np.interp(edges, t, cos_t), np.interp(edges, t, sin_t)
-                    wx = sign * (g[i, 0] * ce - g[i, 1] * se)
-                    wy = sign * (g[i, 0] * se + g[i, 1] * ce)
-                    r = win.project(_ramps(tv, edges, np.vstack([wx, wy, sign * q[i] * np.ones(edges.size)])).T)
+                    f = sign * np.interp(edges, t, left_t)
+                    wx = f * (g[i, 0] * ce - g[i, 1] * se)
+                    wy = f * (g[i, 0] * se + g[i, 1] * ce)
+                    r = win.project(_ramps(tv, edges, np.vstack([wx, wy, f * q[i]])).T)
                     col = ir + off + i  # position of the delay column in jx (after g, c)
                     jx[:n_s, col], jx[n_s:, col] = r[:, 0], r[:, 1]
                     jr[:, 1 + n + off + i] = r[:, 2]
-        # model: z = J_lin p_lin + J_delay (d - d_cur); both blocks weighted by their noise
+            rb = win.project(grid.double(np.vstack([bx, by, bt])).T)
+            jx[:n_s, -1], jx[n_s:, -1], jr[:, -1] = rb[:, 0], rb[:, 1], rb[:, 2]
+        # model: z = J_lin p_lin + J_nl (d - d_cur); both blocks weighted by their noise
         sol, cov, (res_x, res_t) = _joint_lsq([(jx / sig_p, zx / sig_p, tcols, 2), (jr / sig_th, zt / sig_th, rcols, 1)],
                                              win, n_par)
         sig_p = float(np.sqrt(np.mean(res_x**2))) * sig_p or sig_p
         sig_th = float(np.sqrt(np.mean(res_t**2))) * sig_th or sig_th
         active = np.union1d(tcols, rcols)
         base = np.zeros(n_par)
-        base[io:ix], base[ix:] = d_open, d_close
+        base[io:ix], base[ix:ib], base[ib] = d_open, d_close, beta
         p = base.copy()
-        p[active] = sol[active] + (base[active] if delays else 0.0)
+        p[active] = sol[active] + (base[active] if nonlinear else 0.0)
         g = p[ig:ic].reshape(n, 2)
         q = p[iq:io]
-        step = np.abs(np.concatenate([p[io:ix] - d_open, p[ix:] - d_close])).max() if delays else np.inf
-        if delays:
-            d_open, d_close = p[io:ix].copy(), p[ix:].copy()
+        thrust = np.hypot(g[:, 0], g[:, 1]) * nominal.mass
+        step = np.abs(np.concatenate([p[io:ib] - base[io:ib], [(p[ib] - beta) * 1e3]])).max() if nonlinear else np.inf
+        if nonlinear:
+            d_open, d_close, beta = p[io:ix].copy(), p[ix:ib].copy(), float(p[ib])
         history.append(step)
         if it > 1 and step < 1e-5:
             break
@@ -506,7 +524,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         arm = (pos[:, 0] - cc[0]) * gg[:, 1] - (pos[:, 1] - cc[1]) * gg[:, 0]
         mass = float(np.dot(tq, arm) / np.dot(arm, arm))
         return {"mass": np.array(mass), "inertia": np.array(inertia), "com": cc, "force": mass * gg, "torque": tq,
-                "open": pv[io:ix], "close": pv[ix:]}
+                "open": pv[io:ix], "close": pv[ix:ib], "blowdown": np.array(pv[ib])}
 
     if not nominal.has_wheel:
         raise IdentificationError(f"platform {nominal.name}: no reaction wheel; the stack inertia and mass need the "
@@ -519,16 +537,17 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     sigma["thrust"] = np.std(thrust_b, axis=0)
     sigma["direction_rad"] = np.std(np.unwrap(ang_b, axis=0), axis=0)
     gain = visc = coul = None
+    motor_delay = float("nan")
     if wheel is not None:
-        (gain, visc, coul), wsig, wres = wheel
+        (gain, visc, coul, motor_delay), wsig, wres = wheel
         sigma.update(torque_gain=wsig[0], viscous_friction=wsig[1], coulomb_friction=wsig[2])
     out = Identification(
         mass=float(est["mass"]), inertia=float(est["inertia"]), center_of_mass=np.asarray(est["com"]),
         force=np.asarray(est["force"]), torque=np.asarray(est["torque"]), open_delay=np.asarray(est["open"]),
-        close_delay=np.asarray(est["close"]), torque_gain=gain, viscous_friction=visc, coulomb_friction=coul,
+        close_delay=np.asarray(est["close"]), blowdown=float(est["blowdown"]), torque_gain=gain, viscous_friction=visc, coulomb_friction=coul,
         sigma=sigma,
         residual_rms={"position_m": sig_p, "heading_rad": sig_th, **({"rotor_rad": wheel[2]} if wheel else {})},
-        info={"iterations": len(history), "windows": int(win.n_windows), "samples": int(n_s),
+        info={"iterations": len(history), "motor_delay_s": motor_delay if wheel is not None else float("nan"), "windows": int(win.n_windows), "samples": int(n_s),
               "dropped_samples": int(t.size - n_s), "duration_s": float(t[-1] - t[0])},
     )
     _check_observable(out, nominal, log.source)
@@ -537,9 +556,9 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
 
 def _wheel_fit(log: IdentLog, nominal: Platform, pose: np.ndarray, valid: np.ndarray, t: np.ndarray,
                config: IdentifyConfig, rng: np.random.Generator):
-    """Rotor equation ``I_w psiddot = k tau - b omega - c sign(omega)`` by linear least
-    squares over windows (nuisance: angle and rate per window); returns
-    ``((k, b, c), sigmas, residual rms)``."""
+    """Rotor equation ``I_w psiddot = k tau(t - d) - b omega - c sign(omega)`` by linear
+    least squares over windows (nuisance: angle and rate per window), the motor delay
+    ``d`` by a search; returns ``((k, b, c, d), sigmas of k, b, c, residual rms)``."""
     w = nominal.wheel
     wt, ws = np.asarray(log.wheel_t, float), np.asarray(log.wheel_speed, float)
     ok = np.isfinite(ws)
@@ -554,19 +573,32 @@ def _wheel_fit(log: IdentLog, nominal: Platform, pose: np.ndarray, valid: np.nda
     phi_w = np.concatenate([[0.0], np.cumsum(0.5 * (ws[1:] + ws[:-1]) * np.diff(wt))])
     psi = pose[use, 2] + np.interp(tv, wt, phi_w)
     grid = _Grid(float(t[0]), float(t[-1]), config.fine_dt, tv)
-    idx = np.clip(np.searchsorted(log.cmd_t, grid.mid, side="right") - 1, 0, log.cmd_t.size - 1)
-    tau = np.clip(np.asarray(log.tau, float)[idx], -w.max_torque, w.max_torque)
-    tau[grid.mid < log.cmd_t[0]] = 0.0
     om = np.interp(grid.mid, wt, ws)
-    sgn = om / np.maximum(np.abs(om), 0.05)
-    cols = grid.double(np.vstack([tau, -om, -sgn])).T / w.inertia
+    sgn = om / np.maximum(np.abs(om), COULOMB_SMOOTHING)  # the plant's Coulomb ramp (sim.actuators)
     win = _Windows(t, use, config.window, 1, float(t[0]))
-    a = win.project(cols)
+    fixed = win.project(grid.double(np.vstack([-om, -sgn])).T / w.inertia)
     b = win.project(psi[:, None])[:, 0]
-    sol, cov = _lsq(a, b, win, 1)
-    res = b - a @ sol
+    cmd_tau = np.clip(np.asarray(log.tau, float), -w.max_torque, w.max_torque)
+
+    def fit(delay: float):
+        """The fit with the motor acting ``delay`` s after its command."""
+        idx = np.searchsorted(log.cmd_t + delay, grid.mid, side="right") - 1
+        tau = np.where(idx >= 0, cmd_tau[np.clip(idx, 0, cmd_tau.size - 1)], 0.0)
+        a = np.column_stack([win.project(grid.double(tau[None, :]).T / w.inertia), fixed])
+        sol, cov = _lsq(a, b, win, 1)
+        return sol, cov, b - a @ sol
+
+    # the motor's delay (command path): the residual's minimum over a grid, refined by a parabola
+    delays = np.arange(0.0, 0.0801, 0.01)
+    cost = np.array([np.sum(fit(d)[2] ** 2) for d in delays])
+    k = int(np.clip(np.argmin(cost), 1, delays.size - 2))
+    c0, c1, c2 = cost[k - 1], cost[k], cost[k + 1]
+    curv = c0 - 2 * c1 + c2
+    delay = float(delays[k] + 0.5 * 0.01 * (c0 - c2) / curv) if curv > 0 else float(delays[k])
+    delay = float(np.clip(delay, 0.0, delays[-1]))
+    sol, cov, res = fit(delay)
     sig = np.sqrt(np.diag(cov))
-    return (float(sol[0]), float(sol[1]), float(sol[2])), sig, float(np.sqrt(np.mean(res**2)))
+    return (float(sol[0]), float(sol[1]), float(sol[2]), delay), sig, float(np.sqrt(np.mean(res**2)))
 
 
 def _check_observable(out: Identification, nominal: Platform, source: str) -> None:

@@ -6,15 +6,16 @@ turns on the spot through four headings (0, 90, 180, 270 deg), holding each for 
 quarter of the run. At every heading the excitation modulator
 (:mod:`flatfloor.control.excitation`) fires a scripted program over the station keeping:
 
-- **thruster blocks**: each thruster alone, then its torque partner (the thruster whose
-  force is most parallel and whose torque most opposite, so that the block leaves
-  little spin for the wheel), ``gap`` s apart, every pulse length of
-  :data:`PULSE_LENGTHS` in turn (lengths apart separate the thrust from the valve
-  delays: the impulse is ``F (L + d_close - d_open)``, the curvature during a pulse is
-  ``F / m``); the order within a pair alternates;
-- **wheel block**: spin up, coast, spin the other way, coast, spin back to rest
-  (motor gain from the spin-ups, friction from the coasts, the stack inertia from the
-  momentum exchange); symmetric, so the body turns back to about where it began.
+- **thruster blocks** (:func:`pulse_blocks`): four thrusters one after another, each
+  alone, ``gap`` s apart, whose pulses cancel in force and torque (a thruster, its
+  torque partner, the two pushing the other way), so the block leaves little for the
+  station keeping to undo (gas: the tank blows down); every thruster leads a block in
+  turn, and the blocks cycle through the pulse lengths of :data:`PULSE_LENGTHS`
+  (lengths apart separate the thrust from the valve delays: the impulse is
+  ``F (L + d_close - d_open)``, the curvature during a pulse ``F / m``);
+- **wheel block**: spin up, coast, spin the other way faster, coast, spin back to
+  rest (motor gain from the spin-ups, viscous and Coulomb friction from coasting at
+  two speeds, the stack inertia from the momentum exchange).
 
 Pulses at four headings separate the body-frame thrust vectors from the world-frame
 floor push, and the turns (with the wheel block's swing) move the marker about the
@@ -55,15 +56,28 @@ def torque_partners(platform: Platform) -> list[int]:
     return out
 
 
-def excitation_program(platform: Platform, duration: float, *, gap: float = 0.4, settle: float = 4.0,
+def pulse_blocks(platform: Platform) -> list[tuple[int, ...]]:
+    """Blocks of four thrusters whose pulses of one length cancel in force and torque:
+    a thruster, its torque partner, the thruster pushing most nearly the other way, and
+    that one's partner (T0, T5, T1, T4 on the ESA layout). Every thruster leads a block."""
+    w = platform.wrench_matrix[:, 1:]
+    partners = torque_partners(platform)
+    blocks = []
+    for i in range(platform.n_thrusters):
+        j = partners[i]
+        dots = [np.inf if k in (i, j) else float(w[0, i] * w[0, k] + w[1, i] * w[1, k]) for k in range(w.shape[1])]
+        k = int(np.argmin(dots))
+        blocks.append((i, j, k, partners[k]))
+    return blocks
+
+
+def excitation_program(platform: Platform, duration: float, *, gap: float = 0.4, settle: float = 3.0,
                        wheel_torque: float | None = None, guard: float = 0.3) -> list[dict[str, Any]]:
     """The excitation modulator's program for a run of ``duration`` s (see module notes)."""
-    n = platform.n_thrusters
-    partners = torque_partners(platform)
+    blocks = pulse_blocks(platform)
     quarter = duration / len(HEADINGS_DEG)
     turn = _turn_time(platform)
     program: list[dict[str, Any]] = []
-    pairs = [(i, partners[i]) for i in range(n)]
     k = 0
     for h in range(len(HEADINGS_DEG)):
         t = h * quarter + (turn if h else 0.0) + settle
@@ -71,18 +85,16 @@ def excitation_program(platform: Platform, duration: float, *, gap: float = 0.4,
         if platform.has_wheel:
             t = _wheel_block(program, platform, t, wheel_torque) + settle
         while True:
-            i, j = pairs[k % n]
-            if (k // n) % 2:
-                i, j = j, i
-            length = PULSE_LENGTHS[(k // 2 + h) % len(PULSE_LENGTHS)]
-            block = guard + 2 * length + gap + guard
-            if t + block + settle > end:
+            block = blocks[k % len(blocks)]
+            length = PULSE_LENGTHS[(k + h) % len(PULSE_LENGTHS)]
+            span = guard + len(block) * length + (len(block) - 1) * gap + guard
+            if t + span + settle > end:
                 break
             a = t + guard
-            program.append({"start": _r(a), "stop": _r(a + length), "thrusters": [i]})
-            b = a + length + gap
-            program.append({"start": _r(b), "stop": _r(b + length), "thrusters": [j]})
-            t += block + settle * (0.5 + length)
+            for i in block:
+                program.append({"start": _r(a), "stop": _r(a + length), "thrusters": [i]})
+                a += length + gap
+            t += span + settle
             k += 1
     return program
 
@@ -93,12 +105,14 @@ def _turn_time(platform: Platform) -> float:
 
 
 def _wheel_block(program: list[dict[str, Any]], platform: Platform, t: float, torque: float | None) -> float:
-    """Append a symmetric spin-up / coast / reverse / coast / back block from ``t``; its end."""
+    """Append a wheel block from ``t``: spin up to 30 % of the speed limit, coast, spin the
+    other way to 60 %, coast, spin back to rest (two coasting speeds separate viscous
+    from Coulomb friction); returns its end."""
     w = platform.wheel
     tau = torque if torque is not None else 0.35 * w.max_torque
-    spin = 0.35 * w.max_speed * w.inertia / tau  # to 35 % of the speed limit
+    spin = 0.3 * w.max_speed * w.inertia / tau  # to 30 % of the speed limit
     coast = 5.0
-    for dt_, torque_ in ((spin, tau), (coast, 0.0), (2 * spin, -tau), (coast, 0.0), (spin, tau), (1.0, 0.0)):
+    for dt_, torque_ in ((spin, tau), (coast, 0.0), (3 * spin, -tau), (coast, 0.0), (2 * spin, tau), (1.0, 0.0)):
         program.append({"start": _r(t), "stop": _r(t + dt_), "tau": float(torque_)})
         t += dt_
     return t

@@ -1,0 +1,243 @@
+"""Identification from logs: a known (synthetic) platform is recovered; a log without
+excitation or with missing data is refused by name; nothing is written on failure; a
+run folder and its bag give the same estimate."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+
+from flatfloor.identification.data import IdentificationError, IdentLog
+from flatfloor.identification.estimator import IdentifyConfig, identify
+from flatfloor.identification.sources import log_from_bag, log_from_run
+from flatfloor.model.floor import Floor
+from flatfloor.model.platform import Platform
+from flatfloor.sim.plant import Plant
+from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.sim.streams import RandomStreams
+from flatfloor.system.open_loop import Pulse, open_loop_schedule, simulate_schedule
+
+NOMINAL = Platform.default()
+DURATION = 150.0
+FAST = IdentifyConfig(bootstrap=50)
+BLOWDOWN = 2e-4
+"""Thrust lost per N s spent (the test's tank blows down ~5 % over the log)."""
+
+
+def _truth() -> Platform:
+    """The nominal platform with every identified parameter off its nominal value."""
+    d = NOMINAL.to_dict()
+    d["mass"] *= 1.015
+    d["inertia"] *= 0.97
+    d["center_of_mass"] = [0.006, -0.004]
+    rng = np.random.default_rng(7)
+    for t in d["thrusters"]:
+        t["force"] *= 1.0 + 0.04 * rng.standard_normal()
+        a = math.atan2(t["direction"][1], t["direction"][0]) + math.radians(1.5 * rng.standard_normal())
+        t["direction"] = [math.cos(a), math.sin(a)]
+        t["open_delay"] = float(rng.uniform(0.010, 0.030))
+        t["close_delay"] = float(rng.uniform(0.005, 0.020))
+    d["reaction_wheel"].update(torque_gain=1.03, viscous_friction=1e-4, coulomb_friction=5e-3)
+    return Platform.from_dict(d, source="test truth")
+
+
+def _schedule() -> list[Pulse]:
+    """Open loop on a flat floor: blocks of four pulses whose forces and torques cancel
+    (T0 +y+r, T5 +y-r, T1 -y-r, T4 -y+r, and the x pairs), lengths varied; a spin and
+    its stop (the heading sweeps ~80 deg); a wheel spin-up, coast, reversal."""
+    out: list[Pulse] = []
+    t = 1.0
+    blocks = ((0, 5, 1, 4), (3, 6, 2, 7), (5, 0, 4, 1), (6, 3, 7, 2))
+    lengths = (0.2, 0.5, 0.3, 0.8, 0.1, 0.6, 0.4)
+    k = 0
+    for rep in range(4):
+        for blk in blocks:
+            for i in blk:
+                length = lengths[k % len(lengths)]
+                out.append(Pulse(round(t, 2), round(t + length, 2), thrusters=(i,)))
+                t += length + 0.4
+                k += 1
+            t += 1.0
+        if rep == 1:  # spin up (T0 + T4, +torque), coast, stop (T1 + T5)
+            out.append(Pulse(round(t, 2), round(t + 0.5, 2), thrusters=(0, 4)))
+            out.append(Pulse(round(t + 5.0, 2), round(t + 5.5, 2), thrusters=(1, 5)))
+            t += 7.0
+    for dt, tau in ((2.0, 0.5), (5.0, 0.0), (6.0, -0.5), (5.0, 0.0), (4.0, 0.5)):  # coasts at two speeds
+        out.append(Pulse(round(t, 2), round(t + dt, 2), tau=tau))
+        t += dt
+    assert t < DURATION
+    return out
+
+
+def _simulate(truth: Platform, schedule: list[Pulse], seed: int = 0):
+    from flatfloor.sim.reality.draw import PlantEffects
+
+    plant = Plant(truth, Floor.flat(), effects=PlantEffects(blowdown=BLOWDOWN))
+    sensors = Sensors(SensorConfig(), RandomStreams(seed))
+    return simulate_schedule(plant, sensors, np.zeros(7), DURATION, schedule).series
+
+
+def _log(series: dict, source: str = "synthetic") -> IdentLog:
+    t = series["t"]
+    return IdentLog(t=t, pose=series["y_meas"][:, :3], wheel_t=t, wheel_speed=series["y_meas"][:, 6], cmd_t=t,
+                    valves=series["valves"], tau=series["tau"], source=source)
+
+
+@pytest.fixture(scope="module")
+def truth() -> Platform:
+    return _truth()
+
+
+@pytest.fixture(scope="module")
+def series(truth):
+    return _simulate(truth, _schedule())
+
+
+@pytest.fixture(scope="module")
+def result(series):
+    return identify(_log(series), NOMINAL, None, FAST)
+
+
+def test_identification_recovers_a_known_platform(truth, result):
+    assert result.mass == pytest.approx(truth.mass, rel=0.01)
+    assert result.inertia == pytest.approx(truth.inertia, rel=0.02)
+    assert np.hypot(*(result.center_of_mass - truth.center_of_mass)) < 0.002
+    thrust = np.array([t.force for t in truth.thrusters])
+    np.testing.assert_allclose(result.thrust, thrust, rtol=0.01)
+    ang = np.array([math.atan2(t.direction[1], t.direction[0]) for t in truth.thrusters])
+    err = np.angle(np.exp(1j * (np.arctan2(result.force[:, 1], result.force[:, 0]) - ang)))
+    assert np.degrees(np.abs(err)).max() < 0.5
+    torque = np.array([t.force * t.torque_arm for t in truth.thrusters])
+    assert np.abs(result.torque - torque).max() < 0.02 * np.abs(torque).max()
+    np.testing.assert_allclose(result.open_delay, [t.open_delay for t in truth.thrusters], atol=0.005)
+    np.testing.assert_allclose(result.close_delay, [t.close_delay for t in truth.thrusters], atol=0.005)
+    assert result.blowdown == pytest.approx(BLOWDOWN, rel=0.2)
+    assert result.torque_gain == pytest.approx(1.03, rel=0.02)
+    assert result.coulomb_friction == pytest.approx(5e-3, rel=0.3)
+    assert result.viscous_friction == pytest.approx(1e-4, rel=0.5)
+    # the uncertainties are honest: every error within 4 sigma (plus the integration grid's share)
+    assert abs(result.mass - truth.mass) < 4 * float(result.sigma["mass"]) + 1e-3 * truth.mass
+    assert np.all(np.abs(result.thrust - thrust) < 4 * np.asarray(result.sigma["thrust"]) + 0.002 * thrust)
+
+
+def test_identified_platform_file_loads_with_the_estimates(result, tmp_path):
+    from flatfloor.identification.output import write_platform
+
+    path = write_platform(result, NOMINAL, tmp_path / "identified.yaml")
+    p = Platform.load(path)
+    assert p.mass == pytest.approx(result.mass)
+    assert p.center_of_mass == pytest.approx(tuple(result.center_of_mass))
+    assert [t.force for t in p.thrusters] == pytest.approx(result.thrust.tolist())
+    assert [t.open_delay for t in p.thrusters] == pytest.approx(np.maximum(result.open_delay, 0).tolist())
+    assert p.wheel.torque_gain == pytest.approx(result.torque_gain)
+    assert [t.torque_arm * t.force for t in p.thrusters] == pytest.approx(result.torque.tolist(), abs=0.05)
+
+
+def test_a_thruster_that_never_fires_is_named(truth):
+    schedule = [p for p in _schedule() if 3 not in p.thrusters]
+    with pytest.raises(IdentificationError, match=r"thruster 3 \(T3\) never fires"):
+        identify(_log(_simulate(truth, schedule)), NOMINAL, None, FAST)
+
+
+def test_a_log_without_rotation_is_refused(series):
+    s = dict(series)
+    y = s["y_meas"].copy()
+    y[:, 2] = 0.01 * np.sin(s["t"])  # the heading never turns
+    s["y_meas"] = y
+    with pytest.raises(IdentificationError, match="no rotation"):
+        identify(_log(s), NOMINAL, None, FAST)
+
+
+def test_a_log_without_wheel_coasting_is_refused(series):
+    s = dict(series)
+    s["tau"] = np.zeros_like(s["tau"])
+    y = s["y_meas"].copy()
+    y[:, 6] = 0.0
+    s["y_meas"] = y
+    with pytest.raises(IdentificationError, match="wheel is driven only"):
+        identify(_log(s), NOMINAL, None, FAST)
+
+
+@pytest.fixture(scope="module")
+def run_dir(series, tmp_path_factory):
+    """The synthetic log as a run folder with its bag."""
+    from flatfloor.io.runfolder import write_run
+    from flatfloor.ros.bag import write_run_bag
+
+    path = tmp_path_factory.mktemp("ident") / "run"
+    config = {"scenario": "identify-test", "floor": "flat", "seed": 0, "platform": NOMINAL.to_dict(),
+              "sensors": asdict(SensorConfig()),
+              "schedule": open_loop_schedule(0.001, 100.0, DURATION).to_dict()}
+    write_run(path, config, series, {"status": "ok"})
+    write_run_bag(path)
+    return path
+
+
+def test_bag_and_run_folder_give_the_same_estimate(run_dir, result):
+    from_run = identify(log_from_run(run_dir)[0], NOMINAL, None, FAST)
+    from_bag = identify(log_from_bag(run_dir / "bag"), NOMINAL, None, FAST)
+    assert from_run.mass == pytest.approx(result.mass, rel=1e-12)
+    assert from_bag.mass == pytest.approx(from_run.mass, rel=1e-6)
+    np.testing.assert_allclose(from_bag.force, from_run.force, rtol=1e-6)
+    np.testing.assert_allclose(from_bag.open_delay, from_run.open_delay, atol=1e-6)
+
+
+def test_a_bag_missing_a_topic_is_named(run_dir, tmp_path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from flatfloor.ros.typestore import typestore
+
+    out = tmp_path / "partial"
+    store = typestore()
+    with AnyReader([run_dir / "bag"], default_typestore=store) as reader, \
+            Writer(out, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for c in reader.connections:
+            if c.topic != "/joint_states":
+                conns[c.id] = writer.add_connection(c.topic, c.msgtype, typestore=store)
+        for c, stamp, data in reader.messages():
+            if c.id in conns:
+                writer.write(conns[c.id], stamp, data)
+    with pytest.raises(IdentificationError, match=r"missing topic\(s\) /joint_states"):
+        log_from_bag(out)
+
+
+def test_cli_writes_nothing_when_the_estimate_is_incomplete(truth, tmp_path, run_dir):
+    from flatfloor.cli import main
+    from flatfloor.io.runfolder import read_run, write_run
+
+    run = read_run(run_dir)
+    s = dict(run.series)
+    v = s["valves"].copy()
+    v[:, 6] = False  # thruster 6 never fires
+    s["valves"] = v
+    bad = tmp_path / "bad"
+    write_run(bad, run.config, s, run.metrics)
+    out = tmp_path / "platform.yaml"
+    assert main(["identify", str(bad), "-o", str(out)]) == 2
+    assert not out.exists() and not list(tmp_path.glob(".platform.yaml*"))
+    assert main(["identify", str(run_dir), "-o", str(out), "--bootstrap", "20"]) == 0
+    assert Platform.load(out).mass == pytest.approx(truth.mass, rel=0.01)
+
+
+def test_excitation_scenario_is_a_valid_run_config(tmp_path):
+    from flatfloor.cli import main
+    from flatfloor.core.yamlio import read_yaml
+    from flatfloor.system.config import resolve_config
+
+    out = tmp_path / "excite.yaml"
+    assert main(["identify", "--excite", "-o", str(out), "--duration", "600"]) == 0
+    config = resolve_config(str(out))
+    program = config["modulator"]["program"]
+    fired = {i for e in program for i in e.get("thrusters", [])}
+    assert fired == set(range(NOMINAL.n_thrusters))
+    lengths = {round(e["stop"] - e["start"], 2) for e in program if e.get("thrusters")}
+    assert len(lengths) >= 4
+    assert any(e.get("tau") == 0.0 for e in program) and any((e.get("tau") or 0) < 0 for e in program)
+    assert max(e["stop"] for e in program) <= 600.0
+    assert sorted({w["theta"] for w in read_yaml(out, "scenario")["waypoints"]}) == pytest.approx(
+        [0.0, math.pi / 2, math.pi, 3 * math.pi / 2])
