@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -186,6 +186,7 @@ def run_experiment(
     progress: Callable[[float, float], None] | None = None,
     figures: bool = True,
     overwrite: bool = False,
+    model: Platform | None = None,
 ) -> RunResult:
     """Plan (unless ``plan`` is given), track, and write the run folder ``out``.
 
@@ -213,11 +214,17 @@ def run_experiment(
         Draw the figures into ``out/figures``.
     overwrite : bool
         Replace an existing non-empty ``out`` whole (else it is refused).
+    model : Platform, optional
+        The platform the planner and tracker are built with, in place of the config's;
+        the reality is still drawn around the config's (e.g. an identified platform file
+        tracking the same hardware instance as the nominal one).
     """
     started_ns = time.time_ns()
     if controller is not None and plan is None:
         raise ConfigError("run_experiment: a shared controller needs the plan it was reset on; pass plan= too")
     setup = build_setup(config)
+    if model is not None:
+        setup = replace(setup, platform=model, context=replace(setup.context, platform=model))
     Schedule.from_config(config, 0.0)  # refuse bad rates before planning
     preflight(setup, out, overwrite=overwrite)
     if plan is None:

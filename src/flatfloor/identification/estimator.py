@@ -83,8 +83,11 @@ class IdentifyConfig:
         Pulses each thruster must have fired (with two lengths or more), else an error.
     min_rotation_deg : float
         Span of headings the log must cover (the centre of mass shows in rotation).
+    pulse_noise : bool
+        Model each pulse's own thrust error (valve repeatability) as a random effect
+        (generalised least squares, its variance estimated); else plain least squares.
     seed : int
-        Seed of the bootstrap's generator.
+        Seed of the generator that propagates the uncertainties.
     """
 
     window: float = 20.0
@@ -95,6 +98,7 @@ class IdentifyConfig:
     outlier_sigma: float = 6.0
     min_pulses: int = 5
     min_rotation_deg: float = 60.0
+    pulse_noise: bool = True
     seed: int = 0
 
 
@@ -267,6 +271,30 @@ class _Grid:
         return lo + (hi - lo) * self.frac
 
 
+def _pulse_responses(pulses, d_open, d_close, g, q, t, cos_t, sin_t, tv, win, sig_p, sig_th, left_t):
+    """Each pulse's response (x, y, heading; weighted, projected) in the window it starts
+    in, for :func:`_pulse_gls`: ``(window, x_rows, y_rows, heading_rows)``."""
+    out = []
+    b = win.bounds
+    for i, (s, e) in enumerate(pulses):
+        s1, e1 = s + d_open[i], np.maximum(e + d_close[i], s + d_open[i])
+        mid = 0.5 * (s1 + e1)
+        ce, se, f = np.interp(mid, t, cos_t), np.interp(mid, t, sin_t), np.interp(mid, t, left_t)
+        wid = np.searchsorted(tv, s1)
+        for k in range(s.size):
+            if wid[k] >= tv.size:
+                continue
+            w = int(win.wid[wid[k]])
+            rows = slice(b[w], b[w + 1])
+            tt = tv[rows]
+            v = 0.5 * (np.maximum(tt - s1[k], 0.0) ** 2 - np.maximum(tt - e1[k], 0.0) ** 2) * f[k]
+            v = win.project_window(w, v)
+            gx = g[i, 0] * ce[k] - g[i, 1] * se[k]
+            gy = g[i, 0] * se[k] + g[i, 1] * ce[k]
+            out.append((w, v * gx / sig_p, v * gy / sig_p, v * q[i] / sig_th))
+    return out
+
+
 def _ramps(t: np.ndarray, edges: np.ndarray, w: np.ndarray) -> np.ndarray:
     """``sum_k w_k max(t - e_k, 0)`` at times ``t``; ``w`` (m, K) weights -> (m, N)."""
     if edges.size == 0:
@@ -321,6 +349,13 @@ class _Windows:
             out[sl] -= b @ (self._inv[w] @ (b.T @ m[sl]))
         return out
 
+    def project_window(self, w: int, v: np.ndarray) -> np.ndarray:
+        """``v`` (the rows of window ``w``) minus its polynomial fit."""
+        if not self.usable[w]:
+            return np.zeros_like(v)
+        bm = self.basis[self.bounds[w]:self.bounds[w + 1]]
+        return v - bm @ (self._inv[w] @ (bm.T @ v))
+
     def window_sums(self, m: np.ndarray, blocks: int = 1) -> np.ndarray:
         """Per-window sums (w, k) of the rows of ``m``, stacked as ``blocks`` copies of
         the valid samples (e.g. x, y and heading)."""
@@ -337,6 +372,77 @@ def _gram(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     time in contended threads (measured 3.2 s against 0.9 s wall for 120 000 x 34
     rows under load)."""
     return np.einsum("rk,rj->kj", a, b)
+
+
+def _pulse_gls(jx: np.ndarray, zx: np.ndarray, tcols: np.ndarray, jr: np.ndarray, zt: np.ndarray, rcols: np.ndarray,
+               win: _Windows, n_par: int, pulses: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]],
+               var: float) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], float]:
+    """Generalised least squares with a random impulse per pulse.
+
+    Each pulse's thrust is off by its own factor ``1 + eps_k`` (valve repeatability,
+    ``eps_k ~ N(0, var)``): the residual of the window a pulse starts in then holds
+    ``eps_k u_k`` (``u_k`` the pulse's response in x, y and heading: ``pulses`` gives
+    its window, its rows' values ``(3 rows-blocks stacked)`` as ``(window, x_rows, y_rows,
+    t_rows)`` per pulse). Per window, ``C = I + var U U'`` by Woodbury. Returns the
+    solution, its window-clustered covariance, the residuals (x and y stacked; heading)
+    and the updated ``var`` (one EM step)."""
+    n = win.rows.size
+    b = win.bounds
+    m = np.zeros((n_par, n_par))
+    v = np.zeros(n_par)
+    per_window: list[tuple] = []
+    by_window: dict[int, list[int]] = {}
+    for k, pk in enumerate(pulses):
+        by_window.setdefault(int(pk[0]), []).append(k)
+    for w in range(win.n_windows):
+        rx = np.r_[b[w]:b[w + 1], n + b[w]:n + b[w + 1]]
+        rt = np.arange(b[w], b[w + 1])
+        ax = np.zeros((rx.size, n_par))
+        ax[:, tcols] = jx[rx]
+        at = np.zeros((rt.size, n_par))
+        at[:, rcols] = jr[rt]
+        a = np.vstack([ax, at])
+        z = np.concatenate([zx[rx], zt[rt]])
+        ks = by_window.get(w, [])
+        if ks:
+            u: np.ndarray | None = np.column_stack([np.concatenate([pulses[k][1], pulses[k][2], pulses[k][3]])
+                                                    for k in ks])
+            assert u is not None
+            core: np.ndarray | None = np.linalg.inv(np.eye(len(ks)) / var + u.T @ u)
+            assert core is not None
+            ua, uz = u.T @ a, u.T @ z
+            m += a.T @ a - ua.T @ core @ ua
+            v += a.T @ z - ua.T @ core @ uz
+        else:
+            u = core = None
+            m += a.T @ a
+            v += a.T @ z
+        per_window.append((a, z, u, core, ks))
+    used = np.flatnonzero(np.diag(m) > 0)
+    d = np.sqrt(np.diag(m)[used])
+    minv = np.zeros((n_par, n_par))
+    minv[np.ix_(used, used)] = np.linalg.inv(m[np.ix_(used, used)] / d[:, None] / d[None, :]) / d[:, None] / d[None, :]
+    x = minv @ v
+    score = np.zeros((win.n_windows, n_par))
+    res_x = np.zeros(2 * n)
+    res_t = np.zeros(n)
+    second = []
+    for w, (a, z, u, core, _ks) in enumerate(per_window):
+        r = z - a @ x
+        nx = 2 * (b[w + 1] - b[w])
+        rx = np.r_[b[w]:b[w + 1], n + b[w]:n + b[w + 1]]
+        res_x[rx] = r[:nx]
+        res_t[b[w]:b[w + 1]] = r[nx:]
+        if u is None or core is None:
+            score[w] = a.T @ r
+            continue
+        eps = core @ (u.T @ r)  # the pulses' factors (posterior means)
+        score[w] = a.T @ (r - u @ eps)
+        second.extend(eps**2 + np.diag(core))
+    nw = max(int(np.count_nonzero(win.usable)), 2)
+    cov = minv @ (score.T @ score) @ minv * (nw / (nw - 1))
+    new_var = float(np.mean(second)) if second else var
+    return x, 0.5 * (cov + cov.T), [res_x, res_t], new_var
 
 
 def _joint_lsq(blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], win: _Windows,
@@ -432,6 +538,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     q = np.zeros(n)
     thrust = nominal.thrust.copy()
     sig_p, sig_th = 1e-3, math.radians(0.1)
+    pulse_var = 0.02**2
     # what does not change between iterations, projected once: data, CoM and wheel columns
     zxy = win.project(np.column_stack([px - floor_acc[0], py - floor_acc[1]]))
     zx = np.concatenate([zxy[:, 0], zxy[:, 1]])
@@ -441,7 +548,8 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     phi_p = win.project(-phi[:, None])[:, 0]
     cos_t, sin_t = np.cos(th_s), np.sin(th_s)
     history = []
-    for it in range(config.iterations):
+    gls = 0  # generalised least-squares passes done (after plain Gauss-Newton converged)
+    for it in range(config.iterations + 3):
         nonlinear = it > 0  # delays and blowdown from the second pass on (they need g and q)
         tcols = np.r_[ig:ir, io:n_par] if nonlinear else np.r_[ig:ir]
         rcols = np.r_[ir:io, io:n_par] if nonlinear else np.r_[ir:io]
@@ -450,7 +558,9 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         flows = [grid.on_fraction(s + d_open[i], np.maximum(e + d_close[i], s + d_open[i]))
                  for i, (s, e) in enumerate(pulses)]
         # impulse spent so far (N s) and the thrust left (the tank blows down)
-        spent = np.concatenate([[0.0], np.cumsum(thrust @ np.array(flows)) * grid.dt])[:-1]
+        fresh = np.concatenate([[0.0], np.cumsum(thrust @ np.array(flows)) * grid.dt])[:-1]
+        # J' = F0 a (1 - beta J): what a blowing-down tank has spent, from the fresh-tank sum
+        spent = -np.expm1(-beta * fresh) / beta if beta > 1e-12 else fresh
         left = 1.0 - beta * spent
         bx = np.zeros(grid.k)
         by = np.zeros(grid.k)
@@ -482,8 +592,14 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
             rb = win.project(grid.double(np.vstack([bx, by, bt])).T)
             jx[:n_s, -1], jx[n_s:, -1], jr[:, -1] = rb[:, 0], rb[:, 1], rb[:, 2]
         # model: z = J_lin p_lin + J_nl (d - d_cur); both blocks weighted by their noise
-        sol, cov, (res_x, res_t) = _joint_lsq([(jx / sig_p, zx / sig_p, tcols, 2), (jr / sig_th, zt / sig_th, rcols, 1)],
-                                             win, n_par)
+        if gls:
+            resp = _pulse_responses(pulses, d_open, d_close, g, q, t, cos_t, sin_t, tv, win, sig_p, sig_th,
+                                    np.interp(t, grid.mid, left))
+            sol, cov, (res_x, res_t), pulse_var = _pulse_gls(jx / sig_p, zx / sig_p, tcols, jr / sig_th, zt / sig_th,
+                                                             rcols, win, n_par, resp, pulse_var)
+        else:
+            sol, cov, (res_x, res_t) = _joint_lsq([(jx / sig_p, zx / sig_p, tcols, 2),
+                                                  (jr / sig_th, zt / sig_th, rcols, 1)], win, n_par)
         sig_p = float(np.sqrt(np.mean(res_x**2))) * sig_p or sig_p
         sig_th = float(np.sqrt(np.mean(res_t**2))) * sig_th or sig_th
         active = np.union1d(tcols, rcols)
@@ -498,11 +614,13 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         if nonlinear:
             d_open, d_close, beta = p[io:ix].copy(), p[ix:ib].copy(), float(p[ib])
         history.append(step)
-        if it > 1 and step < 1e-5:
+        if gls >= 2:
             break
+        if gls or (it > 1 and step < 1e-5) or it >= config.iterations - 1:
+            if not config.pulse_noise:
+                break
+            gls += 1  # the last passes weigh each pulse's own thrust error (random effects)
     cov = cov[np.ix_(active, active)]
-    c = p[ic:ir]
-    rho = p[ir]
     # uncertainty: window-clustered (sandwich) covariance of the last linearised step,
     # propagated to the derived quantities by sampling
     rng = np.random.default_rng(config.seed)
@@ -514,6 +632,9 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     reps_a = np.array(reps) if reps else p[None, :]
 
     wheel = _wheel_fit(log, nominal, pose, valid, t, config, rng) if nominal.has_wheel else None
+    # the poses are ``lag`` s old (motion-capture latency, from the wheel's momentum
+    # exchange), so thrust shows in them ``lag`` later than it starts: not the valves'
+    lag = wheel[0][4] if wheel is not None else 0.0
 
     def derive(pv: np.ndarray, wheel_pv: np.ndarray | None) -> dict[str, np.ndarray]:
         gg = pv[ig:ic].reshape(n, 2)
@@ -524,7 +645,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         arm = (pos[:, 0] - cc[0]) * gg[:, 1] - (pos[:, 1] - cc[1]) * gg[:, 0]
         mass = float(np.dot(tq, arm) / np.dot(arm, arm))
         return {"mass": np.array(mass), "inertia": np.array(inertia), "com": cc, "force": mass * gg, "torque": tq,
-                "open": pv[io:ix], "close": pv[ix:ib], "blowdown": np.array(pv[ib])}
+                "open": pv[io:ix] - lag, "close": pv[ix:ib] - lag, "blowdown": np.array(pv[ib])}
 
     if not nominal.has_wheel:
         raise IdentificationError(f"platform {nominal.name}: no reaction wheel; the stack inertia and mass need the "
@@ -537,9 +658,9 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     sigma["thrust"] = np.std(thrust_b, axis=0)
     sigma["direction_rad"] = np.std(np.unwrap(ang_b, axis=0), axis=0)
     gain = visc = coul = None
-    motor_delay = float("nan")
+    motor_delay = mocap_latency = 0.0
     if wheel is not None:
-        (gain, visc, coul, motor_delay), wsig, wres = wheel
+        (gain, visc, coul, motor_delay, mocap_latency), wsig, wres = wheel
         sigma.update(torque_gain=wsig[0], viscous_friction=wsig[1], coulomb_friction=wsig[2])
     out = Identification(
         mass=float(est["mass"]), inertia=float(est["inertia"]), center_of_mass=np.asarray(est["com"]),
@@ -547,7 +668,8 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         close_delay=np.asarray(est["close"]), blowdown=float(est["blowdown"]), torque_gain=gain, viscous_friction=visc, coulomb_friction=coul,
         sigma=sigma,
         residual_rms={"position_m": sig_p, "heading_rad": sig_th, **({"rotor_rad": wheel[2]} if wheel else {})},
-        info={"iterations": len(history), "motor_delay_s": motor_delay if wheel is not None else float("nan"), "windows": int(win.n_windows), "samples": int(n_s),
+        info={"iterations": len(history), "pulse_noise": math.sqrt(pulse_var), "motor_delay_s": motor_delay,
+              "mocap_latency_s": mocap_latency, "windows": int(win.n_windows), "samples": int(n_s),
               "dropped_samples": int(t.size - n_s), "duration_s": float(t[-1] - t[0])},
     )
     _check_observable(out, nominal, log.source)
@@ -571,34 +693,43 @@ def _wheel_fit(log: IdentLog, nominal: Platform, pose: np.ndarray, valid: np.nda
         use &= near > config.window
     tv = t[use]
     phi_w = np.concatenate([[0.0], np.cumsum(0.5 * (ws[1:] + ws[:-1]) * np.diff(wt))])
-    psi = pose[use, 2] + np.interp(tv, wt, phi_w)
+    phi = np.interp(tv, wt, phi_w)
+    th_v = pose[use, 2]
     grid = _Grid(float(t[0]), float(t[-1]), config.fine_dt, tv)
     om = np.interp(grid.mid, wt, ws)
     sgn = om / np.maximum(np.abs(om), COULOMB_SMOOTHING)  # the plant's Coulomb ramp (sim.actuators)
     win = _Windows(t, use, config.window, 1, float(t[0]))
     fixed = win.project(grid.double(np.vstack([-om, -sgn])).T / w.inertia)
-    b = win.project(psi[:, None])[:, 0]
     cmd_tau = np.clip(np.asarray(log.tau, float), -w.max_torque, w.max_torque)
 
-    def fit(delay: float):
-        """The fit with the motor acting ``delay`` s after its command."""
+    def fit(delay: float, lag: float):
+        """The fit with the motor acting ``delay`` s after its command and poses ``lag`` s old."""
         idx = np.searchsorted(log.cmd_t + delay, grid.mid, side="right") - 1
         tau = np.where(idx >= 0, cmd_tau[np.clip(idx, 0, cmd_tau.size - 1)], 0.0)
         a = np.column_stack([win.project(grid.double(tau[None, :]).T / w.inertia), fixed])
+        # the rotor's angle: the heading the pose shows now is the one of ``lag`` ago
+        b = win.project((np.interp(tv + lag, tv, th_v) + phi)[:, None])[:, 0]
         sol, cov = _lsq(a, b, win, 1)
         return sol, cov, b - a @ sol
 
-    # the motor's delay (command path): the residual's minimum over a grid, refined by a parabola
-    delays = np.arange(0.0, 0.0801, 0.01)
-    cost = np.array([np.sum(fit(d)[2] ** 2) for d in delays])
-    k = int(np.clip(np.argmin(cost), 1, delays.size - 2))
-    c0, c1, c2 = cost[k - 1], cost[k], cost[k + 1]
-    curv = c0 - 2 * c1 + c2
-    delay = float(delays[k] + 0.5 * 0.01 * (c0 - c2) / curv) if curv > 0 else float(delays[k])
-    delay = float(np.clip(delay, 0.0, delays[-1]))
-    sol, cov, res = fit(delay)
+    # the motor's delay (command path) and the motion capture's latency: the residual's
+    # minimum over a grid, refined by a parabola in each
+    def best(values: np.ndarray, cost_of) -> float:
+        cost = np.array([cost_of(v) for v in values])
+        k = int(np.clip(np.argmin(cost), 1, values.size - 2))
+        c0, c1, c2 = cost[k - 1], cost[k], cost[k + 1]
+        curv = c0 - 2 * c1 + c2
+        step = float(values[1] - values[0])
+        x = float(values[k] + 0.5 * step * (c0 - c2) / curv) if curv > 0 else float(values[k])
+        return float(np.clip(x, values[0], values[-1]))
+
+    grid_s = np.arange(0.0, 0.0801, 0.01)
+    delay = best(grid_s, lambda d: np.sum(fit(d, 0.0)[2] ** 2))
+    lag = best(grid_s, lambda g_: np.sum(fit(delay, g_)[2] ** 2))
+    delay = best(grid_s, lambda d: np.sum(fit(d, lag)[2] ** 2))
+    sol, cov, res = fit(delay, lag)
     sig = np.sqrt(np.diag(cov))
-    return (float(sol[0]), float(sol[1]), float(sol[2]), delay), sig, float(np.sqrt(np.mean(res**2)))
+    return (float(sol[0]), float(sol[1]), float(sol[2]), delay, lag), sig, float(np.sqrt(np.mean(res**2)))
 
 
 def _check_observable(out: Identification, nominal: Platform, source: str) -> None:

@@ -62,7 +62,7 @@ def pulse_blocks(platform: Platform) -> list[tuple[int, ...]]:
     that one's partner (T0, T5, T1, T4 on the ESA layout). Every thruster leads a block."""
     w = platform.wrench_matrix[:, 1:]
     partners = torque_partners(platform)
-    blocks = []
+    blocks: list[tuple[int, ...]] = []
     for i in range(platform.n_thrusters):
         j = partners[i]
         dots = [np.inf if k in (i, j) else float(w[0, i] * w[0, k] + w[1, i] * w[1, k]) for k in range(w.shape[1])]

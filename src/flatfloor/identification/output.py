@@ -14,6 +14,7 @@ import math
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -50,25 +51,29 @@ def _f(v) -> float:
     return float(np.asarray(v))
 
 
+def _at(v: Any, i: int) -> float:
+    return float(np.asarray(v)[i])
+
+
 def report_rows(r: Identification, nominal: Platform) -> list[tuple[str, float, float, float | None, str]]:
     """``(name, estimate, 1-sigma, nominal, unit)`` for every estimate."""
     s = r.sigma
     rows: list[tuple[str, float, float, float | None, str]] = [
         ("mass", r.mass, _f(s["mass"]), nominal.mass, "kg"),
         ("inertia", r.inertia, _f(s["inertia"]), nominal.inertia, "kg m^2"),
-        ("center_of_mass.x", _f(r.center_of_mass[0]) * 1e3, _f(s["com"][0]) * 1e3, 0.0, "mm"),
-        ("center_of_mass.y", _f(r.center_of_mass[1]) * 1e3, _f(s["com"][1]) * 1e3, 0.0, "mm"),
+        ("center_of_mass.x", _f(r.center_of_mass[0]) * 1e3, _at(s["com"], 0) * 1e3, 0.0, "mm"),
+        ("center_of_mass.y", _f(r.center_of_mass[1]) * 1e3, _at(s["com"], 1) * 1e3, 0.0, "mm"),
     ]
     for i, t in enumerate(nominal.thrusters):
         name = t.name or f"T{i}"
         ang = math.degrees(math.atan2(r.force[i, 1], r.force[i, 0]))
         nom_ang = math.degrees(math.atan2(t.direction[1], t.direction[0]))
         rows += [
-            (f"{name}.force", _f(r.thrust[i]), _f(s["thrust"][i]), t.force, "N"),
-            (f"{name}.direction", ang, math.degrees(_f(s["direction_rad"][i])), nom_ang, "deg"),
-            (f"{name}.torque", _f(r.torque[i]), _f(s["torque"][i]), t.force * t.torque_arm, "N m"),
-            (f"{name}.open_delay", _f(r.open_delay[i]) * 1e3, _f(s["open"][i]) * 1e3, None, "ms"),
-            (f"{name}.close_delay", _f(r.close_delay[i]) * 1e3, _f(s["close"][i]) * 1e3, None, "ms"),
+            (f"{name}.force", _f(r.thrust[i]), _at(s["thrust"], i), t.force, "N"),
+            (f"{name}.direction", ang, math.degrees(_at(s["direction_rad"], i)), nom_ang, "deg"),
+            (f"{name}.torque", _f(r.torque[i]), _at(s["torque"], i), t.force * t.torque_arm, "N m"),
+            (f"{name}.open_delay", _f(r.open_delay[i]) * 1e3, _at(s["open"], i) * 1e3, None, "ms"),
+            (f"{name}.close_delay", _f(r.close_delay[i]) * 1e3, _at(s["close"], i) * 1e3, None, "ms"),
         ]
     if r.torque_gain is not None:
         rows += [

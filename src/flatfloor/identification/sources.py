@@ -19,6 +19,7 @@ topic                       type                              used
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +76,7 @@ def log_from_bag(path: str | Path, namespace: str = "") -> IdentLog:
                                       f"(docs/identification.md); the bag has {sorted(have)}")
         conns = [c for c in reader.connections if c.topic in names.values()]
         for conn, _, data in reader.messages(connections=conns):
-            msg = reader.deserialize(data, conn.msgtype)
+            msg: Any = reader.deserialize(data, conn.msgtype)
             ts = stamp_ns(msg.header.stamp) * 1e-9
             if conn.topic == names["pose"]:
                 p, q = msg.pose.position, msg.pose.orientation
@@ -90,7 +91,7 @@ def log_from_bag(path: str | Path, namespace: str = "") -> IdentLog:
                 wheel.append(float(msg.velocity[k]))
             elif conn.topic == names["thrusters_command"]:
                 cmd_t.append(ts)
-                valves.append(np.asarray(msg.valves, dtype=bool))
+                valves.append(np.array(msg.valves, dtype=np.bool_))
             else:
                 tau_t.append(ts)
                 tau.append(float(msg.wrench.torque.z))

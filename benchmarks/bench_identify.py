@@ -1,0 +1,127 @@
+"""Identification on drawn hardware instances (issue 11, items 4-5).
+
+For each reality seed: run the excitation of ``flatfloor identify --excite`` (600 s) on
+``--reality hardware --reality-seed N`` (or reuse its run folder), identify the platform
+from the log (CPU and wall time), compare every estimate with ``RUN_DIR/truth/`` against
+the targets, then (``--loop``) track the paper's semicircle on the same hardware instance
+with the default tracker built on the nominal file and on the identified one.
+
+    python -m benchmarks identify [--seeds 3,4] [--dir DIR] [--loop] [--case semicircle]
+
+Delays are compared as what the pose log shows of them: command latency + valve delay +
+the rise (fall) time constant (the motion capture's latency is estimated and taken off).
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+TARGETS = {"mass_%": 1.0, "inertia_%": 2.0, "com_mm": 2.0, "thrust_%": 1.0, "direction_deg": 0.5,
+           "torque_%max": 2.0, "delay_ms": 5.0, "time_s": 10.0}
+
+
+def _arg(argv: list[str], name: str, default: str) -> str:
+    for a in argv:
+        if a.startswith(f"--{name}="):
+            return a.split("=", 1)[1]
+    return default
+
+
+def excitation_run(seed: int, folder: Path) -> Path:
+    """The excitation's run folder on hardware seed ``seed`` (run unless it exists)."""
+    run = folder / f"excite_hw{seed}"
+    if (run / "manifest.json").is_file():
+        return run
+    from flatfloor.identification.excite import excitation_scenario
+
+    scenario = excitation_scenario("default", 600.0)
+    scenario["reality"] = {"preset": "hardware", "seed": seed}
+    path = folder / f"excite_hw{seed}.yaml"
+    path.write_text(yaml.safe_dump(scenario, sort_keys=False))
+    subprocess.run([sys.executable, "-m", "flatfloor", "run", str(path), "--out", str(run), "--overwrite",
+                    "--no-figures", "--no-bag"], check=True, stdout=subprocess.DEVNULL)
+    return run
+
+
+def errors(run: Path):
+    """Identify from ``run``; the errors against its truth, the result and the timing."""
+    from flatfloor.identification.estimator import identify
+    from flatfloor.identification.sources import load_log, run_nominal
+    from flatfloor.model.platform import Platform
+
+    log, cfg = load_log(run)
+    nominal, floor = run_nominal(cfg)
+    c0, t0 = time.process_time(), time.perf_counter()
+    r = identify(log, nominal, floor)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    truth = Platform.load(run / "truth" / "platform.yaml")
+    spec = yaml.safe_load((run / "truth" / "reality.yaml").read_text())["spec"]
+    thrust = np.array([t.force for t in truth.thrusters])
+    ang = np.array([math.atan2(t.direction[1], t.direction[0]) for t in truth.thrusters])
+    torque = np.array([t.force * t.torque_arm for t in truth.thrusters])
+    lat = spec["command_latency"]
+    d_open = np.array([lat + t.open_delay + t.rise_time for t in truth.thrusters])
+    d_close = np.array([lat + t.close_delay + t.fall_time for t in truth.thrusters])
+    e = {
+        "mass_%": 100 * abs(r.mass / truth.mass - 1),
+        "inertia_%": 100 * abs(r.inertia / truth.inertia - 1),
+        "com_mm": 1e3 * float(np.hypot(*(r.center_of_mass - np.array(truth.center_of_mass)))),
+        "thrust_%": 100 * float(np.max(np.abs(r.thrust / thrust - 1))),
+        "direction_deg": float(np.degrees(np.max(np.abs(np.angle(np.exp(1j * (np.arctan2(r.force[:, 1], r.force[:, 0])
+                                                                                 - ang))))))),
+        "torque_%max": 100 * float(np.max(np.abs(r.torque - torque)) / np.max(np.abs(torque))),
+        "delay_ms": 1e3 * float(max(np.max(np.abs(r.open_delay - d_open)), np.max(np.abs(r.close_delay - d_close)))),
+        "time_s": wall,
+    }
+    extra = {"cpu_s": cpu, "blowdown": (r.blowdown, spec["blowdown"]),
+             "torque_gain": (r.torque_gain, truth.wheel.torque_gain),
+             "viscous": (r.viscous_friction, truth.wheel.viscous_friction),
+             "coulomb": (r.coulomb_friction, truth.wheel.coulomb_friction),
+             "mocap_latency": (r.info["mocap_latency_s"], spec["mocap_latency"]),
+             "pulse_noise": (r.info["pulse_noise"], spec["thrust_noise"])}
+    return e, extra, r, nominal
+
+
+def closed_loop(seed: int, case: str, model) -> dict:
+    """Track ``case`` on hardware seed ``seed`` with the default tracker built on ``model``
+    (None: the nominal file); the run's metrics."""
+    from flatfloor.experiments.run import run_experiment
+    from flatfloor.system.config import resolve_config
+
+    config = resolve_config(case, overrides={"reality": {"preset": "hardware", "seed": seed}})
+    return run_experiment(config, None, figures=False, model=model).metrics
+
+
+def main(argv: list[str]) -> int:
+    seeds = [int(s) for s in _arg(argv, "seeds", "3,4").split(",")]
+    folder = Path(_arg(argv, "dir", "/tmp/flatfloor-bench-identify"))
+    folder.mkdir(parents=True, exist_ok=True)
+    case = _arg(argv, "case", "semicircle")
+    status = 0
+    for seed in seeds:
+        run = excitation_run(seed, folder)
+        e, extra, r, nominal = errors(run)
+        print(f"hardware seed {seed} ({run}):")
+        for k, target in TARGETS.items():
+            ok = e[k] <= target
+            status |= 0 if ok else 1
+            print(f"  {k:<14} {e[k]:9.3f}   target <= {target:g}   {'ok' if ok else 'MISSED'}")
+        print(f"  cpu_s {extra['cpu_s']:.1f}; " + "; ".join(
+            f"{k} {v[0]:.4g} (true {v[1]:.4g})" for k, v in extra.items() if k != "cpu_s"))
+        if "--loop" in argv:
+            from flatfloor.identification.output import write_platform
+            from flatfloor.model.platform import Platform
+
+            ident = Platform.load(write_platform(r, nominal, folder / f"identified_hw{seed}.yaml"))
+            for label, model in (("nominal", None), ("identified", ident)):
+                m = closed_loop(seed, case, model)
+                print(f"  {case} on hardware seed {seed}, tracker on the {label} file: e_xy {m['e_xy'] * 100:.2f} cm, "
+                      f"e_theta {m['e_theta_deg']:.2f} deg, firings {m['firings_per_s']:.2f}/s, status {m['status']}")
+    return status
