@@ -6,7 +6,7 @@ from the log (CPU and wall time), compare every estimate with ``RUN_DIR/truth/``
 the targets, then (``--loop``) track the paper's semicircle on the same hardware instance
 with the default tracker built on the nominal file and on the identified one.
 
-    python -m benchmarks identify [--seeds 3,4] [--dir DIR] [--loop] [--case semicircle]
+    python -m benchmarks identify [--seeds=3,4] [--dir=DIR] [--loop] [--case=semicircle] [--allocator=bounded]
 
 Delays are compared as what the pose log shows of them: command latency + valve delay +
 the rise (fall) time constant (the motion capture's latency is estimated and taken off).
@@ -89,13 +89,17 @@ def errors(run: Path):
     return e, extra, r, nominal
 
 
-def closed_loop(seed: int, case: str, model) -> dict:
+def closed_loop(seed: int, case: str, model, allocator: str) -> dict:
     """Track ``case`` on hardware seed ``seed`` with the default tracker built on ``model``
-    (None: the nominal file); the run's metrics."""
+    (None: the nominal file), its allocator ``allocator`` (``auto`` picks pairs only for
+    exactly counter-facing thrusters, which an identified file never has); the metrics."""
     from flatfloor.experiments.run import run_experiment
     from flatfloor.system.config import resolve_config
 
-    config = resolve_config(case, overrides={"reality": {"preset": "hardware", "seed": seed}})
+    overrides: dict = {"reality": {"preset": "hardware", "seed": seed}}
+    if allocator != "auto":
+        overrides["allocator"] = {"name": allocator}
+    config = resolve_config(case, overrides=overrides)
     return run_experiment(config, None, figures=False, model=model).metrics
 
 
@@ -104,6 +108,7 @@ def main(argv: list[str]) -> int:
     folder = Path(_arg(argv, "dir", "/tmp/flatfloor-bench-identify"))
     folder.mkdir(parents=True, exist_ok=True)
     case = _arg(argv, "case", "semicircle")
+    allocator = _arg(argv, "allocator", "bounded")
     status = 0
     for seed in seeds:
         run = excitation_run(seed, folder)
@@ -121,7 +126,7 @@ def main(argv: list[str]) -> int:
 
             ident = Platform.load(write_platform(r, nominal, folder / f"identified_hw{seed}.yaml"))
             for label, model in (("nominal", None), ("identified", ident)):
-                m = closed_loop(seed, case, model)
-                print(f"  {case} on hardware seed {seed}, tracker on the {label} file: e_xy {m['e_xy'] * 100:.2f} cm, "
+                m = closed_loop(seed, case, model, allocator)
+                print(f"  {case} on hardware seed {seed}, allocator {allocator}, tracker on the {label} file: e_xy {m['e_xy'] * 100:.2f} cm, "
                       f"e_theta {m['e_theta_deg']:.2f} deg, firings {m['firings_per_s']:.2f}/s, status {m['status']}")
     return status

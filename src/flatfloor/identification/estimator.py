@@ -90,7 +90,7 @@ class IdentifyConfig:
         Seed of the generator that propagates the uncertainties.
     """
 
-    window: float = 20.0
+    window: float = 10.0
     floor_drift: int = 0
     fine_dt: float = 5e-3
     iterations: int = 8
