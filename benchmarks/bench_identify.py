@@ -9,7 +9,8 @@ with the default tracker built on the nominal file and on the identified one.
     python -m benchmarks identify [--seeds=3,4] [--dir=DIR] [--loop] [--case=semicircle] [--allocator=bounded]
 
 Delays are compared as what the pose log shows of them: command latency + valve delay +
-the rise (fall) time constant (the motion capture's latency is estimated and taken off).
+the rise (fall) time constant + the motion capture's latency (not separable from pose and
+command logs alone).
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def errors(run: Path):
     thrust = np.array([t.force for t in truth.thrusters])
     ang = np.array([math.atan2(t.direction[1], t.direction[0]) for t in truth.thrusters])
     torque = np.array([t.force * t.torque_arm for t in truth.thrusters])
-    lat = spec["command_latency"]
+    lat = spec["command_latency"] + spec["mocap_latency"]  # what the pose log shows of a valve's delay
     d_open = np.array([lat + t.open_delay + t.rise_time for t in truth.thrusters])
     d_close = np.array([lat + t.close_delay + t.fall_time for t in truth.thrusters])
     e = {
@@ -84,7 +85,7 @@ def errors(run: Path):
              "torque_gain": (r.torque_gain, truth.wheel.torque_gain),
              "viscous": (r.viscous_friction, truth.wheel.viscous_friction),
              "coulomb": (r.coulomb_friction, truth.wheel.coulomb_friction),
-             "mocap_latency": (r.info["mocap_latency_s"], spec["mocap_latency"]),
+             "motor_delay": (r.info["motor_delay_s"], spec["command_latency"]),
              "pulse_noise": (r.info["pulse_noise"], spec["thrust_noise"])}
     return e, extra, r, nominal
 

@@ -22,7 +22,8 @@ from flatfloor.system.open_loop import Pulse, open_loop_schedule, simulate_sched
 
 NOMINAL = Platform.default()
 DURATION = 150.0
-FAST = IdentifyConfig(bootstrap=50)
+FAST = IdentifyConfig(window=20.0, bootstrap=50)
+"""On a flat floor (no push to absorb) longer windows than the default keep more of each pulse."""
 BLOWDOWN = 2e-4
 """Thrust lost per N s spent (the test's tank blows down ~5 % over the log)."""
 
@@ -218,9 +219,9 @@ def test_cli_writes_nothing_when_the_estimate_is_incomplete(truth, tmp_path, run
     bad = tmp_path / "bad"
     write_run(bad, run.config, s, run.metrics)
     out = tmp_path / "platform.yaml"
-    assert main(["identify", str(bad), "-o", str(out)]) == 2
+    assert main(["identify", str(bad), "-o", str(out), "--window", "20"]) == 2
     assert not out.exists() and not list(tmp_path.glob(".platform.yaml*"))
-    assert main(["identify", str(run_dir), "-o", str(out), "--bootstrap", "20"]) == 0
+    assert main(["identify", str(run_dir), "-o", str(out), "--bootstrap", "20", "--window", "20"]) == 0
     assert Platform.load(out).mass == pytest.approx(truth.mass, rel=0.01)
 
 

@@ -632,9 +632,6 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     reps_a = np.array(reps) if reps else p[None, :]
 
     wheel = _wheel_fit(log, nominal, pose, valid, t, config, rng) if nominal.has_wheel else None
-    # the poses are ``lag`` s old (motion-capture latency, from the wheel's momentum
-    # exchange), so thrust shows in them ``lag`` later than it starts: not the valves'
-    lag = wheel[0][4] if wheel is not None else 0.0
 
     def derive(pv: np.ndarray, wheel_pv: np.ndarray | None) -> dict[str, np.ndarray]:
         gg = pv[ig:ic].reshape(n, 2)
@@ -645,7 +642,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         arm = (pos[:, 0] - cc[0]) * gg[:, 1] - (pos[:, 1] - cc[1]) * gg[:, 0]
         mass = float(np.dot(tq, arm) / np.dot(arm, arm))
         return {"mass": np.array(mass), "inertia": np.array(inertia), "com": cc, "force": mass * gg, "torque": tq,
-                "open": pv[io:ix] - lag, "close": pv[ix:ib] - lag, "blowdown": np.array(pv[ib])}
+                "open": pv[io:ix], "close": pv[ix:ib], "blowdown": np.array(pv[ib])}
 
     if not nominal.has_wheel:
         raise IdentificationError(f"platform {nominal.name}: no reaction wheel; the stack inertia and mass need the "
@@ -658,9 +655,9 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     sigma["thrust"] = np.std(thrust_b, axis=0)
     sigma["direction_rad"] = np.std(np.unwrap(ang_b, axis=0), axis=0)
     gain = visc = coul = None
-    motor_delay = mocap_latency = 0.0
+    motor_delay = 0.0
     if wheel is not None:
-        (gain, visc, coul, motor_delay, mocap_latency), wsig, wres = wheel
+        (gain, visc, coul, motor_delay, _lag), wsig, wres = wheel
         sigma.update(torque_gain=wsig[0], viscous_friction=wsig[1], coulomb_friction=wsig[2])
     out = Identification(
         mass=float(est["mass"]), inertia=float(est["inertia"]), center_of_mass=np.asarray(est["com"]),
@@ -668,8 +665,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         close_delay=np.asarray(est["close"]), blowdown=float(est["blowdown"]), torque_gain=gain, viscous_friction=visc, coulomb_friction=coul,
         sigma=sigma,
         residual_rms={"position_m": sig_p, "heading_rad": sig_th, **({"rotor_rad": wheel[2]} if wheel else {})},
-        info={"iterations": len(history), "pulse_noise": math.sqrt(pulse_var), "motor_delay_s": motor_delay,
-              "mocap_latency_s": mocap_latency, "windows": int(win.n_windows), "samples": int(n_s),
+        info={"iterations": len(history), "pulse_noise": math.sqrt(pulse_var), "motor_delay_s": motor_delay, "windows": int(win.n_windows), "samples": int(n_s),
               "dropped_samples": int(t.size - n_s), "duration_s": float(t[-1] - t[0])},
     )
     _check_observable(out, nominal, log.source)
@@ -712,8 +708,7 @@ def _wheel_fit(log: IdentLog, nominal: Platform, pose: np.ndarray, valid: np.nda
         sol, cov = _lsq(a, b, win, 1)
         return sol, cov, b - a @ sol
 
-    # the motor's delay (command path) and the motion capture's latency: the residual's
-    # minimum over a grid, refined by a parabola in each
+    # the motor's delay (command path): the residual's minimum over a grid, refined by a parabola
     def best(values: np.ndarray, cost_of) -> float:
         cost = np.array([cost_of(v) for v in values])
         k = int(np.clip(np.argmin(cost), 1, values.size - 2))
@@ -724,8 +719,7 @@ def _wheel_fit(log: IdentLog, nominal: Platform, pose: np.ndarray, valid: np.nda
         return float(np.clip(x, values[0], values[-1]))
 
     grid_s = np.arange(0.0, 0.0801, 0.01)
-    delay = best(grid_s, lambda d: np.sum(fit(d, 0.0)[2] ** 2))
-    lag = best(grid_s, lambda g_: np.sum(fit(delay, g_)[2] ** 2))
+    lag = 0.0  # the motion capture's latency is not separated (it shows in the valve delays)
     delay = best(grid_s, lambda d: np.sum(fit(d, lag)[2] ** 2))
     sol, cov, res = fit(delay, lag)
     sig = np.sqrt(np.diag(cov))
