@@ -19,6 +19,8 @@ BUILT_INS = [
     ("modulator", {"name": "sigma_delta", "rate_hz": 10}),
     ("modulator", {"name": "sigma_delta", "rate_hz": 50, "pairs": True}),
     ("modulator", {"name": "wrench_sigma_delta", "rate_hz": 50}),
+    ("modulator", {"name": "excitation", "rate_hz": 50,
+                   "program": [{"start": 0.5, "stop": 0.9, "thrusters": [2]}, {"start": 1.0, "stop": 2.0, "tau": 0.2}]}),
     ("observer", {"name": "kalman"}),
     ("observer", {"name": "kalman", "estimate_disturbance": True, "use_velocity": False}),
     ("observer", {"name": "raw"}),

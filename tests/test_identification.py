@@ -242,3 +242,22 @@ def test_excitation_scenario_is_a_valid_run_config(tmp_path):
     assert max(e["stop"] for e in program) <= 600.0
     assert sorted({w["theta"] for w in read_yaml(out, "scenario")["waypoints"]}) == pytest.approx(
         [0.0, math.pi / 2, math.pi, 3 * math.pi / 2])
+
+
+def test_excitation_modulator_fires_the_program_alone_and_obeys_the_dwell_times():
+    from flatfloor.control.excitation import ExcitationModulator
+    from flatfloor.core.interfaces import BuildContext
+
+    program = [{"start": 1.0, "stop": 1.4, "thrusters": [3]}, {"start": 1.5, "stop": 1.7, "thrusters": [3]},
+               {"start": 3.0, "stop": 4.0, "tau": -0.3}]
+    mod = ExcitationModulator(BuildContext(NOMINAL, SensorConfig()), rate_hz=50, program=program, guard=0.3)
+    u = np.concatenate([[0.5], [10.0], np.zeros(NOMINAL.n_thrusters - 1)])  # the controller wants T0
+    log = {round(k * 0.02, 2): mod.modulate(k * 0.02, u) for k in range(250)}
+    on = {t: np.flatnonzero(c.valves).tolist() for t, c in log.items()}
+    assert all(on[t] == [] for t in on if 0.7 <= t < 1.0 or 1.4 <= t < 1.5)  # guard: all closed
+    assert all(on[t] == [3] for t in on if 1.0 <= t < 1.4)                   # the pulse, alone
+    # the second pulse comes 0.1 s after the first closed: held until the 0.2 s off-time allows
+    assert on[1.5] == [] and on[1.58] == [] and on[1.6] == [3] and on[1.68] == [3] and on[1.7] == []
+    assert any(on[t] for t in on if t < 0.7)                                  # station keeping before
+    assert all(log[t].tau == -0.3 for t in log if 3.0 <= t < 4.0)
+    assert all(log[t].tau == 0.5 for t in log if 0.7 <= t < 1.7)  # the controller's torque while valves are scripted
