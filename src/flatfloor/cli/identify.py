@@ -28,7 +28,7 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, default=600.0, help="--excite: seconds of excitation (default 600)")
     p.add_argument("--station", default="0,0", metavar="X,Y", help="--excite: where to keep station, m (default 0,0)")
     p.add_argument("--window", type=float, help="seconds over which the unmodelled floor push is constant (default 10)")
-    p.add_argument("--bootstrap", type=int, help="bootstrap replicates for the uncertainties (default 200)")
+    p.add_argument("--bootstrap", type=int, help="random draws propagating the uncertainties (default 200)")
     p.add_argument("--report", metavar="JSON", help="also write the estimates and uncertainties as JSON")
     p.set_defaults(func=_run)
 

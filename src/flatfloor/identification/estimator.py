@@ -39,9 +39,11 @@ the nominal platform: they set the scales, as the mass and stack inertia cannot 
 from the forces by motion alone. Then ``I = I_w / rho``, ``tau_i = I q_i`` and
 ``m = argmin sum_i (tau_i - m (p_i - c) x g_i)^2``.
 
-Uncertainty: a bootstrap over windows (resampled with replacement, ``bootstrap``
-replicates of the last linearised step), so correlated residuals within a window
-(floor, noise) count as they are.
+Each pulse's own thrust error (valve repeatability) is a random effect: the last passes
+are generalised least squares, its variance estimated by EM. Uncertainty: the
+window-clustered (sandwich) covariance of the last linearised step, so residuals
+correlated within a window (floor, noise) count as they are, propagated to the derived
+quantities (mass, thrust, direction, torque) by ``bootstrap`` random draws.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ class IdentifyConfig:
     iterations : int
         Gauss-Newton iterations at most (stops when the delays move less than 1 us).
     bootstrap : int
-        Bootstrap replicates for the uncertainties.
+        Random draws that propagate the covariance to mass, thrust, direction, torque.
     outlier_sigma : float
         Pose samples further than this many robust sigmas from their neighbours' median
         are dropped (motion-capture outliers).
@@ -104,7 +106,7 @@ class IdentifyConfig:
 
 @dataclass
 class Identification:
-    """Estimates (and 1-sigma bootstrap uncertainties, ``*_sigma``)."""
+    """Estimates, and their 1-sigma uncertainties in ``sigma`` (by name)."""
 
     mass: float
     inertia: float
