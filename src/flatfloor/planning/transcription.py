@@ -12,9 +12,15 @@ With ``N`` knots ``t_k = k dt``, ``dt = T / (N - 1)``, ``f_k = f(x_k, u_k, w)``:
 Decision vector ``z = [x_0, ..., x_{N-1}, u_0, ..., u_{N-1}]`` (states first, knot by
 knot). Boundary states enter as bounds on the first (and last) knot, so IPOPT takes
 them out as fixed variables. The parameter vector ``p`` holds what may change between
-solves without rebuilding: ``[T, x_ref (N*7), u_ref (N*nu), w (3)]``, the reference
-only for a tracking problem and ``w`` only when the problem has a known wrench
+solves without rebuilding: ``[T, x_ref (N*7), u_ref (N*nu), w (3), Q_N (49)]``, the
+reference only for a tracking problem, ``w`` only when the problem has a known wrench
+and ``Q_N`` only when its terminal weight is a parameter
 (:meth:`HermiteSimpson.parameters` packs it).
+
+Besides the NLP, :attr:`HermiteSimpson.local_model` gives the quadratic model an SQP
+step solves at a point: the cost's gradient and Hessian, and the defects linearised
+and solved for the next knot, ``dx_{k+1} = A_k dx_k + B_k du_k + C_k du_{k+1} + c_k``
+(a receding-horizon controller's real-time iteration).
 
 This is the codebase's one copy of the defect equations.
 """
@@ -89,6 +95,9 @@ class HermiteSimpson:
         wrench = ca.SX.sym("w", 3) if problem.known_wrench else ca.SX.zeros(3)
         if problem.known_wrench:
             params.append(wrench)
+        terminal = ca.SX.sym("Q_N", nx, nx) if problem.tracking and problem.terminal_parameter else None
+        if terminal is not None:
+            params.append(ca.vec(terminal))
         dt = duration / (n - 1)
         fk = [f(xs[:, k], us[:, k], wrench) for k in range(n)]
         defects = []
@@ -100,7 +109,7 @@ class HermiteSimpson:
         weights = problem.knot_weights(n, duration)
         if problem.tracking:
             cost = sum(weights[k] * problem.stage_cost(xs[:, k], us[:, k], x_ref[:, k], u_ref[:, k]) for k in range(n))
-            cost = cost + problem.terminal_cost(xs[:, n - 1], x_ref[:, n - 1])
+            cost = cost + problem.terminal_cost(xs[:, n - 1], x_ref[:, n - 1], terminal)
         else:
             cost = sum(weights[k] * problem.stage_cost(xs[:, k], us[:, k]) for k in range(n))
         z = ca.veccat(xs, us)
@@ -111,14 +120,51 @@ class HermiteSimpson:
         self.n_p = int(p.numel())
         self.defects = ca.Function("hermite_simpson_defects", [z, p], [g], ["z", "p"], ["g"])
         """CasADi ``(z, p) -> defects ((N - 1) * 7)``: zero at any feasible point."""
+        self._model_expr = (z, p, cost, g)
+        self._local_model: Any = None
         self._lbz = np.concatenate([np.tile(problem.x_min, n), np.tile(problem.u_min, n)])
         self._ubz = np.concatenate([np.tile(problem.x_max, n), np.tile(problem.u_max, n)])
 
+    @property
+    def local_model(self):
+        """CasADi ``(z, p) -> (grad_f, hess_xx, hess_uu, hess_xu, steps)``, dense, at ``z``:
+
+        - the cost's gradient (n_z,) and Hessian blocks: states (7N, 7N), inputs
+          (nu N, nu N), states-inputs (7N, nu N);
+        - ``steps`` (7, (N - 1)(7 + 2 nu + 1)): per segment ``k`` the block
+          ``[A_k, B_k, C_k, c_k]`` of the defects linearised at ``z`` and solved for the
+          next knot, ``dx_{k+1} = A_k dx_k + B_k du_k + C_k du_{k+1} + c_k`` (``c_k``
+          undoes the defect at ``z``). The 7 x 7 solves are symbolic, so an evaluation
+          needs no linear-algebra call.
+
+        Built on first use."""
+        if self._local_model is None:
+            import casadi as ca
+
+            z, p, cost, g = self._model_expr
+            n, nx, nu = self.knots, self.problem.nx, self.problem.nu
+            hess, grad = ca.hessian(cost, z)
+            jac = ca.jacobian(g, z)
+            steps = []
+            for k in range(n - 1):
+                rows = slice(nx * k, nx * (k + 1))
+                u_k, u_next = n * nx + nu * k, n * nx + nu * (k + 1)
+                coupled = ca.horzcat(jac[rows, nx * k:nx * (k + 1)], jac[rows, u_k:u_k + nu],
+                                     jac[rows, u_next:u_next + nu], g[rows])
+                steps.append(-ca.solve(jac[rows, nx * (k + 1):nx * (k + 2)], coupled))
+            nxz = n * nx
+            outputs = [grad, hess[:nxz, :nxz], hess[nxz:, nxz:], hess[:nxz, nxz:],
+                       ca.horzcat(*steps) if steps else ca.SX(nx, 0)]
+            self._local_model = ca.Function("hermite_simpson_local_model", [z, p], [ca.densify(o) for o in outputs],
+                                            ["z", "p"], ["grad_f", "hess_xx", "hess_uu", "hess_xu", "steps"])
+        return self._local_model
+
     # ------------------------------------------------------------------ numbers in
     def parameters(self, duration: float, x_ref: np.ndarray | None = None, u_ref: np.ndarray | None = None,
-                   wrench: np.ndarray | None = None) -> np.ndarray:
+                   wrench: np.ndarray | None = None, terminal_weight: np.ndarray | None = None) -> np.ndarray:
         """The parameter vector ``p``: duration (s), reference knots ``x_ref`` (N, 7) and
-        ``u_ref`` (N, nu) for a tracking problem, world wrench (3,) if the problem has one."""
+        ``u_ref`` (N, nu) for a tracking problem, world wrench (3,) if the problem has one,
+        terminal weight (7, 7) if it is a parameter."""
         parts = [np.array([float(duration)])]
         if self.problem.tracking:
             if x_ref is None or u_ref is None:
@@ -126,6 +172,10 @@ class HermiteSimpson:
             parts += [np.asarray(x_ref, dtype=float).ravel(), np.asarray(u_ref, dtype=float).ravel()]
         if self.problem.known_wrench:
             parts.append(np.zeros(3) if wrench is None else np.asarray(wrench, dtype=float).ravel())
+        if self.problem.tracking and self.problem.terminal_parameter:
+            if terminal_weight is None:
+                raise ValueError("HermiteSimpson.parameters: the terminal weight is a parameter: give terminal_weight")
+            parts.append(np.asarray(terminal_weight, dtype=float).ravel(order="F"))  # CasADi's column-major vec
         return np.concatenate(parts)
 
     def bounds(self, x_init: np.ndarray, x_final: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
