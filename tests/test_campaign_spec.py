@@ -71,7 +71,7 @@ def test_a_campaign_expands_to_the_product_with_stable_distinct_ids(scenario):
     assert len({r.run_id for r in camp.runs}) == 12
     first = camp.runs[0]
     assert first.params == {"scenario": scenario, "preset": "default", "floor": "flat", "modulator.threshold": 0.7,
-                            "reality": "ideal", "reality_seed": 0, "seed": 0}
+                            "faults": "scenario", "reality": "ideal", "reality_seed": 0, "seed": 0}
     assert first.config["controller"]["rate_hz"] == 25 and first.config["modulator"]["threshold"] == 0.7
     assert first.config["floor"] == "flat" and first.config["seed"] == 0
     assert [r.params["seed"] for r in camp.runs[:3]] == [0, 1, 2]  # seeds innermost
@@ -94,6 +94,22 @@ def test_the_reality_axis_draws_one_platform_per_reality_seed_into_each_run_conf
     assert len({r.run_id for r in camp.runs}) == 6
     ideal = parse_campaign({**raw, "reality": {"preset": "ideal"}})
     assert not {r.run_id for r in ideal.runs} & {r.run_id for r in camp.runs}
+
+
+def test_fault_cases_are_an_axis_each_its_own_group_in_the_run_config(scenario):
+    raw = {"scenarios": [scenario], "floors": ["flat"], "seeds": "0..1",
+           "faults": ["none", {"t": 2.0, "thruster": "T2", "mode": "stuck_closed"},
+                      [{"t": 1.0, "thruster": "T0", "mode": "weak", "scale": 0.5},
+                       {"t": 2.0, "thruster": "T5", "mode": "stuck_open"}]]}
+    camp = parse_campaign(raw)
+    assert len(camp.runs) == 3 * 2 and len(camp.groups) == 3
+    assert [r.config["faults"] for r in camp.runs[::2]] == [
+        [], [{"t": 2.0, "thruster": "T2", "mode": "stuck_closed"}],
+        [{"t": 1.0, "thruster": "T0", "mode": "weak", "scale": 0.5}, {"t": 2.0, "thruster": "T5", "mode": "stuck_open"}]]
+    assert [r.params["faults"] for r in camp.runs[::2]] == [
+        "none", "T2 stuck_closed @2s", "T0 weak x0.5 @1s; T5 stuck_open @2s"]
+    assert camp.groups[1].endswith("faults=T2 stuck_closed @2s")
+    assert len({r.run_id for r in camp.runs}) == 6
 
 
 def test_the_shipped_example_is_a_40_run_campaign():
@@ -119,10 +135,13 @@ def test_the_shipped_example_is_a_40_run_campaign():
     ({"reality": {"preset": "ideal", "seeds": "0..3"}}, r"'ideal' reality draws nothing, so 4 reality seeds"),
     ({"reality": {"preset": "ideal", "seed": 1}}, r"field 'reality': unknown key\(s\) \['seed'\]"),
     ({"faults": [{"t": 3.0, "thruster": 2, "mode": "stuck_closed"}]},
-     r"field 'faults': thruster faults are not available yet"),
-    ({"faults": [{"t": 3.0, "thruster": 2}]}, r"field 'faults\[0\]': expected \{t: SECONDS, thruster: INDEX"),
-    ({"faults": [{"t": -1, "thruster": 2, "mode": "stuck_open"}]}, r"field 'faults\[0\]'.t: expected a time >= 0"),
-    ({"faults": [{"t": 1, "thruster": 2, "mode": "melted"}]}, r"faults\[0\]'.mode: expected one of \['stuck_open'"),
+     r"field 'faults\[0\]': faults\[0\].thruster: must be a thruster's name, got 2"),
+    ({"faults": [{"t": 3.0, "thruster": "T2"}]}, r"field 'faults\[0\]': faults\[0\]: missing \['mode'\]"),
+    ({"faults": [{"t": -1, "thruster": "T2", "mode": "stuck_open"}]}, r"field 'faults\[0\]': faults\[0\].t: must be a time >= 0"),
+    ({"faults": ["none", {"t": 1, "thruster": "T2", "mode": "melted"}]},
+     r"field 'faults\[1\]': faults\[0\].mode: must be one of \['stuck_closed', 'stuck_open', 'weak'\]"),
+    ({"faults": []}, r"field 'faults': expected a non-empty list of fault cases"),
+    ({"faults": [{"t": 1, "thruster": "T9", "mode": "stuck_open"}]}, r"faults\[0\].thruster: .*T9"),
     ({"criteria": ["e_xy <= 1"]}, r"field 'criteria\[0\]': criterion 'e_xy <= 1'"),
     ({"criteria": ["e_yx_p95 <= 1"]}, r"field 'criteria\[0\]': .*unknown metric 'e_yx'"),
     ({"batch_size": 0}, r"field 'batch_size': expected a positive integer or 'auto'"),

@@ -267,7 +267,7 @@ def _finish(campaign: Campaign, store: CampaignStore, wall_s: float, ran: int, s
     """Table and summary from every stored run of the campaign (also after an interrupt)."""
     stored, _series = store.finished()
     rows = [stored[r.run_id] for r in campaign.runs if r.run_id in stored]
-    param_keys = ["scenario", "preset", "floor", *campaign.grid_keys, "reality"]
+    param_keys = ["scenario", "preset", "floor", *campaign.grid_keys, "reality", "faults"]
     summary = summarize_groups(rows, campaign.criteria, param_keys)
     passed = verdict(summary) and len(rows) == len(campaign.runs)
     table = store.write_table(rows)

@@ -11,13 +11,15 @@ A campaign file (YAML)::
       modulator.threshold: [0.7, 0.8]
     seeds: 0..19                       # run seeds: a range a..b (inclusive), a list, or both
     reality: {preset: hardware, seeds: 0..19}   # the true platform: ideal, hardware or a reality YAML
-    faults: []                         # [{t, thruster, mode}]: not available yet
+    faults: [none, {t: 60, thruster: T2, mode: stuck_closed}]   # fault cases: each item one case
     criteria: ["e_xy_p95 <= 0.02", "firings_per_s_max <= 4"]
     diverged_e_xy: 0.5                 # m: a run whose largest error exceeds it diverged
     batch_size: auto                   # runs per task (auto: a few tasks per worker and group)
 
-Every run is the product scenario x preset x floor x grid point x reality seed x run
-seed. :func:`load_campaign` resolves each run's config with
+Every run is the product scenario x preset x floor x grid point x fault case x reality
+seed x run seed. A fault case is ``none`` (fault-free), one fault event
+``{t, thruster, mode[, scale]}`` or a list of them (:mod:`flatfloor.sim.faults`); it
+becomes the run config's ``faults``. :func:`load_campaign` resolves each run's config with
 :func:`flatfloor.system.config.resolve_config` and builds one run of every group, so
 a bad file is refused, field by field, before anything is dispatched.
 """
@@ -46,6 +48,7 @@ from flatfloor.experiments.sweep import (
     _refuse,
     format_value,
 )
+from flatfloor.sim.faults import FAULT_MODES, parse_faults
 from flatfloor.sim.reality import REALITY_PRESETS
 from flatfloor.system.config import deep_merge, resolve_config
 
@@ -54,7 +57,6 @@ __all__ = ["CAMPAIGN_KEYS", "FAULT_MODES", "REALITY_PRESETS", "Campaign", "RunSp
 
 CAMPAIGN_KEYS = ("name", "description", "scenarios", "floors", "presets", "set", "grid", "seeds", "reality",
                  "faults", "criteria", "diverged_e_xy", "batch_size")
-FAULT_MODES = ("stuck_open", "stuck_closed")
 
 _RANGE = re.compile(r"^\s*(\d+)\s*\.\.\s*(\d+)\s*$")
 _SEEDS_FIX = "e.g. seeds: 0..199, seeds: [0, 1, 2] or seeds: ['0..9', 20]"
@@ -168,26 +170,37 @@ def _reality(raw: Mapping, base_dir: Path | None) -> tuple[str, list[int]] | Non
     return preset, seeds
 
 
-def _faults(raw: Mapping) -> list[dict]:
-    value = raw.get("faults", [])
-    if not isinstance(value, list):
-        raise ConfigError(f"field 'faults': expected a list [{{t, thruster, mode}}, ...], got {format_value(value)}")
-    for i, fault in enumerate(value):
-        where = f"field 'faults[{i}]'"
-        if not isinstance(fault, Mapping) or set(fault) != {"t", "thruster", "mode"}:
-            raise ConfigError(f"{where}: expected {{t: SECONDS, thruster: INDEX, mode: MODE}}, got "
-                              f"{format_value(fault)}; e.g. {{t: 30.0, thruster: 2, mode: stuck_closed}}")
-        t, thruster, mode = fault["t"], fault["thruster"], fault["mode"]
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not t >= 0:
-            raise ConfigError(f"{where}.t: expected a time >= 0 in seconds, got {format_value(t)}")
-        if isinstance(thruster, bool) or not isinstance(thruster, int) or thruster < 0:
-            raise ConfigError(f"{where}.thruster: expected a thruster index (0, 1, ...), got {format_value(thruster)}")
-        if mode not in FAULT_MODES:
-            raise ConfigError(f"{where}.mode: expected one of {list(FAULT_MODES)}, got {format_value(mode)}")
-    if value:
-        raise ConfigError("field 'faults': thruster faults are not available yet (fault injection comes with a "
-                          "later flatfloor release); leave 'faults' out or give faults: []")
-    return list(value)
+def _faults(raw: Mapping) -> list[list[dict] | None]:
+    """The fault cases: None (the scenario's own faults) when the file has no
+    ``faults``, else one list of events per case (``[]`` fault-free)."""
+    if "faults" not in raw:
+        return [None]
+    value = raw["faults"]
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"field 'faults': expected a non-empty list of fault cases, got {format_value(value)}; "
+                          "e.g. faults: [none, {t: 60, thruster: T2, mode: stuck_closed}]")
+    cases: list[list[dict] | None] = []
+    for i, case in enumerate(value):
+        events = [] if case in (None, "none") else [case] if isinstance(case, Mapping) else case
+        if not isinstance(events, list):
+            raise ConfigError(f"field 'faults[{i}]': expected none, a fault event {{t, thruster, mode}} or a list of "
+                              f"them, got {format_value(case)}")
+        try:
+            parse_faults(events)  # the fields; thruster names are checked against the platform with each run
+        except ConfigError as exc:
+            raise ConfigError(f"field 'faults[{i}]': {exc}") from exc
+        cases.append([dict(e) for e in events])
+    return cases
+
+
+def _fault_label(case: list[dict] | None) -> str | None:
+    """A fault case as a short label (``T2 stuck_closed @60s``), None for the scenario's own."""
+    if case is None:
+        return None
+    if not case:
+        return "none"
+    return "; ".join(f"{e['thruster']} {e['mode']}" + (f" x{e['scale']:g}" if "scale" in e else "") + f" @{e['t']:g}s"
+                     for e in case)
 
 
 def _dotted(raw: Mapping) -> dict:
@@ -303,11 +316,16 @@ def _parse(raw: Any, source: str, base_dir: Path | None) -> Campaign:
                         _check_buildable(config)
                     except Exception as exc:  # noqa: BLE001 - any failure to build is the file's fault
                         raise _refuse(f"group {label}", exc) from exc
-                    for r_seed in reality_seeds:
-                        drawn = {} if reality_axis is None else {"reality": {"preset": reality_preset, "seed": r_seed}}
-                        reality = {"preset": reality_preset, "seed": r_seed, "faults": faults}
+                    for case, r_seed in ((c, r) for c in faults for r in reality_seeds):
+                        drawn: dict[str, Any] = {} if reality_axis is None else {
+                            "reality": {"preset": reality_preset, "seed": r_seed}}
+                        if case is not None:
+                            drawn["faults"] = case
+                        reality = {"preset": reality_preset, "seed": r_seed}
+                        fault_label = _fault_label(case)
                         group = label + (f", reality={Path(reality_preset).stem}"
                                          if reality_axis is not None and reality_preset != "ideal" else "")
+                        group += f", faults={fault_label}" if fault_label is not None else ""
                         for seed in seeds:
                             run_config = resolve_config(scenario, preset=preset,
                                                         overrides=deep_merge(overrides, _overrides(
@@ -317,7 +335,8 @@ def _parse(raw: Any, source: str, base_dir: Path | None) -> Campaign:
                                 raise ConfigError(f"runs {ids[rid]!r} and {group!r} seed {seed} resolve to the same "
                                                   "config; remove the duplicate value")
                             ids[rid] = f"{group} seed {seed}"
-                            campaign.runs.append(RunSpec(rid, group, {**params, "reality": run_config["reality"]["preset"],
+                            campaign.runs.append(RunSpec(rid, group, {**params, "faults": fault_label or "scenario",
+                                                                      "reality": run_config["reality"]["preset"],
                                                                       "reality_seed": run_config["reality"]["seed"],
                                                                       "seed": seed}, run_config))
     return campaign
