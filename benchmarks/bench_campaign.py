@@ -2,7 +2,8 @@
 workers, the per-task overhead, and the size of a 200-run campaign's results.
 
 ``python -m benchmarks campaign`` (throughput; ``--runs=N`` runs per setting, default 4)
-and ``python -m benchmarks campaign --size`` (200 runs of a 4 s scenario, results size).
+and ``python -m benchmarks campaign --size`` (200 runs of a 4 s scenario over 50 drawn
+hardware platforms, results size).
 
 Every setting is warmed up first (numba kernels loaded, the controller set up for the
 plan in each process), as a long campaign amortises those once per worker; the timed
@@ -92,7 +93,8 @@ def _size() -> int:
 
         scenario.write_text(yaml.safe_dump({"waypoints": waypoints}))
         campaign = parse_campaign({"name": "size", "scenarios": [str(scenario)], "floors": ["flat", "default"],
-                                   "grid": {"modulator.threshold": [0.7, 0.8]}, "seeds": "0..49",
+                                   "grid": {"modulator.threshold": [0.7, 0.8]}, "seeds": "0..0",
+                                   "reality": {"preset": "hardware", "seeds": "0..49"},
                                    "criteria": ["diverged == 0"]}, "size campaign")
         out = Path(tmp) / "out"
         start = time.perf_counter()

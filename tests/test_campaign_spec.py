@@ -112,9 +112,12 @@ def test_fault_cases_are_an_axis_each_its_own_group_in_the_run_config(scenario):
     assert len({r.run_id for r in camp.runs}) == 6
 
 
-def test_the_shipped_example_is_a_40_run_campaign():
+def test_the_shipped_examples_are_40_run_campaigns():
     camp = load_campaign(Path(__file__).parents[1] / "examples" / "verify_default.yaml")
     assert len(camp.runs) == 40 and len(camp.groups) == 4 and len(camp.criteria) == 4
+    hardware = load_campaign(Path(__file__).parents[1] / "examples" / "verify_hardware.yaml")
+    assert len(hardware.runs) == 40 and len(hardware.groups) == 2 and len(hardware.criteria) == 5
+    assert {r.params["reality_seed"] for r in hardware.runs} == set(range(20))
 
 
 @pytest.mark.parametrize("change, message", [
