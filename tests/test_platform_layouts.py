@@ -101,8 +101,12 @@ def test_bryson_weights_reproduce_the_esa_tuning_up_to_scale():
     q, r = bryson_weights(ESA, tol)
     tuned_q = np.array([15000.0, 15000.0, 5000.0, 20.0, 20.0, 250.0, 0.01])
     tuned_r = np.array([0.1] + [1.0] * 8)
-    np.testing.assert_allclose(q / tuned_q, 0.01, rtol=2e-6)
+    np.testing.assert_allclose(q[:6] / tuned_q[:6], 0.01, rtol=2e-6)
     np.testing.assert_allclose(r / tuned_r, 0.01, rtol=2e-6)
+    # the wheel speed is weighted less than the ESA tuning did (momentum management,
+    # docs/tuning.md): Bryson's rule on the preset's tolerance, a fraction of the limit
+    assert q[6] == pytest.approx(1.0 / (tol.wheel_speed * ESA.wheel.max_speed) ** 2)
+    assert tol.wheel_speed > 1.0
     assert TVLQRConfig().position_tolerance == tol.position  # the class default is the preset's
 
 
