@@ -49,7 +49,7 @@ from flatfloor.core.messages import Estimate, FaultDetection, Measurement, Thrus
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import X
 
-__all__ = ["FaultDetectorConfig", "FaultDetector"]
+__all__ = ["FaultDetectorConfig", "FaultDetector", "DEFAULT_DETECTOR_HZ", "default_detector_rate"]
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,9 @@ class FaultDetectorConfig:
 
     Attributes
     ----------
-    rate_hz : float
-        Update rate (Hz); must divide the sensors' rate (it fuses mocap samples).
+    rate_hz : float or None
+        Update rate (Hz); must divide the sensors' rate (it fuses mocap samples). None:
+        :func:`default_detector_rate` of the sensors' rate (about 50 Hz).
     force_walk, torque_walk : float
         Random-walk rates of the floor's push ``b`` (N/sqrt(s), N m/sqrt(s)).
     force_sigma, torque_sigma : float
@@ -95,7 +96,7 @@ class FaultDetectorConfig:
         How long a safe stop holds the platform before the run ends (s).
     """
 
-    rate_hz: float = 50.0
+    rate_hz: float | None = None
     force_walk: float = 0.1
     torque_walk: float = 0.02
     force_sigma: float = 2.0
@@ -114,7 +115,9 @@ class FaultDetectorConfig:
     safe_stop_hold_s: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("rate_hz", "window_s", "onset_spacing_s", "threshold", "max_counter_duty", "safe_stop_hold_s"):
+        if self.rate_hz is not None and not self.rate_hz > 0:
+            raise ConfigError(f"detector.rate_hz must be > 0 (or left out: about 50 Hz), got {self.rate_hz!r}")
+        for name in ("window_s", "onset_spacing_s", "threshold", "max_counter_duty", "safe_stop_hold_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"detector.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("isolation", "force_walk", "torque_walk", "force_sigma", "torque_sigma", "momentum_noise",
@@ -210,6 +213,17 @@ def _best_onsets(a, c, llr, theta):  # pragma: no cover - compiled
                     theta[h] = th
 
 
+DEFAULT_DETECTOR_HZ = 50.0
+"""The rate a detector aims at when its config gives none (Hz)."""
+
+
+def default_detector_rate(sensors_hz: float) -> float:
+    """The detector's rate when none is given: the divisor of the sensors' rate
+    ``sensors_hz`` (a whole number of mocap samples per update) nearest to
+    :data:`DEFAULT_DETECTOR_HZ`, e.g. 50 Hz at 100 Hz mocap, 62.5 Hz at 125 Hz."""
+    return sensors_hz / max(1, round(sensors_hz / DEFAULT_DETECTOR_HZ))
+
+
 class FaultDetector:
     """Thruster fault detector (module notes); build with ``FaultDetector(context, **options)``.
 
@@ -222,7 +236,7 @@ class FaultDetector:
 
     def __init__(self, context: BuildContext, **options) -> None:
         self.config = cfg = make_config(FaultDetectorConfig, options, "detector")
-        self.rate_hz = cfg.rate_hz
+        self.rate_hz = cfg.rate_hz if cfg.rate_hz is not None else default_detector_rate(context.sensors.rate_hz)
         p = self.platform = context.platform
         self._n = p.n_thrusters
         self._names = [t.name for t in p.thrusters]

@@ -259,10 +259,15 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
     return out
 
 
-def _check_detector_rate(section: Mapping[str, Any], sensors_hz: float) -> None:
-    """A detector updates on mocap samples: its rate must divide the sensors' rate."""
+def _check_detector_rate(section: dict[str, Any], sensors_hz: float) -> None:
+    """A detector updates on mocap samples: its rate must divide the sensors' rate; a
+    detector that gives none gets its default for these sensors, recorded in the config."""
     rate = section.get("rate_hz")
     if rate is None:
+        if section.get("name") == "residual":
+            from flatfloor.estimation.fault_detector import default_detector_rate
+
+            section["rate_hz"] = default_detector_rate(sensors_hz)
         return
     rate = check_rate(rate, "detector.rate_hz")
     ratio = sensors_hz / rate
