@@ -21,7 +21,7 @@ from flatfloor.core.interfaces import BuildContext
 from flatfloor.io.bagoptions import BagOptions
 from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_events, write_run
 from flatfloor.model.floor import Floor
-from flatfloor.model.platform import Platform
+from flatfloor.model.platform import Platform, ReactionWheel
 from flatfloor.planning.protocol import Plan
 from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
 from flatfloor.sim.faults import FaultSchedule, ThrusterFault, parse_faults
@@ -125,18 +125,16 @@ def make_sensors(setup: Setup, streams: RandomStreams) -> Sensors:
 
 
 def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, duration_s: float,
-                wheel=None) -> dict:
+                wheel: ReactionWheel) -> dict:
     """The metrics of a tracking run: Table 2 errors over the trajectory, loops back
-    along the path, actuation
-    counts, the reaction ``wheel``'s momentum and limits (when given), times, and what
-    was run (seed, preset, scenario, floor)."""
-    wheel_figures = {} if wheel is None else wheel_metrics(series["t"], series["x_true"][:, 6], series["tau"], wheel)
+    along the path, actuation counts, the reaction ``wheel``'s momentum and limits (the
+    plant's wheel), times, and what was run (seed, preset, scenario, floor)."""
     return {
         **tracking_errors(series["t"], series["x_true"], series["x_ref"], trajectory.t0, trajectory.tf),
         **backtracking(series["t"], series["x_true"], trajectory),
         **actuation_metrics(stats, duration_s),
-        **mechanism_metrics(series["t"], series["x_true"], series["x_ref"], platform_of(config).wheel.max_speed),
-        **wheel_figures,
+        **mechanism_metrics(series["t"], series["x_true"], series["x_ref"], wheel.max_speed),
+        **wheel_metrics(series["t"], series["x_true"][:, 6], series["tau"], wheel),
         "duration_s": duration_s,
         "plan_s": None,
         "controller_setup_s": None,

@@ -376,6 +376,26 @@ def _gram(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("rk,rj->kj", a, b)
 
 
+def _normal_inverse(m: np.ndarray) -> np.ndarray:
+    """Inverse of the normal matrix ``m`` over the parameters the data touch (non-zero
+    diagonal), equilibrated by its diagonal for conditioning; zero rows and columns for
+    the others."""
+    n_par = m.shape[0]
+    used = np.flatnonzero(np.diag(m) > 0)
+    d = np.sqrt(np.diag(m)[used])
+    minv = np.zeros((n_par, n_par))
+    minv[np.ix_(used, used)] = np.linalg.inv(m[np.ix_(used, used)] / d[:, None] / d[None, :]) / d[:, None] / d[None, :]
+    return minv
+
+
+def _sandwich(minv: np.ndarray, score: np.ndarray, win: _Windows) -> np.ndarray:
+    """The window-clustered covariance ``M^-1 (sum_w s_w s_w') M^-1`` with the small-
+    sample factor ``nw / (nw - 1)`` over the usable windows, symmetrised."""
+    nw = max(int(np.count_nonzero(win.usable)), 2)
+    cov = minv @ (score.T @ score) @ minv * (nw / (nw - 1))
+    return 0.5 * (cov + cov.T)
+
+
 def _pulse_gls(jx: np.ndarray, zx: np.ndarray, tcols: np.ndarray, jr: np.ndarray, zt: np.ndarray, rcols: np.ndarray,
                win: _Windows, n_par: int, pulses: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]],
                var: float) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], float]:
@@ -420,10 +440,7 @@ def _pulse_gls(jx: np.ndarray, zx: np.ndarray, tcols: np.ndarray, jr: np.ndarray
             m += a.T @ a
             v += a.T @ z
         per_window.append((a, z, u, core, ks))
-    used = np.flatnonzero(np.diag(m) > 0)
-    d = np.sqrt(np.diag(m)[used])
-    minv = np.zeros((n_par, n_par))
-    minv[np.ix_(used, used)] = np.linalg.inv(m[np.ix_(used, used)] / d[:, None] / d[None, :]) / d[:, None] / d[None, :]
+    minv = _normal_inverse(m)
     x = minv @ v
     score = np.zeros((win.n_windows, n_par))
     res_x = np.zeros(2 * n)
@@ -441,10 +458,8 @@ def _pulse_gls(jx: np.ndarray, zx: np.ndarray, tcols: np.ndarray, jr: np.ndarray
         eps = core @ (u.T @ r)  # the pulses' factors (posterior means)
         score[w] = a.T @ (r - u @ eps)
         second.extend(eps**2 + np.diag(core))
-    nw = max(int(np.count_nonzero(win.usable)), 2)
-    cov = minv @ (score.T @ score) @ minv * (nw / (nw - 1))
     new_var = float(np.mean(second)) if second else var
-    return x, 0.5 * (cov + cov.T), [res_x, res_t], new_var
+    return x, _sandwich(minv, score, win), [res_x, res_t], new_var
 
 
 def _joint_lsq(blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], win: _Windows,
@@ -459,10 +474,7 @@ def _joint_lsq(blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], win
     for j, z, cols, _ in blocks:
         m[np.ix_(cols, cols)] += _gram(j, j)
         v[cols] += _gram(j, z[:, None])[:, 0]
-    used = np.flatnonzero(np.diag(m) > 0)
-    d = np.sqrt(np.diag(m)[used])
-    minv = np.zeros((n_par, n_par))
-    minv[np.ix_(used, used)] = np.linalg.inv(m[np.ix_(used, used)] / d[:, None] / d[None, :]) / d[:, None] / d[None, :]
+    minv = _normal_inverse(m)
     x = minv @ v
     score = np.zeros((win.n_windows, n_par))
     residuals = []
@@ -470,9 +482,7 @@ def _joint_lsq(blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray, int]], win
         r = z - j @ x[cols]
         residuals.append(r)
         score[:, cols] += win.window_sums(j * r[:, None], copies)
-    nw = max(int(np.count_nonzero(win.usable)), 2)
-    cov = minv @ (score.T @ score) @ minv * (nw / (nw - 1))
-    return x, 0.5 * (cov + cov.T), residuals
+    return x, _sandwich(minv, score, win), residuals
 
 
 def _lsq(a: np.ndarray, z: np.ndarray, win: _Windows, blocks: int) -> tuple[np.ndarray, np.ndarray]:
@@ -486,9 +496,7 @@ def _lsq(a: np.ndarray, z: np.ndarray, win: _Windows, blocks: int) -> tuple[np.n
     x = minv @ (an.T @ z)
     r = z - an @ x
     score = win.window_sums(an * r[:, None], blocks)
-    nw = max(int(np.count_nonzero(win.usable)), 2)
-    cov = minv @ (score.T @ score) @ minv * (nw / (nw - 1))
-    cov = 0.5 * (cov + cov.T)
+    cov = _sandwich(minv, score, win)
     return x / d, cov / d[:, None] / d[None, :]
 
 

@@ -261,13 +261,16 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
 
 def _check_detector_rate(section: dict[str, Any], sensors_hz: float) -> None:
     """A detector updates on mocap samples: its rate must divide the sensors' rate; a
-    detector that gives none gets its default for these sensors, recorded in the config."""
-    rate = section.get("rate_hz")
+    detector whose options declare ``rate_hz`` but leave it out gets the default for
+    these sensors (:func:`~flatfloor.estimation.fault_detector.default_detector_rate`),
+    recorded in the config."""
+    if "rate_hz" not in section:
+        return
+    rate = section["rate_hz"]
     if rate is None:
-        if section.get("name") == "residual":
-            from flatfloor.estimation.fault_detector import default_detector_rate
+        from flatfloor.estimation.fault_detector import default_detector_rate
 
-            section["rate_hz"] = default_detector_rate(sensors_hz)
+        section["rate_hz"] = default_detector_rate(sensors_hz)
         return
     rate = check_rate(rate, "detector.rate_hz")
     ratio = sensors_hz / rate
