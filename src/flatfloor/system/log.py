@@ -92,6 +92,12 @@ class SeriesLog:
         """How many of the last ``last`` rows logged have no estimate yet."""
         return int(np.sum(np.isnan(self.x_est[max(0, self.n - last): self.n, 0])))
 
+    def missing_controls(self, last: int = 5) -> int:
+        """How many of the last ``last`` rows logged have no controller input yet."""
+        if not self.closed_loop or self.u_cmd.shape[1] == 0:
+            return 0
+        return int(np.sum(np.isnan(self.u_cmd[max(0, self.n - last): self.n, 0])))
+
     def series(self, trajectory=None) -> dict[str, np.ndarray]:
         """The logged rows by run-folder key (copies). A closed-loop log needs the
         ``trajectory`` tracked, for ``x_ref``."""

@@ -330,11 +330,13 @@ class SimNode(RosNode):
 
     # ------------------------------------------------------------------ series
     def _collect(self, rows: SeriesLog, finish_wait_s: float) -> None:
-        """Wait briefly for the estimates of the last rows."""
+        """Wait briefly for the estimates and controller inputs of the last rows: they
+        come on their own topics, in no set order with the command that ended the run."""
         deadline = time.monotonic() + finish_wait_s
         while True:
             self._drain()
-            if not rows.missing_estimates() or time.monotonic() >= deadline:
+            done = not rows.missing_estimates() and not rows.missing_controls()
+            if done or time.monotonic() >= deadline:
                 return
             self.spin(0.02, everything=True)
 
