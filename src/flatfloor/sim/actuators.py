@@ -175,7 +175,12 @@ def faulted_command(cmd: np.ndarray, forced: np.ndarray) -> np.ndarray:
 class ValveBank:
     """The valves' state both plants keep: applied states, switch ticks, the last
     command, and the opening and violation counts (arrays of ``n``, updated in place by
-    the compiled functions)."""
+    the compiled functions).
+
+    The arrays are rows of two blocks, ``flags`` (3, n) bool (``valve_on``,
+    ``last_cmd``, ``opened``) and ``counts`` (4, n) int64 (``last_switch``,
+    ``openings``, ``violations``, ``switch_at``), so a compiled kernel takes the whole
+    bank as two arguments (each argument costs a call from Python)."""
 
     valve_on: np.ndarray
     last_switch: np.ndarray
@@ -184,19 +189,18 @@ class ValveBank:
     violations: np.ndarray
     switch_at: np.ndarray
     opened: np.ndarray
+    flags: np.ndarray
+    counts: np.ndarray
 
     @classmethod
     def closed(cls, n: int) -> ValveBank:
         """All ``n`` valves closed, as if long ago: they may open at once."""
-        return cls(
-            valve_on=np.zeros(n, dtype=np.bool_),
-            last_switch=np.full(n, -(10**9), dtype=np.int64),
-            last_cmd=np.zeros(n, dtype=np.bool_),
-            openings=np.zeros(n, dtype=np.int64),
-            violations=np.zeros(n, dtype=np.int64),
-            switch_at=np.full(n, NEVER, dtype=np.int64),
-            opened=np.zeros(n, dtype=np.bool_),
-        )
+        flags = np.zeros((3, n), dtype=np.bool_)
+        counts = np.zeros((4, n), dtype=np.int64)
+        counts[0] = -(10**9)
+        counts[3] = NEVER
+        return cls(valve_on=flags[0], last_switch=counts[0], last_cmd=flags[1], openings=counts[1],
+                   violations=counts[2], switch_at=counts[3], opened=flags[2], flags=flags, counts=counts)
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,7 @@ from flatfloor.sim.actuators import (
 )
 from flatfloor.sim.faults import FaultSchedule
 from flatfloor.sim.reality.draw import PlantEffects
+from flatfloor.sim.streams import NormalBlocks
 
 __all__ = ["PlantConfig", "PlantStats", "PlantBackend", "PlantReadouts", "Plant"]
 
@@ -112,51 +113,80 @@ class PlantStats:
     wheel_saturated_low_s: float = 0.0
 
 
-# Layout of the kernel's scratch counters (float64 array).
-_S_IMPULSE, _S_SAT_TICKS, _S_CLIP_TICKS, _S_SAT_HI_TICKS, _S_SAT_LO_TICKS = 0, 1, 2, 3, 4
-_N_COUNTERS = 5
+# The plant's float state is one array (each argument of a compiled call costs time
+# on every call from Python): the true state, the state at the start of the last call
+# (for an error message), the floor wrench at the end of it, the counters, then per
+# thruster the pulse factor, the factor of pulses starting in this call, the thrust
+# level and the thrust this call (nominal, or a fault's).
+_F_X, _F_X_BEFORE, _F_FLOOR = 0, 7, 14
+_S_IMPULSE, _S_SAT_TICKS, _S_CLIP_TICKS, _S_SAT_HI_TICKS, _S_SAT_LO_TICKS = 17, 18, 19, 20, 21
+_F_PER_THRUSTER = 22
+_F_PULSE, _F_FRESH, _F_LEVEL, _F_THRUST = 0, 1, 2, 3  # rows of the per-thruster block
+
+# A plant's fixed parameters: floats (``_P_*``), and ints (``_I_*``, then each valve's
+# open delay and close delay in ticks).
+(_P_DT, _P_BLOWDOWN, _P_MASS, _P_BODY_INERTIA, _P_WHEEL_INERTIA, _P_COM_X, _P_COM_Y, _P_MAX_TORQUE, _P_MAX_SPEED,
+ _P_TORQUE_GAIN, _P_VISCOUS, _P_COULOMB, _P_FLOOR_SCALE, _P_GX0, _P_GY0, _P_CELL) = range(16)
+_I_MIN_ON, _I_MIN_OFF, _I_ENFORCE, _I_FLAT, _I_DELAYS = 0, 1, 2, 3, 4
 
 
 @njit
-def _advance_kernel(
-    x, valve_on, last_switch, last_cmd, openings, violations, switch_at, opened, counters, pulse_factor,
-    fresh_factor, level, cmd, tau_cmd, n_steps, tick0, dt, min_on_ticks, min_off_ticks, enforce,
-    thrust, open_ticks, close_ticks, rise, fall, blowdown,
-    wrench, mass, body_inertia, wheel_inertia, com_x, com_y, max_torque, max_speed,
-    torque_gain, viscous, coulomb, floor_scale, flat, heights, gx0, gy0, cell, bearings,
-):  # pragma: no cover - compiled
-    """Integrate ``n_steps`` RK4 steps in place; returns the floor wrench at the end.
+def _advance_kernel(fs, flags, counts, cmd, tau_cmd, n_steps, tick0, ip, fp, lags, wrench, heights,
+                    bearings):  # pragma: no cover - compiled
+    """Integrate ``n_steps`` RK4 steps in place: the float state ``fs`` (layout ``_F_*``)
+    and the valve bank (``flags``, ``counts``: :class:`ValveBank`'s blocks), with the
+    fixed parameters ``ip``, ``fp`` (``_I_*``, ``_P_*``) and ``lags`` (rise, fall, each
+    (n, 2)); writes the floor wrench at the end; returns whether the state is finite.
 
     Valves and wheel motor follow :mod:`flatfloor.sim.actuators` (the rules both plants
     share); the thrust follows each valve's delays and rise/fall (:func:`thrust_level`),
     scaled by the tank's blowdown; the wheel bearing's friction acts on the rotor."""
-    n = thrust.shape[0]
+    n = flags.shape[1]
+    x = fs[_F_X:_F_X + 7]
+    fs[_F_X_BEFORE:_F_X_BEFORE + 7] = x
+    per = fs[_F_PER_THRUSTER:_F_PER_THRUSTER + 4 * n].reshape((4, n))
+    pulse_factor, fresh_factor, level, thrust = per[_F_PULSE], per[_F_FRESH], per[_F_LEVEL], per[_F_THRUST]
+    valve_on, last_cmd, opened = flags[0], flags[1], flags[2]
+    last_switch, openings, violations, switch_at = counts[0], counts[1], counts[2], counts[3]
+    open_ticks, close_ticks = ip[_I_DELAYS:_I_DELAYS + n], ip[_I_DELAYS + n:_I_DELAYS + 2 * n]
+    rise, fall = lags[0], lags[1]
+    dt, mass, blowdown = fp[_P_DT], fp[_P_MASS], fp[_P_BLOWDOWN]
+    body_inertia, wheel_inertia, com_x, com_y = fp[_P_BODY_INERTIA], fp[_P_WHEEL_INERTIA], fp[_P_COM_X], fp[_P_COM_Y]
+    max_speed, torque_gain, viscous, coulomb = fp[_P_MAX_SPEED], fp[_P_TORQUE_GAIN], fp[_P_VISCOUS], fp[_P_COULOMB]
+    floor_scale, gx0, gy0, cell = fp[_P_FLOOR_SCALE], fp[_P_GX0], fp[_P_GY0], fp[_P_CELL]
+    flat = ip[_I_FLAT] != 0
     u = np.zeros(n + 1)
-    tau, clipped = clip_torque(tau_cmd, max_torque)  # the command is held over the call
-    plan_valve_switches(cmd, valve_on, last_cmd, last_switch, violations, tick0, min_on_ticks, min_off_ticks,
-                        enforce, switch_at)
+    tau, clipped = clip_torque(tau_cmd, fp[_P_MAX_TORQUE])  # the command is held over the call
+    plan_valve_switches(cmd, valve_on, last_cmd, last_switch, violations, tick0, ip[_I_MIN_ON], ip[_I_MIN_OFF],
+                        ip[_I_ENFORCE] != 0, switch_at)
     for s in range(n_steps):
         tick = tick0 + s
         if apply_valve_switches(tick, cmd, switch_at, valve_on, last_switch, openings, opened):
             for i in range(n):
                 if opened[i]:
                     pulse_factor[i] = fresh_factor[i]
-        tank = blowdown_factor(blowdown, counters[_S_IMPULSE])
+        tank = blowdown_factor(blowdown, fs[_S_IMPULSE])
         for i in range(n):
             u[1 + i] = thrust_level(i, tick, valve_on, last_switch, open_ticks, close_ticks, rise, fall,
                                     level, thrust[i] * pulse_factor[i] * tank)
-            counters[_S_IMPULSE] += u[1 + i] * dt
+            fs[_S_IMPULSE] += u[1 + i] * dt
         t_eff, saturated = limit_wheel_speed(tau, x[6], max_speed)
         if saturated:
-            counters[_S_SAT_TICKS] += 1.0
-            counters[_S_SAT_HI_TICKS if x[6] > 0.0 else _S_SAT_LO_TICKS] += 1.0
+            fs[_S_SAT_TICKS] += 1.0
+            fs[_S_SAT_HI_TICKS if x[6] > 0.0 else _S_SAT_LO_TICKS] += 1.0
         if clipped:
-            counters[_S_CLIP_TICKS] += 1.0
+            fs[_S_CLIP_TICKS] += 1.0
         u[0] = t_eff * torque_gain - wheel_friction(x[6], viscous, coulomb)
         x[:] = rk4_step(x, u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                         floor_scale, flat, heights, gx0, gy0, cell, bearings)
     fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, x[0], x[1], x[2])
-    return floor_scale * fx, floor_scale * fy, floor_scale * mz
+    fs[_F_FLOOR] = floor_scale * fx
+    fs[_F_FLOOR + 1] = floor_scale * fy
+    fs[_F_FLOOR + 2] = floor_scale * mz
+    finite = True
+    for j in range(7):
+        finite = finite and math.isfinite(x[j])
+    return finite
 
 
 class PlantBackend(Protocol):
@@ -259,13 +289,29 @@ class Plant(PlantReadouts):
         self.rng = rng
         n = platform.n_thrusters
         dt = self.config.dt
-        self._valves = ThrusterSettings.of(platform, dt)
-        self._floor_data = floor.kernel_data()
+        self._valves = v = ThrusterSettings.of(platform, dt)
+        flat, heights, gx0, gy0, cell = floor.kernel_data()
+        w = platform.wheel
+        self._fp = np.array([dt, self.effects.blowdown, platform.mass, platform.body_inertia, w.inertia,
+                             *platform.center_of_mass, w.max_torque, w.max_speed, w.torque_gain, w.viscous_friction,
+                             w.coulomb_friction, 1.0, gx0, gy0, cell], dtype=float)
+        self._ip = np.concatenate([[v.min_on_ticks, v.min_off_ticks, int(self.config.enforce_valve_timing), int(flat)],
+                                   v.open_ticks, v.close_ticks]).astype(np.int64)
+        self._lags = np.ascontiguousarray(np.stack([v.rise, v.fall]), dtype=float)
+        self._heights = heights
         self._wrench = np.ascontiguousarray(platform.wrench_matrix)
-        self._blowdown = float(self.effects.blowdown)
-        self._fresh = np.ones(n)
-        self._delay_ticks = int(round(self.effects.command_latency / dt))
         self._bearings = np.ascontiguousarray(platform.bearing_positions)
+        self._delay_ticks = int(round(self.effects.command_latency / dt))
+        # Per-pulse factors drawn a block at a time: the same draws as one call per advance.
+        self._noise = NormalBlocks(rng, np.full(n, self.effects.thrust_noise)) if rng is not None and self.effects.thrust_noise > 0 \
+            else None
+        # The float state (layout _F_*) and its named parts: views the kernel writes through.
+        self._fs = fs = np.zeros(_F_PER_THRUSTER + 4 * n)
+        per = fs[_F_PER_THRUSTER:].reshape(4, n)
+        self._pulse_factor, self._fresh, self._level, self._thrust = per[_F_PULSE], per[_F_FRESH], per[_F_LEVEL], \
+            per[_F_THRUST]
+        self._fresh[:] = 1.0
+        self._floor_wrench = fs[_F_FLOOR:_F_FLOOR + 3]
         self._x: np.ndarray | None = None  # set by reset()
 
     @property
@@ -282,16 +328,19 @@ class Plant(PlantReadouts):
         if x0.shape != (NX,) or not np.all(np.isfinite(x0)):
             raise ConfigError(f"initial state must be 7 finite numbers [x, y, theta, xdot, ydot, thetadot, omega_rw], got {x0}")
         n = self.platform.n_thrusters
-        self._x = x = x0.copy()
+        fresh = self._fresh.copy()  # the factors drawn last are kept, as the stream is
+        self._fs[:] = 0.0
+        self._fresh[:] = fresh
+        self._pulse_factor[:] = 1.0
+        self._thrust[:] = self._valves.thrust
+        self._x = x = self._fs[_F_X:_F_X + NX]
+        x[:] = x0
         self._tick = 0
         self._bank = ValveBank.closed(n)
-        self._counters = np.zeros(_N_COUNTERS)
-        self._pulse_factor = np.ones(n)
-        self._level = np.zeros(n)  # each thruster's thrust now (N), before noise and blowdown
         self._pending: deque = deque()  # (apply_tick, valves, tau) not yet acting
         self._applied_cmd = np.zeros(n, dtype=np.bool_)
         self._applied_tau = 0.0
-        self._floor_wrench = self.floor.wrench(x, self.platform)  # raises off the map
+        self._floor_wrench[:] = self.floor.wrench(x, self.platform)  # raises off the map
         return self.state
 
     def advance(self, valves: np.ndarray, tau: float, n_steps: int = 1) -> np.ndarray:
@@ -300,9 +349,9 @@ class Plant(PlantReadouts):
 
         The command takes effect ``effects.command_latency`` after it is given (at once
         by default); until then the previous command holds."""
-        self._state("advance()")
+        x = self._state("advance()")
         cmd = np.asarray(valves, dtype=np.bool_)
-        if cmd.shape != (self.platform.n_thrusters,):
+        if cmd.shape != self._thrust.shape:
             raise ValueError(f"valves must be {self.platform.n_thrusters} booleans, got shape {cmd.shape}")
         if n_steps < 1:
             raise ValueError(f"n_steps must be at least 1, got {n_steps}")
@@ -316,7 +365,7 @@ class Plant(PlantReadouts):
                     _, self._applied_cmd, self._applied_tau = self._pending.popleft()
                 nxt = min(end, self._pending[0][0]) if self._pending else end
                 self._integrate(self._applied_cmd, self._applied_tau, nxt - self._tick)
-        return self._state().copy()
+        return x.copy()
 
     def _state(self, caller: str = "state") -> np.ndarray:
         """The true state array itself (7,); refuses before :meth:`reset`."""
@@ -327,40 +376,34 @@ class Plant(PlantReadouts):
     def _integrate(self, cmd: np.ndarray, tau: float, n_steps: int) -> None:
         """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` applied (split at the
         fault ticks, each stretch with the faulty valves forced and thrusts scaled)."""
-        if self.effects.thrust_noise > 0:  # factors for pulses that start during this call
-            assert self.rng is not None  # __init__ refuses thrust_noise > 0 without rng
-            self._fresh = 1.0 + self.effects.thrust_noise * self.rng.standard_normal(self.platform.n_thrusters)
+        if self._noise is not None:  # factors for pulses that start during this call
+            np.add(1.0, self._noise.next(), out=self._fresh)
         if not self.faults:
-            self._integrate_held(cmd, tau, n_steps, self._valves.thrust)
+            self._integrate_held(cmd, tau, n_steps)
             return
         for steps, forced, factor in self.faults.segments(self._tick, n_steps):
-            self._integrate_held(faulted_command(cmd, forced), tau, steps, self._valves.thrust * factor)
+            np.multiply(self._valves.thrust, factor, out=self._thrust)
+            self._integrate_held(faulted_command(cmd, forced), tau, steps)
 
-    def _integrate_held(self, cmd: np.ndarray, tau: float, n_steps: int, thrust: np.ndarray) -> None:
-        """Run the kernel for ``n_steps`` with ``cmd``, ``tau`` and true thrusts ``thrust`` (n,)."""
-        p = self.platform
-        x = self._state()  # the kernel integrates it in place
-        x_before, tick_before = x.copy(), self._tick
-        b, v, w = self._bank, self._valves, p.wheel
-        fw = _advance_kernel(
-            x, b.valve_on, b.last_switch, b.last_cmd, b.openings, b.violations, b.switch_at, b.opened,
-            self._counters, self._pulse_factor, self._fresh, self._level,
-            cmd, tau, n_steps, self._tick, self.config.dt, v.min_on_ticks, v.min_off_ticks,
-            self.config.enforce_valve_timing,
-            thrust, v.open_ticks, v.close_ticks, v.rise, v.fall, self._blowdown,
-            self._wrench, p.mass, p.body_inertia, w.inertia, *p.center_of_mass, w.max_torque, w.max_speed,
-            w.torque_gain, w.viscous_friction, w.coulomb_friction, 1.0, *self._floor_data,
-            self._bearings,
-        )
-        self._tick += n_steps
-        self._floor_wrench = np.array(fw)
-        if math.isfinite(x.sum()) or np.all(np.isfinite(x)):  # one reduction on the hot path
-            return
+    def _integrate_held(self, cmd: np.ndarray, tau: float, n_steps: int) -> None:
+        """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` held (the true thrusts
+        are ``self._thrust``)."""
+        b = self._bank
+        tick0 = self._tick
+        finite = _advance_kernel(self._fs, b.flags, b.counts, cmd, tau, n_steps, tick0, self._ip, self._fp,
+                                 self._lags, self._wrench, self._heights, self._bearings)
+        self._tick = tick0 + n_steps
+        if not finite:
+            self._refuse_non_finite(tick0)
+
+    def _refuse_non_finite(self, tick0: int) -> None:
+        """Raise for a state that became non-finite in the kernel call from tick ``tick0``."""
+        x, before = self._fs[_F_X:_F_X + NX], self._fs[_F_X_BEFORE:_F_X_BEFORE + NX]
         if not self.floor.is_flat:  # the kernel's floor read-out is NaN off the map
             raise OutOfMapError(
-                f"an air bearing left the floor map {self.floor.name} between t = {tick_before * self.config.dt:.3f} s and "
-                f"t = {self.time:.3f} s, from (x = {x_before[0]:.3f} m, y = {x_before[1]:.3f} m, "
-                f"theta = {x_before[2]:.3f} rad); keep the plan on the map or use a larger map"
+                f"an air bearing left the floor map {self.floor.name} between t = {tick0 * self.config.dt:.3f} s and "
+                f"t = {self.time:.3f} s, from (x = {before[0]:.3f} m, y = {before[1]:.3f} m, "
+                f"theta = {before[2]:.3f} rad); keep the plan on the map or use a larger map"
             )
         raise FloatingPointError(f"plant state became non-finite at t = {self.time:.3f} s (left the floor map?): {x}")
 
@@ -370,10 +413,10 @@ class Plant(PlantReadouts):
         dt = self.config.dt
         return PlantStats(
             openings=self._bank.openings.copy(),
-            impulse=float(self._counters[_S_IMPULSE]),
+            impulse=float(self._fs[_S_IMPULSE]),
             valve_violations=self._bank.violations.copy(),
-            wheel_saturated_s=float(self._counters[_S_SAT_TICKS] * dt),
-            wheel_saturated_high_s=float(self._counters[_S_SAT_HI_TICKS] * dt),
-            wheel_saturated_low_s=float(self._counters[_S_SAT_LO_TICKS] * dt),
-            wheel_torque_clipped_s=float(self._counters[_S_CLIP_TICKS] * dt),
+            wheel_saturated_s=float(self._fs[_S_SAT_TICKS] * dt),
+            wheel_saturated_high_s=float(self._fs[_S_SAT_HI_TICKS] * dt),
+            wheel_saturated_low_s=float(self._fs[_S_SAT_LO_TICKS] * dt),
+            wheel_torque_clipped_s=float(self._fs[_S_CLIP_TICKS] * dt),
         )
