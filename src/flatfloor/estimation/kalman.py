@@ -89,30 +89,39 @@ class KalmanConfig:
     use_imu: bool = False
 
 
+# The model parameters of the filter's kernels, one float array (each argument of a
+# compiled call costs time on every call from Python).
+_M_MASS, _M_BODY_INERTIA, _M_WHEEL_INERTIA, _M_COM_X, _M_COM_Y = range(5)
+
+
 @njit
-def _predict(z, p, thrust, valves, tau, dt, q_rate, has_d, wrench, mass, body_inertia,
-             wheel_inertia, com_x, com_y):  # pragma: no cover - compiled
+def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pragma: no cover - compiled
     """In place: ``z <- step(z)``, ``P <- Phi P Phi' + Q dt`` with ``Phi = d step / dz``,
     the input ``u = [tau, thrust * valves]`` held over ``dt``.
 
     The first 7 entries of ``z`` are the platform state, the next 3 the disturbance when
-    ``has_d``; any further entries (IMU biases) are random walks (identity rows)."""
+    ``n_dyn`` is 10 (7: none); any further entries (IMU biases) are random walks
+    (identity rows). ``Phi`` is the central-difference Jacobian of the step; only its
+    first 7 rows and ``n_dyn`` columns differ from the identity, and the products use
+    that structure."""
     nz = z.shape[0]
     u = np.empty(thrust.shape[0] + 1)
     u[0] = tau
     for i in range(thrust.shape[0]):
         u[1 + i] = thrust[i] if valves[i] else 0.0
-    n_dyn = 10 if has_d else 7
+    mass, body_inertia, wheel_inertia = model[_M_MASS], model[_M_BODY_INERTIA], model[_M_WHEEL_INERTIA]
+    com_x, com_y = model[_M_COM_X], model[_M_COM_Y]
+    has_d = n_dyn == 10
 
     def step(zz):
         if has_d:
             return rk4_step(zz[:7], u, zz[7], zz[8], zz[9], dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                             *NO_FLOOR)
         return rk4_step(zz[:7], u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
-                            *NO_FLOOR)
+                        *NO_FLOOR)
 
     x_next = step(z)
-    phi = np.eye(nz)
+    a = np.empty((7, n_dyn))  # the rows of Phi that are not the identity's
     zz = z.copy()
     for j in range(n_dyn):
         eps = 1e-6 * max(1.0, abs(z[j]))
@@ -122,10 +131,27 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, has_d, wrench, mass, body_in
         minus = step(zz)
         zz[j] = z[j]
         for i in range(7):
-            phi[i, j] = (plus[i] - minus[i]) / (2.0 * eps)
+            a[i, j] = (plus[i] - minus[i]) / (2.0 * eps)
     for i in range(7):
         z[i] = x_next[i]
-    p[:, :] = phi @ p @ phi.T + q_rate * dt
+    m = p.copy()  # m = Phi P
+    for i in range(7):
+        for c in range(nz):
+            acc = 0.0
+            for k in range(n_dyn):
+                acc += a[i, k] * p[k, c]
+            m[i, c] = acc
+    for r in range(nz):  # P = m Phi' + Q dt
+        for c in range(7):
+            acc = 0.0
+            for k in range(n_dyn):
+                acc += m[r, k] * a[c, k]
+            p[r, c] = acc
+        for c in range(7, nz):
+            p[r, c] = m[r, c]
+    for r in range(nz):
+        for c in range(nz):
+            p[r, c] += q_rate[r, c] * dt
 
 
 @njit
@@ -142,9 +168,39 @@ def _update_linear(z, p, innovation, h, r):  # pragma: no cover - compiled
 
 
 @njit
+def _cholesky_solve(s, b):  # pragma: no cover - compiled
+    """``s^-1 b`` for a small symmetric positive definite ``s`` (m, m) and ``b`` (m, k),
+    by Cholesky (the innovation covariance of :func:`_update`)."""
+    m = s.shape[0]
+    low = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = s[i, j]
+            for k in range(j):
+                acc -= low[i, k] * low[j, k]
+            low[i, j] = math.sqrt(acc) if i == j else acc / low[j, j]
+    out = b.copy()
+    for c in range(out.shape[1]):
+        for i in range(m):  # forward: L y = b
+            acc = out[i, c]
+            for k in range(i):
+                acc -= low[i, k] * out[k, c]
+            out[i, c] = acc / low[i, i]
+        for i in range(m - 1, -1, -1):  # back: L' x = y
+            acc = out[i, c]
+            for k in range(i + 1, m):
+                acc -= low[k, i] * out[k, c]
+            out[i, c] = acc / low[i, i]
+    return out
+
+
+@njit
 def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
     """In place: Kalman update with ``H`` selecting ``measured`` states (Joseph form);
-    the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi)."""
+    the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi).
+
+    ``H`` is not formed: ``H P`` is rows of ``P`` and ``H P H'`` entries of it; the
+    small products are explicit loops (BLAS calls cost more than they compute here)."""
     nz = z.shape[0]
     m = measured.shape[0]
     innovation = np.empty(m)
@@ -152,19 +208,47 @@ def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
         innovation[a] = y[measured[a]] - z[measured[a]]
     if angle_row >= 0:
         innovation[angle_row] = (innovation[angle_row] + math.pi) % (2.0 * math.pi) - math.pi
-    ph = np.empty((nz, m))
-    for a in range(m):
-        ph[:, a] = p[:, measured[a]]
+    pht = np.empty((m, nz))  # (P H')' = H P, row a is row measured[a] of P
     s = np.empty((m, m))
     for a in range(m):
-        s[a, :] = ph[measured[a], :]
-    s += r
-    gain = np.linalg.solve(s, ph.T).T
-    z += gain @ innovation
-    i_kh = np.eye(nz)
-    for a in range(m):
-        i_kh[:, measured[a]] -= gain[:, a]
-    p[:, :] = i_kh @ p @ i_kh.T + gain @ r @ gain.T
+        for c in range(nz):
+            pht[a, c] = p[measured[a], c]
+        for b in range(m):
+            s[a, b] = p[measured[a], measured[b]] + r[a, b]
+    gain_t = _cholesky_solve(s, pht)  # K' (m, nz)
+    for i in range(nz):
+        acc = 0.0
+        for a in range(m):
+            acc += gain_t[a, i] * innovation[a]
+        z[i] += acc
+    # i_kh = I - K H, then P <- i_kh P i_kh' + K R K'
+    i_kh = np.zeros((nz, nz))
+    for i in range(nz):
+        i_kh[i, i] = 1.0
+        for a in range(m):
+            i_kh[i, measured[a]] -= gain_t[a, i]
+    t = np.empty((nz, nz))  # i_kh P
+    for i in range(nz):
+        for c in range(nz):
+            acc = 0.0
+            for k in range(nz):
+                acc += i_kh[i, k] * p[k, c]
+            t[i, c] = acc
+    kr = np.empty((nz, m))  # K R
+    for i in range(nz):
+        for b in range(m):
+            acc = 0.0
+            for a in range(m):
+                acc += gain_t[a, i] * r[a, b]
+            kr[i, b] = acc
+    for i in range(nz):
+        for c in range(nz):
+            acc = 0.0
+            for k in range(nz):
+                acc += t[i, k] * i_kh[c, k]
+            for b in range(m):
+                acc += kr[i, b] * gain_t[b, c]
+            p[i, c] = acc
 
 
 class KalmanObserver:
@@ -185,15 +269,12 @@ class KalmanObserver:
             raise ConfigError("observer.use_imu needs an IMU: set sensors: {imu: {enabled: true}}")
         self.platform = context.platform
         self._has_d = bool(cfg.estimate_disturbance)
+        self._n_dyn = NX + 3 if self._has_d else NX  # the states the dynamics move
         self._ib = NX + (3 if self._has_d else 0)  # first IMU bias index
         self._nz = self._ib + (3 if cfg.use_imu else 0)
-        self._model = (
-            np.ascontiguousarray(self.platform.wrench_matrix),
-            self.platform.mass,
-            self.platform.body_inertia,
-            self.platform.wheel.inertia,
-            *self.platform.center_of_mass,
-        )
+        self._wrench = np.ascontiguousarray(self.platform.wrench_matrix)
+        self._model = np.array([self.platform.mass, self.platform.body_inertia, self.platform.wheel.inertia,
+                                *self.platform.center_of_mass], dtype=float)
         self._thrust = self.platform.thrust
         self._stuck_open = np.zeros(self.platform.n_thrusters, dtype=bool)
         self._force_per_input = np.ascontiguousarray(self.platform.wrench_matrix[:2])
@@ -274,8 +355,8 @@ class KalmanObserver:
     def predict(self, dt: float, command: ValveCommand) -> Estimate:
         theta0 = self._z[X.theta]
         valves = np.asarray(command.valves, dtype=np.bool_) | self._stuck_open  # a stuck-open valve thrusts
-        _predict(self._z, self._p, self._thrust, valves, float(command.tau), dt, self._q_rate, self._has_d,
-                 *self._model)
+        _predict(self._z, self._p, self._thrust, valves, float(command.tau), dt, self._q_rate, self._n_dyn,
+                 self._wrench, self._model)
         self._t += dt
         if self._use_imu:  # the IMU period's predicted increments
             u = np.empty(self.platform.nu)

@@ -47,14 +47,14 @@ def rk4_step(
     return out
 
 
-@njit
+@njit(inline="always")
 def _axpy(x, h, k):  # pragma: no cover - compiled
     """``x + h k`` for 7-tuples."""
     return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
             x[4] + h * k[4], x[5] + h * k[5], x[6] + h * k[6])
 
 
-@njit
+@njit(inline="always")
 def _slope(xs, u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
            floor_scale, flat, heights, gx0, gy0, cell, bearings):  # pragma: no cover - compiled
     """The state derivative at ``xs`` with the floor's push at that pose."""
