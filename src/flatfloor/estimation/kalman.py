@@ -277,6 +277,7 @@ class KalmanObserver:
                                 *self.platform.center_of_mass], dtype=float)
         self._thrust = self.platform.thrust
         self._stuck_open = np.zeros(self.platform.n_thrusters, dtype=bool)
+        self._any_stuck = False
         self._force_per_input = np.ascontiguousarray(self.platform.wrench_matrix[:2])
         measured = list(range(NX)) if cfg.use_velocity else [X.x, X.y, X.theta, X.omega_rw]
         self._measured = np.array(measured, dtype=np.int64)
@@ -348,13 +349,16 @@ class KalmanObserver:
         thruster's scale, none from a dead one, a stuck-open one always on."""
         self._thrust = self.platform.thrust * np.where(health.stuck_open, 1.0, health.efficiency)
         self._stuck_open = np.asarray(health.stuck_open, dtype=bool).copy()
+        self._any_stuck = bool(self._stuck_open.any())
         if self._has_d:  # the push estimate had taken part of the fault: let it re-converge
             self._p[NX:NX + 2, NX:NX + 2] += np.eye(2) * self.config.initial_force_sigma**2
             self._p[NX + 2, NX + 2] += self.config.initial_torque_sigma**2
 
     def predict(self, dt: float, command: ValveCommand) -> Estimate:
         theta0 = self._z[X.theta]
-        valves = np.asarray(command.valves, dtype=np.bool_) | self._stuck_open  # a stuck-open valve thrusts
+        valves = np.asarray(command.valves, dtype=np.bool_)
+        if self._any_stuck:
+            valves = valves | self._stuck_open  # a stuck-open valve thrusts
         _predict(self._z, self._p, self._thrust, valves, float(command.tau), dt, self._q_rate, self._n_dyn,
                  self._wrench, self._model)
         self._t += dt

@@ -121,8 +121,9 @@ class DivergenceGuard:
         self._dt = float(sample_dt)
         self._area = floor_area if config.on_floor else None
         self._max_heading = math.radians(config.max_heading_error_deg)
+        self._t0 = float(trajectory.t0)
         self._first = 0
-        self._ref = np.empty((0, 7))
+        self._ref: list[list[float]] = []  # rows (x, y, theta) of the reference from sample _first
         self._check_position = True
 
     def retarget(self, trajectory, *, position: bool = True) -> None:
@@ -130,35 +131,40 @@ class DivergenceGuard:
         current sample time; ``position=False`` drops the position-error check (a safe
         stop's hold is best effort: the heading and floor checks still apply)."""
         self._trajectory = trajectory
+        self._t0 = float(trajectory.t0)
         self._check_position = position
         self._first = 0
-        self._ref = np.empty((0, 7))
+        self._ref = []
 
-    def _reference(self, k: int) -> np.ndarray:
-        if not self._first <= k < self._first + len(self._ref):
+    def _reference(self, k: int) -> list[float]:
+        """``(x, y, theta)`` of the reference at sample ``k``, from a block evaluated at once
+        (Python floats: the check runs once per sample, where numpy scalars cost)."""
+        i = k - self._first
+        if not 0 <= i < len(self._ref):
             tr = self._trajectory
             times = tr.t0 + self._dt * np.arange(k, k + _REF_BLOCK)
-            self._ref = tr.state_at(np.clip(times, tr.t0, tr.tf))
-            self._first = k
-        return self._ref[k - self._first]
+            self._ref = tr.state_at(np.clip(times, tr.t0, tr.tf))[:, :3].tolist()
+            self._first, i = k, 0
+        return self._ref[i]
 
     def check(self, t: float, x: np.ndarray) -> str | None:
         """None while the sample at time ``t`` (s) of true state ``x`` (7,) is within
         the guards, else the reason (which guard, time, values, the key to change)."""
-        ref = self._reference(int(round((t - self._trajectory.t0) / self._dt)))
-        e_xy = math.hypot(x[0] - ref[0], x[1] - ref[1])
+        rx, ry, rth = self._reference(int(round((t - self._t0) / self._dt)))
+        px, py, th = x[:3].tolist()
+        e_xy = math.hypot(px - rx, py - ry)
         if self._check_position and not e_xy <= self.config.max_position_error_m:  # NaN fails too
             return (f"position error {e_xy:.3g} m at t = {t:.3f} s exceeds guards.max_position_error_m = "
                     f"{self.config.max_position_error_m:g} m")
-        e_th = abs(x[2] - ref[2])
+        e_th = abs(th - rth)
         if not e_th <= self._max_heading:
             return (f"heading error {math.degrees(e_th):.1f} deg (unwrapped) at t = {t:.3f} s exceeds "
                     f"guards.max_heading_error_deg = {self.config.max_heading_error_deg:g} deg")
-        if not np.all(np.isfinite(x[:3])):
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(th)):
             return f"the state became non-finite at t = {t:.3f} s"
         if self._area is not None:
             xa, xb, ya, yb = self._area
-            if not (xa <= x[0] <= xb and ya <= x[1] <= yb):
+            if not (xa <= px <= xb and ya <= py <= yb):
                 return (f"the platform left the floor area x [{xa:g}, {xb:g}] m, y [{ya:g}, {yb:g}] m at "
-                        f"t = {t:.3f} s, at ({x[0]:.3f}, {x[1]:.3f}) m (guards.on_floor)")
+                        f"t = {t:.3f} s, at ({px:.3f}, {py:.3f}) m (guards.on_floor)")
         return None

@@ -80,7 +80,7 @@ class Mocap:
             return self._measure_real(x)
         noise = self._noise.next()
         sample = noise + x[:6]
-        sample[2] = compose_yaw(float(x[2]), float(noise[2]))
+        sample[2] = compose_yaw(x.item(2), noise.item(2))
         return {"pose": sample[:3], "velocity": sample[3:]}
 
     def _measure_real(self, x: np.ndarray) -> dict[str, np.ndarray]:

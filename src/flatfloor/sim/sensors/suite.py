@@ -106,11 +106,12 @@ class Sensors:
         fresh: dict[str, np.ndarray] = {}
         calls = self._calls
         for sensor, every in self._schedule:
-            if calls % every == 0:
+            if every == 1 or calls % every == 0:
                 fresh.update(sensor.measure(t, x))
         self._calls = calls + 1
         y = self._y
         for name, rows in self._y_slices:
-            if name in fresh:
-                y[rows] = fresh[name]
+            part = fresh.get(name)
+            if part is not None:
+                y[rows] = part
         return Measurement(t, y.copy(), fresh)
