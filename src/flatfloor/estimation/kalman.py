@@ -101,9 +101,7 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pr
 
     The first 7 entries of ``z`` are the platform state, the next 3 the disturbance when
     ``n_dyn`` is 10 (7: none); any further entries (IMU biases) are random walks
-    (identity rows). ``Phi`` is the central-difference Jacobian of the step; only its
-    first 7 rows and ``n_dyn`` columns differ from the identity, and the products use
-    that structure."""
+    (identity rows). ``Phi`` is the central-difference Jacobian of the step."""
     nz = z.shape[0]
     u = np.empty(thrust.shape[0] + 1)
     u[0] = tau
@@ -121,7 +119,7 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pr
                         *NO_FLOOR)
 
     x_next = step(z)
-    a = np.empty((7, n_dyn))  # the rows of Phi that are not the identity's
+    phi = np.eye(nz)
     zz = z.copy()
     for j in range(n_dyn):
         eps = 1e-6 * max(1.0, abs(z[j]))
@@ -131,27 +129,10 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pr
         minus = step(zz)
         zz[j] = z[j]
         for i in range(7):
-            a[i, j] = (plus[i] - minus[i]) / (2.0 * eps)
+            phi[i, j] = (plus[i] - minus[i]) / (2.0 * eps)
     for i in range(7):
         z[i] = x_next[i]
-    m = p.copy()  # m = Phi P
-    for i in range(7):
-        for c in range(nz):
-            acc = 0.0
-            for k in range(n_dyn):
-                acc += a[i, k] * p[k, c]
-            m[i, c] = acc
-    for r in range(nz):  # P = m Phi' + Q dt
-        for c in range(7):
-            acc = 0.0
-            for k in range(n_dyn):
-                acc += m[r, k] * a[c, k]
-            p[r, c] = acc
-        for c in range(7, nz):
-            p[r, c] = m[r, c]
-    for r in range(nz):
-        for c in range(nz):
-            p[r, c] += q_rate[r, c] * dt
+    p[:, :] = phi @ p @ phi.T + q_rate * dt
 
 
 @njit
@@ -168,39 +149,9 @@ def _update_linear(z, p, innovation, h, r):  # pragma: no cover - compiled
 
 
 @njit
-def _cholesky_solve(s, b):  # pragma: no cover - compiled
-    """``s^-1 b`` for a small symmetric positive definite ``s`` (m, m) and ``b`` (m, k),
-    by Cholesky (the innovation covariance of :func:`_update`)."""
-    m = s.shape[0]
-    low = np.zeros((m, m))
-    for i in range(m):
-        for j in range(i + 1):
-            acc = s[i, j]
-            for k in range(j):
-                acc -= low[i, k] * low[j, k]
-            low[i, j] = math.sqrt(acc) if i == j else acc / low[j, j]
-    out = b.copy()
-    for c in range(out.shape[1]):
-        for i in range(m):  # forward: L y = b
-            acc = out[i, c]
-            for k in range(i):
-                acc -= low[i, k] * out[k, c]
-            out[i, c] = acc / low[i, i]
-        for i in range(m - 1, -1, -1):  # back: L' x = y
-            acc = out[i, c]
-            for k in range(i + 1, m):
-                acc -= low[k, i] * out[k, c]
-            out[i, c] = acc / low[i, i]
-    return out
-
-
-@njit
 def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
     """In place: Kalman update with ``H`` selecting ``measured`` states (Joseph form);
-    the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi).
-
-    ``H`` is not formed: ``H P`` is rows of ``P`` and ``H P H'`` entries of it; the
-    small products are explicit loops (BLAS calls cost more than they compute here)."""
+    the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi)."""
     nz = z.shape[0]
     m = measured.shape[0]
     innovation = np.empty(m)
@@ -208,47 +159,19 @@ def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
         innovation[a] = y[measured[a]] - z[measured[a]]
     if angle_row >= 0:
         innovation[angle_row] = (innovation[angle_row] + math.pi) % (2.0 * math.pi) - math.pi
-    pht = np.empty((m, nz))  # (P H')' = H P, row a is row measured[a] of P
+    ph = np.empty((nz, m))
+    for a in range(m):
+        ph[:, a] = p[:, measured[a]]
     s = np.empty((m, m))
     for a in range(m):
-        for c in range(nz):
-            pht[a, c] = p[measured[a], c]
-        for b in range(m):
-            s[a, b] = p[measured[a], measured[b]] + r[a, b]
-    gain_t = _cholesky_solve(s, pht)  # K' (m, nz)
-    for i in range(nz):
-        acc = 0.0
-        for a in range(m):
-            acc += gain_t[a, i] * innovation[a]
-        z[i] += acc
-    # i_kh = I - K H, then P <- i_kh P i_kh' + K R K'
-    i_kh = np.zeros((nz, nz))
-    for i in range(nz):
-        i_kh[i, i] = 1.0
-        for a in range(m):
-            i_kh[i, measured[a]] -= gain_t[a, i]
-    t = np.empty((nz, nz))  # i_kh P
-    for i in range(nz):
-        for c in range(nz):
-            acc = 0.0
-            for k in range(nz):
-                acc += i_kh[i, k] * p[k, c]
-            t[i, c] = acc
-    kr = np.empty((nz, m))  # K R
-    for i in range(nz):
-        for b in range(m):
-            acc = 0.0
-            for a in range(m):
-                acc += gain_t[a, i] * r[a, b]
-            kr[i, b] = acc
-    for i in range(nz):
-        for c in range(nz):
-            acc = 0.0
-            for k in range(nz):
-                acc += t[i, k] * i_kh[c, k]
-            for b in range(m):
-                acc += kr[i, b] * gain_t[b, c]
-            p[i, c] = acc
+        s[a, :] = ph[measured[a], :]
+    s += r
+    gain = np.linalg.solve(s, ph.T).T
+    z += gain @ innovation
+    i_kh = np.eye(nz)
+    for a in range(m):
+        i_kh[:, measured[a]] -= gain[:, a]
+    p[:, :] = i_kh @ p @ i_kh.T + gain @ r @ gain.T
 
 
 class KalmanObserver:

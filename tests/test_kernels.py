@@ -1,0 +1,165 @@
+"""The loop's compiled kernels against their reference formulations, on seeded random
+inputs: the plant's packed kernel against the same rules stepped from Python, the
+Kalman filter's kernels against dense numpy."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flatfloor import Platform
+from flatfloor.estimation import kalman
+from flatfloor.model.floor import Floor
+from flatfloor.model.kernels import NO_FLOOR, rk4_step
+from flatfloor.sim.actuators import (
+    ThrusterSettings,
+    ValveBank,
+    apply_valve_switches,
+    blowdown_factor,
+    clip_torque,
+    limit_wheel_speed,
+    plan_valve_switches,
+    thrust_level,
+    wheel_friction,
+)
+from flatfloor.sim.plant import Plant
+from flatfloor.sim.reality import PlantEffects, draw_reality, reality_spec
+from flatfloor.sim.reality.spec import reality_section
+
+P = Platform.default()
+
+
+class _ReferencePlant:
+    """The plant's rules stepped one base step at a time from Python, each array kept
+    on its own (the formulation before the kernel took its state packed)."""
+
+    def __init__(self, platform: Platform, floor: Floor, dt: float, blowdown: float) -> None:
+        self.p, self.dt, self.blowdown = platform, dt, blowdown
+        self.v = ThrusterSettings.of(platform, dt)
+        self.floor = (1.0, *floor.kernel_data(), np.ascontiguousarray(platform.bearing_positions))
+        n = platform.n_thrusters
+        self.bank = ValveBank.closed(n)
+        self.pulse, self.level, self.impulse = np.ones(n), np.zeros(n), 0.0
+        self.sat = self.clip = 0
+
+    def advance(self, x, cmd, tau_cmd, n_steps, tick0, fresh):
+        p, v, b, w = self.p, self.v, self.bank, self.p.wheel
+        tau, clipped = clip_torque(tau_cmd, w.max_torque)
+        plan_valve_switches(cmd, b.valve_on, b.last_cmd, b.last_switch, b.violations, tick0, v.min_on_ticks,
+                            v.min_off_ticks, True, b.switch_at)
+        u = np.zeros(p.n_thrusters + 1)
+        for s in range(n_steps):
+            tick = tick0 + s
+            apply_valve_switches(tick, cmd, b.switch_at, b.valve_on, b.last_switch, b.openings, b.opened)
+            self.pulse[b.opened] = fresh[b.opened]
+            tank = blowdown_factor(self.blowdown, self.impulse)
+            for i in range(p.n_thrusters):
+                u[1 + i] = thrust_level(i, tick, b.valve_on, b.last_switch, v.open_ticks, v.close_ticks, v.rise, v.fall,
+                                        self.level, v.thrust[i] * self.pulse[i] * tank)
+                self.impulse += u[1 + i] * self.dt
+            t_eff, saturated = limit_wheel_speed(tau, x[6], w.max_speed)
+            self.sat += saturated
+            self.clip += clipped
+            u[0] = t_eff * w.torque_gain - wheel_friction(x[6], w.viscous_friction, w.coulomb_friction)
+            x = rk4_step(x, u, 0.0, 0.0, 0.0, self.dt, np.ascontiguousarray(p.wrench_matrix), p.mass, p.body_inertia,
+                         w.inertia, *p.center_of_mass, *self.floor)
+        return x
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_the_packed_plant_kernel_steps_as_the_reference_does(seed):
+    """Valve delays, rise and fall, per-pulse noise, blowdown, CoM offset, wheel
+    friction, a bumpy floor: the kernel's state and counters equal the reference's."""
+    spec = reality_spec({**reality_section({"preset": "hardware", "seed": seed}), "floor_error": 0.0,
+                         "command_latency": 0.0})
+    reality = draw_reality(spec, P, Floor.default())
+    rng = np.random.default_rng(seed)
+    plant = Plant(reality.platform, reality.floor, rng=np.random.default_rng(seed + 10),
+                  effects=PlantEffects(thrust_noise=0.03, blowdown=reality.plant.blowdown))
+    noise = np.random.default_rng(seed + 10)
+    ref = _ReferencePlant(reality.platform, reality.floor, plant.dt, reality.plant.blowdown)
+    x0 = np.array([1.0, 1.5, 0.3, 0.01, -0.02, 0.01, 5.0])
+    x, xr = plant.reset(x0), x0.copy()
+    tick = 0
+    for _ in range(150):
+        cmd = rng.random(P.n_thrusters) < 0.2
+        tau, steps = float(rng.normal(0.0, 0.1)), int(rng.integers(1, 25))
+        fresh = 1.0 + 0.03 * noise.standard_normal(P.n_thrusters)
+        x = plant.advance(cmd, tau, steps)
+        xr = np.asarray(ref.advance(xr, cmd, tau, steps, tick, fresh))
+        tick += steps
+        np.testing.assert_array_equal(x, xr)
+    stats = plant.stats
+    assert stats.impulse == ref.impulse > 0
+    np.testing.assert_array_equal(stats.openings, ref.bank.openings)
+    np.testing.assert_array_equal(stats.valve_violations, ref.bank.violations)
+    assert stats.wheel_torque_clipped_s == pytest.approx(ref.clip * plant.dt)
+    assert stats.wheel_saturated_s == pytest.approx(ref.sat * plant.dt)
+    fx, fy, mz = reality.floor.wrench(x, reality.platform)
+    np.testing.assert_allclose(plant.floor_wrench, [fx, fy, mz], rtol=1e-12, atol=1e-15)
+
+
+def _dense_predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn):
+    """Phi P Phi' + Q dt with Phi the dense central-difference Jacobian (numpy)."""
+    u = np.concatenate([[tau], np.where(valves, thrust, 0.0)])
+    args = (dt, np.ascontiguousarray(P.wrench_matrix), P.mass, P.body_inertia, P.wheel.inertia, *P.center_of_mass,
+            *NO_FLOOR)
+
+    def step(zz):
+        d = zz[7:10] if n_dyn == 10 else (0.0, 0.0, 0.0)
+        return np.asarray(rk4_step(zz[:7].copy(), u, d[0], d[1], d[2], *args))
+
+    phi = np.eye(len(z))
+    for j in range(n_dyn):
+        eps = 1e-6 * max(1.0, abs(z[j]))
+        plus, minus = z.copy(), z.copy()
+        plus[j] += eps
+        minus[j] -= eps
+        phi[:7, j] = (step(plus) - step(minus)) / (2 * eps)
+    out = z.copy()
+    out[:7] = step(z)
+    return out, phi @ p @ phi.T + q_rate * dt
+
+
+def _random_covariance(rng, n):
+    a = rng.normal(size=(n, n))
+    return a @ a.T + n * np.eye(n)
+
+
+@pytest.mark.parametrize("nz, n_dyn", [(7, 7), (10, 10), (13, 10)])
+def test_kalman_predict_equals_the_dense_formulation(nz, n_dyn):
+    rng = np.random.default_rng(nz)
+    model = np.array([P.mass, P.body_inertia, P.wheel.inertia, *P.center_of_mass])
+    for _ in range(5):
+        z, p = rng.normal(size=nz), _random_covariance(rng, nz)
+        q = np.diag(rng.random(nz))
+        valves = rng.random(P.n_thrusters) < 0.5
+        z_ref, p_ref = _dense_predict(z, p, P.thrust, valves, 0.05, 0.01, q, n_dyn)
+        kalman._predict(z, p, P.thrust, valves, 0.05, 0.01, q, n_dyn, np.ascontiguousarray(P.wrench_matrix), model)
+        np.testing.assert_allclose(z, z_ref, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(p, p_ref, rtol=1e-12, atol=1e-12 * np.abs(p_ref).max())
+
+
+@pytest.mark.parametrize("measured, angle_row", [([0, 1, 2, 3, 4, 5, 6], 2), ([0, 1, 2, 6], 2), ([3, 4, 5], -1)])
+def test_kalman_update_equals_the_dense_joseph_form(measured, angle_row):
+    rng = np.random.default_rng(len(measured))
+    nz = 10
+    m = np.array(measured, dtype=np.int64)
+    h = np.zeros((len(m), nz))
+    h[np.arange(len(m)), m] = 1.0
+    for _ in range(5):
+        z, p = rng.normal(size=nz), _random_covariance(rng, nz)
+        r = np.diag(rng.random(len(m)) + 0.1)
+        y = rng.normal(size=7) * 4.0  # angle innovations beyond pi, wrapped
+        innovation = y[m] - z[m]
+        if angle_row >= 0:
+            innovation[angle_row] = (innovation[angle_row] + math.pi) % (2 * math.pi) - math.pi
+        gain = p @ h.T @ np.linalg.inv(h @ p @ h.T + r)
+        z_ref = z + gain @ innovation
+        i_kh = np.eye(nz) - gain @ h
+        p_ref = i_kh @ p @ i_kh.T + gain @ r @ gain.T
+        kalman._update(z, p, y, m, r, angle_row)
+        np.testing.assert_allclose(z, z_ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(p, p_ref, rtol=1e-10, atol=1e-12)
