@@ -163,3 +163,19 @@ def test_kalman_update_equals_the_dense_joseph_form(measured, angle_row):
         kalman._update(z, p, y, m, r, angle_row)
         np.testing.assert_allclose(z, z_ref, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(p, p_ref, rtol=1e-10, atol=1e-12)
+
+
+def test_nearest_in_window_equals_numpy_argmin():
+    """The backtracking metric's window search against the vectorised numpy form it
+    replaced (windows clipped at both ends; equal distances pick the first)."""
+    from flatfloor.system.metrics import _nearest_in_window
+
+    rng = np.random.default_rng(2)
+    ref = np.round(rng.normal(size=(300, 2)), 1)  # rounded: equal distances occur
+    pos = np.round(rng.normal(size=(500, 2)), 1)
+    centre = rng.integers(0, 300, size=500)
+    half = 40
+    idx = np.clip(centre[:, None] + np.arange(-half, half + 1)[None, :], 0, len(ref) - 1)
+    d2 = ((ref[idx] - pos[:, None, :]) ** 2).sum(axis=2)
+    expected = idx[np.arange(len(idx)), np.argmin(d2, axis=1)]
+    np.testing.assert_array_equal(_nearest_in_window(ref, pos, centre, half), expected)

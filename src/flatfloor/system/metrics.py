@@ -36,6 +36,8 @@ import math
 
 import numpy as np
 
+from flatfloor.core.jit import njit
+
 __all__ = ["tracking_errors", "actuation_metrics", "mechanism_metrics", "count_loops", "LOOP_MIN_SIZE",
            "wheel_metrics", "sign_reversals", "backtracking"]
 
@@ -192,6 +194,29 @@ def wheel_metrics(t: np.ndarray, omega: np.ndarray, tau: np.ndarray, wheel) -> d
     }
 
 
+@njit
+def _nearest_in_window(ref, pos, centre, half):  # pragma: no cover - compiled
+    """For each point ``pos[k]`` (m, 2), the index of the nearest row of ``ref`` (n, 2)
+    among ``centre[k] - half .. centre[k] + half`` (clipped to the rows): the first of
+    equals, or the first NaN, as :func:`numpy.argmin` picks."""
+    n = ref.shape[0]
+    out = np.empty(pos.shape[0], dtype=np.int64)
+    for k in range(pos.shape[0]):
+        best, arg = np.inf, -1
+        for o in range(-half, half + 1):
+            i = min(max(centre[k] + o, 0), n - 1)
+            dx = ref[i, 0] - pos[k, 0]
+            dy = ref[i, 1] - pos[k, 1]
+            d2 = dx * dx + dy * dy
+            if math.isnan(d2):
+                arg = i
+                break
+            if d2 < best or arg < 0:
+                best, arg = d2, i
+        out[k] = arg
+    return out
+
+
 def backtracking(t: np.ndarray, x_true: np.ndarray, trajectory, threshold: float = 0.02,
                  window: float = 10.0, step: float = 0.05) -> dict[str, float | int]:
     """Episodes of driving back along the planned path.
@@ -214,12 +239,7 @@ def backtracking(t: np.ndarray, x_true: np.ndarray, trajectory, threshold: float
     mask = (t >= trajectory.t0 - 1e-9) & (t <= trajectory.tf + 1e-9)
     tt, pos = t[mask], x_true[mask, :2]
     centre = np.clip(np.round((tt - trajectory.t0) / step).astype(np.int64), 0, len(grid) - 1)
-    offsets = np.arange(-half, half + 1)
-    along = np.empty(len(tt))
-    for lo in range(0, len(tt), 2048):  # bounded temporaries
-        idx = np.clip(centre[lo:lo + 2048, None] + offsets[None, :], 0, len(grid) - 1)
-        d2 = ((ref[idx] - pos[lo:lo + 2048, None, :]) ** 2).sum(axis=2)
-        along[lo:lo + 2048] = arc[idx[np.arange(len(idx)), np.argmin(d2, axis=1)]]
+    along = arc[_nearest_in_window(np.ascontiguousarray(ref), np.ascontiguousarray(pos), centre, half)]
     loops, depth_sum, reached, depth, inside = 0, 0.0, -np.inf, 0.0, False
     for s in along:
         reached = max(reached, s)
