@@ -89,27 +89,34 @@ class KalmanConfig:
     use_imu: bool = False
 
 
+# The model parameters of the filter's kernels, one float array (each argument of a
+# compiled call costs time on every call from Python).
+_M_MASS, _M_BODY_INERTIA, _M_WHEEL_INERTIA, _M_COM_X, _M_COM_Y = range(5)
+
+
 @njit
-def _predict(z, p, thrust, valves, tau, dt, q_rate, has_d, wrench, mass, body_inertia,
-             wheel_inertia, com_x, com_y):  # pragma: no cover - compiled
+def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pragma: no cover - compiled
     """In place: ``z <- step(z)``, ``P <- Phi P Phi' + Q dt`` with ``Phi = d step / dz``,
     the input ``u = [tau, thrust * valves]`` held over ``dt``.
 
     The first 7 entries of ``z`` are the platform state, the next 3 the disturbance when
-    ``has_d``; any further entries (IMU biases) are random walks (identity rows)."""
+    ``n_dyn`` is 10 (7: none); any further entries (IMU biases) are random walks
+    (identity rows). ``Phi`` is the central-difference Jacobian of the step."""
     nz = z.shape[0]
     u = np.empty(thrust.shape[0] + 1)
     u[0] = tau
     for i in range(thrust.shape[0]):
         u[1 + i] = thrust[i] if valves[i] else 0.0
-    n_dyn = 10 if has_d else 7
+    mass, body_inertia, wheel_inertia = model[_M_MASS], model[_M_BODY_INERTIA], model[_M_WHEEL_INERTIA]
+    com_x, com_y = model[_M_COM_X], model[_M_COM_Y]
+    has_d = n_dyn == 10
 
     def step(zz):
         if has_d:
             return rk4_step(zz[:7], u, zz[7], zz[8], zz[9], dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                             *NO_FLOOR)
         return rk4_step(zz[:7], u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
-                            *NO_FLOOR)
+                        *NO_FLOOR)
 
     x_next = step(z)
     phi = np.eye(nz)
@@ -185,17 +192,15 @@ class KalmanObserver:
             raise ConfigError("observer.use_imu needs an IMU: set sensors: {imu: {enabled: true}}")
         self.platform = context.platform
         self._has_d = bool(cfg.estimate_disturbance)
+        self._n_dyn = NX + 3 if self._has_d else NX  # the states the dynamics move
         self._ib = NX + (3 if self._has_d else 0)  # first IMU bias index
         self._nz = self._ib + (3 if cfg.use_imu else 0)
-        self._model = (
-            np.ascontiguousarray(self.platform.wrench_matrix),
-            self.platform.mass,
-            self.platform.body_inertia,
-            self.platform.wheel.inertia,
-            *self.platform.center_of_mass,
-        )
+        self._wrench = np.ascontiguousarray(self.platform.wrench_matrix)
+        self._model = np.array([self.platform.mass, self.platform.body_inertia, self.platform.wheel.inertia,
+                                *self.platform.center_of_mass], dtype=float)
         self._thrust = self.platform.thrust
         self._stuck_open = np.zeros(self.platform.n_thrusters, dtype=bool)
+        self._any_stuck = False
         self._force_per_input = np.ascontiguousarray(self.platform.wrench_matrix[:2])
         measured = list(range(NX)) if cfg.use_velocity else [X.x, X.y, X.theta, X.omega_rw]
         self._measured = np.array(measured, dtype=np.int64)
@@ -267,15 +272,18 @@ class KalmanObserver:
         thruster's scale, none from a dead one, a stuck-open one always on."""
         self._thrust = self.platform.thrust * np.where(health.stuck_open, 1.0, health.efficiency)
         self._stuck_open = np.asarray(health.stuck_open, dtype=bool).copy()
+        self._any_stuck = bool(self._stuck_open.any())
         if self._has_d:  # the push estimate had taken part of the fault: let it re-converge
             self._p[NX:NX + 2, NX:NX + 2] += np.eye(2) * self.config.initial_force_sigma**2
             self._p[NX + 2, NX + 2] += self.config.initial_torque_sigma**2
 
     def predict(self, dt: float, command: ValveCommand) -> Estimate:
         theta0 = self._z[X.theta]
-        valves = np.asarray(command.valves, dtype=np.bool_) | self._stuck_open  # a stuck-open valve thrusts
-        _predict(self._z, self._p, self._thrust, valves, float(command.tau), dt, self._q_rate, self._has_d,
-                 *self._model)
+        valves = np.asarray(command.valves, dtype=np.bool_)
+        if self._any_stuck:
+            valves = valves | self._stuck_open  # a stuck-open valve thrusts
+        _predict(self._z, self._p, self._thrust, valves, float(command.tau), dt, self._q_rate, self._n_dyn,
+                 self._wrench, self._model)
         self._t += dt
         if self._use_imu:  # the IMU period's predicted increments
             u = np.empty(self.platform.nu)
