@@ -31,6 +31,7 @@ import scipy.optimize
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.jit import njit
 from flatfloor.core.messages import Estimate, ThrusterHealth
 from flatfloor.core.options import make_config
 from flatfloor.model.platform import Platform
@@ -139,20 +140,73 @@ def wheel_share(tau_wanted: float, omega: float, max_torque: float, max_speed: f
                 config: WheelShareConfig) -> float:
     """Wheel torque (N m) for a wanted wheel torque ``tau_wanted`` at wheel speed
     ``omega`` (rad/s), by the rule of :class:`WheelShareConfig`."""
+    return float(_wheel_share(float(tau_wanted), float(omega), float(max_torque), float(max_speed),
+                              config.unload_start, config.speed_margin, config.unload_torque))
+
+
+@njit
+def _wheel_share(tau_wanted, omega, max_torque, max_speed, unload_start, speed_margin,
+                 unload_torque):  # pragma: no cover - compiled
+    """:func:`wheel_share`, compiled (Python's ``min``/``max`` semantics spelt out)."""
     if max_torque <= 0.0:
         return 0.0
-    lo, hi = config.unload_start * max_speed, config.speed_margin * max_speed
+    lo, hi = unload_start * max_speed, speed_margin * max_speed
     if abs(omega) >= hi:
         share = 1.0
     elif hi > lo:
-        share = max(abs(omega) - lo, 0.0) / (hi - lo)
+        share = abs(omega) - lo
+        if 0.0 > share:
+            share = 0.0
+        share = share / (hi - lo)
     else:  # no band: a cut at the margin
         share = 0.0
     spin = 1.0 if omega >= 0.0 else -1.0
-    tau = tau_wanted - spin * share * config.unload_torque * max_torque
-    tau = min(max(tau, -max_torque), max_torque)
+    tau = tau_wanted - spin * share * unload_torque * max_torque
+    if -max_torque > tau:
+        tau = -max_torque
+    if max_torque < tau:
+        tau = max_torque
     cap = (1.0 - share) * max_torque  # torque that spins the wheel further
-    return min(tau, cap) if spin > 0 else max(tau, -cap)
+    if spin > 0:
+        return cap if cap < tau else tau
+    return -cap if -cap > tau else tau
+
+
+@njit
+def _share_torque(w_thr, u, omega, max_torque, max_speed, unload_start, speed_margin, unload_torque,
+                  body):  # pragma: no cover - compiled
+    """The body wrench the input ``u`` asks of the thrusters, into ``body`` (3,), with
+    the torque the wheel does not deliver moved to them; returns the wheel torque."""
+    for r in range(3):
+        acc = 0.0
+        for i in range(w_thr.shape[1]):
+            acc += w_thr[r, i] * u[1 + i]
+        body[r] = acc
+    wanted = u[0]
+    tau = _wheel_share(wanted, omega, max_torque, max_speed, unload_start, speed_margin, unload_torque)
+    # Body torque of the wheel is -tau: what the wheel does not deliver, thrusters do.
+    body[2] += tau - wanted
+    return tau
+
+
+@njit
+def _pair_thrusts(pinv, pair_max, plus, minus, body, f):  # pragma: no cover - compiled
+    """:class:`PairAllocator`'s thrusts for ``body`` (3,), into ``f`` (n,)."""
+    n_pairs = pinv.shape[0]
+    s = np.empty(n_pairs)
+    over = -np.inf
+    for c in range(n_pairs):
+        s[c] = pinv[c, 0] * body[0] + pinv[c, 1] * body[1] + pinv[c, 2] * body[2]
+        ratio = abs(s[c]) / pair_max[c]
+        if ratio > over:
+            over = ratio
+    if over > 1.0:  # keep the wrench's direction, shrink its size
+        for c in range(n_pairs):
+            s[c] = s[c] / over
+    f[:] = 0.0
+    for c in range(n_pairs):
+        f[plus[c]] = max(s[c], 0.0)
+        f[minus[c]] = max(-s[c], 0.0)
 
 
 def counter_duty(platform: Platform, health: ThrusterHealth) -> float:
@@ -213,6 +267,7 @@ class _WrenchAllocator:
         self._w_thr = np.ascontiguousarray(self.platform.wrench_matrix[:, 1:])
         self._f_max = self.platform.thrust
         self._faulty: tuple | None = None
+        self._body = np.zeros(3)  # scratch: the body wrench asked of the thrusters
 
     def reset(self) -> None:
         pass
@@ -246,13 +301,10 @@ class _WrenchAllocator:
         return f
 
     def allocate(self, u: np.ndarray, estimate: Estimate) -> np.ndarray:
-        wheel = self.platform.wheel
-        body = self._w_thr @ u[1:]
-        wanted = float(u[0])
-        tau = wheel_share(wanted, float(estimate.x[6]), wheel.max_torque, wheel.max_speed, self.config)
-        # Body torque of the wheel is -tau: what the wheel does not deliver, thrusters do.
-        body[2] += tau - wanted
-        out = np.empty_like(u)
+        wheel, cfg, body = self.platform.wheel, self.config, self._body
+        tau = _share_torque(self._w_thr, np.asarray(u, dtype=np.float64), float(estimate.x[6]), wheel.max_torque,
+                            wheel.max_speed, cfg.unload_start, cfg.speed_margin, cfg.unload_torque, body)
+        out = np.empty(len(u))
         out[0] = tau
         out[1:] = self._thrusts(body) if self._faulty is None else self._reconfigured(body)
         return out
@@ -282,13 +334,8 @@ class PairAllocator(_WrenchAllocator):
         self._pair_max = np.minimum(self._f_max[self._plus], self._f_max[self._minus])
 
     def _thrusts(self, body: np.ndarray) -> np.ndarray:
-        s = self._pinv @ body
-        over = np.max(np.abs(s) / self._pair_max)
-        if over > 1.0:  # keep the wrench's direction, shrink its size
-            s = s / over
-        f = np.zeros(self.platform.n_thrusters)
-        f[self._plus] = np.maximum(s, 0.0)
-        f[self._minus] = np.maximum(-s, 0.0)
+        f = np.empty(self.platform.n_thrusters)
+        _pair_thrusts(self._pinv, self._pair_max, self._plus, self._minus, body, f)
         return f
 
 

@@ -15,6 +15,10 @@ tracker's feedback keeps the plan's timing for the usual small errors, and re-ti
 takes over when the platform slid ahead or was held back. Where the plan
 is at rest (speed below ``min_speed``) the position says nothing about time, and
 ``tau`` advances with the clock.
+
+Each update is one compiled call (:func:`_update_kernel`), sampling the plan through a
+:class:`~flatfloor.core.trajectory.Cursor` (the segment search starts where the last
+one ended).
 """
 
 from __future__ import annotations
@@ -25,7 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
-from flatfloor.core.signals import X
+from flatfloor.core.jit import njit
+from flatfloor.core.signals import NX, X
+from flatfloor.core.trajectory import sample_state
 
 __all__ = ["ReferenceClock", "RetimeOptions"]
 
@@ -98,52 +104,84 @@ class ReferenceClock:
             raise ConfigError(f"controller.retime_deadband must be a distance >= 0 (m), got {deadband!r}")
         self.min_speed = float(min_speed)
         self.deadband = float(deadband)
+        self._cursor = trajectory.cursor()
+        self._state = np.zeros(2)  # [clock time of the last update, tau]
+        self._ref = np.empty(NX)
         self.reset(trajectory.t0)
 
     def reset(self, t: float) -> None:
         """Start with ``tau = t`` at clock time ``t``."""
-        self._t = float(t)
-        self._tau = float(min(max(t, self.trajectory.t0), self.trajectory.tf))
+        self._state[0] = float(t)
+        self._state[1] = float(min(max(t, self.trajectory.t0), self.trajectory.tf))
 
     @property
     def tau(self) -> float:
         """The last reference time (s)."""
-        return self._tau
-
-    def _beyond_deadband(self, tau: float, p: np.ndarray) -> np.ndarray | None:
-        """The position to re-time on: ``p`` moved back along the path by the deadband,
-        or None when its along-track error at ``tau`` is within the deadband (or the
-        plan is at rest there)."""
-        traj = self.trajectory
-        ref = traj.state_at(min(max(tau, traj.t0), traj.tf))
-        v = np.array([ref[X.xdot], ref[X.ydot]])
-        speed = float(np.hypot(v[0], v[1]))
-        if speed < self.min_speed:
-            return None
-        along = float((p - ref[[X.x, X.y]]) @ v) / speed
-        if abs(along) <= self.deadband:
-            return None
-        return p - math.copysign(self.deadband, along) * v / speed
+        return float(self._state[1])
 
     def update(self, t: float, x: np.ndarray) -> float:
         """Reference time at clock time ``t`` for the estimated state ``x`` (7,)."""
-        traj = self.trajectory
-        dt = max(float(t) - self._t, 0.0)
-        nominal = self._tau + dt
-        tau = nominal
-        p = np.array([x[X.x], x[X.y]])
-        # The first deadband m of along-track error is the feedback's.
-        target = self._beyond_deadband(nominal, p) if self.deadband > 0.0 else p
-        for _ in range(2 if target is not None else 0):
-            ref = traj.state_at(min(max(tau, traj.t0), traj.tf))
-            v = np.array([ref[X.xdot], ref[X.ydot]])
-            speed2 = float(v @ v)
-            if speed2 < self.min_speed**2:
+        c = self._cursor
+        return _update_kernel(c.knots, c.x, c.xdot, c.hint, self._state, self._ref, float(t), float(x[X.x]),
+                              float(x[X.y]), self.max_rate_change, self.max_ahead, self.min_speed, self.deadband)
+
+
+_PX, _PY, _VX, _VY = X.x, X.y, X.xdot, X.ydot
+"""State indices the kernel reads (plain ints: compiled in as constants)."""
+
+
+@njit
+def _clamp(v, lo, hi):  # pragma: no cover - compiled
+    """``min(max(v, lo), hi)`` with Python's semantics (a NaN ``v`` stays NaN)."""
+    if lo > v:
+        v = lo
+    if hi < v:
+        v = hi
+    return v
+
+
+@njit
+def _update_kernel(knots, xs, xdots, hint, state, ref, t, px, py, max_rate_change, max_ahead, min_speed,
+                   deadband):  # pragma: no cover - compiled
+    """One :meth:`ReferenceClock.update` (module notes), in place on ``state`` = [clock
+    time, tau]; ``ref`` (7,) is scratch for the reference samples, ``hint`` (1,) the
+    segment search's start (:func:`~flatfloor.core.trajectory.sample_state`)."""
+    t0, tf = knots[0], knots[knots.shape[0] - 1]
+    dt = t - state[0]
+    if 0.0 > dt:
+        dt = 0.0
+    prev = state[1]
+    nominal = prev + dt
+    tau = nominal
+    retime = True
+    tx, ty = px, py
+    if deadband > 0.0:
+        # The first deadband m of along-track error is the feedback's: re-time on the
+        # position moved back along the path by the deadband, if it is beyond it.
+        sample_state(knots, xs, xdots, _clamp(nominal, t0, tf), hint, ref)
+        vx, vy = ref[_VX], ref[_VY]
+        speed = math.hypot(vx, vy)
+        if speed < min_speed:
+            retime = False
+        else:
+            along = ((px - ref[_PX]) * vx + (py - ref[_PY]) * vy) / speed
+            if abs(along) <= deadband:
+                retime = False
+            else:
+                back = math.copysign(deadband, along)
+                tx = px - back * vx / speed
+                ty = py - back * vy / speed
+    if retime:
+        for _ in range(2):  # Gauss-Newton on |p_ref(tau) - target|^2
+            sample_state(knots, xs, xdots, _clamp(tau, t0, tf), hint, ref)
+            vx, vy = ref[_VX], ref[_VY]
+            speed2 = vx * vx + vy * vy
+            if speed2 < min_speed**2:
                 break
-            tau += float((target - ref[[X.x, X.y]]) @ v) / speed2
-        tau = min(max(tau, self._tau + (1.0 - self.max_rate_change) * dt), self._tau + (1.0 + self.max_ahead) * dt)
-        if not math.isfinite(tau):
-            tau = nominal
-        self._t = float(t)
-        self._tau = float(min(max(tau, traj.t0), traj.tf))
-        return self._tau
+            tau += ((tx - ref[_PX]) * vx + (ty - ref[_PY]) * vy) / speed2
+    tau = _clamp(tau, prev + (1.0 - max_rate_change) * dt, prev + (1.0 + max_ahead) * dt)
+    if not math.isfinite(tau):
+        tau = nominal
+    state[0] = t
+    state[1] = _clamp(tau, t0, tf)
+    return state[1]

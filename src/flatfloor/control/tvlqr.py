@@ -38,11 +38,15 @@ from flatfloor.control.retime import ReferenceClock, RetimeOptions
 from flatfloor.control.weights import WeightOptions
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.jit import njit
 from flatfloor.core.messages import Estimate
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
 
 __all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "discretize_zoh_batch", "riccati_backward"]
+
+_THETA, _OMEGA = X.theta, X.omega_rw
+"""State indices the kernels use (plain ints: compiled in as constants)."""
 
 _CHUNK = 2048
 """Controller steps linearised and discretised per batch in :meth:`TVLQRController.reset`:
@@ -112,8 +116,20 @@ def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndar
     ``P_k`` (``P_N = P_final``)."""
     steps, n, m = b_d.shape
     gains = np.empty((steps, m, n))
-    p = p_final
-    if costs is not None:
+    store = costs is not None
+    out = costs if costs is not None else np.empty((1, n, n))
+    c = np.ascontiguousarray
+    _riccati_kernel(c(a_d, dtype=np.float64), c(b_d, dtype=np.float64), c(q, dtype=np.float64),
+                    c(r, dtype=np.float64), c(p_final, dtype=np.float64), gains, out, store)
+    return gains
+
+
+@njit
+def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no cover - compiled
+    """:func:`riccati_backward`'s recursion, in place on ``gains`` (and ``costs`` if ``store``)."""
+    steps = b_d.shape[0]
+    p = p_final.copy()
+    if store:
         costs[steps] = p_final
     for k in range(steps - 1, -1, -1):
         a, b = a_d[k], b_d[k]
@@ -122,9 +138,8 @@ def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndar
         gains[k] = gain
         p = q + a.T @ p @ (a - b @ gain)
         p = 0.5 * (p + p.T)
-        if costs is not None:
+        if store:
             costs[k] = p
-    return gains
 
 
 class TVLQRController:
@@ -158,6 +173,9 @@ class TVLQRController:
         self._u_ref = np.zeros((1, nu))
         self._gains = np.zeros((1, nu, NX))
         self._clock: ReferenceClock | None = None
+        self._wheel_feedback = bool(self.config.wheel_feedback_torque and self.platform.has_wheel)
+        self._dx = np.empty(NX)
+        self._u_min, self._u_max = self.platform.u_min, self.platform.u_max
 
     @property
     def gains(self) -> np.ndarray:
@@ -206,23 +224,52 @@ class TVLQRController:
 
     def command(self, t: float, estimate: Estimate) -> np.ndarray:
         k = self._step(self.reference_time(t, estimate))
-        dx = estimate.x - self._x_ref[k]
-        dx[X.theta] = (dx[X.theta] + math.pi) % (2.0 * math.pi) - math.pi
-        u = -self._gains[k] @ dx
-        if self.config.wheel_feedback_torque and self.platform.has_wheel:
-            # The thrusters' body torque in the feedback on everything but the wheel speed
-            # (whose feedback is the LQR's momentum management, and stays with them).
-            heading = -self._gains[k][1:, :X.omega_rw] @ dx[:X.omega_rw]
-            torque = float(self._torque_row @ heading)
-            u[1:] -= torque * self._unit_torque_thrust
-            u[0] -= torque  # the wheel's body torque is -tau
-        if self.config.feedforward:
-            u += self._u_ref[k]
-        if self.config.disturbance_feedforward:
-            d = estimate.disturbance
-            c, s = math.cos(estimate.x[X.theta]), math.sin(estimate.x[X.theta])
-            body = np.array([-(c * d[0] + s * d[1]), -(-s * d[0] + c * d[1]), -d[2]])
-            u += self._wrench_to_input @ body
-        if self.config.clip:
-            u = np.clip(u, self.platform.u_min, self.platform.u_max)
-        return u
+        cfg = self.config
+        return _command_kernel(
+            self._gains, self._x_ref, self._u_ref, k, estimate.x, estimate.disturbance, self._wheel_feedback,
+            cfg.feedforward, cfg.disturbance_feedforward, cfg.clip, self._unit_torque_thrust, self._torque_row,
+            self._wrench_to_input, self._u_min, self._u_max, self._dx)
+
+
+@njit
+def _command_kernel(gains, x_ref, u_ref, k, x, disturbance, wheel_feedback, feedforward, disturbance_feedforward,
+                    clip, unit_torque_thrust, torque_row, wrench_to_input, u_min, u_max, dx):  # pragma: no cover
+    """The online law of the module notes at grid step ``k``: a new input (nu,);
+    ``dx`` (7,) is scratch."""
+    nu, nx = gains.shape[1], gains.shape[2]
+    for j in range(nx):
+        dx[j] = x[j] - x_ref[k, j]
+    dx[_THETA] = (dx[_THETA] + math.pi) % (2.0 * math.pi) - math.pi
+    u = np.empty(nu)
+    for i in range(nu):
+        acc = 0.0
+        for j in range(nx):
+            acc += gains[k, i, j] * dx[j]
+        u[i] = -acc
+    if wheel_feedback:
+        # The thrusters' body torque in the feedback on everything but the wheel speed
+        # (whose feedback is the LQR's momentum management, and stays with them).
+        torque = 0.0
+        for i in range(1, nu):
+            acc = 0.0
+            for j in range(_OMEGA):
+                acc += gains[k, i, j] * dx[j]
+            torque += torque_row[i - 1] * -acc
+        for i in range(1, nu):
+            u[i] -= torque * unit_torque_thrust[i - 1]
+        u[0] -= torque  # the wheel's body torque is -tau
+    if feedforward:
+        for i in range(nu):
+            u[i] += u_ref[k, i]
+    if disturbance_feedforward:
+        d = disturbance
+        c, s = math.cos(x[_THETA]), math.sin(x[_THETA])
+        b0 = -(c * d[0] + s * d[1])
+        b1 = -(-s * d[0] + c * d[1])
+        b2 = -d[2]
+        for i in range(nu):
+            u[i] += wrench_to_input[i, 0] * b0 + wrench_to_input[i, 1] * b1 + wrench_to_input[i, 2] * b2
+    if clip:
+        for i in range(nu):
+            u[i] = min(max(u[i], u_min[i]), u_max[i])
+    return u

@@ -27,6 +27,15 @@ such a boundary at the same time (a *break*): the state is continuous there, the
 control (and the acceleration part of ``xdot``) jumps. Sampling is right-continuous:
 at a break time, the later segment's values are returned. Boundary knots that agree
 in state, control and derivative are stored once.
+
+Sampling in a loop
+------------------
+A tracker samples its plan once per tick at times that move forward. A
+:class:`Cursor` (:meth:`Trajectory.cursor`) does that with compiled kernels
+(:func:`locate`, :func:`hermite_state`, :func:`sample_state`) that start the segment
+search at the last segment found: O(1) per sample instead of a binary search, and no
+temporaries. The kernels are the same arithmetic as :meth:`Trajectory.state_at`
+(tests check them against it) and can be called from other kernels.
 """
 
 from __future__ import annotations
@@ -39,9 +48,10 @@ from typing import Any
 
 import numpy as np
 
+from flatfloor.core.jit import njit
 from flatfloor.core.signals import NX, STATE_NAMES
 
-__all__ = ["Trajectory", "concatenate"]
+__all__ = ["Trajectory", "Cursor", "concatenate", "locate", "hermite_state", "sample_state"]
 
 FORMAT = "flatfloor.core.trajectory"
 FORMAT_VERSION = 1
@@ -232,6 +242,10 @@ class Trajectory:
         """``(state_at(t), control_at(t))``: shapes ``(7,), (nu,)`` or ``(M, 7), (M, nu)``."""
         return self.state_at(t), self.control_at(t)
 
+    def cursor(self) -> Cursor:
+        """A :class:`Cursor` on this trajectory: fast scalar sampling at forward-moving times."""
+        return Cursor(self)
+
     # ------------------------------------------------------------------ pieces
     def slice_knots(self, start: int, stop: int) -> Trajectory:
         """Knots ``start:stop`` as a new trajectory (at least two knots)."""
@@ -308,6 +322,91 @@ class Trajectory:
         except (json.JSONDecodeError, ValueError) as exc:
             raise ValueError(f"trajectory file {path}: not a trajectory file ({exc})") from exc
         return cls.from_dict(data, source=str(path))
+
+
+_SCAN = 8
+"""Segments :func:`locate` steps forward from its hint before it bisects instead."""
+
+
+@njit
+def locate(knots, tq, hint):  # pragma: no cover - compiled
+    """Index ``i`` of the segment holding time ``tq`` (already within ``[t0, tf]``): the
+    largest ``i <= K - 2`` with ``knots[i] <= tq`` (at a break, the later segment), as
+    :meth:`Trajectory.state_at` finds it by ``searchsorted(side="right")``. The search
+    starts at segment ``hint`` (the last one found: time moves forward in a run) and
+    bisects when ``tq`` lies before it or more than a few segments after it."""
+    last = knots.shape[0] - 2
+    i = min(max(hint, 0), last)
+    if knots[i] <= tq:
+        for _ in range(_SCAN):
+            if i >= last or knots[i + 1] > tq:
+                return i
+            i += 1
+        if i >= last or knots[i + 1] > tq:
+            return i
+    lo, hi = 0, knots.shape[0]  # bisect: first index with knots[idx] > tq
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if knots[mid] > tq:
+            hi = mid
+        else:
+            lo = mid + 1
+    return min(max(lo - 1, 0), last)
+
+
+@njit
+def hermite_state(knots, x, xdot, tq, i, out):  # pragma: no cover - compiled
+    """Write into ``out`` (7,) the cubic Hermite state at ``tq`` on segment ``i`` (the
+    arithmetic of :meth:`Trajectory.state_at`, operation for operation)."""
+    h = knots[i + 1] - knots[i]
+    s = (tq - knots[i]) / h
+    s2 = s * s
+    s3 = s * s * s
+    h00 = 2 * s3 - 3 * s2 + 1
+    h10 = (s3 - 2 * s2 + s) * h
+    h01 = -2 * s3 + 3 * s2
+    h11 = (s3 - s2) * h
+    for j in range(out.shape[0]):
+        out[j] = h00 * x[i, j] + h10 * xdot[i, j] + h01 * x[i + 1, j] + h11 * xdot[i + 1, j]
+
+
+@njit
+def sample_state(knots, x, xdot, tq, hint, out):  # pragma: no cover - compiled
+    """The state at ``tq`` (clipped to ``[t0, tf]``) into ``out`` (7,), the segment
+    search starting at ``hint[0]``, which is then set to the segment found."""
+    t0, tf = knots[0], knots[knots.shape[0] - 1]
+    if tq < t0:
+        tq = t0
+    if tq > tf:
+        tq = tf
+    i = locate(knots, tq, hint[0])
+    hint[0] = i
+    hermite_state(knots, x, xdot, tq, i, out)
+
+
+class Cursor:
+    """Scalar sampling of one trajectory at times that mostly move forward (a tracker's
+    ticks): :meth:`state_at` equals :meth:`Trajectory.state_at` for a scalar time, with
+    the segment search started at the last segment found. Each consumer holds its own
+    cursor (the trajectory itself stays immutable)."""
+
+    def __init__(self, trajectory: Trajectory) -> None:
+        self.trajectory = trajectory
+        self.knots, self.x, self.xdot = trajectory.t, trajectory.x, trajectory.xdot
+        self.hint = np.zeros(1, dtype=np.int64)
+        self._tol = _TIME_RTOL * max(1.0, abs(trajectory.t0), abs(trajectory.tf))
+
+    def state_at(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
+        """State (7,) at time ``t`` (s), into ``out`` if given; the range check and
+        the values of :meth:`Trajectory.state_at`."""
+        t = float(t)
+        traj = self.trajectory
+        if not (traj.t0 - self._tol <= t <= traj.tf + self._tol):
+            traj.state_at(t)  # raises its error (non-finite, or outside the trajectory)
+        if out is None:
+            out = np.empty(NX)
+        sample_state(self.knots, self.x, self.xdot, t, self.hint, out)
+        return out
 
 
 def concatenate(trajectories: Sequence[Trajectory], *, atol: float = 1e-9) -> Trajectory:
