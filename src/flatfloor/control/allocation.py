@@ -176,12 +176,9 @@ def _wheel_share(tau_wanted, omega, max_torque, max_speed, unload_start, speed_m
 def _share_torque(w_thr, u, omega, max_torque, max_speed, unload_start, speed_margin, unload_torque,
                   body):  # pragma: no cover - compiled
     """The body wrench the input ``u`` asks of the thrusters, into ``body`` (3,), with
-    the torque the wheel does not deliver moved to them; returns the wheel torque."""
-    for r in range(3):
-        acc = 0.0
-        for i in range(w_thr.shape[1]):
-            acc += w_thr[r, i] * u[1 + i]
-        body[r] = acc
+    the torque the wheel does not deliver moved to them; returns the wheel torque. The
+    product is ``np.dot`` (BLAS, as numpy's ``@``)."""
+    body[:] = np.dot(w_thr, np.ascontiguousarray(u[1:]))
     wanted = u[0]
     tau = _wheel_share(wanted, omega, max_torque, max_speed, unload_start, speed_margin, unload_torque)
     # Body torque of the wheel is -tau: what the wheel does not deliver, thrusters do.
@@ -192,21 +189,13 @@ def _share_torque(w_thr, u, omega, max_torque, max_speed, unload_start, speed_ma
 @njit
 def _pair_thrusts(pinv, pair_max, plus, minus, body, f):  # pragma: no cover - compiled
     """:class:`PairAllocator`'s thrusts for ``body`` (3,), into ``f`` (n,)."""
-    n_pairs = pinv.shape[0]
-    s = np.empty(n_pairs)
-    over = -np.inf
-    for c in range(n_pairs):
-        s[c] = pinv[c, 0] * body[0] + pinv[c, 1] * body[1] + pinv[c, 2] * body[2]
-        ratio = abs(s[c]) / pair_max[c]
-        if ratio > over:
-            over = ratio
+    s = np.dot(pinv, body)
+    over = np.max(np.abs(s) / pair_max)
     if over > 1.0:  # keep the wrench's direction, shrink its size
-        for c in range(n_pairs):
-            s[c] = s[c] / over
+        s = s / over
     f[:] = 0.0
-    for c in range(n_pairs):
-        f[plus[c]] = max(s[c], 0.0)
-        f[minus[c]] = max(-s[c], 0.0)
+    f[plus] = np.maximum(s, 0.0)
+    f[minus] = np.maximum(-s, 0.0)
 
 
 def counter_duty(platform: Platform, health: ThrusterHealth) -> float:

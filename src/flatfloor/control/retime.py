@@ -145,7 +145,8 @@ def _update_kernel(knots, xs, xdots, hint, state, ref, t, px, py, max_rate_chang
                    deadband):  # pragma: no cover - compiled
     """One :meth:`ReferenceClock.update` (module notes), in place on ``state`` = [clock
     time, tau]; ``ref`` (7,) is scratch for the reference samples, ``hint`` (1,) the
-    segment search's start (:func:`~flatfloor.core.trajectory.sample_state`)."""
+    segment search's start (:func:`~flatfloor.core.trajectory.sample_state`). The dot
+    products are ``np.dot`` (BLAS, as numpy's ``@``): the numpy formulation's bits."""
     t0, tf = knots[0], knots[knots.shape[0] - 1]
     dt = t - state[0]
     if 0.0 > dt:
@@ -153,32 +154,35 @@ def _update_kernel(knots, xs, xdots, hint, state, ref, t, px, py, max_rate_chang
     prev = state[1]
     nominal = prev + dt
     tau = nominal
+    p = np.array([px, py])
+    v = np.empty(2)
+    err = np.empty(2)
+    target = p
     retime = True
-    tx, ty = px, py
     if deadband > 0.0:
         # The first deadband m of along-track error is the feedback's: re-time on the
         # position moved back along the path by the deadband, if it is beyond it.
         sample_state(knots, xs, xdots, _clamp(nominal, t0, tf), hint, ref)
-        vx, vy = ref[_VX], ref[_VY]
-        speed = math.hypot(vx, vy)
+        v[0], v[1] = ref[_VX], ref[_VY]
+        speed = np.hypot(v[0], v[1])
         if speed < min_speed:
             retime = False
         else:
-            along = ((px - ref[_PX]) * vx + (py - ref[_PY]) * vy) / speed
+            err[0], err[1] = p[0] - ref[_PX], p[1] - ref[_PY]
+            along = np.dot(err, v) / speed
             if abs(along) <= deadband:
                 retime = False
             else:
-                back = math.copysign(deadband, along)
-                tx = px - back * vx / speed
-                ty = py - back * vy / speed
+                target = p - math.copysign(deadband, along) * v / speed
     if retime:
         for _ in range(2):  # Gauss-Newton on |p_ref(tau) - target|^2
             sample_state(knots, xs, xdots, _clamp(tau, t0, tf), hint, ref)
-            vx, vy = ref[_VX], ref[_VY]
-            speed2 = vx * vx + vy * vy
+            v[0], v[1] = ref[_VX], ref[_VY]
+            speed2 = np.dot(v, v)
             if speed2 < min_speed**2:
                 break
-            tau += ((tx - ref[_PX]) * vx + (ty - ref[_PY]) * vy) / speed2
+            err[0], err[1] = target[0] - ref[_PX], target[1] - ref[_PY]
+            tau += np.dot(err, v) / speed2
     tau = _clamp(tau, prev + (1.0 - max_rate_change) * dt, prev + (1.0 + max_ahead) * dt)
     if not math.isfinite(tau):
         tau = nominal

@@ -99,13 +99,47 @@ def discretize_zoh_batch(a: np.ndarray, b: np.ndarray, period: float, order: int
     series of the block exponential (``order`` terms; exact for nilpotent ``[A B; 0 0]``
     as on this platform, and accurate to rounding while ``|A| T`` is small)."""
     steps, n, m = b.shape
-    block = np.zeros((steps, n + m, n + m))
-    block[:, :n, :n] = a * period
-    block[:, :n, n:] = b * period
-    result = np.broadcast_to(np.eye(n + m), block.shape).copy()
-    for k in range(order, 0, -1):  # Horner: I + M/1 (I + M/2 (I + ...))
-        result = np.eye(n + m) + block @ result / k
-    return result[:, :n, :n], result[:, :n, n:]
+    a_d = np.empty((steps, n, n))
+    b_d = np.empty((steps, n, m))
+    _discretize_kernel(np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64),
+                       float(period), int(order), a_d, b_d)
+    return a_d, b_d
+
+
+@njit
+def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - compiled
+    """Horner on ``expm([A B; 0 0] T) = I + M/1 (I + M/2 (I + ...))``, one step at a
+    time. The bottom rows of ``M`` are zero, so those of every partial sum stay ``[0 I]``
+    and only the top ``n`` rows are computed."""
+    steps, n, m = b.shape
+    w = n + m
+    block = np.empty((n, w))
+    top = np.empty((n, w))
+    new = np.empty((n, w))
+    for k in range(steps):
+        for i in range(n):
+            for j in range(n):
+                block[i, j] = a[k, i, j] * period
+            for j in range(m):
+                block[i, n + j] = b[k, i, j] * period
+        top[:, :] = 0.0
+        for i in range(n):
+            top[i, i] = 1.0
+        for term in range(order, 0, -1):
+            for i in range(n):
+                for j in range(w):
+                    acc = 0.0
+                    for l in range(n):
+                        acc += block[i, l] * top[l, j]
+                    if j >= n:
+                        acc += block[i, j]  # the bottom rows' identity block
+                    new[i, j] = (1.0 if i == j else 0.0) + acc / term
+            top[:, :] = new
+        for i in range(n):
+            for j in range(n):
+                a_d[k, i, j] = top[i, j]
+            for j in range(m):
+                b_d[k, i, j] = top[i, n + j]
 
 
 def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray,
@@ -235,41 +269,27 @@ class TVLQRController:
 def _command_kernel(gains, x_ref, u_ref, k, x, disturbance, wheel_feedback, feedforward, disturbance_feedforward,
                     clip, unit_torque_thrust, torque_row, wrench_to_input, u_min, u_max, dx):  # pragma: no cover
     """The online law of the module notes at grid step ``k``: a new input (nu,);
-    ``dx`` (7,) is scratch."""
-    nu, nx = gains.shape[1], gains.shape[2]
-    for j in range(nx):
+    ``dx`` (7,) is scratch. The products are ``np.dot`` (BLAS, as numpy's ``@``), so
+    the input is the numpy formulation's bit for bit."""
+    for j in range(dx.shape[0]):
         dx[j] = x[j] - x_ref[k, j]
     dx[_THETA] = (dx[_THETA] + math.pi) % (2.0 * math.pi) - math.pi
-    u = np.empty(nu)
-    for i in range(nu):
-        acc = 0.0
-        for j in range(nx):
-            acc += gains[k, i, j] * dx[j]
-        u[i] = -acc
+    gain = gains[k]
+    u = -np.dot(gain, dx)
     if wheel_feedback:
         # The thrusters' body torque in the feedback on everything but the wheel speed
         # (whose feedback is the LQR's momentum management, and stays with them).
-        torque = 0.0
-        for i in range(1, nu):
-            acc = 0.0
-            for j in range(_OMEGA):
-                acc += gains[k, i, j] * dx[j]
-            torque += torque_row[i - 1] * -acc
-        for i in range(1, nu):
-            u[i] -= torque * unit_torque_thrust[i - 1]
+        heading = -np.dot(np.ascontiguousarray(gain[1:, :_OMEGA]), np.ascontiguousarray(dx[:_OMEGA]))
+        torque = np.dot(torque_row, heading)
+        u[1:] -= torque * unit_torque_thrust
         u[0] -= torque  # the wheel's body torque is -tau
     if feedforward:
-        for i in range(nu):
-            u[i] += u_ref[k, i]
+        u += u_ref[k]
     if disturbance_feedforward:
         d = disturbance
         c, s = math.cos(x[_THETA]), math.sin(x[_THETA])
-        b0 = -(c * d[0] + s * d[1])
-        b1 = -(-s * d[0] + c * d[1])
-        b2 = -d[2]
-        for i in range(nu):
-            u[i] += wrench_to_input[i, 0] * b0 + wrench_to_input[i, 1] * b1 + wrench_to_input[i, 2] * b2
+        body = np.array([-(c * d[0] + s * d[1]), -(-s * d[0] + c * d[1]), -d[2]])
+        u += np.dot(wrench_to_input, body)
     if clip:
-        for i in range(nu):
-            u[i] = min(max(u[i], u_min[i]), u_max[i])
+        u = np.minimum(np.maximum(u, u_min), u_max)
     return u
