@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from flatfloor import Platform
-from flatfloor.control import PairAllocator, TVLQRController
-from flatfloor.control import allocation, retime, tvlqr
+from flatfloor.control import PairAllocator, TVLQRController, allocation, retime, tvlqr
 from flatfloor.control.allocation import WheelShareConfig, wheel_share
 from flatfloor.control.retime import ReferenceClock
 from flatfloor.core import jit, trajectory

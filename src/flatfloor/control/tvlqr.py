@@ -129,8 +129,8 @@ def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - com
             for i in range(n):
                 for j in range(w):
                     acc = 0.0
-                    for l in range(n):
-                        acc += block[i, l] * top[l, j]
+                    for c in range(n):
+                        acc += block[i, c] * top[c, j]
                     if j >= n:
                         acc += block[i, j]  # the bottom rows' identity block
                     new[i, j] = (1.0 if i == j else 0.0) + acc / term

@@ -329,13 +329,13 @@ _SCAN = 8
 
 
 @njit
-def locate(knots, tq, hint):  # pragma: no cover - compiled
+def locate(knots: np.ndarray, tq: float, hint: int) -> int:  # pragma: no cover - compiled
     """Index ``i`` of the segment holding time ``tq`` (already within ``[t0, tf]``): the
     largest ``i <= K - 2`` with ``knots[i] <= tq`` (at a break, the later segment), as
     :meth:`Trajectory.state_at` finds it by ``searchsorted(side="right")``. The search
     starts at segment ``hint`` (the last one found: time moves forward in a run) and
     bisects when ``tq`` lies before it or more than a few segments after it."""
-    last = knots.shape[0] - 2
+    last: int = knots.shape[0] - 2
     i = min(max(hint, 0), last)
     if knots[i] <= tq:
         for _ in range(_SCAN):
@@ -344,7 +344,8 @@ def locate(knots, tq, hint):  # pragma: no cover - compiled
             i += 1
         if i >= last or knots[i + 1] > tq:
             return i
-    lo, hi = 0, knots.shape[0]  # bisect: first index with knots[idx] > tq
+    lo: int = 0
+    hi: int = knots.shape[0]  # bisect: first index with knots[idx] > tq
     while lo < hi:
         mid = (lo + hi) // 2
         if knots[mid] > tq:
@@ -355,7 +356,8 @@ def locate(knots, tq, hint):  # pragma: no cover - compiled
 
 
 @njit
-def hermite_state(knots, x, xdot, tq, i, out):  # pragma: no cover - compiled
+def hermite_state(knots: np.ndarray, x: np.ndarray, xdot: np.ndarray, tq: float, i: int,
+                  out: np.ndarray) -> None:  # pragma: no cover - compiled
     """Write into ``out`` (7,) the cubic Hermite state at ``tq`` on segment ``i`` (the
     arithmetic of :meth:`Trajectory.state_at`, operation for operation)."""
     h = knots[i + 1] - knots[i]
@@ -371,7 +373,8 @@ def hermite_state(knots, x, xdot, tq, i, out):  # pragma: no cover - compiled
 
 
 @njit
-def sample_state(knots, x, xdot, tq, hint, out):  # pragma: no cover - compiled
+def sample_state(knots: np.ndarray, x: np.ndarray, xdot: np.ndarray, tq: float, hint: np.ndarray,
+                 out: np.ndarray) -> None:  # pragma: no cover - compiled
     """The state at ``tq`` (clipped to ``[t0, tf]``) into ``out`` (7,), the segment
     search starting at ``hint[0]``, which is then set to the segment found."""
     t0, tf = knots[0], knots[knots.shape[0] - 1]
