@@ -228,6 +228,13 @@ def test_the_compiled_zoh_and_riccati_match_numpy():
     a = rng.standard_normal((steps, n, n))
     b = rng.standard_normal((steps, n, m))
     ad, bd = tvlqr.discretize_zoh_batch(a, b, period)
+    block = np.zeros((steps, n + m, n + m))  # the batched numpy formulation
+    block[:, :n, :n], block[:, :n, n:] = a * period, b * period
+    result = np.broadcast_to(np.eye(n + m), block.shape).copy()
+    for term in range(12, 0, -1):
+        result = np.eye(n + m) + block @ result / term
+    np.testing.assert_array_equal(ad, result[:, :n, :n])  # bit for bit
+    np.testing.assert_array_equal(bd, result[:, :n, n:])
     for k in (0, 150, steps - 1):
         ad_k, bd_k = tvlqr.discretize_zoh(a[k], b[k], period)
         np.testing.assert_allclose(ad[k], ad_k, rtol=0, atol=1e-14)

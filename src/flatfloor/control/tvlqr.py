@@ -109,37 +109,20 @@ def discretize_zoh_batch(a: np.ndarray, b: np.ndarray, period: float, order: int
 @njit
 def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - compiled
     """Horner on ``expm([A B; 0 0] T) = I + M/1 (I + M/2 (I + ...))``, one step at a
-    time. The bottom rows of ``M`` are zero, so those of every partial sum stay ``[0 I]``
-    and only the top ``n`` rows are computed."""
+    time, with numpy's products (``@`` on 2-D blocks is the same BLAS call): the
+    batched numpy formulation's bits."""
     steps, n, m = b.shape
     w = n + m
-    block = np.empty((n, w))
-    top = np.empty((n, w))
-    new = np.empty((n, w))
+    eye = np.eye(w)
+    block = np.zeros((w, w))
     for k in range(steps):
-        for i in range(n):
-            for j in range(n):
-                block[i, j] = a[k, i, j] * period
-            for j in range(m):
-                block[i, n + j] = b[k, i, j] * period
-        top[:, :] = 0.0
-        for i in range(n):
-            top[i, i] = 1.0
+        block[:n, :n] = a[k] * period
+        block[:n, n:] = b[k] * period
+        result = eye.copy()
         for term in range(order, 0, -1):
-            for i in range(n):
-                for j in range(w):
-                    acc = 0.0
-                    for c in range(n):
-                        acc += block[i, c] * top[c, j]
-                    if j >= n:
-                        acc += block[i, j]  # the bottom rows' identity block
-                    new[i, j] = (1.0 if i == j else 0.0) + acc / term
-            top[:, :] = new
-        for i in range(n):
-            for j in range(n):
-                a_d[k, i, j] = top[i, j]
-            for j in range(m):
-                b_d[k, i, j] = top[i, n + j]
+            result = eye + block @ result / term
+        a_d[k] = result[:n, :n]
+        b_d[k] = result[:n, n:]
 
 
 def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray,
