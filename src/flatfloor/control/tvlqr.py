@@ -38,11 +38,15 @@ from flatfloor.control.retime import ReferenceClock, RetimeOptions
 from flatfloor.control.weights import WeightOptions
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.jit import njit
 from flatfloor.core.messages import Estimate
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
 
 __all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "discretize_zoh_batch", "riccati_backward"]
+
+_THETA, _OMEGA = X.theta, X.omega_rw
+"""State indices the kernels use (plain ints: compiled in as constants)."""
 
 _CHUNK = 2048
 """Controller steps linearised and discretised per batch in :meth:`TVLQRController.reset`:
@@ -95,13 +99,30 @@ def discretize_zoh_batch(a: np.ndarray, b: np.ndarray, period: float, order: int
     series of the block exponential (``order`` terms; exact for nilpotent ``[A B; 0 0]``
     as on this platform, and accurate to rounding while ``|A| T`` is small)."""
     steps, n, m = b.shape
-    block = np.zeros((steps, n + m, n + m))
-    block[:, :n, :n] = a * period
-    block[:, :n, n:] = b * period
-    result = np.broadcast_to(np.eye(n + m), block.shape).copy()
-    for k in range(order, 0, -1):  # Horner: I + M/1 (I + M/2 (I + ...))
-        result = np.eye(n + m) + block @ result / k
-    return result[:, :n, :n], result[:, :n, n:]
+    a_d = np.empty((steps, n, n))
+    b_d = np.empty((steps, n, m))
+    _discretize_kernel(np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64),
+                       float(period), int(order), a_d, b_d)
+    return a_d, b_d
+
+
+@njit
+def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - compiled
+    """Horner on ``expm([A B; 0 0] T) = I + M/1 (I + M/2 (I + ...))``, one step at a
+    time, with numpy's products (``@`` on 2-D blocks is the same BLAS call): the
+    batched numpy formulation's bits."""
+    steps, n, m = b.shape
+    w = n + m
+    eye = np.eye(w)
+    block = np.zeros((w, w))
+    for k in range(steps):
+        block[:n, :n] = a[k] * period
+        block[:n, n:] = b[k] * period
+        result = eye.copy()
+        for term in range(order, 0, -1):
+            result = eye + block @ result / term
+        a_d[k] = result[:n, :n]
+        b_d[k] = result[:n, n:]
 
 
 def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray,
@@ -112,8 +133,20 @@ def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndar
     ``P_k`` (``P_N = P_final``)."""
     steps, n, m = b_d.shape
     gains = np.empty((steps, m, n))
-    p = p_final
-    if costs is not None:
+    store = costs is not None
+    out = costs if costs is not None else np.empty((1, n, n))
+    c = np.ascontiguousarray
+    _riccati_kernel(c(a_d, dtype=np.float64), c(b_d, dtype=np.float64), c(q, dtype=np.float64),
+                    c(r, dtype=np.float64), c(p_final, dtype=np.float64), gains, out, store)
+    return gains
+
+
+@njit
+def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no cover - compiled
+    """:func:`riccati_backward`'s recursion, in place on ``gains`` (and ``costs`` if ``store``)."""
+    steps = b_d.shape[0]
+    p = p_final.copy()
+    if store:
         costs[steps] = p_final
     for k in range(steps - 1, -1, -1):
         a, b = a_d[k], b_d[k]
@@ -122,9 +155,8 @@ def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndar
         gains[k] = gain
         p = q + a.T @ p @ (a - b @ gain)
         p = 0.5 * (p + p.T)
-        if costs is not None:
+        if store:
             costs[k] = p
-    return gains
 
 
 class TVLQRController:
@@ -158,6 +190,9 @@ class TVLQRController:
         self._u_ref = np.zeros((1, nu))
         self._gains = np.zeros((1, nu, NX))
         self._clock: ReferenceClock | None = None
+        self._wheel_feedback = bool(self.config.wheel_feedback_torque and self.platform.has_wheel)
+        self._dx = np.empty(NX)
+        self._u_min, self._u_max = self.platform.u_min, self.platform.u_max
 
     @property
     def gains(self) -> np.ndarray:
@@ -206,23 +241,38 @@ class TVLQRController:
 
     def command(self, t: float, estimate: Estimate) -> np.ndarray:
         k = self._step(self.reference_time(t, estimate))
-        dx = estimate.x - self._x_ref[k]
-        dx[X.theta] = (dx[X.theta] + math.pi) % (2.0 * math.pi) - math.pi
-        u = -self._gains[k] @ dx
-        if self.config.wheel_feedback_torque and self.platform.has_wheel:
-            # The thrusters' body torque in the feedback on everything but the wheel speed
-            # (whose feedback is the LQR's momentum management, and stays with them).
-            heading = -self._gains[k][1:, :X.omega_rw] @ dx[:X.omega_rw]
-            torque = float(self._torque_row @ heading)
-            u[1:] -= torque * self._unit_torque_thrust
-            u[0] -= torque  # the wheel's body torque is -tau
-        if self.config.feedforward:
-            u += self._u_ref[k]
-        if self.config.disturbance_feedforward:
-            d = estimate.disturbance
-            c, s = math.cos(estimate.x[X.theta]), math.sin(estimate.x[X.theta])
-            body = np.array([-(c * d[0] + s * d[1]), -(-s * d[0] + c * d[1]), -d[2]])
-            u += self._wrench_to_input @ body
-        if self.config.clip:
-            u = np.clip(u, self.platform.u_min, self.platform.u_max)
-        return u
+        cfg = self.config
+        return _command_kernel(
+            self._gains, self._x_ref, self._u_ref, k, estimate.x, estimate.disturbance, self._wheel_feedback,
+            cfg.feedforward, cfg.disturbance_feedforward, cfg.clip, self._unit_torque_thrust, self._torque_row,
+            self._wrench_to_input, self._u_min, self._u_max, self._dx)
+
+
+@njit
+def _command_kernel(gains, x_ref, u_ref, k, x, disturbance, wheel_feedback, feedforward, disturbance_feedforward,
+                    clip, unit_torque_thrust, torque_row, wrench_to_input, u_min, u_max, dx):  # pragma: no cover
+    """The online law of the module notes at grid step ``k``: a new input (nu,);
+    ``dx`` (7,) is scratch. The products are ``np.dot`` (BLAS, as numpy's ``@``), so
+    the input is the numpy formulation's bit for bit."""
+    for j in range(dx.shape[0]):
+        dx[j] = x[j] - x_ref[k, j]
+    dx[_THETA] = (dx[_THETA] + math.pi) % (2.0 * math.pi) - math.pi
+    gain = gains[k]
+    u = -np.dot(gain, dx)
+    if wheel_feedback:
+        # The thrusters' body torque in the feedback on everything but the wheel speed
+        # (whose feedback is the LQR's momentum management, and stays with them).
+        heading = -np.dot(np.ascontiguousarray(gain[1:, :_OMEGA]), np.ascontiguousarray(dx[:_OMEGA]))
+        torque = np.dot(torque_row, heading)
+        u[1:] -= torque * unit_torque_thrust
+        u[0] -= torque  # the wheel's body torque is -tau
+    if feedforward:
+        u += u_ref[k]
+    if disturbance_feedforward:
+        d = disturbance
+        c, s = math.cos(x[_THETA]), math.sin(x[_THETA])
+        body = np.array([-(c * d[0] + s * d[1]), -(-s * d[0] + c * d[1]), -d[2]])
+        u += np.dot(wrench_to_input, body)
+    if clip:
+        u = np.minimum(np.maximum(u, u_min), u_max)
+    return u
