@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from io import BytesIO
 from pathlib import Path
 from typing import Final
 
@@ -120,6 +121,57 @@ class BagWriter:
         """Serialise ``msg`` (rosbags) and write it."""
         self.write(key, ns, self._serialize(msg, self._specs[key].msgtype))
 
+    def write_batches(self, batches: Sequence[Batch]) -> None:
+        """Write many messages at once: each batch is one topic's stamps (sim time, ns)
+        and CDR payloads (:mod:`flatfloor.ros.cdr_batch`); all are merged by stamp (equal
+        stamps in the order of ``batches``) and written as zstd chunks of about 1 MiB,
+        their MCAP records and indexes built as arrays (rosbags' storage writes one
+        message at a time, ~40x slower for a run's bag)."""
+        storage, records, stamps, widths = self._writer.storage, [], [], []
+        for key, ns, payloads in batches:
+            n, size = payloads.shape
+            rec = np.empty((n, _MESSAGE_HEAD.itemsize + size), dtype=np.uint8)
+            head = rec[:, :_MESSAGE_HEAD.itemsize].view(_MESSAGE_HEAD).reshape(n)
+            log = self.epoch_ns + np.asarray(ns, dtype=np.int64)
+            head["op"], head["length"], head["channel"], head["sequence"] = 0x05, rec.shape[1] - 9, \
+                self._connections[key].id, 0
+            head["log_time"], head["publish_time"] = log, log
+            rec[:, _MESSAGE_HEAD.itemsize:] = payloads
+            records.append(rec)
+            stamps.append(log)
+            widths.append(rec.shape[1])
+            self.counts[key] += n
+        if not records or not sum(len(r) for r in records):
+            return
+        if storage.chunk.bio.tell():  # messages written one by one before: their own chunk first
+            storage.close_chunk()
+        which = np.concatenate([np.full(len(r), k) for k, r in enumerate(records)])
+        local = np.concatenate([np.arange(len(r)) for r in records])
+        log = np.concatenate(stamps)
+        order = np.argsort(log, kind="stable")
+        which, local, log = which[order], local[order], log[order]
+        sizes = np.asarray(widths, dtype=np.int64)[which]
+        channels = np.asarray([self._connections[key].id for key, _, _ in batches], dtype=np.uint16)[which]
+        views = [memoryview(r.tobytes()) for r in records]
+        ends = np.cumsum(sizes)
+        bounds = np.searchsorted(ends, np.arange(_CHUNK_BYTES, int(ends[-1]), _CHUNK_BYTES), side="left") + 1
+        for a, b in zip(np.concatenate(([0], bounds)), np.concatenate((bounds, [len(order)]))):
+            if b <= a:
+                continue
+            parts = [views[k][j * widths[k]:(j + 1) * widths[k]] for k, j in zip(which[a:b].tolist(), local[a:b].tolist())]
+            offsets = np.concatenate(([0], np.cumsum(sizes[a:b])[:-1]))
+            _write_chunk(storage, b"".join(parts), channels[a:b], log[a:b], offsets)
+        for rec, (key, _, _) in zip(records, batches):
+            if len(rec):
+                cid = self._connections[key].id
+                storage.channel_stats[cid] += len(rec)
+                self._writer.counts[cid] += len(rec)
+        lo, hi = int(log.min()), int(log.max())
+        storage.message_start_time = min(storage.message_start_time, lo)
+        storage.message_end_time = max(storage.message_end_time, hi)
+        self._writer.min_timestamp = min(self._writer.min_timestamp, lo)
+        self._writer.max_timestamp = max(self._writer.max_timestamp, hi)
+
     def close(self) -> Path:
         """Finish the bag (writes ``metadata.yaml``); returns its path."""
         self._writer.close()
@@ -132,6 +184,54 @@ class BagWriter:
         self.close()
 
 
+_MESSAGE_HEAD = np.dtype({"names": ["op", "length", "channel", "sequence", "log_time", "publish_time"],
+                          "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8"], "offsets": [0, 1, 9, 11, 15, 23],
+                          "itemsize": 31})
+"""An MCAP Message record up to its data: opcode, record length, channel, sequence, times."""
+_INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
+_CHUNK_BYTES = 1 << 20
+"""Uncompressed size after which a chunk is closed (rosbags' and rosbag2's order of size)."""
+
+
+def _u64(value: int) -> bytes:
+    return int(value).to_bytes(8, "little")
+
+
+def _string(text: str) -> bytes:
+    data = text.encode()
+    return len(data).to_bytes(4, "little") + data
+
+
+def _write_chunk(storage, data: bytes, channels: np.ndarray, log: np.ndarray, offsets: np.ndarray) -> None:
+    """Append one MCAP Chunk of message records ``data`` (their channels, log times and
+    offsets in it) and its MessageIndex records to rosbags' MCAP storage, and queue its
+    ChunkIndex for the summary, as its ``close_chunk`` does."""
+    start, end = int(log.min()), int(log.max())
+    compressed = storage.compressor(data)
+    body = (_u64(start) + _u64(end) + _u64(len(data)) + (0).to_bytes(4, "little") + _string(storage.compression)
+            + _u64(len(compressed)) + compressed)
+    bio = storage.bio
+    chunk_start = bio.tell()
+    bio.write(b"\x06" + _u64(len(body)) + body)
+    chunk_end = bio.tell()
+    index_offsets = []
+    for cid in sorted(set(channels.tolist()), key=channels.tolist().index):
+        mine = channels == cid
+        entries = np.empty(int(mine.sum()), dtype=_INDEX_ENTRY)
+        entries["log_time"], entries["offset"] = log[mine], offsets[mine]
+        record = int(cid).to_bytes(2, "little") + (entries.nbytes).to_bytes(4, "little") + entries.tobytes()
+        index_offsets.append((cid, bio.tell()))
+        bio.write(b"\x07" + _u64(len(record)) + record)
+    index = BytesIO()
+    for value in (start, end, chunk_start, chunk_end - chunk_start):
+        index.write(_u64(value))
+    index.write((len(index_offsets) * 10).to_bytes(4, "little"))
+    for cid, offset in index_offsets:
+        index.write(int(cid).to_bytes(2, "little") + _u64(offset))
+    index.write(_u64(bio.tell() - chunk_end) + _string(storage.compression) + _u64(len(compressed)) + _u64(len(data)))
+    storage.chunks.append(index)
+
+
 def run_schedule(config: dict, duration: float) -> Schedule:
     """The loop's schedule of a run folder's config: its ``schedule`` section, or (a
     folder written before runs recorded it) the one its block rates declare."""
@@ -142,8 +242,12 @@ def run_schedule(config: dict, duration: float) -> Schedule:
 
 def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], None] | None = None) -> Path:
     """Convert a run folder's series and plan into ``RUN_DIR/bag`` (see the module
-    docstring); returns the bag's path. ``progress(done_s, total_s)`` is called now and
-    then."""
+    docstring); returns the bag's path. ``progress(done_s, total_s)`` is called as the
+    topics are written.
+
+    The series topics are packed a topic at a time (:mod:`flatfloor.ros.cdr_batch`:
+    the bytes rosbags' serializer writes for each message) and written row by row in
+    the order a recording of the loop has them."""
     run = read_run(run_dir)
     s, config = run.series, run.config
     t = np.asarray(s["t"], dtype=float)
@@ -154,16 +258,8 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
         trajectory = Plan.load(run.plan_path).trajectory
     t0 = trajectory.t0 if trajectory is not None else (float(t[0]) if t.size else 0.0)
     schedule = run_schedule(config, float(t[-1] - t0) if t.size else 0.0)
-    dt = schedule.dt
-    clock = codec.SimClock(t0, dt)
-    p_meas, p_ctrl, p_mod = schedule.measure, schedule.control, schedule.modulate
-    ctrl_aligned, mod_aligned = p_ctrl % p_meas == 0, p_mod % p_meas == 0
-    ticks = np.rint((t - t0) / dt).astype(np.int64)
-    has_est, has_u = "x_est" in s, "u_cmd" in s
-    disturbance = s.get("disturbance_est")
-    no_cov = np.zeros((7, 7))
+    clock = codec.SimClock(t0, schedule.dt)
     total = float(t[-1] - t0) if t.size else 0.0
-    report_every = max(1, t.size // 100)
     epoch = BagOptions.from_config(config).epoch_ns(run.metrics.get("started_unix_ns"))
     with BagWriter(Path(run_dir) / BAG_DIR, epoch_ns=epoch) as bag:
         if trajectory is not None:
@@ -171,28 +267,10 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
             plan_msg = codec.trajectory_message(trajectory, clock.t0_ns, name)
             bag.write_message("planned_trajectory", clock.t0_ns, plan_msg)
             bag.write_message("planned_path", clock.t0_ns, codec.path_message(trajectory, clock.t0_ns))
-        for i, tick in enumerate(ticks):
-            ns = clock.ns(int(tick))
-            bag.write_message("clock", ns, codec.clock(ns))
-            pose, twist, joint = codec.measurement_messages(Measurement(float(t[i]), s["y_meas"][i]), ns)
-            bag.write_message("pose", ns, pose)
-            bag.write_message("twist", ns, twist)
-            bag.write_message("joint_states", ns, joint)
-            bag.write_message("ground_truth", ns, codec.ground_truth(s["x_true"][i], ns))
-            bag.write_message("floor_wrench", ns, codec.floor_wrench(s["floor_wrench"][i], ns))
-            if has_est and np.all(np.isfinite(s["x_est"][i])):
-                d = disturbance[i] if disturbance is not None else np.zeros(3)
-                est = Estimate(float(t[i]), s["x_est"][i], no_cov, d)
-                bag.write_message("estimate", ns, codec.estimate_message(est, ns))
-                bag.write_message("odom", ns, codec.odometry(est.x, ns))
-            if has_u and np.all(np.isfinite(s["u_cmd"][i])) and (tick % p_ctrl == 0 or not ctrl_aligned):
-                bag.write_message("control", ns, codec.control_message(s["u_cmd"][i], ns))
-            if tick % p_mod == 0 or not mod_aligned:
-                valves, wheel = codec.command_messages(ValveCommand(s["valves"][i], float(s["tau"][i])), ns)
-                bag.write_message("thrusters_command", ns, valves)
-                bag.write_message("wheel_command", ns, wheel)
-            if progress is not None and i % report_every == 0:
-                progress(float(t[i] - t0), total)
+        if t.size:
+            bag.write_batches(series_batches(s, clock, schedule))
+        if progress is not None:
+            progress(total, total)
         for event in read_events(run_dir):
             ns = round(float(event["t"]) * 1e9)
             level = event.get("level", "info")
@@ -200,6 +278,46 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
                                                               str(event.get("node", "sim")), str(event["message"])))
     record_outputs(run_dir, sorted((Path(run_dir) / BAG_DIR).iterdir()))
     return Path(run_dir) / BAG_DIR
+
+
+Batch = tuple[str, np.ndarray, np.ndarray]
+"""``(topic key, stamps (n,) ns, payloads (n, size) uint8)``: one topic's messages."""
+
+
+def series_batches(s: dict, clock: codec.SimClock, schedule: Schedule) -> list[Batch]:
+    """The series topics of a run's rows, in :data:`TOPICS` order: every row gives
+    ``/clock``, the sensor topics, ``ground_truth/odom`` and ``wrench/floor``; a row
+    with a finite estimate ``estimate`` and ``odom``; ``control`` at the controller's
+    ticks and the two command topics at the modulator's (at every row when their
+    period is not a multiple of the sensors')."""
+    t = np.asarray(s["t"], dtype=float)
+    ticks = np.rint((t - clock.t0) / clock.dt).astype(np.int64)
+    ns = clock.t0_ns + ticks * clock.dt_ns
+    p_meas, p_ctrl, p_mod = schedule.measure, schedule.control, schedule.modulate
+    ctrl_rows = ticks % p_ctrl == 0 if p_ctrl % p_meas == 0 else np.ones(t.size, dtype=bool)
+    mod_rows = ticks % p_mod == 0 if p_mod % p_meas == 0 else np.ones(t.size, dtype=bool)
+    y, x_true = np.asarray(s["y_meas"], dtype=float), np.asarray(s["x_true"], dtype=float)
+    out: list[Batch] = [
+        ("clock", ns, codec.clock_payloads(ns)),
+        *zip(("pose", "twist", "joint_states"), (ns,) * 3, codec.measurement_payloads(y, ns)),
+        ("ground_truth", ns, codec.odometry_payloads(x_true, ns)),
+        ("floor_wrench", ns, codec.floor_wrench_payloads(np.asarray(s["floor_wrench"], dtype=float), ns)),
+    ]
+    if "x_est" in s:
+        x_est = np.asarray(s["x_est"], dtype=float)
+        rows = np.all(np.isfinite(x_est), axis=1)
+        d = s.get("disturbance_est")
+        d = np.zeros((t.size, 3)) if d is None else np.asarray(d, dtype=float)
+        out.append(("estimate", ns[rows], codec.estimate_payloads(x_est[rows], d[rows], ns[rows])))
+        out.append(("odom", ns[rows], codec.odometry_payloads(x_est[rows], ns[rows])))
+    if "u_cmd" in s:
+        u = np.asarray(s["u_cmd"], dtype=float)
+        rows = ctrl_rows & np.all(np.isfinite(u), axis=1)
+        out.append(("control", ns[rows], codec.control_payloads(u[rows], ns[rows])))
+    valves, wheel = codec.command_payloads(np.asarray(s["valves"], dtype=bool)[mod_rows],
+                                           np.asarray(s["tau"], dtype=float)[mod_rows], ns[mod_rows])
+    out += [("thrusters_command", ns[mod_rows], valves), ("wheel_command", ns[mod_rows], wheel)]
+    return out
 
 
 def read_events(run_dir: str | Path) -> list[dict]:

@@ -29,7 +29,8 @@ __all__ = [
     "stamp", "stamp_ns", "header", "clock", "measurement_messages", "measurement_from", "ground_truth",
     "estimate_message", "estimate_from", "odometry", "control_message", "control_from", "command_messages",
     "command_from", "floor_wrench", "trajectory_message", "trajectory_from", "path_message", "log_message",
-    "LOG_LEVELS",
+    "LOG_LEVELS", "clock_payloads", "measurement_payloads", "odometry_payloads", "floor_wrench_payloads",
+    "estimate_payloads", "control_payloads", "command_payloads",
 ]
 
 WORLD_FRAME = "world"
@@ -326,3 +327,98 @@ def log_message(ns: int, level: str, node: str, text: str, function: str = ""):
     """``rcl_interfaces/Log`` (the ``/rosout`` message) from node ``node``."""
     return _t("rcl_interfaces/msg/Log")(stamp(ns), LOG_LEVELS[level], node, text, "", function, 0)
 
+
+
+# ---------------------------------------------------------------------- many at once
+# The same conversions for a whole series (a bag written from a run folder): each
+# builds a template message with the function above and writes the numbers of every
+# row into copies of its bytes (flatfloor.ros.cdr_batch); the tests check the bytes
+# against rosbags' serialisation of the messages made one by one.
+def _stamp_columns(ns: np.ndarray, prefix: str = "header.stamp") -> dict[str, np.ndarray]:
+    sec, nanosec = np.divmod(np.asarray(ns, dtype=np.int64), _NS)
+    return {f"{prefix}.sec": sec, f"{prefix}.nanosec": nanosec}
+
+
+def _quaternions(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`yaw_to_quaternion` of every angle: the same doubles (libm's sine and
+    cosine, and the ulp search for the few angles whose pair does not map back)."""
+    theta = np.asarray(theta, dtype=float)
+    half = (0.5 * theta).tolist()
+    z = np.fromiter(map(math.sin, half), dtype=float, count=theta.size)
+    w = np.fromiter(map(math.cos, half), dtype=float, count=theta.size)
+    back = 2.0 * np.fromiter(map(math.atan2, z.tolist(), w.tolist()), dtype=float, count=theta.size)
+    for k in np.flatnonzero((back != theta) & (np.abs(theta) <= math.pi)).tolist():
+        z[k], w[k] = yaw_to_quaternion(float(theta[k]))
+    return z, w
+
+
+def _pack(msgtype: str, template, n: int, columns: dict[str, np.ndarray]) -> np.ndarray:
+    from flatfloor.ros.cdr_batch import layout
+
+    return layout(msgtype, template).pack(n, columns)
+
+
+def clock_payloads(ns: np.ndarray) -> np.ndarray:
+    """CDR of :func:`clock` at each stamp, ``(n, size)`` uint8."""
+    return _pack("rosgraph_msgs/msg/Clock", clock(0), len(ns), _stamp_columns(ns, "clock"))
+
+
+def measurement_payloads(y: np.ndarray, ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CDR of :func:`measurement_messages` of each row of ``y`` (n, 7), every channel
+    as it is (a NaN stays NaN): ``(pose, twist, joint_states)``."""
+    n = len(ns)
+    pose_t, twist_t, joint_t = measurement_messages(Measurement(0.0, np.zeros(NX)), 0)
+    stamps = _stamp_columns(ns)
+    z, w = _quaternions(y[:, X.theta])
+    pose = _pack("geometry_msgs/msg/PoseStamped", pose_t, n, {
+        **stamps, "pose.position.x": y[:, X.x], "pose.position.y": y[:, X.y], "pose.orientation.z": z,
+        "pose.orientation.w": w})
+    twist = _pack("geometry_msgs/msg/TwistStamped", twist_t, n, {
+        **stamps, "twist.linear.x": y[:, X.xdot], "twist.linear.y": y[:, X.ydot],
+        "twist.angular.z": y[:, X.thetadot]})
+    joint = _pack("sensor_msgs/msg/JointState", joint_t, n, {**stamps, "velocity": y[:, X.omega_rw]})
+    return pose, twist, joint
+
+
+def odometry_payloads(x: np.ndarray, ns: np.ndarray) -> np.ndarray:
+    """CDR of :func:`odometry` (no covariance) of each state row of ``x`` (n, 7)."""
+    theta = np.asarray(x[:, X.theta], dtype=float)
+    listed = theta.tolist()
+    c = np.array([math.cos(v) for v in listed], dtype=float)
+    s = np.array([math.sin(v) for v in listed], dtype=float)
+    vx, vy = c * x[:, X.xdot] + s * x[:, X.ydot], -s * x[:, X.xdot] + c * x[:, X.ydot]
+    z, w = _quaternions((theta + math.pi) % (2.0 * math.pi) - math.pi)
+    return _pack("nav_msgs/msg/Odometry", odometry(np.zeros(NX), 0), len(ns), {
+        **_stamp_columns(ns), "pose.pose.position.x": x[:, X.x], "pose.pose.position.y": x[:, X.y],
+        "pose.pose.orientation.z": z, "pose.pose.orientation.w": w, "twist.twist.linear.x": vx,
+        "twist.twist.linear.y": vy, "twist.twist.angular.z": x[:, X.thetadot]})
+
+
+def floor_wrench_payloads(wrench: np.ndarray, ns: np.ndarray) -> np.ndarray:
+    """CDR of :func:`floor_wrench` of each row of ``wrench`` (n, 3)."""
+    return _pack("geometry_msgs/msg/WrenchStamped", floor_wrench(np.zeros(3), 0), len(ns), {
+        **_stamp_columns(ns), "wrench.force.x": wrench[:, 0], "wrench.force.y": wrench[:, 1],
+        "wrench.torque.z": wrench[:, 2]})
+
+
+def estimate_payloads(x: np.ndarray, disturbance: np.ndarray, ns: np.ndarray) -> np.ndarray:
+    """CDR of :func:`estimate_message` of each row (state (n, 7), disturbance (n, 3)),
+    the covariance zero (a run folder does not keep it)."""
+    template = estimate_message(Estimate(0.0, np.zeros(NX), np.zeros((NX, NX)), np.zeros(3)), 0)
+    return _pack("flatfloor_msgs/msg/Estimate", template, len(ns),
+                 {**_stamp_columns(ns), "state": x, "disturbance": disturbance})
+
+
+def control_payloads(u: np.ndarray, ns: np.ndarray) -> np.ndarray:
+    """CDR of :func:`control_message` of each row of ``u`` (n, nu)."""
+    return _pack("flatfloor_msgs/msg/ContinuousCommand", control_message(np.zeros(u.shape[1]), 0), len(ns),
+                 {**_stamp_columns(ns), "wheel_torque": u[:, 0], "thrust": u[:, 1:]})
+
+
+def command_payloads(valves: np.ndarray, tau: np.ndarray, ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """CDR of :func:`command_messages` of each row (valves (n, m) bool, torque (n,)):
+    ``(thrusters_command, wrench/reaction_wheel)``."""
+    valves_t, wheel_t = command_messages(ValveCommand(np.zeros(valves.shape[1], dtype=bool), 0.0), 0)
+    stamps = _stamp_columns(ns)
+    return (_pack("flatfloor_msgs/msg/ThrusterCommand", valves_t, len(ns), {**stamps, "valves": valves}),
+            _pack("geometry_msgs/msg/WrenchStamped", wheel_t, len(ns), {**stamps, "wrench.torque.z": tau}))
