@@ -157,3 +157,22 @@ def test_bad_bag_options_are_refused_by_field():
         run_experiment(resolve_config(_scenario(2, bag={"epoch": "yesterday"})), None)
     with pytest.raises(ConfigError, match=r"bag: unknown key\(s\) \['compress'\]"):
         run_experiment(resolve_config(_scenario(2, bag={"compress": True})), None)
+
+
+def test_every_bag_message_decodes_with_mcap_ros2_as_with_rosbags(run_dir):
+    decoder = pytest.importorskip("mcap_ros2.decoder")
+    store = typestore()
+    factory = decoder.DecoderFactory()
+    counts: dict[str, int] = defaultdict(int)
+    with open(run_dir / "bag" / "bag.mcap", "rb") as fh:
+        reader = mcap_reader.make_reader(fh, decoder_factories=[factory])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            ours = store.deserialize_cdr(message.data, schema.name)
+            header = getattr(decoded, "header", None)
+            if header is not None:  # the same stamp through both decoders
+                assert (header.stamp.sec, header.stamp.nanosec) == (ours.header.stamp.sec, ours.header.stamp.nanosec)
+            if channel.topic == "/ground_truth/odom":
+                assert decoded.pose.pose.position.x == ours.pose.pose.position.x
+                assert decoded.twist.twist.linear.y == ours.twist.twist.linear.y
+            counts[channel.topic] += 1
+    assert counts["/clock"] == counts["/pose"] > 0 and counts["/thrusters_command"] > 0

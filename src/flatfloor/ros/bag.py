@@ -18,6 +18,10 @@ Every run writes ``RUN_DIR/bag/`` (``bag.mcap`` and ``metadata.yaml``), readable
   value); the plan (``plan.json``) gives ``planned_trajectory`` and
   ``planned_path``; ``events.jsonl`` (runs over nodes) gives ``/rosout``. The
   estimate's covariance is not in the series: such a bag carries zeros there.
+  The series topics are packed a topic at a time (:mod:`flatfloor.ros.cdr_batch`,
+  the bytes rosbags' serializer writes) and their chunks built in bulk
+  (:meth:`BagWriter.write_batches`); rosbags writes the schemas, channels, summary
+  and ``metadata.yaml``.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import shutil
 from collections.abc import Callable, Sequence
 from io import BytesIO
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -35,7 +39,6 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
 from flatfloor.core.errors import ConfigError
-from flatfloor.core.messages import Estimate, Measurement, ValveCommand
 from flatfloor.io.bagoptions import BagOptions
 from flatfloor.io.runfolder import read_run, record_outputs
 from flatfloor.ros import codec
@@ -50,6 +53,9 @@ BAG_VERSION: Final = 8
 """rosbag2 metadata version written (the one ROS 2 Jazzy writes)."""
 
 _INFINITE = QosTime(9223372036, 854775807)
+
+Batch = tuple[str, np.ndarray, np.ndarray]
+"""``(topic key, stamps (n,) ns, payloads (n, size) uint8)``: one topic's messages."""
 
 
 def offered_qos(profile: str) -> list[Qos]:
@@ -127,7 +133,10 @@ class BagWriter:
         stamps in the order of ``batches``) and written as zstd chunks of about 1 MiB,
         their MCAP records and indexes built as arrays (rosbags' storage writes one
         message at a time, ~40x slower for a run's bag)."""
-        storage, records, stamps, widths = self._writer.storage, [], [], []
+        storage: Any = self._writer.storage  # rosbags' McapWriter (its chunk list, file and statistics)
+        if storage is None or not hasattr(storage, "chunks"):
+            raise RuntimeError(f"{self.path}: write_batches needs an open MCAP bag")
+        records, stamps, widths = [], [], []
         for key, ns, payloads in batches:
             n, size = payloads.shape
             rec = np.empty((n, _MESSAGE_HEAD.itemsize + size), dtype=np.uint8)
@@ -278,10 +287,6 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
                                                               str(event.get("node", "sim")), str(event["message"])))
     record_outputs(run_dir, sorted((Path(run_dir) / BAG_DIR).iterdir()))
     return Path(run_dir) / BAG_DIR
-
-
-Batch = tuple[str, np.ndarray, np.ndarray]
-"""``(topic key, stamps (n,) ns, payloads (n, size) uint8)``: one topic's messages."""
 
 
 def series_batches(s: dict, clock: codec.SimClock, schedule: Schedule) -> list[Batch]:
