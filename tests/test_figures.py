@@ -69,3 +69,23 @@ def test_plot_plan_from_arrays_and_bad_plans(tmp_path):
         plot_plan({"t": t, "x": x[:, :3], "u": u}, tmp_path / "q.png")
     with pytest.raises(ConfigError, match="cannot be read"):
         plot_plan(tmp_path / "none.json")
+
+
+def test_envelope_keeps_every_peak_and_gap_of_a_long_series():
+    from flatfloor.viz.figures import envelope
+
+    rng = np.random.default_rng(5)
+    y = rng.normal(size=60_000)
+    y[12_345], y[40_001] = 50.0, -50.0  # one-sample spikes
+    y[30_000:30_010] = np.nan  # a gap
+    idx = envelope(y, columns=1000)
+    assert len(idx) <= 3 * 1000 + 12 and np.all(np.diff(idx) > 0)
+    assert {12_345, 40_001, 0, len(y) - 1} <= set(idx.tolist())
+    assert np.isnan(y[idx]).sum() == 10
+    # each column's lowest and highest sample is drawn: the drawn band equals the full one per bin
+    k = -(-len(y) // 1000)
+    for b in (0, 17, 999):
+        cols = idx[(idx >= b * k) & (idx < (b + 1) * k)]
+        seg = y[b * k:(b + 1) * k]
+        assert np.nanmax(y[cols]) == np.nanmax(seg) and np.nanmin(y[cols]) == np.nanmin(seg)
+    assert np.array_equal(envelope(y[:100]), np.arange(100))  # short series: every sample

@@ -376,26 +376,52 @@ def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, s
 
 
 def _bag_beside_figures(write_bag: Callable, folder: Path) -> None:
-    """Write the bag in a forked process while this one draws the figures: the two
-    share nothing but the folder's files, and each takes about as long as the other
-    (POSIX; elsewhere one after the other)."""
+    """Write the bag and draw the figures in two processes: a forked one starts with
+    the bag, this one with the figures, and each then draws the next figure neither
+    has taken (a shared counter), so both end about together whatever each piece
+    costs. The two share nothing but the folder's files. A failure in either is
+    raised here, after the other is stopped (POSIX; elsewhere one after the other)."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    import traceback
 
-    from flatfloor.viz.figures import plot_run
+    from flatfloor.viz.figures import plot_run, run_figure_names
 
+    run = read_run(folder)
     if "fork" not in multiprocessing.get_all_start_methods():
         write_bag(folder)
-        plot_run(read_run(folder))
+        plot_run(run)
         return
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork"))
+    names = run_figure_names(run)
+    context = multiprocessing.get_context("fork")
+    taken = context.Value("i", 0)
+    errors = context.SimpleQueue()
+
+    def draw_figures() -> None:
+        while True:
+            with taken.get_lock():
+                k = taken.value
+                taken.value = k + 1
+            if k >= len(names):
+                return
+            plot_run(run, only=(names[k],))
+
+    def bag_then_figures() -> None:
+        try:
+            write_bag(folder)
+            draw_figures()
+        except BaseException as exc:  # reported to the parent, which raises it
+            errors.put(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+            raise SystemExit(1) from None
+
+    child = context.Process(target=bag_then_figures, name="flatfloor-bag", daemon=True)
+    child.start()
     try:
-        pending = pool.submit(write_bag, folder)
-        plot_run(read_run(folder))
-        pending.result()  # re-raises the bag writer's error here
+        draw_figures()
+        child.join()
     except BaseException:  # Ctrl-C, SIGTERM, a figure's error: do not wait for the bag
-        for proc in list((getattr(pool, "_processes", None) or {}).values()):
-            proc.kill()
-        pool.shutdown(wait=False, cancel_futures=True)
+        child.kill()
+        child.join()
         raise
-    pool.shutdown()
+    if child.exitcode != 0:
+        reason = errors.get() if not errors.empty() else f"exit code {child.exitcode}"
+        raise RuntimeError(f"{folder}: the bag and figure process failed: {reason}")

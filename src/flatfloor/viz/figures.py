@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +38,9 @@ from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
 
 __all__ = [
+    "envelope",
     "plot_run",
+    "run_figure_names",
     "plot_plan",
     "ground_track_figure",
     "coordinates_figure",
@@ -53,6 +55,46 @@ _TRUE: dict[str, Any] = dict(color="C0", lw=1.4, label="true")
 _REF: dict[str, Any] = dict(color="k", lw=1.0, ls="--", label="reference")
 _EST: dict[str, Any] = dict(color="C1", lw=0.9, alpha=0.8, label="estimate")
 _PUSH_EPS = 1e-9  # N: below this the floor push counts as zero (a flat floor)
+_COLUMNS = 1200
+"""Time bins a series line is drawn with: more than the pixel columns of any run
+figure's axes (at most ~1000 at the default 110 dpi); each keeps its first, lowest and
+highest sample, so peaks and noise bands look as with every sample (:func:`envelope`)."""
+_TRACK_POINTS = 4000
+"""Most points of a ground-track line (evenly spaced in time)."""
+
+
+def envelope(y: np.ndarray, columns: int = _COLUMNS) -> np.ndarray:
+    """Indices of the samples of ``y`` (N,) to draw at ``columns`` time bins: every
+    sample when there are few, else each bin's first, lowest and highest (NaNs kept,
+    so gaps stay gaps) and the last sample, in time order."""
+    y = np.asarray(y, dtype=float)
+    n = y.size
+    if n <= 3 * columns:
+        return np.arange(n)
+    k = -(-n // columns)
+    pad = columns * k - n
+    nan = np.isnan(y)
+    low = np.pad(np.where(nan, np.inf, y), (0, pad), constant_values=np.inf).reshape(columns, k)
+    high = np.pad(np.where(nan, -np.inf, y), (0, pad), constant_values=-np.inf).reshape(columns, k)
+    start = np.arange(columns) * k
+    keep = [start[start < n], start + low.argmin(axis=1), start + high.argmax(axis=1), np.flatnonzero(nan), [n - 1]]
+    idx = np.unique(np.concatenate(keep).astype(np.int64))
+    return idx[idx < n]
+
+
+def _line(ax: Any, t: np.ndarray, y: np.ndarray, *args: Any, **kwargs: Any) -> Any:
+    """``ax.plot(t, y)`` drawn from the samples :func:`envelope` keeps."""
+    idx = envelope(y)
+    return ax.plot(t[idx], np.asarray(y)[idx], *args, **kwargs)
+
+
+def _track(xy: np.ndarray) -> np.ndarray:
+    """A ground-track line (N, 2) thinned to at most :data:`_TRACK_POINTS` points (the last kept)."""
+    n = len(xy)
+    if n <= _TRACK_POINTS:
+        return xy
+    idx = np.unique(np.append(np.arange(0, n, -(-n // _TRACK_POINTS)), n - 1))
+    return xy[idx]
 
 
 def valve_intervals(t: np.ndarray, on: np.ndarray) -> list[tuple[float, float]]:
@@ -101,12 +143,15 @@ def ground_track_figure(series: Mapping[str, np.ndarray], floor: Floor | None = 
         _floor_background(fig, ax, floor, view)
     if "x_ref" in series:
         xr = series["x_ref"]
-        ax.plot(xr[:, 0], xr[:, 1], **_REF)
+        ref = _track(xr[:, :2])
+        ax.plot(ref[:, 0], ref[:, 1], **_REF)
         ax.plot(xr[0, 0], xr[0, 1], "k^", ms=7, mfc="none", label="reference start")
         ax.plot(xr[-1, 0], xr[-1, 1], "kv", ms=7, mfc="none", label="reference end")
     if "x_est" in series:
-        ax.plot(series["x_est"][:, 0], series["x_est"][:, 1], **_EST)
-    ax.plot(xt[:, 0], xt[:, 1], **_TRUE)
+        est = _track(series["x_est"][:, :2])
+        ax.plot(est[:, 0], est[:, 1], **_EST)
+    true = _track(xt[:, :2])
+    ax.plot(true[:, 0], true[:, 1], **_TRUE)
     # Heading ticks along the true track: body x axis, every ~1/16 of the run.
     idx = np.linspace(0, len(xt) - 1, 17).astype(int)
     ax.quiver(xt[idx, 0], xt[idx, 1], np.cos(xt[idx, 2]), np.sin(xt[idx, 2]), color="C0", alpha=0.7,
@@ -143,10 +188,10 @@ def _time_series_figure(series: Mapping[str, np.ndarray], cols: tuple[int, ...],
     axes = fig.subplots(len(cols), 1, sharex=True)
     for ax, col, label, scale in zip(axes, cols, labels, scales):
         if "x_ref" in series:
-            ax.plot(t, series["x_ref"][:, col] * scale, **_REF)
+            _line(ax, t, series["x_ref"][:, col] * scale, **_REF)
         if "x_est" in series:
-            ax.plot(t, series["x_est"][:, col] * scale, **_EST)
-        ax.plot(t, series["x_true"][:, col] * scale, **_TRUE)
+            _line(ax, t, series["x_est"][:, col] * scale, **_EST)
+        _line(ax, t, series["x_true"][:, col] * scale, **_TRUE)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, loc="best")
@@ -185,8 +230,8 @@ def actuation_figure(series: Mapping[str, np.ndarray], platform: Platform) -> Fi
     ax_v = fig.add_subplot(grid[1, :], sharex=ax_tau)
 
     if "u_cmd" in series:
-        ax_tau.plot(t, series["u_cmd"][:, 0], color="0.5", lw=0.8, label="commanded")
-    ax_tau.plot(t, series["tau"], color="C0", lw=1.2, label="applied")
+        _line(ax_tau, t, series["u_cmd"][:, 0], color="0.5", lw=0.8, label="commanded")
+    _line(ax_tau, t, series["tau"], color="C0", lw=1.2, label="applied")
     for s in (-1, 1):
         ax_tau.axhline(s * platform.wheel.max_torque, color="C3", ls=":", lw=1.0,
                        label="motor limit" if s > 0 else None)
@@ -195,10 +240,10 @@ def actuation_figure(series: Mapping[str, np.ndarray], platform: Platform) -> Fi
     ax_tau.legend(fontsize=7, loc="best")
 
     if "y_meas" in series:
-        ax_w.plot(t, series["y_meas"][:, 6], color="0.6", lw=0.6, label="measured")
-    ax_w.plot(t, series["x_true"][:, 6], color="C0", lw=1.2, label="true")
+        _line(ax_w, t, series["y_meas"][:, 6], color="0.6", lw=0.6, label="measured")
+    _line(ax_w, t, series["x_true"][:, 6], color="C0", lw=1.2, label="true")
     if "x_est" in series:
-        ax_w.plot(t, series["x_est"][:, 6], **{**_EST, "label": "observed"})
+        _line(ax_w, t, series["x_est"][:, 6], **{**_EST, "label": "observed"})
     for s in (-1, 1):
         ax_w.axhline(s * platform.wheel.max_speed, color="C3", ls=":", lw=1.0,
                      label="speed limit" if s > 0 else None)
@@ -231,14 +276,14 @@ def floor_push_figure(series: Mapping[str, np.ndarray]) -> Figure:
     w = series["floor_wrench"]
     fig = Figure(figsize=(8.0, 4.8), layout="constrained")
     ax_f, ax_m = fig.subplots(2, 1, sharex=True)
-    ax_f.plot(t, w[:, 0], label="F_x")
-    ax_f.plot(t, w[:, 1], label="F_y")
-    ax_f.plot(t, np.hypot(w[:, 0], w[:, 1]), color="k", lw=0.8, alpha=0.6, label="|F|")
+    _line(ax_f, t, w[:, 0], label="F_x")
+    _line(ax_f, t, w[:, 1], label="F_y")
+    _line(ax_f, t, np.hypot(w[:, 0], w[:, 1]), color="k", lw=0.8, alpha=0.6, label="|F|")
     rms = float(np.sqrt(np.mean(w[:, 0] ** 2 + w[:, 1] ** 2)))
     ax_f.set_ylabel("force (N)")
     ax_f.set_title(f"floor push (world frame), rms |F| = {rms:.3f} N")
     ax_f.legend(fontsize=8, loc="best")
-    ax_m.plot(t, w[:, 2], color="C2")
+    _line(ax_m, t, w[:, 2], color="C2")
     ax_m.set_ylabel("torque M_z (N m)")
     ax_m.set_xlabel("t (s)")
     for ax in (ax_f, ax_m):
@@ -246,7 +291,20 @@ def floor_push_figure(series: Mapping[str, np.ndarray]) -> Figure:
     return fig
 
 
-def plot_run(run: RunFolder, *, dpi: int = 110, floor: Floor | None = None) -> list[Path]:
+def run_figure_names(run: RunFolder) -> list[str]:
+    """The files :func:`plot_run` draws for ``run``, in the order of the table in the
+    module docstring (``floor_push.png`` only when the push is nonzero, ``plan.png``
+    only when the run has a ``plan.json``)."""
+    names = ["ground_track.png", "coordinates.png", "velocities.png", "actuation.png"]
+    if np.abs(run.series["floor_wrench"]).max(initial=0.0) > _PUSH_EPS:
+        names.append("floor_push.png")
+    if run.plan_path.is_file():
+        names.append("plan.png")
+    return names
+
+
+def plot_run(run: RunFolder, *, dpi: int = 110, floor: Floor | None = None,
+             only: Collection[str] | None = None) -> list[Path]:
     """Draw the figures of a run and write them as PNG to ``run.figures_dir``.
 
     Parameters
@@ -258,42 +316,57 @@ def plot_run(run: RunFolder, *, dpi: int = 110, floor: Floor | None = None) -> l
     floor : Floor, optional
         The floor to draw behind the ground track; by default the run's own
         (``config.floor``), or none if it cannot be loaded.
+    only : collection of str, optional
+        Draw only these of :func:`run_figure_names` (e.g. to share the figures out
+        among processes).
 
     Returns
     -------
     list of Path
-        The files written, in the order of the table in the module docstring
-        (``floor_push.png`` only when the push is nonzero, ``plan.png`` only when the
-        run has a ``plan.json``).
+        The files written, in the order of :func:`run_figure_names`.
     """
     if isinstance(dpi, bool) or not isinstance(dpi, int) or dpi < 1:
         raise ConfigError(f"dpi must be a positive whole number (dots per inch, e.g. 110), got {dpi!r}")
-    series = run.series
-    platform = run_platform(run)
-    if floor is None:
-        try:
-            floor = run_floor(run)
-        except (FlatfloorError, OSError):
-            floor = None  # the background is a nicety; the figures do not need it
+    names = [name for name in run_figure_names(run) if only is None or name in only]
     out = run.figures_dir
     out.mkdir(parents=True, exist_ok=True)
-    figures: list[tuple[str, Figure]] = [
-        ("ground_track.png", ground_track_figure(series, floor)),
-        ("coordinates.png", coordinates_figure(series)),
-        ("velocities.png", velocities_figure(series)),
-        ("actuation.png", actuation_figure(series, platform)),
-    ]
-    if np.abs(series["floor_wrench"]).max(initial=0.0) > _PUSH_EPS:
-        figures.append(("floor_push.png", floor_push_figure(series)))
+    series = run.series
     paths = []
-    for name, fig in figures:
-        path = out / name
-        fig.savefig(path, dpi=dpi)
-        paths.append(path)
-    if run.plan_path.is_file():
-        paths.append(plot_plan(run.plan_path, out / "plan.png", dpi=dpi, waypoints=run.config.get("waypoints")))
+    for name in names:
+        if name == "plan.png":
+            paths.append(plot_plan(run.plan_path, out / name, dpi=dpi, waypoints=run.config.get("waypoints")))
+            continue
+        if name == "ground_track.png":
+            if floor is None:
+                try:
+                    floor = run_floor(run)
+                except (FlatfloorError, OSError):
+                    pass  # the background is a nicety; the figure does not need it
+            fig = ground_track_figure(series, floor)
+        elif name == "actuation.png":
+            fig = actuation_figure(series, run_platform(run))
+        else:
+            fig = {"coordinates.png": coordinates_figure, "velocities.png": velocities_figure,
+                   "floor_push.png": floor_push_figure}[name](series)
+        paths.append(_save(fig, out / name, dpi))
     record_outputs(run.path, paths)
     return paths
+
+
+def _save(fig: Figure, path: Path, dpi: int) -> Path:
+    """Write ``fig`` as PNG at ``dpi``, drawn once: the constrained layout is solved
+    first, at that resolution, and then frozen (``savefig`` would otherwise draw the
+    figure twice, once without rendering to solve it)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        fig.set_dpi(dpi)
+        engine.execute(fig)
+        fig.set_layout_engine("none")
+    fig.savefig(path, dpi=dpi)
+    return path
 
 
 # ---------------------------------------------------------------------- plans
@@ -425,7 +498,4 @@ def plot_plan(plan: Any, out: str | Path | None = None, *, dpi: int = 110, waypo
         elif isinstance(plan, Mapping):
             waypoints = plan.get("waypoints")
     wp = _waypoints_xy(waypoints)
-    fig = plan_figure(t, x, u, waypoints=wp)
-    out = Path(out)
-    fig.savefig(out, dpi=dpi)
-    return out
+    return _save(plan_figure(t, x, u, waypoints=wp), Path(out), dpi)
