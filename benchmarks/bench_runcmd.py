@@ -1,50 +1,90 @@
 """The whole command: ``flatfloor run circle --out DIR`` (imports, planning, TVLQR
 set-up, the loop, figures, bag, atomic write) against the tracking loop's own wall
 time (``metrics.json`` ``wall_s``), and the bag's size. Medians over repeats, each a
-fresh process (the numba cache warm: one unmeasured run first).
+fresh process (the numba cache warm: one unmeasured run first), with the time of
+each stage (``benchmarks/_runcmd_stages.py``; CPU of the forked bag-and-figures
+process counted in ``cpu``).
 
-Targets: whole command <= 3x the loop; bag of the 200 s circle <= 10 MB.
+Targets: whole command <= 3x the loop (wall); bag of the 200 s circle <= 10 MB.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections import defaultdict
 from pathlib import Path
 
 REPEATS = 3
+"""Measured runs (``python -m benchmarks runcmd --repeats=N`` to change)."""
+STAGES = ("imports", "resolve", "setup", "plan", "tvlqr", "loop", "metrics", "npz+config+metrics", "plan.json",
+          "bag", "figures", "bag||figures", "rename")
 
 
-def _run_once(out: Path, extra: list[str]) -> float:
-    start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "flatfloor", "run", "circle", "--out", str(out), *extra],
-                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())
-    return time.perf_counter() - start
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _run_once(out: Path, timings: Path, extra: list[str]) -> tuple[float, float]:
+    """Wall and CPU (s, child processes included) of one command."""
+    cpu, start = _children_cpu(), time.perf_counter()
+    subprocess.run([sys.executable, "-m", "benchmarks._runcmd_stages", str(timings), "run", "circle", "--out", str(out),
+                    *extra], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())
+    return time.perf_counter() - start, _children_cpu() - cpu
+
+
+def _stages(timings: Path, metrics: dict) -> dict[str, tuple[float, float]]:
+    """``stage -> (wall, cpu)`` of one run: the sums of its timed calls (a stage run in
+    both processes, the figures, is summed over them)."""
+    sums: dict[str, list[float]] = defaultdict(lambda: [0.0, 0.0])
+    for line in timings.read_text().splitlines():
+        row = json.loads(line)
+        sums[row["stage"]][0] += row["wall"]
+        sums[row["stage"]][1] += row["cpu"]
+    loop = float(metrics["wall_s"])
+    tvlqr = float(metrics["controller_setup_s"] or 0.0)
+    sums["loop"] = [loop, float("nan")]
+    sums["tvlqr"] = [tvlqr, float("nan")]
+    return {k: (v[0], v[1]) for k, v in sums.items()}
 
 
 def main(argv: list[str]) -> int:
+    repeats = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--repeats=")), REPEATS))
     root = Path(tempfile.mkdtemp(prefix="flatfloor-bench-runcmd-"))
     try:
-        _run_once(root / "warm", [])
-        rows = []
-        for k in range(REPEATS):
-            out = root / f"run{k}"
-            whole = _run_once(out, [])
-            loop = json.loads((out / "metrics.json").read_text())["wall_s"]
-            rows.append((whole, loop, (out / "bag" / "bag.mcap").stat().st_size / 1e6))
+        _run_once(root / "warm", root / "warm.jsonl", [])
+        rows, stages = [], []
+        for k in range(repeats):
+            out, timings = root / f"run{k}", root / f"run{k}.jsonl"
+            whole, cpu = _run_once(out, timings, [])
+            metrics = json.loads((out / "metrics.json").read_text())
+            stage = _stages(timings, metrics)
+            stages.append(stage)
+            rows.append((whole, metrics["wall_s"], cpu, (out / "bag" / "bag.mcap").stat().st_size / 1e6))
         whole = statistics.median(r[0] for r in rows)
         loop = statistics.median(r[1] for r in rows)
-        bag_mb = statistics.median(r[2] for r in rows)
+        cpu = statistics.median(r[2] for r in rows)
+        bag_mb = statistics.median(r[3] for r in rows)
         ratio = statistics.median(r[0] / r[1] for r in rows)
-        print(f"flatfloor run circle --out DIR: whole command {whole:.2f} s, tracking loop {loop:.2f} s: "
-              f"{ratio:.1f}x (target <= 3x); bag {bag_mb:.2f} MB (target <= 10 MB); load average "
-              f"{os.getloadavg()[0]:.1f}")
+        print("stage (median over repeats)   wall s    CPU s")
+        for name in STAGES:
+            walls = [s[name][0] for s in stages if name in s]
+            cpus = [s[name][1] for s in stages if name in s]
+            if walls:
+                print(f"  {name:26s} {statistics.median(walls):7.2f}  {statistics.median(cpus):7.2f}")
+        outside = statistics.median(r[0] - r[1] for r in rows)
+        print(f"  {'outside the loop':26s} {outside:7.2f}")
+        print(f"flatfloor run circle --out DIR: whole command {whole:.2f} s wall, {cpu:.2f} s CPU; tracking loop "
+              f"{loop:.2f} s: {ratio:.1f}x wall (target <= 3x), {cpu / loop:.1f}x CPU; bag {bag_mb:.2f} MB "
+              f"(target <= 10 MB); load average {os.getloadavg()[0]:.1f}")
         return 0 if ratio <= 3.0 and bag_mb <= 10.0 else 1
     finally:
         shutil.rmtree(root, ignore_errors=True)

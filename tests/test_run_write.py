@@ -51,3 +51,12 @@ def test_a_failing_bag_or_figure_leaves_no_folder(plan_and_run, tmp_path, monkey
     with pytest.raises((RuntimeError, OSError), match="disk full"):
         run_experiment(_config(), out, plan=plan)
     assert list(tmp_path.iterdir()) == []  # neither the folder nor its staging sibling
+
+
+def test_without_a_bag_the_figures_are_still_all_drawn(plan_and_run, tmp_path):
+    plan, _ = plan_and_run
+    out = tmp_path / "nobag"
+    run_experiment({**_config(), "bag": {"enabled": False}}, out, plan=plan)
+    run = read_run(out)
+    assert not (out / "bag").exists()
+    assert sorted(p.name for p in run.figures_dir.iterdir()) == sorted(run_figure_names(run))

@@ -364,23 +364,19 @@ def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, s
             except ImportError as exc:
                 warnings.warn(f"{path}: no ROS 2 bag written, the 'ros' extra is missing ({exc}); "
                               "pip install flatfloor[ros]", stacklevel=3)
-        draw = figures and len(series["t"]) > 0
-        if write_bag is not None and draw:
+        if figures and len(series["t"]) > 0:
             _bag_beside_figures(write_bag, tmp)
         elif write_bag is not None:
             write_bag(tmp)
-        elif draw:
-            from flatfloor.viz.figures import plot_run
-
-            plot_run(read_run(tmp))
 
 
-def _bag_beside_figures(write_bag: Callable, folder: Path) -> None:
-    """Write the bag and draw the figures in two processes: a forked one starts with
-    the bag, this one with the figures, and each then draws the next figure neither
-    has taken (a shared counter), so both end about together whatever each piece
-    costs. The two share nothing but the folder's files. A failure in either is
-    raised here, after the other is stopped (POSIX; elsewhere one after the other)."""
+def _bag_beside_figures(write_bag: Callable | None, folder: Path) -> None:
+    """Write the bag (unless ``write_bag`` is None) and draw the figures in two
+    processes: a forked one starts with the bag, this one with the figures, and each
+    then draws the next figure neither has taken (a shared counter), so both end
+    about together whatever each piece costs. The two share nothing but the folder's
+    files. A failure in either is raised here, after the other is stopped (POSIX;
+    elsewhere one after the other)."""
     import multiprocessing
     import traceback
 
@@ -388,7 +384,8 @@ def _bag_beside_figures(write_bag: Callable, folder: Path) -> None:
 
     run = read_run(folder)
     if "fork" not in multiprocessing.get_all_start_methods():
-        write_bag(folder)
+        if write_bag is not None:
+            write_bag(folder)
         plot_run(run)
         return
     names = run_figure_names(run)
@@ -407,7 +404,8 @@ def _bag_beside_figures(write_bag: Callable, folder: Path) -> None:
 
     def bag_then_figures() -> None:
         try:
-            write_bag(folder)
+            if write_bag is not None:
+                write_bag(folder)
             draw_figures()
         except BaseException as exc:  # reported to the parent, which raises it
             errors.put(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
