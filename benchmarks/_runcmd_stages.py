@@ -3,8 +3,8 @@
 
 The stage functions are wrapped where the command looks them up; each call appends
 one JSON line ``{stage, wall, cpu, pid}`` to TIMINGS (the bag and half the figures run
-in a forked process: its lines carry its pid). The loop and the TVLQR set-up are read
-from the run's ``metrics.json`` (``wall_s``, ``controller_setup_s``).
+in a forked process: its lines carry its pid). The TVLQR set-up's wall time is read from
+the run's ``metrics.json`` (``controller_setup_s``).
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ def main(argv: list[str]) -> int:
     wrap(cli_config, "config_from_args", "resolve")
     cli_run.config_from_args = cli_config.config_from_args  # imported by name; the rest at call time
     for attr, stage in (("build_setup", "setup"), ("preflight", "setup"), ("plan_waypoints", "plan"),
+                        ("run_closed_loop", "loop"),
                         ("run_metrics", "metrics"), ("write_run", "npz+config+metrics"),
                         ("_bag_beside_figures", "bag||figures")):
         wrap(run, attr, stage)

@@ -49,10 +49,8 @@ def _stages(timings: Path, metrics: dict) -> dict[str, tuple[float, float]]:
         row = json.loads(line)
         sums[row["stage"]][0] += row["wall"]
         sums[row["stage"]][1] += row["cpu"]
-    loop = float(metrics["wall_s"])
-    tvlqr = float(metrics["controller_setup_s"] or 0.0)
-    sums["loop"] = [loop, float("nan")]
-    sums["tvlqr"] = [tvlqr, float("nan")]
+    sums["loop"][0] = float(metrics["wall_s"])  # the loop's own clock (its CPU from the wrapper)
+    sums["tvlqr"] = [float(metrics["controller_setup_s"] or 0.0), float("nan")]
     return {k: (v[0], v[1]) for k, v in sums.items()}
 
 
@@ -68,7 +66,8 @@ def main(argv: list[str]) -> int:
             metrics = json.loads((out / "metrics.json").read_text())
             stage = _stages(timings, metrics)
             stages.append(stage)
-            rows.append((whole, metrics["wall_s"], cpu, (out / "bag" / "bag.mcap").stat().st_size / 1e6))
+            rows.append((whole, metrics["wall_s"], cpu, (out / "bag" / "bag.mcap").stat().st_size / 1e6,
+                         stage["loop"][1]))
         whole = statistics.median(r[0] for r in rows)
         loop = statistics.median(r[1] for r in rows)
         cpu = statistics.median(r[2] for r in rows)
@@ -80,10 +79,12 @@ def main(argv: list[str]) -> int:
             cpus = [s[name][1] for s in stages if name in s]
             if walls:
                 print(f"  {name:26s} {statistics.median(walls):7.2f}  {statistics.median(cpus):7.2f}")
-        outside = statistics.median(r[0] - r[1] for r in rows)
-        print(f"  {'outside the loop':26s} {outside:7.2f}")
+        loop_cpu = statistics.median(r[4] for r in rows)
+        cpu_ratio = statistics.median(r[2] / r[4] for r in rows)
+        print(f"  {'outside the loop':26s} {statistics.median(r[0] - r[1] for r in rows):7.2f}  "
+              f"{statistics.median(r[2] - r[4] for r in rows):7.2f}")
         print(f"flatfloor run circle --out DIR: whole command {whole:.2f} s wall, {cpu:.2f} s CPU; tracking loop "
-              f"{loop:.2f} s: {ratio:.1f}x wall (target <= 3x), {cpu / loop:.1f}x CPU; bag {bag_mb:.2f} MB "
+              f"{loop:.2f} s wall, {loop_cpu:.2f} s CPU: {ratio:.1f}x wall (target <= 3x), {cpu_ratio:.1f}x CPU; bag {bag_mb:.2f} MB "
               f"(target <= 10 MB); load average {os.getloadavg()[0]:.1f}")
         return 0 if ratio <= 3.0 and bag_mb <= 10.0 else 1
     finally:

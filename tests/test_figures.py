@@ -89,3 +89,16 @@ def test_envelope_keeps_every_peak_and_gap_of_a_long_series():
         seg = y[b * k:(b + 1) * k]
         assert np.nanmax(y[cols]) == np.nanmax(seg) and np.nanmin(y[cols]) == np.nanmin(seg)
     assert np.array_equal(envelope(y[:100]), np.arange(100))  # short series: every sample
+
+
+def test_each_figure_is_drawn_once(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    draws = []
+    draw = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, renderer: (draws.append(self), draw(self, renderer))[1])
+    run = read_run(synthetic_circle_run(tmp_path / "run", duration=3.0))
+    paths = plot_run(run)
+    assert len(draws) == len(paths) == len(set(map(id, draws)))  # the layout is solved without a second draw
+    for p in paths:
+        _png_ok(p)

@@ -354,18 +354,18 @@ def plot_run(run: RunFolder, *, dpi: int = 110, floor: Floor | None = None,
 
 
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
-    """Write ``fig`` as PNG at ``dpi``, drawn once: the constrained layout is solved
-    first, at that resolution, and then frozen (``savefig`` would otherwise draw the
-    figure twice, once without rendering to solve it)."""
+    """Write ``fig`` as PNG at ``dpi`` on the Agg canvas, drawn once: the constrained
+    layout is solved first, at that resolution, and then frozen (``savefig`` draws a
+    figure with a layout engine twice, once without rendering to solve it)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    FigureCanvasAgg(fig)
+    canvas = FigureCanvasAgg(fig)
+    fig.set_dpi(dpi)
     engine = fig.get_layout_engine()
     if engine is not None:
-        fig.set_dpi(dpi)
         engine.execute(fig)
         fig.set_layout_engine("none")
-    fig.savefig(path, dpi=dpi)
+    canvas.print_png(path)
     return path
 
 
