@@ -78,7 +78,8 @@ def main(argv: list[str]) -> int:
             walls = [s[name][0] for s in stages if name in s]
             cpus = [s[name][1] for s in stages if name in s]
             if walls:
-                print(f"  {name:26s} {statistics.median(walls):7.2f}  {statistics.median(cpus):7.2f}")
+                cpu_s = statistics.median(cpus)
+                print(f"  {name:26s} {statistics.median(walls):7.2f}  " + ("      -" if cpu_s != cpu_s else f"{cpu_s:7.2f}"))
         loop_cpu = statistics.median(r[4] for r in rows)
         cpu_ratio = statistics.median(r[2] / r[4] for r in rows)
         print(f"  {'outside the loop':26s} {statistics.median(r[0] - r[1] for r in rows):7.2f}  "
