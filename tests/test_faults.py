@@ -14,7 +14,7 @@ from flatfloor.cli import main
 from flatfloor.control.allocation import PairAllocator, counter_duty
 from flatfloor.control.wrench_sigma_delta import WrenchSigmaDeltaModulator
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.messages import Estimate, ThrusterHealth, ValveCommand
+from flatfloor.core.messages import Estimate, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.estimation.fault_detector import FaultDetector
 from flatfloor.experiments import resolve_config, run_experiment
 from flatfloor.io.runfolder import read_run
@@ -71,9 +71,9 @@ def test_faults_resolve_sorted_and_from_the_flag():
 # --------------------------------------------------------------------------- plant
 
 
-def _plant(faults, backend=Plant):
-    schedule = FaultSchedule(parse_faults(faults, PLATFORM), PLATFORM, 1e-3)
-    plant = backend(PLATFORM, Floor.flat(), faults=schedule)
+def _plant(faults, backend=Plant, platform=PLATFORM):
+    schedule = FaultSchedule(parse_faults(faults, platform), platform, 1e-3)
+    plant = backend(platform, Floor.flat(), faults=schedule)
     plant.reset(np.array([1.0, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0]))
     return plant
 
@@ -113,11 +113,22 @@ def test_both_plants_apply_the_same_faults():
 # --------------------------------------------------------------------------- detector
 
 
-def _open_loop_detection(faults, seed=0, duration=12.0):
-    """Drive the plant with a seeded pulse pattern (a random thruster, or a torque-free
-    pair, every 0.4 s), the detector fed the commands and the mocap samples."""
+def _hardware_like(thrust_scale, delay=0.032):
+    """The default platform with other thrusts and valves that open ``delay`` s late and
+    close 4 ms sooner than that, with a thrust rise and fall: what the detector, told the
+    nominal platform, does not know (the command path's latency lumped into the delay)."""
+    data = PLATFORM.to_dict()
+    for t, k in zip(data["thrusters"], thrust_scale, strict=True):
+        t.update(force=t["force"] * k, open_delay=delay, close_delay=delay - 0.004, rise_time=0.005, fall_time=0.01)
+    return Platform.from_dict(data)
+
+
+def _open_loop_detection(faults, seed=0, duration=12.0, true_platform=PLATFORM):
+    """Drive the plant (of ``true_platform``) with a seeded pulse pattern (a random
+    thruster, or a torque-free pair, every 0.4 s), the detector fed the commands and the
+    mocap samples."""
     rng = np.random.default_rng(seed)
-    plant = _plant(faults)
+    plant = _plant(faults, platform=true_platform)
     sensors = Sensors(SensorConfig(), RandomStreams(seed))
     context = BuildContext(PLATFORM, SensorConfig())
     detector = FaultDetector(context)
@@ -163,6 +174,46 @@ def test_the_detector_isolates_the_thruster_and_the_mode(fault, mode):
 def test_no_false_alarm_on_fault_free_pulses(seed):
     found, _ = _open_loop_detection([], seed=seed, duration=20.0)
     assert found == []
+
+
+TRUE_SCALE = (0.9, 1.08, 0.8, 1.1, 0.92, 1.0, 1.05, 0.85)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_no_false_alarm_with_unknown_thrust_errors_and_valve_lags(seed):
+    # Thrusts off by up to 20 % and pulses 32 ms late: the detector tracks each
+    # thruster's efficiency and declares only a change of it.
+    found, detector = _open_loop_detection([], seed=seed, duration=20.0, true_platform=_hardware_like(TRUE_SCALE))
+    assert found == []
+    efficiency, sigma = detector.efficiency_estimate()
+    assert np.all(sigma < 0.05)
+    assert np.allclose(efficiency, TRUE_SCALE, atol=0.06)
+
+
+@pytest.mark.parametrize("fault, mode", [
+    ({"t": 6.0, "thruster": "T2", "mode": "stuck_closed"}, "stuck_closed"),
+    ({"t": 6.0, "thruster": "T5", "mode": "stuck_open"}, "stuck_open"),
+    ({"t": 6.0, "thruster": "T6", "mode": "weak", "scale": 0.5}, "weak"),
+])
+def test_faults_are_found_against_the_tracked_efficiency(fault, mode):
+    found, _ = _open_loop_detection([fault], seed=3, duration=14.0, true_platform=_hardware_like(TRUE_SCALE))
+    assert [(d.name, d.mode) for d in found] == [(fault["thruster"], mode)]
+    assert fault["t"] <= found[0].t_detected <= fault["t"] + 5.0
+    if mode == "weak":  # half of a thruster that gave 1.05 of its nominal thrust
+        assert found[0].scale == pytest.approx(0.5 * 1.05, abs=0.12)
+
+
+def test_the_detector_coasts_over_mocap_dropouts():
+    context = BuildContext(PLATFORM, SensorConfig())
+    detector = FaultDetector(context)
+    y = np.array([1.0, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    detector.reset(Measurement(0.0, y))
+    held = y.copy()
+    held[5] = 0.5  # a held (stale) angular rate would be a huge momentum residual
+    for k in range(1, 200):
+        detector.predict(0.02, ValveCommand(np.zeros(8, dtype=bool), 0.0))
+        assert detector.update(0.02 * k, Measurement(0.02 * k, held, {"wheel_speed": np.zeros(1)})) == []
+    assert detector.statistics()[0].max() == 0.0
 
 
 # --------------------------------------------------------------------------- reconfiguration

@@ -114,6 +114,29 @@ def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
         == ["run started", "run finished"]
 
 
+def test_lockstep_run_over_nodes_with_a_fault_is_the_in_process_run(tmp_path, capsys):
+    # The observer node hosts the detector; the health it declares reaches the allocator
+    # and the modulator with the estimate and the input of that tick, as in-process.
+    scenario = tmp_path / "arc.yaml"
+    scenario.write_text(yaml.safe_dump(_scenario(3, seed=2)))
+    sets = ["--set", "bag.enabled=false", "--fault", "6:T5:stuck_open"]
+    assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == 0
+    code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN + 1),
+                 "--no-figures", *sets])
+    assert code == 0, capsys.readouterr().err
+    reference = json.loads((tmp_path / "inproc" / "metrics.json").read_text())
+    nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
+    (found,) = reference["faults_detected"]
+    assert (found["thruster"], found["mode"]) == ("T5", "stuck_open")
+    for key in (*DETERMINISTIC_METRICS, "faults_detected", "false_alarms", "faults_missed"):
+        assert nodes[key] == reference[key], key
+    with np.load(tmp_path / "inproc" / "timeseries.npz") as a, np.load(tmp_path / "nodes" / "timeseries.npz") as b:
+        for key in a.files:
+            assert np.array_equal(a[key], b[key]), key
+    kinds = [e.get("kind") for e in _events(tmp_path / "nodes")]
+    assert "fault" in kinds and "fault_detected" in kinds
+
+
 MULTI_RATE = ["controller.rate_hz=25", "modulator.rate_hz=50", "sensors.rate_hz=125"]
 """A rate per block: controller ticks every 40, modulator every 20, mocap every 8 ticks,
 so some event ticks are modulator-only and some rows fall between controller ticks."""

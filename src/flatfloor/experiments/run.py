@@ -18,6 +18,7 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.messages import FaultDetection
 from flatfloor.io.bagoptions import BagOptions
 from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_events, write_run
 from flatfloor.model.floor import Floor
@@ -150,14 +151,13 @@ def run_metrics(config: dict, series: dict, stats, trajectory, wall_s: float, du
     }
 
 
-def fault_metrics(faults: tuple[ThrusterFault, ...], response: FaultResponse | None, series: dict,
-                  names: list[str]) -> dict:
-    """What a run's metrics say of its faults: each detection with the true fault it
-    matches (the latest fault of that thruster before it; ``t_fault`` None: a false
-    alarm) and, for a thruster that shows its fault only when fired (stuck closed,
+def fault_metrics(faults: tuple[ThrusterFault, ...], found: list[FaultDetection], safe_stop: dict | None,
+                  series: dict, names: list[str]) -> dict:
+    """What a run's metrics say of its faults: each detection ``found`` with the true
+    fault it matches (the latest fault of that thruster before it; ``t_fault`` None: a
+    false alarm) and, for a thruster that shows its fault only when fired (stuck closed,
     weak), when it was first commanded open after the fault (``t_first_command``); the
-    false-alarm count, the faults never detected, and the safe stop."""
-    found = response.detections if response is not None else []
+    false-alarm count, the faults never detected, and the ``safe_stop`` (if one ran)."""
     t, valves = series["t"], series["valves"]
     detected = []
     for d in found:
@@ -173,7 +173,7 @@ def fault_metrics(faults: tuple[ThrusterFault, ...], response: FaultResponse | N
                          "scale": d.scale})
     hit = {(d["thruster"], d["t_fault"]) for d in detected}
     missed = [f.to_dict() for f in faults if (f.thruster, f.t) not in hit]
-    stop = dict(response.safe_stop) if response is not None and response.safe_stop is not None else None
+    stop = dict(safe_stop) if safe_stop is not None else None
     if stop is not None:  # how well the hold held: drift from the pose held, largest turn rate
         held = t >= stop["t_start"] - 1e-9
         x = series["x_true"][held]
@@ -331,7 +331,9 @@ def run_experiment(
     s = loop.series
     metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s, plant.platform.wheel)
     if detector is not None or config.get("faults"):
-        metrics.update(fault_metrics(parse_faults(config.get("faults"), setup.platform), response, s,
+        metrics.update(fault_metrics(parse_faults(config.get("faults"), setup.platform),
+                                     response.detections if response is not None else [],
+                                     response.safe_stop if response is not None else None, s,
                                      [t.name for t in setup.platform.thrusters]))
     metrics.update(plan_s=plan_s or 0.0, controller_setup_s=controller_s, plan_cost=plan.total_cost,
                    status=loop.status, status_reason=loop.reason, started_unix_ns=started_ns)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ValveCommand
+from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.core.signals import NX, X
 from flatfloor.core.trajectory import Trajectory
 from flatfloor.ros.typestore import typestore
@@ -27,7 +27,7 @@ from flatfloor.ros.typestore import typestore
 __all__ = [
     "WORLD_FRAME", "BODY_FRAME", "WHEEL_JOINT", "SimClock", "yaw_to_quaternion", "quaternion_to_yaw",
     "stamp", "stamp_ns", "header", "clock", "measurement_messages", "measurement_from", "ground_truth",
-    "estimate_message", "estimate_from", "odometry", "control_message", "control_from", "command_messages",
+    "estimate_message", "estimate_from", "health_from", "same_health", "odometry", "control_message", "control_from", "command_messages",
     "command_from", "floor_wrench", "trajectory_message", "trajectory_from", "path_message", "log_message",
     "LOG_LEVELS",
 ]
@@ -240,13 +240,38 @@ def floor_wrench(wrench: np.ndarray, ns: int):
 
 
 # ---------------------------------------------------------------------- estimate
-def estimate_message(estimate: Estimate, ns: int):
-    """:class:`~flatfloor.core.interfaces.Estimate` -> ``flatfloor_msgs/Estimate`` (exact)."""
+def _health_fields(health: ThrusterHealth | None) -> tuple[np.ndarray, np.ndarray]:
+    """A believed health as the messages carry it: empty arrays when all are healthy."""
+    if health is None or health.healthy:
+        return np.zeros(0, dtype=float), np.zeros(0, dtype=bool)
+    return np.array(health.efficiency, dtype=float), np.array(health.stuck_open, dtype=bool)
+
+
+def health_from(msg) -> ThrusterHealth | None:
+    """The thruster health an ``Estimate`` or ``ContinuousCommand`` carries; None when
+    it carries none (every thruster healthy)."""
+    efficiency = np.asarray(msg.thruster_efficiency, dtype=float)
+    if efficiency.size == 0:
+        return None
+    return ThrusterHealth(efficiency.copy(), np.array(msg.thruster_stuck_open, dtype=bool))
+
+
+def same_health(a: ThrusterHealth | None, b: ThrusterHealth | None) -> bool:
+    """True when two believed healths (None: all healthy, as a message without one) are the same."""
+    if a is None or b is None:
+        return a is b
+    return bool(np.array_equal(a.efficiency, b.efficiency) and np.array_equal(a.stuck_open, b.stuck_open))
+
+
+def estimate_message(estimate: Estimate, ns: int, health: ThrusterHealth | None = None):
+    """:class:`~flatfloor.core.interfaces.Estimate` -> ``flatfloor_msgs/Estimate`` (exact),
+    with the thruster ``health`` the detector believes (none: all healthy)."""
     return _t("flatfloor_msgs/msg/Estimate")(
         header(ns, WORLD_FRAME),
         np.array(estimate.x, dtype=float),
         np.array(estimate.covariance, dtype=float).reshape(NX * NX),
         np.array(estimate.disturbance, dtype=float),
+        *_health_fields(health),
     )
 
 
@@ -257,10 +282,12 @@ def estimate_from(msg, t: float) -> Estimate:
 
 
 # ---------------------------------------------------------------------- commands
-def control_message(u: np.ndarray, ns: int):
-    """Continuous input ``u = [tau, f_0, ...]`` -> ``flatfloor_msgs/ContinuousCommand``."""
+def control_message(u: np.ndarray, ns: int, health: ThrusterHealth | None = None):
+    """Continuous input ``u = [tau, f_0, ...]`` -> ``flatfloor_msgs/ContinuousCommand``,
+    with the thruster ``health`` it was allocated for (none: all healthy)."""
     u = np.asarray(u, dtype=float)
-    return _t("flatfloor_msgs/msg/ContinuousCommand")(header(ns, BODY_FRAME), float(u[0]), u[1:].copy())
+    return _t("flatfloor_msgs/msg/ContinuousCommand")(header(ns, BODY_FRAME), float(u[0]), u[1:].copy(),
+                                                      *_health_fields(health))
 
 
 def control_from(msg) -> np.ndarray:

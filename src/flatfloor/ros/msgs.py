@@ -208,6 +208,8 @@ class ContinuousCommand(IdlStruct, typename="flatfloor_msgs::msg::dds_::Continuo
     header: Header
     wheel_torque: float64
     thrust: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
+    thruster_efficiency: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
+    thruster_stuck_open: sequence[bool]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass
@@ -216,6 +218,8 @@ class Estimate(IdlStruct, typename="flatfloor_msgs::msg::dds_::Estimate_"):
     state: array[float64, 7]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
     covariance: array[float64, 49]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
     disturbance: array[float64, 3]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
+    thruster_efficiency: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
+    thruster_stuck_open: sequence[bool]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass

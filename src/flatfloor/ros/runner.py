@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flatfloor.io.bagoptions import BagOptions
-from flatfloor.io.runfolder import completing, read_run, staged_run, write_metrics
+from flatfloor.io.runfolder import completing, read_run, staged_run, write_events, write_metrics
 from flatfloor.ros.bag import BAG_DIR, write_run_bag
 from flatfloor.ros.dds import RosSettings
 from flatfloor.ros.launch import DEFAULT_NODES, EventCallback, Launcher, LaunchError, LaunchSpec, NodeSpec
@@ -70,8 +70,9 @@ def finalize_run(out: str | Path, *, figures: bool = True) -> dict:
             if sidecar.is_file():
                 data = json.loads(sidecar.read_text())
                 metrics.update({k: data[k] for k in keys if k in data})
-        write_metrics(out, metrics)
         run = read_run(out)
+        _merge_faults(out, run, metrics)
+        write_metrics(out, metrics)
         if BagOptions.from_config(run.config).enabled and not (out / BAG_DIR / "metadata.yaml").is_file():
             write_run_bag(out)
         if figures:
@@ -79,6 +80,32 @@ def finalize_run(out: str | Path, *, figures: bool = True) -> dict:
 
             plot_run(run)
     return metrics
+
+
+def _merge_faults(out: Path, run, metrics: dict) -> None:
+    """The run's fault metrics and events (as the in-process run's) from the faults
+    configured and the observer node's detections (its sidecar), when the run has a
+    detector or faults."""
+    config = run.config
+    if not (config.get("detector") or config.get("faults")):
+        return
+    from flatfloor.core.messages import FaultDetection
+    from flatfloor.experiments.run import fault_events, fault_metrics
+    from flatfloor.model.platform import Platform
+    from flatfloor.sim.faults import parse_faults
+
+    platform = Platform.from_dict(config["platform"])
+    sidecar = out / "nodes" / "observer.json"
+    names = [t.name for t in platform.thrusters]
+    found = []
+    if sidecar.is_file():
+        for d in json.loads(sidecar.read_text()).get("detections", []):
+            found.append(FaultDetection(names.index(d["thruster"]), d["thruster"], d["mode"], d["t_detected"],
+                                        d["t_onset"], d["scale"]))
+    metrics.update(fault_metrics(parse_faults(config.get("faults"), platform), found, None, run.series, names))
+    events_path = out / "events.jsonl"
+    events = [json.loads(line) for line in events_path.read_text().splitlines()] if events_path.is_file() else []
+    write_events(out, sorted(events + fault_events(metrics), key=lambda e: e["t"]))
 
 
 def run_nodes(

@@ -7,7 +7,10 @@ runs :func:`flatfloor.system.ticks.control` (the controller, then the allocator 
 config names one), as the in-process loop does. A controller with ``stats`` (MPC) has
 them written to the run's ``controller_stats`` when the node stops.
 An estimate stamped with a controller tick is answered with that tick's input; an
-estimate repeated for the last tick is answered again with the same input.
+estimate repeated for the last tick is answered again with the same input. The thruster
+health an estimate carries (the observer node's fault detector) is handed to the
+allocator (:func:`flatfloor.system.ticks.reconfigure`) before the input is made, and
+goes on with the input to the modulator node.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import time
 
 import numpy as np
 
+from flatfloor.core.messages import ThrusterHealth
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import RosNode
@@ -41,6 +45,7 @@ class ControllerNode(RosNode):
         self.setup_s = 0.0
         self._last: int | None = None
         self._u: np.ndarray | None = None  # control of the last tick
+        self._health: ThrusterHealth | None = None  # the health the allocator was given (None: all healthy)
 
     def run(self) -> int:
         if self.wait_for_plan(self._plan) is None:
@@ -80,10 +85,15 @@ class ControllerNode(RosNode):
             return
         if self._last is not None and tick <= self._last:
             if tick == self._last and self._u is not None:
-                self._control_pub.publish(codec.control_message(self._u, ns))
+                self._control_pub.publish(codec.control_message(self._u, ns, self._health))
             return
         t = self.clock.time(tick)
         estimate = codec.estimate_from(msg, t)
+        health = codec.health_from(msg)
+        if not codec.same_health(health, self._health):
+            self._health = health
+            ticks.reconfigure(health or ThrusterHealth.nominal(self.setup.platform.n_thrusters), self.allocator)
         u = ticks.control(self.controller, self.allocator, t, estimate)
         self._u, self._last, self.sim_ns = u, tick, ns
-        self._control_pub.publish(codec.control_message(u, ns))
+        self._control_pub.publish(codec.control_message(u, ns, self._health))
+

@@ -8,6 +8,9 @@ controller tick at or before it and publishes
 In lockstep it waits for that input. A tick whose input never came is given up once
 a later tick is announced (the simulator has moved on: it tripped its fail-safe), and
 in real-time mode it then uses the newest input it has (zeros before the first).
+The thruster health an input carries (a fault detection, see the observer node) is
+handed to the modulator (:func:`flatfloor.system.ticks.reconfigure`) before it
+modulates that input.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from collections import deque
 
 import numpy as np
 
+from flatfloor.core.messages import ThrusterHealth
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import RosNode, StampedInbox
@@ -41,6 +45,7 @@ class ModulatorNode(RosNode):
         self._last: int | None = None
         self._sent: tuple | None = None  # (valves, wheel) messages of the last tick
         self._zero = np.zeros(self.setup.platform.nu)
+        self._health: ThrusterHealth | None = None  # the health the modulator was given (None: all healthy)
 
     def run(self) -> int:
         self.modulator.reset()
@@ -108,6 +113,10 @@ class ModulatorNode(RosNode):
                     continue
                 msg = self._controls.latest(ns_u)
             u = codec.control_from(msg) if msg is not None else self._zero
+            health = codec.health_from(msg) if msg is not None else self._health
+            if not codec.same_health(health, self._health):
+                self._health = health
+                ticks.reconfigure(health or ThrusterHealth.nominal(self.setup.platform.n_thrusters), self.modulator)
             self._modulate(tick, u)
             self._pending.popleft()
 

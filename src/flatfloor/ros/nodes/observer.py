@@ -15,6 +15,16 @@ lockstep the node waits until those inputs have arrived, so its estimates are th
 in-process loop's, bit for bit. In real-time mode it waits only while tick ``k`` is
 the newest announced; after that it goes on with what it has (the newest command, no
 update). A command from before the node (re)started is taken as all valves closed.
+
+With a fault detector (``detector:`` section) the node hosts it, as the in-process
+loop runs it: :func:`flatfloor.system.ticks.detect` after the estimate, fed the same
+intervals and updated at the detector's ticks; on a detection the observer takes the
+new health (:func:`flatfloor.system.ticks.reconfigure`), and every estimate from then on
+carries it (``thruster_efficiency``, ``thruster_stuck_open``) to the controller node,
+which hands it on with its input to the modulator node. The detections go to /rosout
+and to the node's sidecar (``nodes/observer.json``), from which the run's
+``faults_detected`` are made. A safe stop is not run over nodes (the node logs that
+one was due).
 """
 
 from __future__ import annotations
@@ -23,7 +33,8 @@ import bisect
 
 import numpy as np
 
-from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from flatfloor.control.allocation import counter_duty
+from flatfloor.core.messages import Estimate, FaultDetection, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox
@@ -42,6 +53,11 @@ class ObserverNode(RosNode):
         super().__init__(config, settings, **kwargs)
         ctx = self.setup.context
         self.observer = build_component("observer", config.get("observer"), ctx)
+        section = config.get("detector")
+        self.detector = build_component("detector", section, ctx) if section else None
+        self._detections: list[FaultDetection] = []
+        self._health: ThrusterHealth | None = None  # what the estimates carry (None: all healthy)
+        self._detect_every = 1
         self._plan = self.plan_subscription()
         self._pending: list[int] = []
         self._last: int | None = None      # last tick handled
@@ -150,6 +166,9 @@ class ObserverNode(RosNode):
             if meas is None:
                 return may_skip
             self._estimate = self.observer.reset(meas)
+            if self.detector is not None:
+                self.detector.reset(meas)
+                self._detect_every = max(1, int(round(1.0 / (self.detector.rate_hz * dt))))
             self._start = self._last = tick
             self._publish(tick)
             return True
@@ -165,11 +184,36 @@ class ObserverNode(RosNode):
                 return False
             intervals.append((steps, command))
         self._estimate = ticks.estimate(self.observer, dt, intervals, meas, self._current_estimate())
+        if self.detector is not None:
+            self._detect(tick, intervals, meas)
         self._last = tick
         self.sim_ns = self.clock.ns(tick)
         self._publish(tick)
         self._prune(tick)
         return True
+
+    def _detect(self, tick: int, intervals: list, meas: Measurement | None) -> None:
+        """The detector's step at ``tick`` (as the in-process loop's); on a detection the
+        observer reconfigures and the estimates carry the new health."""
+        assert self.detector is not None
+        due = meas if meas is not None and tick % self._detect_every == 0 else None
+        t = self.clock.time(tick)
+        found = ticks.detect(self.detector, self.clock.dt, intervals, t, due, self._estimate)
+        if not found:
+            return
+        self._detections.extend(found)
+        self._health = health = self.detector.health
+        ticks.reconfigure(health, self.observer)
+        for d in found:
+            self.log("warn", f"fault detected at t = {t:.3f} s: thruster {d.name} {d.mode}")
+        duty = counter_duty(self.setup.platform, health)
+        cfg = getattr(self.detector, "config", None)
+        if duty > getattr(cfg, "max_counter_duty", 0.7):
+            self.log("error", f"a safe stop is due at t = {t:.3f} s (stuck-open thrusters need {duty:.0%} duty to "
+                     "counter), but runs over nodes do not stop safely: the run goes on reconfigured")
+        self.write_sidecar({"detections": [
+            {"thruster": d.name, "mode": d.mode, "t_detected": d.t_detected, "t_onset": d.t_onset, "scale": d.scale}
+            for d in self._detections]})
 
     def _current_estimate(self) -> Estimate:
         """The estimate so far (set by the reset on the first measurement)."""
@@ -180,7 +224,7 @@ class ObserverNode(RosNode):
     def _publish(self, tick: int) -> None:
         ns = self.clock.ns(tick)
         est = self._current_estimate()
-        self._estimate_pub.publish(codec.estimate_message(est, ns))
+        self._estimate_pub.publish(codec.estimate_message(est, ns, self._health))
         if self.schedule.measures(tick) and self._odom_pub.has_readers:
             self._odom_pub.publish(codec.odometry(est.x, ns, est.covariance))
 

@@ -2,3 +2,6 @@
 std_msgs/Header header
 float64 wheel_torque      # reaction-wheel motor torque, N m
 float64[] thrust          # thrust per thruster, N, platform order
+# The thrusters' health the input was allocated for, for the modulator (empty: all healthy); see Estimate.msg
+float64[] thruster_efficiency
+bool[] thruster_stuck_open
