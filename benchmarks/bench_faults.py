@@ -3,7 +3,9 @@ default map): detection delay, isolation (right thruster and mode), tracking aft
 reconfiguration, status; and false alarms on fault-free runs over seeds and floors.
 
 ``python -m benchmarks faults`` (``--quick``: fewer cases; ``--faults-only`` /
-``--free-only``: one part; ``--cases=A:B``: fault cases A to B-1). The cases are spread over
+``--free-only``: one part; ``--cases=A:B``: fault cases A to B-1; ``--hardware``: on the
+hardware-like reality, platform drawn with reality seed ``100 +`` the case's seed, none of
+which the detector was designed on). The cases are spread over
 thrusters, times and seeds; targets (issue 12): a stuck-closed thruster detected within
 5 s and e_xy <= 1 cm with status ok; a stuck-open one detected within 5 s and either
 e_xy <= 5 cm or a safe stop on the floor; no false alarm. For a stuck-closed or weak
@@ -39,6 +41,10 @@ def _fault(thruster, mode, t, scale=None):
     return out
 
 
+def _reality(argv: list[str], seed: int) -> dict:
+    return {"reality": {"preset": "hardware", "seed": 100 + seed}} if "--hardware" in argv else {}
+
+
 def main(argv: list[str]) -> int:
     quick = "--quick" in argv
     base = resolve_config("circle")
@@ -50,11 +56,13 @@ def main(argv: list[str]) -> int:
             cases = FAULT_CASES[int(lo or 0):int(hi) if hi else None]
     if "--free-only" in argv:
         cases = []
-    print("fault cases (circle, default map, default preset + detector):")
+    where = "hardware reality, seed 100 + seed" if "--hardware" in argv else "ideal reality"
+    print(f"fault cases (circle, default map, default preset + detector, {where}):")
     print(f"  {'fault':<26} {'seed':>4} {'detected':<22} {'delay s':>7} {'from cmd s':>10} {'e_xy cm':>7} "
           f"{'firings/s':>9}  status")
     for faults, seed in cases:
-        cfg = resolve_config("circle", overrides={"seed": seed, "faults": [_fault(*f) for f in faults]})
+        cfg = resolve_config("circle", overrides={"seed": seed, "faults": [_fault(*f) for f in faults],
+                                                  **_reality(argv, seed)})
         m = run_experiment(cfg, None, plan=plan, figures=False).metrics
         hits = {(d["thruster"], d["t_fault"]): d for d in m["faults_detected"] if d["t_fault"] is not None}
         for j, (thruster, mode, t, scale) in enumerate(faults):
@@ -75,7 +83,7 @@ def main(argv: list[str]) -> int:
     print("fault-free runs (false alarms):")
     total = 0
     for seed, floor in (FREE_CASES[:2] if quick else FREE_CASES):
-        cfg = resolve_config("circle", overrides={"seed": seed, "floor": floor})
+        cfg = resolve_config("circle", overrides={"seed": seed, "floor": floor, **_reality(argv, seed)})
         m = run_experiment(cfg, None, plan=plan, figures=False).metrics
         total += m["false_alarms"]
         print(f"  seed {seed} {floor:>7} floor: e_xy {m['e_xy'] * 100:.3f} cm, false alarms {m['false_alarms']}, "

@@ -106,7 +106,8 @@ class FaultDetectorConfig:
         start): thrust spread, mass and inertia errors, torque-arm errors.
     efficiency_walk : float
         Random-walk rate of the efficiencies (1/sqrt(s)): slow drifts such as the tank's
-        blowdown; a fault is a change far faster than this.
+        blowdown, which a stuck-open valve draining the tank makes fast; a fault is a
+        change far faster than this.
     wheel_leak_sigma, wheel_leak_walk : float
         Prior sigma and random-walk rate (1/sqrt(s)) of the share of the wheel's motor
         torque that shows in the modelled angular momentum (an inertia error of the model).
@@ -139,7 +140,7 @@ class FaultDetectorConfig:
     closed_below: float = 0.3
     confirm_s: float = 0.2
     efficiency_sigma: float = 0.1
-    efficiency_walk: float = 0.003
+    efficiency_walk: float = 0.01
     wheel_leak_sigma: float = 0.1
     wheel_leak_walk: float = 0.001
     timing_s: float = 0.05
