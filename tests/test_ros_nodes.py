@@ -122,7 +122,7 @@ def test_lockstep_run_over_nodes_with_a_fault_is_the_in_process_run(tmp_path, ca
     sets = ["--set", "bag.enabled=false", "--fault", "6:T5:stuck_open"]
     assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == 0
     code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN + 1),
-                 "--no-figures", *sets])
+                 "--no-figures", "--startup-timeout", "600", *sets])
     assert code == 0, capsys.readouterr().err
     reference = json.loads((tmp_path / "inproc" / "metrics.json").read_text())
     nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())

@@ -32,10 +32,7 @@ owed for the thrusters and is not handed back to the wheel. Of two mirror-image 
 (the same force from either end of a pair) the one is fired whose torque, taken by the
 wheel in the end, brings the wheel's momentum back towards zero (the momentum the
 commanded torque has given it, :attr:`WrenchSigmaDeltaModulator.momentum`): momentum
-management at no cost in pulses. A thruster left closed for ``exercise_after_s`` wins
-such a tie before the momentum rule does (:meth:`WrenchSigmaDeltaModulator.exercise`):
-a health monitor sees a stuck-closed valve only when it is commanded, and this commands
-idle ones at no cost in pulses either. On a platform without a wheel the thrusters clear the
+management at no cost in pulses. On a platform without a wheel the thrusters clear the
 torque too (a ``torque_weight`` below 1 then only trades heading error for fewer
 pulses).
 """
@@ -75,17 +72,12 @@ class WrenchSigmaDeltaConfig:
     wheel_absorbs_torque : bool
         The wheel counters, within its motor limit, the torque the open valves deliver
         beyond what was asked of the thrusters (see the module notes).
-    exercise_after_s : float
-        Of two pulses that serve equally (mirror images), prefer a thruster closed for at
-        least this long (s), so that a fault detector sees every valve work now and then;
-        0: off (the wheel-momentum rule alone).
     """
 
     rate_hz: float = 50.0
     threshold: float = 0.6
     torque_weight: float = 0.5
     wheel_absorbs_torque: bool = True
-    exercise_after_s: float = 2.0
 
 
 class WrenchSigmaDeltaModulator:
@@ -99,14 +91,11 @@ class WrenchSigmaDeltaModulator:
             raise ConfigError(f"modulator.threshold must be in [0.5, 1], got {cfg.threshold}")
         if not cfg.torque_weight >= 0:
             raise ConfigError(f"modulator.torque_weight must be zero or positive, got {cfg.torque_weight}")
-        if not cfg.exercise_after_s >= 0:
-            raise ConfigError(f"modulator.exercise_after_s must be zero (off) or positive, got {cfg.exercise_after_s}")
         self.platform = p = context.platform
         self.rate_hz = cfg.rate_hz
         self._period = period = 1.0 / cfg.rate_hz
         self._min_on = max(1, math.ceil(p.valves.min_on_time / period - 1e-9))
         self._min_off = max(1, math.ceil(p.valves.min_off_time / period - 1e-9))
-        self._exercise_periods = math.ceil(cfg.exercise_after_s / period - 1e-9) if cfg.exercise_after_s > 0 else 0
         self._w_thr = np.ascontiguousarray(p.wrench_matrix[:, 1:])
         arm = float(np.mean([abs(t.torque_arm) for t in p.thrusters])) or 1.0
         self._metric = np.array([1.0, 1.0, (cfg.torque_weight / arm) ** 2])
@@ -146,13 +135,6 @@ class WrenchSigmaDeltaModulator:
         :meth:`reset`, ``sum tau T`` (N m s)."""
         return float(self._momentum[0])
 
-    def exercise(self) -> np.ndarray:
-        """(n,) bool: the closed thrusters preferred in a tie (closed for
-        ``exercise_after_s`` or longer); none when the option is off."""
-        if self._exercise_periods == 0:
-            return np.zeros(self._on.size, dtype=np.bool_)
-        return ~self._on & (self._held >= self._exercise_periods)
-
     def modulate(self, t: float, u: np.ndarray) -> ValveCommand:
         tau_max = self.platform.wheel.max_torque
         new_on = np.empty_like(self._on)
@@ -160,7 +142,7 @@ class WrenchSigmaDeltaModulator:
             self._owed, self._momentum, self._on, self._held, new_on, np.asarray(u, dtype=np.float64),
             self._f_max, self._w_thr, self._tick_impulse, self._tick_norm2, self._metric, self._bound,
             self._period, self._min_on, self._min_off, self.config.threshold,
-            self._wheel_absorbs, tau_max, self._usable, self.exercise(),
+            self._wheel_absorbs, tau_max, self._usable,
         )
         self._on = new_on
         return ValveCommand(new_on.copy(), tau)
@@ -168,11 +150,10 @@ class WrenchSigmaDeltaModulator:
 
 @njit
 def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
-                     period, min_on, min_off, threshold, wheel_absorbs, tau_max, usable, prefer):  # pragma: no cover
+                     period, min_on, min_off, threshold, wheel_absorbs, tau_max, usable):  # pragma: no cover
     """One modulator period, in place on ``owed`` (3,), ``momentum`` (1,), ``held`` (n,);
     writes the new valve states into ``new_on`` and returns the wheel torque (see the
-    module notes). Only ``usable`` (n,) valves are opened, and only their demand counts;
-    of two pulses that tie, a ``prefer`` (n,) one wins, else the momentum rule decides."""
+    module notes). Only ``usable`` (n,) valves are opened, and only their demand counts."""
     n = f_max.shape[0]
     asked_torque = 0.0  # torque impulse asked of the thrusters this period (N m s)
     for i in range(n):
@@ -218,11 +199,8 @@ def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_imp
                 # whose torque, which the wheel takes in the end, turns the wheel's momentum
                 # back towards zero. Free momentum management: the pulse fires anyway.
                 tie = best >= 0 and abs(score - best_score) <= 1e-9 * best_score
-                if tie and prefer[i] != prefer[best]:  # an idle thruster is exercised first
-                    better = prefer[i]
-                else:
-                    better = tick_impulse[2, i] * momentum[0] < tick_impulse[2, best] * momentum[0]
-                if best < 0 or (score > best_score and not tie) or (tie and better):
+                if best < 0 or (score > best_score and not tie) or (
+                        tie and tick_impulse[2, i] * momentum[0] < tick_impulse[2, best] * momentum[0]):
                     best_score = score
                     best = i
         if best < 0:
