@@ -254,3 +254,39 @@ def test_the_open_loop_demo_on_a_drawn_reality_writes_its_truth(tmp_path):
     run_demo(tmp_path / "demo", config=config, duration=1.0, figures=False)
     assert Platform.load(tmp_path / "demo" / "truth" / "platform.yaml") == hardware(1).platform
     assert read_run(tmp_path / "demo").config["reality"]["seed"] == 1
+
+
+
+def _ramp(sx: float, sy: float) -> Floor:
+    axis = (np.arange(41) - 20) * 0.1
+    xx, yy = np.meshgrid(axis, axis)
+    return Floor.from_array(1e-3 + sx * xx + sy * yy, 0.1, name="ramp")
+
+
+def test_the_floor_push_acts_through_the_centre_of_mass_not_the_pads_centroid():
+    # On frictionless pads the loads balance the weight about the centre of mass, so a
+    # plane pushes through it: a platform whose CoM is off the marker (the pads'
+    # centroid) slides down without turning (with the weight spread evenly it would turn
+    # with -(R c) x F), and thrusters whose force passes through the marker turn it with
+    # -(R c) x F_thrust alone: the torque its wheel must absorb when they hold it.
+    c = np.array([0.03, -0.02])
+    data = P.to_dict()
+    data["center_of_mass"] = list(c)
+    p = Platform.from_dict(data)
+    slope = np.array([2e-4, -1e-4])
+    push = -p.mass * 9.80665 * slope
+    plant = Plant(p, _ramp(*slope))
+    plant.reset(np.zeros(7))
+    x = plant.advance(CLOSED, 0.0, 2000)
+    assert abs(x[2]) < 1e-12 and abs(x[5]) < 1e-12
+    assert x[3:5] == pytest.approx(push / p.mass * 2.0, rel=1e-6)
+    plant.reset(np.zeros(7))
+    x = plant.advance(valves(3, 6), 0.0, 100)  # +x from (0, r) and (0, -r): 20 N through the marker
+    torque = -(c[0] * 0.0 - c[1] * 20.0)
+    assert x[5] == pytest.approx(torque / p.body_inertia * 0.1, rel=1e-3)
+
+
+def valves(*open_ones: int) -> np.ndarray:
+    v = CLOSED.copy()
+    v[list(open_ones)] = True
+    return v
