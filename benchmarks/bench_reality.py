@@ -6,6 +6,14 @@ ideal, ...) so a shared machine's load hits both alike; the ratio is the figure 
 compare between machines.
 
     python -m benchmarks reality [--quick]
+
+``--budget`` instead prints the wheel's momentum budget on the hardware reality: along
+each hardware case's plan (reality seeds 0-9, the true floor), the floor's own torque
+impulse (three pads on a curved floor) and the impulse of its push times the drawn
+centre of mass's lever (the torque left when thrusters hold the platform against the
+push), against the wheel's momentum range ``I_w max_speed`` (docs/reality.md).
+
+    python -m benchmarks reality --budget
 """
 
 from __future__ import annotations
@@ -18,7 +26,42 @@ from flatfloor.experiments.run import build_setup, plan_waypoints
 TARGET = 100.0
 
 
+def budget() -> int:
+    """The wheel's momentum budget (module docstring)."""
+    import numpy as np
+
+    from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config
+
+    for case in HARDWARE_CASES:
+        rows = []
+        for seed in range(10):
+            config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed})
+            setup = build_setup(config)
+            plan, _ = plan_waypoints(setup) if not rows else (plan, None)
+            traj = plan.trajectory
+            t = np.linspace(traj.t0, traj.tf, 4001)
+            x, _ = traj.sample(t)
+            true = setup.reality
+            w = true.floor.wrench(x, true.platform)
+            dt = t[1] - t[0]
+            impulse = w[:, :2].sum(axis=0) * dt
+            cx, cy = true.platform.center_of_mass
+            theta = x[:, 2]
+            lever = (np.cos(theta) * cx - np.sin(theta) * cy) * w[:, 1] - (np.sin(theta) * cx + np.cos(theta) * cy) * w[:, 0]
+            rows.append((float(w[:, 2].sum() * dt), float(lever.sum() * dt), float(np.hypot(*impulse))))
+        capacity = setup.platform.wheel.inertia * setup.platform.wheel.max_speed
+        a = np.array(rows)
+        print(f"  {case.name:<15} push impulse {np.median(a[:, 2]):5.1f} N s; floor torque impulse "
+              f"{np.median(np.abs(a[:, 0])):.2f} N m s (median |.|, seeds 0-9: {np.round(a[:, 0], 2).tolist()}); "
+              f"CoM lever x push {np.median(np.abs(a[:, 1])):.2f} N m s ({np.round(a[:, 1], 2).tolist()}); "
+              f"sum {np.median(np.abs(a[:, 0] + a[:, 1])):.2f} N m s ({np.round(a[:, 0] + a[:, 1], 2).tolist()}); "
+              f"wheel range {capacity:.2f} N m s each way")
+    return 0
+
+
 def main(argv: list[str]) -> int:
+    if "--budget" in argv:
+        return budget()
     quick = "--quick" in argv
     repeats, scenario = (2, "line") if quick else (5, "circle")
     base = resolve_config(scenario, preset="default", overrides={"floor": "default"})
