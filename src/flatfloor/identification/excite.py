@@ -150,6 +150,10 @@ def excitation_scenario(platform: Platform | str = "default", duration: float = 
                       "base": {"threshold": 0.8, "torque_weight": 0.5, "wheel_absorbs_torque": True},
                       "program": excitation_program(p, duration)},
         "guards": {"max_position_error_m": 1.0, "max_heading_error_deg": 180.0},
+        # no fault detector: its model is the nominal platform the excitation exists to
+        # correct, and its residual reads the scripted lone pulses on a drawn hardware
+        # platform as stuck-open thrusters (safe stop at t = 60-63 s on hardware seeds 5, 6)
+        "detector": None,
     }
     if not isinstance(platform, str) or platform != "default":
         scenario["platform"] = p.source if p.source and p.source not in ("dict",) else p.to_dict()
