@@ -36,7 +36,7 @@ from flatfloor.core.options import make_config
 from flatfloor.model.platform import Platform
 
 __all__ = ["ClipAllocator", "PairAllocator", "NNLSAllocator", "BoundedAllocator", "auto_allocator",
-           "find_counter_facing_pairs", "pairs_span_wrenches", "counter_duty", "WheelShareConfig", "wheel_share"]
+           "find_counter_facing_pairs", "PAIR_ANGLE_TOL_DEG", "PAIR_OFFSET_TOL", "pairs_span_wrenches", "counter_duty", "WheelShareConfig", "wheel_share"]
 
 
 class ClipAllocator:
@@ -54,27 +54,45 @@ class ClipAllocator:
         return np.clip(u, self.platform.u_min, self.platform.u_max)
 
 
-def find_counter_facing_pairs(platform: Platform, tol: float = 1e-6) -> list[tuple[int, int]]:
+PAIR_ANGLE_TOL_DEG = 3.0
+"""Two thrusters are counter-facing when their force directions are opposite within this
+angle (deg). A pair allocator treats them as exact opposites: at 3 deg the force it
+misplaces sideways is sin(3 deg) = 5 % of the pair's, the size of a real thruster's
+thrust spread (which the feedback already corrects), and far above an identified file's
+direction error (0.3-0.5 deg, docs/identification.md): an identified or measured
+platform file still has its pairs."""
+
+PAIR_OFFSET_TOL = 0.01
+"""... and when their lines of action pass within this distance (m) of each other: their
+torques per newton about the centre of mass cancel to within it (1 cm is 3 % of the ESA
+platform's 0.35 m mean arm; an identified centre of mass is within 1 mm)."""
+
+
+def find_counter_facing_pairs(platform: Platform, angle_tol_deg: float = PAIR_ANGLE_TOL_DEG,
+                              offset_tol: float = PAIR_OFFSET_TOL) -> list[tuple[int, int]]:
     """Pairs ``(i, j)`` of thrusters pushing in opposite directions along one line of
-    action (at the same mount, or facing each other across the platform): their body
-    wrenches are exact opposites, so one signed force per pair says all."""
-    pairs: list[tuple[int, int]] = []
-    used: set[int] = set()
+    action (at the same mount, or facing each other across the platform), to within
+    ``angle_tol_deg`` (directions) and ``offset_tol`` (m, the torques per newton): their
+    body wrenches are opposites, so one signed force per pair says all. Each thruster
+    pairs with the closest match (largest misalignment, angle against offset, least)."""
+    cos_tol = math.cos(math.radians(angle_tol_deg))
+    candidates = []
     for i, ti in enumerate(platform.thrusters):
-        if i in used:
-            continue
         for j in range(i + 1, platform.n_thrusters):
             tj = platform.thrusters[j]
-            if j in used:
-                continue
-            offset = (tj.position[0] - ti.position[0], tj.position[1] - ti.position[1])
-            same_line = abs(offset[0] * ti.direction[1] - offset[1] * ti.direction[0]) < tol
-            opposite = abs(ti.direction[0] + tj.direction[0]) < tol and abs(ti.direction[1] + tj.direction[1]) < tol
-            if same_line and opposite:
-                pairs.append((i, j))
-                used.update((i, j))
-                break
-    return pairs
+            anti = -(ti.direction[0] * tj.direction[0] + ti.direction[1] * tj.direction[1])
+            offset = abs(ti.torque_arm + tj.torque_arm)
+            if anti >= cos_tol - 1e-12 and offset <= offset_tol + 1e-12:
+                angle = math.acos(min(anti, 1.0))
+                candidates.append((max(angle / max(math.radians(angle_tol_deg), 1e-300),
+                                       offset / max(offset_tol, 1e-300)), i, j))
+    pairs: list[tuple[int, int]] = []
+    used: set[int] = set()
+    for _, i, j in sorted(candidates):
+        if i not in used and j not in used:
+            pairs.append((i, j))
+            used.update((i, j))
+    return sorted(pairs)
 
 
 def pairs_span_wrenches(platform: Platform) -> bool:

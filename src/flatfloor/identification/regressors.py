@@ -9,6 +9,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.sparse import csr_matrix
 
+from flatfloor.core.jit import njit
 from flatfloor.identification.windows import Windows
 
 __all__ = ["Grid", "ramps", "cumtrapz2", "PulseResponses", "pulse_responses"]
@@ -40,26 +41,55 @@ class Grid:
         return np.diff(c) / self.dt
 
     def double(self, a: np.ndarray) -> np.ndarray:
-        """``iint a`` at the samples, ``a`` (..., k) per cell (piecewise constant)."""
-        dt = self.dt
-        v = np.concatenate([np.zeros(a.shape[:-1] + (1,)), np.cumsum(a, axis=-1) * dt], axis=-1)
-        p = np.concatenate([np.zeros(a.shape[:-1] + (1,)), np.cumsum(v[..., :-1] * dt + 0.5 * a * dt * dt, axis=-1)],
-                           axis=-1)
-        lo = p[..., self.i0]
-        hi = p[..., self.i0 + 1]
-        return lo + (hi - lo) * self.frac
+        """``iint a`` at the samples, ``a`` (m, k) per cell (piecewise constant) -> (m, samples)."""
+        a2 = np.ascontiguousarray(np.atleast_2d(a), dtype=float)
+        return _double_kernel(a2, float(self.dt), self.i0, self.frac)
+
+
+@njit
+def _double_kernel(a: np.ndarray, dt: float, i0: np.ndarray, frac: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """Rows of ``a`` per cell integrated twice (exact for piecewise constants), read at
+    the samples ``i0 + frac`` (cells)."""
+    m, k = a.shape
+    out = np.empty((m, i0.size))
+    p = np.empty(k + 1)
+    for r in range(m):
+        total = 0.0  # sum of a so far: the velocity over dt
+        p[0] = 0.0
+        for j in range(k):
+            p[j + 1] = p[j] + total * dt * dt + 0.5 * a[r, j] * dt * dt
+            total += a[r, j]
+        for s in range(i0.size):
+            lo = p[i0[s]]
+            out[r, s] = lo + (p[i0[s] + 1] - lo) * frac[s]
+    return out
 
 
 def ramps(t: np.ndarray, edges: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``sum_k w_k max(t - e_k, 0)`` at times ``t``; ``w`` (m, K) weights -> (m, N)."""
+    """``sum_k w_k max(t - e_k, 0)`` at times ``t`` (non-decreasing); ``w`` (m, K) weights -> (m, N)."""
     if edges.size == 0:
         return np.zeros((w.shape[0], t.size))
     order = np.argsort(edges)
-    e, w = edges[order], w[:, order]
-    cw = np.concatenate([np.zeros((w.shape[0], 1)), np.cumsum(w, axis=1)], axis=1)
-    cwe = np.concatenate([np.zeros((w.shape[0], 1)), np.cumsum(w * e, axis=1)], axis=1)
-    j = np.searchsorted(e, t, side="left")
-    return t * cw[:, j] - cwe[:, j]
+    return _ramps_kernel(np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(edges[order], dtype=float),
+                         np.ascontiguousarray(w[:, order], dtype=float))
+
+
+@njit
+def _ramps_kernel(t: np.ndarray, e: np.ndarray, w: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """One sweep of the sorted times against the sorted edges per row."""
+    m = w.shape[0]
+    out = np.empty((m, t.size))
+    for r in range(m):
+        j = 0
+        cw = 0.0
+        cwe = 0.0
+        for s in range(t.size):
+            while j < e.size and e[j] < t[s]:
+                cw += w[r, j]
+                cwe += w[r, j] * e[j]
+                j += 1
+            out[r, s] = t[s] * cw - cwe
+    return out
 
 
 def cumtrapz2(t: np.ndarray, a: np.ndarray) -> np.ndarray:

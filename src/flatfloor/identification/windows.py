@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from flatfloor.core.jit import njit
+
 __all__ = ["Windows"]
 
 
@@ -32,15 +34,9 @@ class Windows:
 
     def project(self, m: np.ndarray) -> np.ndarray:
         """``m`` (rows, k) at the valid samples minus its per-window polynomial fit."""
-        out = m.copy()
-        for w in range(self.n_windows):
-            sl = slice(self.bounds[w], self.bounds[w + 1])
-            if not self.usable[w]:
-                out[sl] = 0.0
-                continue
-            b = self.basis[sl]
-            out[sl] -= b @ (self.inv[w] @ (b.T @ m[sl]))
-        return out
+        m2 = np.ascontiguousarray(m, dtype=float)
+        out = _project_kernel(m2.reshape(m2.shape[0], -1), self.basis, self.inv, self.bounds, self.usable)
+        return out.reshape(m2.shape)
 
     def window_sums(self, m: np.ndarray, blocks: int = 1) -> np.ndarray:
         """Per-window sums (w, k) of the rows of ``m``, stacked as ``blocks`` copies of
@@ -51,3 +47,38 @@ class Windows:
             c = np.vstack([np.zeros((1, m.shape[1])), np.cumsum(m[blk * n:(blk + 1) * n], axis=0)])
             out += c[self.bounds[1:]] - c[self.bounds[:-1]]
         return out
+
+
+@njit
+def _project_kernel(m: np.ndarray, basis: np.ndarray, inv: np.ndarray, bounds: np.ndarray,
+                    usable: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Per window: ``m_w - B_w inv_w B_w' m_w`` (zero in an unusable window)."""
+    n, k = m.shape
+    nb = basis.shape[1]
+    out = np.empty((n, k))
+    mom = np.empty((nb, k))
+    coef = np.empty((nb, k))
+    for w in range(bounds.size - 1):
+        lo, hi = bounds[w], bounds[w + 1]
+        if not usable[w]:
+            out[lo:hi] = 0.0
+            continue
+        mom[:] = 0.0
+        for r in range(lo, hi):
+            for b in range(nb):
+                br = basis[r, b]
+                for c in range(k):
+                    mom[b, c] += br * m[r, c]
+        for a in range(nb):
+            for c in range(k):
+                s = 0.0
+                for b in range(nb):
+                    s += inv[w, a, b] * mom[b, c]
+                coef[a, c] = s
+        for r in range(lo, hi):
+            for c in range(k):
+                s = 0.0
+                for b in range(nb):
+                    s += basis[r, b] * coef[b, c]
+                out[r, c] = m[r, c] - s
+    return out
