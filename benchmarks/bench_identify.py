@@ -3,10 +3,13 @@
 For each reality seed: run the excitation of ``flatfloor identify --excite`` (600 s) on
 ``--reality hardware --reality-seed N`` (or reuse its run folder), identify the platform
 from the log (CPU and wall time), compare every estimate with ``RUN_DIR/truth/`` against
-the targets, then (``--loop``) track the paper's semicircle on the same hardware instance
-with the default tracker built on the nominal file and on the identified one.
+the targets, then (``--loop``) track the paper's semicircle (``--case=semicircle,line``) on
+the same hardware instance with the default tracker built on the nominal file, on the
+identified one and on the true one (``RUN_DIR/truth/``: what the tracker could do knowing
+the platform exactly; if even the truth tracks worse than the nominal file, the tracker
+is at fault, not the identification).
 
-    python -m benchmarks identify [--seeds=3,4] [--dir=DIR] [--loop] [--case=semicircle] [--allocator=bounded]
+    python -m benchmarks identify [--seeds=5,6] [--dir=DIR] [--loop] [--case=semicircle,line] [--allocator=auto]
 
 Delays are compared as what the pose log shows of them: command latency + valve delay +
 the rise (fall) time constant + the motion capture's latency (not separable from pose and
@@ -92,8 +95,8 @@ def errors(run: Path):
 
 def closed_loop(seed: int, case: str, model, allocator: str) -> dict:
     """Track ``case`` on hardware seed ``seed`` with the default tracker built on ``model``
-    (None: the nominal file), its allocator ``allocator`` (``auto`` picks pairs only for
-    exactly counter-facing thrusters, which an identified file never has); the metrics."""
+    (None: the nominal file), its allocator ``allocator`` (``auto``: the default tracker's
+    own, pairs for counter-facing thrusters within the pair tolerance); the metrics."""
     from flatfloor.experiments.run import run_experiment
     from flatfloor.system.config import resolve_config
 
@@ -105,11 +108,11 @@ def closed_loop(seed: int, case: str, model, allocator: str) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    seeds = [int(s) for s in _arg(argv, "seeds", "3,4").split(",")]
+    seeds = [int(s) for s in _arg(argv, "seeds", "5,6").split(",")]
     folder = Path(_arg(argv, "dir", "/tmp/flatfloor-bench-identify"))
     folder.mkdir(parents=True, exist_ok=True)
-    case = _arg(argv, "case", "semicircle")
-    allocator = _arg(argv, "allocator", "bounded")
+    cases = _arg(argv, "case", "semicircle").split(",")
+    allocator = _arg(argv, "allocator", "auto")
     status = 0
     for seed in seeds:
         run = excitation_run(seed, folder)
@@ -126,8 +129,11 @@ def main(argv: list[str]) -> int:
             from flatfloor.model.platform import Platform
 
             ident = Platform.load(write_platform(r, nominal, folder / f"identified_hw{seed}.yaml"))
-            for label, model in (("nominal", None), ("identified", ident)):
-                m = closed_loop(seed, case, model, allocator)
-                print(f"  {case} on hardware seed {seed}, allocator {allocator}, tracker on the {label} file: e_xy {m['e_xy'] * 100:.2f} cm, "
-                      f"e_theta {m['e_theta_deg']:.2f} deg, firings {m['firings_per_s']:.2f}/s, status {m['status']}")
+            truth = Platform.load(run / "truth" / "platform.yaml")
+            for case in cases:
+                for label, model in (("nominal", None), ("identified", ident), ("true", truth)):
+                    m = closed_loop(seed, case, model, allocator)
+                    print(f"  {case} on hardware seed {seed}, allocator {allocator}, tracker on the {label} file: "
+                          f"e_xy {m['e_xy'] * 100:.2f} cm, e_theta {m['e_theta_deg']:.2f} deg, "
+                          f"firings {m['firings_per_s']:.2f}/s, status {m['status']}")
     return status
