@@ -261,3 +261,52 @@ def test_excitation_modulator_fires_the_program_alone_and_obeys_the_dwell_times(
     assert any(on[t] for t in on if t < 0.7)                                  # station keeping before
     assert all(log[t].tau == -0.3 for t in log if 3.0 <= t < 4.0)
     assert all(log[t].tau == 0.5 for t in log if 0.7 <= t < 1.7)  # the controller's torque while valves are scripted
+
+
+def test_excitation_runs_without_the_fault_detector():
+    """The detector's model is the nominal platform the excitation corrects: on drawn
+    hardware platforms it safe-stopped the excitation (lone pulses read as stuck open)."""
+    from flatfloor.identification.excite import excitation_scenario
+    from flatfloor.system.config import resolve_config
+
+    assert resolve_config("circle").get("detector")  # the default preset has one
+    assert resolve_config(excitation_scenario("default", 120.0)).get("detector") is None
+
+
+def test_pulse_gls_is_the_dense_generalised_least_squares():
+    """The sparse low-rank pass equals the dense GLS with C_w = I + var U_w U_w' per window."""
+    from scipy.sparse import csr_matrix
+
+    from flatfloor.identification.gls import pulse_gls
+    from flatfloor.identification.regressors import PulseResponses
+    from flatfloor.identification.windows import Windows
+
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 6.0, 0.05)
+    valid = rng.random(t.size) > 0.1
+    win = Windows(t, valid, 2.0, 1, 0.0)
+    n, n_par = win.rows.size, 5
+    tcols, rcols = np.array([0, 1, 2, 4]), np.array([3, 4])
+    jx, zx = rng.standard_normal((2 * n, 4)), rng.standard_normal(2 * n)
+    jr, zt = rng.standard_normal((n, 2)), rng.standard_normal(n)
+    k = 7
+    w = rng.integers(0, win.n_windows, k)
+    shape = np.zeros((k, n))
+    for i in range(k):
+        rows = np.arange(win.bounds[w[i]], win.bounds[w[i] + 1])
+        shape[i, rows] = rng.standard_normal(rows.size)
+    gain, var = rng.standard_normal((k, 3)), 0.3
+    x, _, _, new_var = pulse_gls([(jx, zx, tcols, 2), (jr, zt, rcols, 1)], win, n_par,
+                                 PulseResponses(w, csr_matrix(shape), gain), var)
+    a = np.zeros((3 * n, n_par))
+    a[:2 * n, tcols], a[2 * n:, rcols] = jx, jr
+    z = np.concatenate([zx, zt])
+    u = np.hstack([gain[:, c:c + 1] * shape for c in range(3)])  # (k, 3n): each pulse's response rows
+    c_inv = np.linalg.inv(np.eye(3 * n) + var * u.T @ u)
+    x_dense = np.linalg.solve(a.T @ c_inv @ a, a.T @ c_inv @ z)
+    assert np.allclose(x, x_dense, rtol=1e-9, atol=1e-12)
+    # EM: posterior mean and variance of each pulse's factor
+    r = z - a @ x_dense
+    post = np.linalg.inv(np.eye(k) / var + u @ u.T)
+    eps = post @ u @ r
+    assert math.isclose(new_var, float(np.mean(eps**2 + np.diag(post))), rel_tol=1e-9)
