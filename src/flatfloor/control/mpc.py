@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from flatfloor.control.mpc_kernels import condense, expand_step, feasible
 from flatfloor.control.retime import ReferenceClock
 from flatfloor.control.tvlqr import discretize_zoh_batch, riccati_backward
 from flatfloor.control.weights import WeightOptions
@@ -322,6 +323,10 @@ class MPCController:
         self._model = _Buffered(hs.local_model)
         self._lift = np.zeros((n * NX, n_u))  # dx = lift @ du + offset
         self._offset = np.zeros(n * NX)
+        # compile (or load) the kernels now, not in the first tick's time budget
+        zero = np.zeros(hs.n_z)
+        self._qp_step(zero, np.zeros(hs.n_p), zero - 1.0, zero + 1.0)
+        self.relaxed = 0
 
     # ------------------------------------------------------------------ statistics
     @property
@@ -385,20 +390,27 @@ class MPCController:
     def _horizon_reference(self, tau: float, estimate: Estimate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         traj, cfg = self._trajectory, self.config
         times = tau + self._knot_offsets
-        x_ref, u_ref = self._plan_at(np.clip(times, traj.t0, traj.tf))
-        after = times > traj.tf
-        if np.any(after):  # past the end: hold the final state at rest
+        x_ref, u_ref = self._plan_at(np.minimum(np.maximum(times, traj.t0), traj.tf))
+        if times[-1] > traj.tf:  # past the end: hold the final state at rest
+            after = times > traj.tf
             x_ref[after, X.xdot:] = 0.0
             u_ref[after] = 0.0
         # the estimate's heading is continuous: bring the reference within pi of it
         theta = float(estimate.x[X.theta])
-        x_ref[:, X.theta] += 2.0 * math.pi * round((theta - x_ref[0, X.theta]) / (2.0 * math.pi))
+        turns = round((theta - float(x_ref[0, X.theta])) / (2.0 * math.pi))
+        if turns:
+            x_ref[:, X.theta] += 2.0 * math.pi * turns
         if not cfg.feedforward:
             u_ref = np.zeros_like(u_ref)
         if cfg.disturbance_feedforward:  # the input that cancels the push, in each knot's body frame
-            d = np.asarray(estimate.disturbance, dtype=float)
-            c, s = np.cos(x_ref[:, X.theta]), np.sin(x_ref[:, X.theta])
-            body = -np.stack([c * d[0] + s * d[1], -s * d[0] + c * d[1], np.full_like(c, d[2])], axis=1)
+            d = estimate.disturbance
+            fx, fy, mz = float(d[0]), float(d[1]), float(d[2])
+            body = np.empty((times.size, 3))  # a few knots: scalar math beats numpy's dispatch
+            for k, heading in enumerate(x_ref[:, X.theta].tolist()):
+                c, s = math.cos(heading), math.sin(heading)
+                body[k, 0] = -(c * fx + s * fy)
+                body[k, 1] = -(-s * fx + c * fy)
+                body[k, 2] = -mz
             u_ref = u_ref + body @ self._wrench_to_input.T
         return times, x_ref, u_ref
 
@@ -525,48 +537,23 @@ class MPCController:
         states are ``dx = L du + l`` (condensing). The QP in ``du`` has the cost's
         Hessian and gradient through ``L``, the input bounds and the state boxes as
         rows; if the boxes cannot be met from here, it is solved without them
-        (counted in ``relaxed``)."""
-        n, nx, nu = self.transcription.knots, NX, self.platform.nu
-        nxz, n_u = n * nx, n * nu
+        (counted in ``relaxed``). Condensing and the checks are compiled
+        (:mod:`flatfloor.control.mpc_kernels`), from the model's output buffers into
+        the QP's input buffers."""
+        n, nu = self.transcription.knots, self.platform.nu
         model = self._model(z=z, p=p)
-        steps = model["steps"].reshape(nx, -1, order="F")
-        lift, offset = self._lift, self._offset  # rows of x_0 stay zero
-        width = nx + 2 * nu + 1
-        for k in range(n - 1):
-            block = steps[:, k * width:(k + 1) * width]
-            now, prev = slice(nx * (k + 1), nx * (k + 2)), slice(nx * k, nx * (k + 1))
-            a_k = block[:, :nx]
-            lift[now] = a_k @ lift[prev]
-            lift[now, nu * k:nu * (k + 2)] += block[:, nx:nx + 2 * nu]
-            offset[now] = a_k @ offset[prev] + block[:, -1]
-        grad = model["grad_f"]
-        h_xx = model["hess_xx"].reshape(nxz, nxz)  # symmetric: the order does not matter
-        h_xu = model["hess_xu"].reshape(nxz, n_u, order="F")
-        hl = h_xx @ lift
-        cross = lift.T @ h_xu
-        h = lift.T @ hl + model["hess_uu"].reshape(n_u, n_u) + cross + cross.T
-        q = hl.T @ offset + lift.T @ grad[:nxz] + h_xu.T @ offset + grad[nxz:]
-        lbx, ubx = lbz[nxz:] - z[nxz:], ubz[nxz:] - z[nxz:]
-        rows = self._box_rows
-        base = z[rows] + offset[rows]
-        a = lift[rows]
-        lba, uba = lbz[rows] - base, ubz[rows] - base
-        du = self._qp(h=h.ravel(), g=q, a=a.T.ravel(), lba=lba, uba=uba, lbx=lbx, ubx=ubx)["x"]
-        if not _feasible(du, a, lba, uba, lbx, ubx):  # the state boxes cannot be met from here: drop them
+        qp = self._qp.inputs
+        condense(model["steps"], model["grad_f"], model["hess_xx"], model["hess_uu"], model["hess_xu"], z, lbz, ubz,
+                 self._box_rows, n, NX, nu, self._lift, self._offset, qp["h"], qp["g"], qp["a"], qp["lba"], qp["uba"],
+                 qp["lbx"], qp["ubx"])
+        du = self._qp()["x"]
+        tol = FEASIBILITY_TOL
+        if not feasible(du, qp["a"], qp["lba"], qp["uba"], qp["lbx"], qp["ubx"], True, tol):
+            # the state boxes cannot be met from here: drop them
             self.relaxed += 1
-            du = self._qp(lba=np.full(rows.size, -np.inf), uba=np.full(rows.size, np.inf))["x"]
-            if not _feasible(du, a, None, None, lbx, ubx):
+            du = self._qp(lba=-np.inf, uba=np.inf)["x"]
+            if not feasible(du, qp["a"], qp["lba"], qp["uba"], qp["lbx"], qp["ubx"], False, tol):
                 return None
-        return np.concatenate([lift @ du + offset, du])
-
-
-def _feasible(x, a, lba, uba, lbx, ubx) -> bool:
-    """Whether a QP's answer meets its bounds to :data:`FEASIBILITY_TOL` (the solver's
-    return code does not say when it failed)."""
-    tol = FEASIBILITY_TOL
-    if not (np.all(np.isfinite(x)) and np.all(x >= lbx - tol) and np.all(x <= ubx + tol)):
-        return False
-    if lba is None:
-        return True
-    ax = a @ x
-    return bool(np.all(ax >= lba - tol) and np.all(ax <= uba + tol))
+        step = np.empty(z.size)
+        expand_step(self._lift, self._offset, du, step)
+        return step
