@@ -56,9 +56,9 @@ observer:
   # pulses' impulse errors. On hardware-like valves a 1 N s pulse is off by about
   # 0.08 N s (thrust spread 5 %, per-pulse noise 3 %, 2 deg misalignment, +-4 ms of
   # valve timing), at 1.5 pulses/s on 221 kg about 5e-4 m/s^2/sqrt(Hz): 0.001 is twice
-  # that. At 0.002 (before) the filter followed mocap noise into the velocity, and the
-  # tracker fired on it: 0.001 tracks closer with fewer firings on the ideal and the
-  # hardware reality alike (docs/tuning.md, "Firings on the hardware reality").
+  # that. At 0.002 (before) the filter followed more of the mocap noise into the
+  # velocity: 0.001 tracks closer on the ideal reality (and fires less there) and on the
+  # hardware reality (same firings there) (docs/tuning.md, "Firings on the hardware reality").
   accel_noise: 0.001
 detector:
   # thruster fault detection: a GLR bank on the momentum residual (estimation/fault_detector.py);
