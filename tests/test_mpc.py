@@ -298,3 +298,48 @@ def test_retimed_mpc_does_not_drive_back_to_a_stale_point():
     gap = {tau: abs(traj.state_at(tau)[0] - traj.state_at(4.0)[0]) for tau in (tau_clock, tau_retimed)}
     assert gap[tau_retimed] < 0.005 < 0.05 < gap[tau_clock]  # the reference waits by the platform
     assert 0 < w_retimed[0] < 0.8 * w_clock[0]  # so it only asks for the plan's speed back (measured: 0.66x)
+
+
+def test_the_compiled_condensing_is_the_dense_products_it_replaces():
+    """control/mpc_kernels.condense against the same condensing written as numpy products,
+    at a linearisation point off the plan, with a state-input Hessian block made up (the
+    tracking cost's is zero) so that every term is exercised."""
+    from flatfloor.control.mpc_kernels import condense
+
+    mpc = MPCController(CTX, Q=Q, R=[1.0] * 9, rate_hz=10, disturbance_feedforward=True)
+    traj = _line(bias=0.5)
+    mpc.reset(traj)
+    hs, n, nx, nu = mpc.transcription, mpc.transcription.knots, 7, P.nu
+    rng = np.random.default_rng(3)
+    times, x_ref, u_ref = mpc._horizon_reference(4.0, _estimate(traj.state_at(4.0), [0.3, -0.2, 0.01]))
+    p = hs.parameters(mpc.config.horizon_s, x_ref, u_ref, np.array([0.3, -0.2, 0.01]), mpc.terminal_weight(times[-1]))
+    z = hs.pack(x_ref + rng.normal(0, 0.01, x_ref.shape), u_ref + rng.uniform(0, 1, u_ref.shape))
+    lbz, ubz = hs.bounds(z[:nx])
+    m = {k: v.copy() for k, v in mpc._model(z=z, p=p).items()}
+    nxz, n_u, width = n * nx, n * nu, nx + 2 * nu + 1
+    m["hess_xu"] = rng.normal(0, 1, nxz * n_u)  # the tracking cost has none: exercise the kernel's cross terms
+    steps = m["steps"].reshape(nx, -1, order="F")
+    lift, offset = np.zeros((nxz, n_u)), np.zeros(nxz)
+    for k in range(n - 1):
+        block, now, prev = steps[:, k * width:(k + 1) * width], slice(nx * (k + 1), nx * (k + 2)), slice(nx * k, nx * (k + 1))
+        lift[now] = block[:, :nx] @ lift[prev]
+        lift[now, nu * k:nu * (k + 2)] += block[:, nx:nx + 2 * nu]
+        offset[now] = block[:, :nx] @ offset[prev] + block[:, -1]
+    h_xx, h_xu = m["hess_xx"].reshape(nxz, nxz), m["hess_xu"].reshape(nxz, n_u, order="F")
+    cross = lift.T @ h_xu
+    h = lift.T @ h_xx @ lift + m["hess_uu"].reshape(n_u, n_u) + cross + cross.T
+    g = (h_xx @ lift).T @ offset + lift.T @ m["grad_f"][:nxz] + h_xu.T @ offset + m["grad_f"][nxz:]
+    rows = mpc._box_rows
+    out = {"lift": np.full((nxz, n_u), np.nan), "offset": np.full(nxz, np.nan), "h": np.zeros(n_u * n_u),
+           "g": np.zeros(n_u), "a": np.zeros(rows.size * n_u), "lba": np.zeros(rows.size), "uba": np.zeros(rows.size),
+           "lbx": np.zeros(n_u), "ubx": np.zeros(n_u)}
+    condense(m["steps"], m["grad_f"], m["hess_xx"], m["hess_uu"], m["hess_xu"], z, lbz, ubz, rows, n, nx, nu,
+             *out.values())
+    assert np.abs(lift).max() > 0.1 and np.abs(cross).max() > 0  # the blocks are not trivial
+    np.testing.assert_allclose(out["lift"], lift, atol=1e-12)
+    np.testing.assert_allclose(out["offset"], offset, atol=1e-12)
+    np.testing.assert_allclose(out["h"].reshape(n_u, n_u, order="F"), h, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(out["g"], g, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(out["a"].reshape(rows.size, n_u, order="F"), lift[rows], atol=1e-12)
+    np.testing.assert_allclose(out["lba"], lbz[rows] - z[rows] - offset[rows], atol=1e-12)
+    np.testing.assert_allclose(out["ubx"], ubz[nxz:] - z[nxz:], atol=1e-12)
