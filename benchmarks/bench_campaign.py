@@ -1,7 +1,8 @@
 """Campaign throughput on Dask: the 200 s circle in-process against 1 and 2 local
 workers, the per-task overhead, and the size of a 200-run campaign's results.
 
-``python -m benchmarks campaign`` (throughput; ``--runs=N`` runs per setting, default 4)
+``python -m benchmarks campaign`` (throughput; ``--runs=N`` runs per setting, default 4;
+``--plot=PATH`` draws runs/min against workers, the scaling figure of docs/campaigns.md)
 and ``python -m benchmarks campaign --size`` (200 runs of a 4 s scenario over 50 drawn
 hardware platforms, results size).
 
@@ -39,7 +40,7 @@ def _timed(campaign, out: Path, **kwargs):
     return time.perf_counter() - start, result
 
 
-def _throughput(runs: int, repeats: int) -> int:
+def _throughput(runs: int, repeats: int, plot: Path | None = None) -> int:
     print(f"load average before: {os.getloadavg()[0]:.2f} (cores: {os.cpu_count()})", flush=True)
     names = ("in-process", "1 worker", "2 workers")
     per_min: dict[str, list[float]] = {name: [] for name in names}
@@ -82,7 +83,39 @@ def _throughput(runs: int, repeats: int) -> int:
     print(f"  projection, 64 single-threaded workers: {64 * 60 / (run + overhead):.0f} runs/min "
           f"(one run {run:.1f} s + overhead {overhead:.2f} s per worker, scheduler not the bottleneck)")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
+    if plot is not None:
+        _plot_scaling(plot, {name: statistics.median(v) for name, v in per_min.items()}, run, overhead)
+        print(f"  figure: {plot}")
     return 0 if speedup >= TARGET_SPEEDUP and overhead <= TARGET_OVERHEAD * run else 1
+
+
+def _plot_scaling(path: Path, per_min: dict[str, float], run_s: float, overhead_s: float) -> None:
+    """Runs/min against workers (measured), the in-process rate, linear scaling from it, and
+    the per-task overhead and 64-worker projection in the title: the scaling figure of
+    docs/campaigns.md."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    base = per_min["in-process"]
+    workers = [1, 2]
+    measured = [per_min["1 worker"], per_min["2 workers"]]
+    fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=120)
+    ax.plot(workers, measured, "o-", label="Dask LocalCluster (measured)")
+    ax.plot([0.8, 2.2], [base * 0.8, base * 2.2], "--", color="0.5", label="linear from in-process")
+    ax.axhline(base, color="0.3", lw=0.8, label=f"in-process, one core ({base:.2f} runs/min)")
+    ax.set_xticks(workers)
+    ax.set_xlabel("workers (single-threaded, one per core)")
+    ax.set_ylabel("runs/min, 200 s circle")
+    ax.set_title(f"per-task overhead {overhead_s:.3f} s ({overhead_s / run_s * 100:.1f} % of a {run_s:.1f} s run); "
+                 f"64 workers: ~{64 * 60 / (run_s + overhead_s):.0f} runs/min", fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def _size() -> int:
@@ -113,6 +146,7 @@ def _size() -> int:
 def main(argv: list[str]) -> int:
     runs = next((int(a.split("=", 1)[1]) for a in argv if a.startswith("--runs=")), 4)
     repeats = next((int(a.split("=", 1)[1]) for a in argv if a.startswith("--repeats=")), 1)
+    plot = next((Path(a.split("=", 1)[1]) for a in argv if a.startswith("--plot=")), None)
     if "--size" in argv:
         return _size()
-    return _throughput(runs, repeats)
+    return _throughput(runs, repeats, plot)
