@@ -322,3 +322,15 @@ def test_one_list_of_node_roles():
     from flatfloor.ros.nodes import NODE_CLASSES
 
     assert set(NODE_CLASSES) == set(ROLES) and DEFAULT_NODES == ROLES
+
+
+def test_every_shipped_floor_is_accepted_by_name_and_an_unknown_one_is_refused_naming_them():
+    from flatfloor.core.errors import ConfigError
+    from flatfloor.experiments import resolve_config
+    from flatfloor.model.floor import SHIPPED_FLOORS
+    from flatfloor.system.config import validate_config
+
+    for name in ("flat", *SHIPPED_FLOORS):
+        assert resolve_config("circle", preset="default", overrides={"floor": name})["floor"] == name
+    with pytest.raises(ConfigError, match=r"floor 'nosuch': not 'flat', 'default', 'paperlike' or an existing map"):
+        validate_config({**resolve_config("circle", preset="default"), "floor": "nosuch"})

@@ -203,8 +203,11 @@ def _fill(section: dict, model, key: str) -> None:
 
 
 def _check_floor(floor: str) -> None:
-    if floor not in ("flat", "default") and not Path(floor).exists():
-        raise ConfigError(f"floor {floor!r}: not 'flat', 'default' or an existing map file; pass one of those")
+    from flatfloor.model.floor import SHIPPED_FLOORS  # the one list of shipped maps
+
+    if floor != "flat" and floor not in SHIPPED_FLOORS and not Path(floor).exists():
+        names = ", ".join(repr(n) for n in ("flat", *SHIPPED_FLOORS))
+        raise ConfigError(f"floor {floor!r}: not {names} or an existing map file; pass one of those")
 
 
 def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[str, Any]:
