@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -16,3 +21,22 @@ def median_time(fn: Callable[[], object], repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
+
+
+def run_in_tree(src: Path, script: str, *args: str) -> dict:
+    """Run ``script`` (Python source printing one JSON line last) in a fresh process on
+    the flatfloor source tree ``src``; returns that JSON."""
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    done = subprocess.run([sys.executable, "-c", script, *args], env=env, capture_output=True, text=True,
+                          check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def alternating(trees: dict[str, Path], script: str, rounds: int, *args: str) -> dict[str, list[dict]]:
+    """:func:`run_in_tree` on each tree in turn, ``rounds`` times, so that a change of the
+    machine's load hits every tree alike; the results by tree name."""
+    rows: dict[str, list[dict]] = {name: [] for name in trees}
+    for _ in range(rounds):
+        for name, src in trees.items():
+            rows[name].append(run_in_tree(src, script, *args))
+    return rows

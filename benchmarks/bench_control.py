@@ -11,12 +11,11 @@ processes, alternating: the ratio is the figure to quote on a shared machine.
 
 from __future__ import annotations
 
-import json
 import os
 import statistics
-import subprocess
-import sys
 from pathlib import Path
+
+from benchmarks._timing import alternating
 
 REPEATS = 5
 ROUNDS = 2
@@ -55,21 +54,12 @@ print(json.dumps({"setup": statistics.median(setups[1:]), "loop": statistics.med
 """
 
 
-def _time(src: Path) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(src)}
-    done = subprocess.run([sys.executable, "-c", _CHILD, str(REPEATS)], env=env, capture_output=True, text=True,
-                          check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
 
 def main(argv: list[str]) -> int:
     here = Path(__file__).resolve().parents[1] / "src"
     base = os.environ.get("FLATFLOOR_CONTROL_BASELINE_SRC")
     trees = {"this tree": here, **({"baseline": Path(base)} if base else {})}
-    rows: dict[str, list[dict]] = {name: [] for name in trees}
-    for _ in range(ROUNDS):
-        for name, src in trees.items():
-            rows[name].append(_time(src))
+    rows = alternating(trees, _CHILD, ROUNDS, str(REPEATS))
     summary = {}
     for name, runs in rows.items():
         loop = statistics.median(r["loop"] for r in runs)

@@ -20,12 +20,11 @@ redesign); without it only this tree is timed. ``--no-runcmd`` skips part 2.
 
 from __future__ import annotations
 
-import json
 import os
 import statistics
-import subprocess
-import sys
 from pathlib import Path
+
+from benchmarks._timing import alternating, run_in_tree
 
 REPEATS = 3
 ROUNDS = 2
@@ -53,12 +52,6 @@ print(json.dumps({"wall": statistics.median(t[0] for t in times), "cpu": statist
 """
 
 
-def _loop(src: Path) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(src)}
-    done = subprocess.run([sys.executable, "-c", _CHILD, str(REPEATS)], env=env, capture_output=True, text=True,
-                          check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
 
 _COMMAND_CPU = """
 import json, resource, sys, tempfile, time, types
@@ -74,20 +67,12 @@ print(json.dumps({"cpu": me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_sti
 """
 
 
-def _command_cpu(src: Path) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(src)}
-    done = subprocess.run([sys.executable, "-c", _COMMAND_CPU], env=env, capture_output=True, text=True, check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
 
 def main(argv: list[str]) -> int:
     here = Path(__file__).resolve().parents[1] / "src"
     base = Path(os.environ.get("FLATFLOOR_BASELINE_SRC", "/tmp/base/src"))
     trees = {"this tree": here, **({"baseline": base} if (base / "flatfloor").is_dir() else {})}
-    rows: dict[str, list[dict]] = {name: [] for name in trees}
-    for _ in range(ROUNDS):
-        for name, src in trees.items():
-            rows[name].append(_loop(src))
+    rows = alternating(trees, _CHILD, ROUNDS, str(REPEATS))
     status = 0
     summary = {}
     for name, runs in rows.items():
@@ -106,7 +91,7 @@ def main(argv: list[str]) -> int:
     if "--no-runcmd" not in argv:
         from benchmarks import bench_runcmd
 
-        c = _command_cpu(here)
+        c = run_in_tree(here, _COMMAND_CPU)
         print(f"flatfloor run circle --out DIR, CPU time: whole command {c['cpu']:.1f} s ({c['children']:.1f} s in "
               f"child processes), loop {c['loop']:.1f} s: {c['cpu'] / c['loop']:.1f}x")
 
