@@ -88,15 +88,15 @@ class SeriesLog:
         if first <= last:
             self.u_cmd[first:last + 1] = u
 
-    def missing_estimates(self, last: int = 5) -> int:
-        """How many of the last ``last`` rows logged have no estimate yet."""
-        return int(np.sum(np.isnan(self.x_est[max(0, self.n - last): self.n, 0])))
-
-    def missing_controls(self, last: int = 5) -> int:
-        """How many of the last ``last`` rows logged have no controller input yet."""
-        if not self.closed_loop or self.u_cmd.shape[1] == 0:
-            return 0
-        return int(np.sum(np.isnan(self.u_cmd[max(0, self.n - last): self.n, 0])))
+    def incomplete_rows(self, last: int = 5) -> int:
+        """How many of the last ``last`` rows logged still lack their estimate or (closed
+        loop) their controller input: those come later over ROS (:meth:`put_estimate`,
+        :meth:`put_control`)."""
+        rows = slice(max(0, self.n - last), self.n)
+        missing = np.isnan(self.x_est[rows, 0])
+        if self.closed_loop and self.u_cmd.shape[1] > 0:
+            missing |= np.isnan(self.u_cmd[rows, 0])
+        return int(np.sum(missing))
 
     def series(self, trajectory=None) -> dict[str, np.ndarray]:
         """The logged rows by run-folder key (copies). A closed-loop log needs the

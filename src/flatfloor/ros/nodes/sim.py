@@ -335,8 +335,7 @@ class SimNode(RosNode):
         deadline = time.monotonic() + finish_wait_s
         while True:
             self._drain()
-            done = not rows.missing_estimates() and not rows.missing_controls()
-            if done or time.monotonic() >= deadline:
+            if not rows.incomplete_rows() or time.monotonic() >= deadline:
                 return
             self.spin(0.02, everything=True)
 
