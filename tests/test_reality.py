@@ -280,6 +280,12 @@ def test_the_floor_push_acts_through_the_centre_of_mass_not_the_pads_centroid():
     x = plant.advance(CLOSED, 0.0, 2000)
     assert abs(x[2]) < 1e-12 and abs(x[5]) < 1e-12
     assert x[3:5] == pytest.approx(push / p.mass * 2.0, rel=1e-6)
+    # The logged floor wrench is the push the platform felt: through the CoM, so about the
+    # marker its moment is c x F (the even spread would give zero here), in the plant's log
+    # and from Floor.wrench alike.
+    felt = np.array([push[0], push[1], c[0] * push[1] - c[1] * push[0]])
+    assert plant.floor_wrench == pytest.approx(felt, rel=1e-6)
+    assert _ramp(*slope).wrench(x, p) == pytest.approx(felt, rel=1e-6)
     plant.reset(np.zeros(7))
     x = plant.advance(valves(3, 6), 0.0, 100)  # +x from (0, r) and (0, -r): 20 N through the marker
     torque = -(c[0] * 0.0 - c[1] * 20.0)

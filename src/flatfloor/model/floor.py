@@ -41,15 +41,20 @@ position ``p_i = [x, y] + R(theta) b_i``,
     F_i = -(m g / n_b) grad h(p_i)                       (N, world frame)
     M_z = sum_i (R(theta) b_i) x F_i                     (N m, about the centre of mass)
 
-and the floor's wrench is ``[sum F_i, M_z]``. On a tilted plane this is exactly
-``-m g grad h`` and a torque only when the bearings' centroid is off the centre of mass.
+and the even-spread wrench is ``[sum F_i, M_z]`` (:func:`floor_wrench_at`). On
+frictionless pads the loads are not even when the centre of mass ``c`` is off the pads'
+centroid ``b``: they balance the weight about ``c``, so on a plane the push acts through
+``c``. :func:`floor_push_at` adds that moment, ``R (c - b) x F`` (exact on a plane, first
+order in ``c - b`` on a curved floor): the push the platform feels, with ``M_z`` about the
+marker. On a tilted plane the force is exactly ``-m g grad h`` and makes no torque about
+the centre of mass.
 
 One source of truth
 -------------------
-The maths lives in two numba functions, :func:`height_gradient_at` and
-:func:`floor_wrench_at`, which the methods of :class:`Floor` call in compiled loops and
-which other compiled code (the plant's RK4) calls directly with
-``floor_wrench_at(*floor.kernel_data(), bearings, mass, x, y, theta)``.
+The maths lives in three numba functions, :func:`height_gradient_at`,
+:func:`floor_wrench_at` and :func:`floor_push_at`. The dynamics (the plant's RK4, the
+MuJoCo plant), the plants' logged floor wrench and :meth:`Floor.wrench` all call
+``floor_push_at(*floor.kernel_data(), bearings, mass, com_x, com_y, x, y, theta)``.
 """
 
 from __future__ import annotations
@@ -76,6 +81,7 @@ __all__ = [
     "Floor",
     "height_gradient_at",
     "floor_wrench_at",
+    "floor_push_at",
     "local_maximum",
     "local_minimum",
 ]
@@ -259,6 +265,43 @@ def floor_wrench_at(
 
 
 @njit
+def floor_push_at(
+    flat: bool,
+    heights: np.ndarray,
+    x0: float,
+    y0: float,
+    cell: float,
+    bearings: np.ndarray,
+    mass: float,
+    com_x: float,
+    com_y: float,
+    x: float,
+    y: float,
+    theta: float,
+) -> tuple[float, float, float]:
+    """World wrench the floor exerts on a platform at marker pose ``(x, y, theta)`` whose
+    centre of mass sits at body point ``(com_x, com_y)``: the push the platform feels.
+
+    :func:`floor_wrench_at` spreads the weight evenly over the pads, so its push acts
+    through the pads' centroid ``b``. On frictionless pads the loads balance the weight
+    about the centre of mass ``c``, so on a plane the push acts through ``c`` (a
+    centre-of-mass offset makes no floor torque about it): the moment about the marker
+    gains ``R(theta) (c - b) x F`` (exact on a plane, first order in ``c - b`` otherwise).
+    Equal to :func:`floor_wrench_at` when ``c = b``. NaN when a bearing is off the map.
+    """
+    fx, fy, mz = floor_wrench_at(flat, heights, x0, y0, cell, bearings, mass, x, y, theta)
+    if flat:
+        return fx, fy, mz
+    n_b = bearings.shape[0]
+    dx = com_x - np.sum(bearings[:, 0]) / n_b
+    dy = com_y - np.sum(bearings[:, 1]) / n_b
+    if dx != 0.0 or dy != 0.0:
+        c, s = math.cos(theta), math.sin(theta)
+        mz += (c * dx - s * dy) * fy - (s * dx + c * dy) * fx
+    return fx, fy, mz
+
+
+@njit
 def _sample_many(flat, heights, x0, y0, cell, points):
     """Rows ``(h, dh/dx, dh/dy)`` at each row of ``points`` (n, 2); zeros if flat."""
     n = points.shape[0]
@@ -274,12 +317,13 @@ def _sample_many(flat, heights, x0, y0, cell, points):
 
 
 @njit
-def _wrench_many(flat, heights, x0, y0, cell, bearings, mass, poses):
-    """Rows ``(F_x, F_y, M_z)`` for each row ``(x, y, theta, ...)`` of ``poses``."""
+def _wrench_many(flat, heights, x0, y0, cell, bearings, mass, com_x, com_y, poses):
+    """Rows ``(F_x, F_y, M_z)`` of :func:`floor_push_at` for each row ``(x, y, theta, ...)`` of ``poses``."""
     n = poses.shape[0]
     out = np.zeros((n, 3))
     for k in range(n):
-        fx, fy, mz = floor_wrench_at(flat, heights, x0, y0, cell, bearings, mass, poses[k, 0], poses[k, 1], poses[k, 2])
+        fx, fy, mz = floor_push_at(flat, heights, x0, y0, cell, bearings, mass, com_x, com_y,
+                                   poses[k, 0], poses[k, 1], poses[k, 2])
         out[k, 0] = fx
         out[k, 1] = fy
         out[k, 2] = mz
@@ -552,14 +596,15 @@ class Floor:
         return self._sample(points)[..., 1:]
 
     def wrench(self, state: np.ndarray, platform: Platform) -> np.ndarray:
-        """World wrench ``[F_x, F_y, M_z]`` (N, N, N m) the floor exerts on the platform.
+        """World wrench ``[F_x, F_y, M_z]`` (N, N, N m) the floor exerts on the platform
+        (:func:`floor_push_at`: through its centre of mass, ``M_z`` about the marker).
 
         Parameters
         ----------
         state : array (7,) or (K, 7)
             Platform state(s); only ``x, y, theta`` (the first three entries) are used.
         platform : Platform
-            Supplies ``bearing_positions`` (n_b, 2) and ``mass``.
+            Supplies ``bearing_positions`` (n_b, 2), ``mass`` and ``center_of_mass``.
 
         Returns
         -------
@@ -575,7 +620,9 @@ class Floor:
             raise ValueError(f"state must have shape (7,) or (K, 7) (x, y, theta first), got {s.shape}")
         poses = np.array(s.reshape(-1, s.shape[-1])[:, :3], dtype=np.float64, order="C")
         bearings = np.array(platform.bearing_positions, dtype=np.float64, order="C")
-        out = _wrench_many(self.is_flat, self.heights, self.x0, self.y0, self.cell, bearings, float(platform.mass), poses)
+        com_x, com_y = (float(v) for v in platform.center_of_mass)
+        out = _wrench_many(self.is_flat, self.heights, self.x0, self.y0, self.cell, bearings, float(platform.mass),
+                           com_x, com_y, poses)
         bad = np.flatnonzero(~np.isfinite(out).all(axis=1))
         if bad.size:
             x, y, th = poses[bad[0]]

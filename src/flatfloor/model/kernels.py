@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from flatfloor.core.jit import njit
-from flatfloor.model.floor import floor_wrench_at
+from flatfloor.model.floor import floor_push_at
 from flatfloor.model.platform import rigid_body_rhs
 
 rhs = njit(rigid_body_rhs)
@@ -28,7 +28,7 @@ def rk4_step(
 
     The external world wrench is ``(wx, wy, wz)`` (constant over the step) plus
     ``floor_scale`` times the floor's push, re-evaluated at every stage from the
-    air-bearing positions (``flat=True`` for none; see :func:`floor_wrench_at`).
+    air-bearing positions (``flat=True`` for none; see :func:`floor_push_at`).
     ``(com_x, com_y)`` is the centre of mass in the marker frame (``Platform._params``).
     """
     # Stage states and slopes are tuples, not arrays: no heap allocation per step.
@@ -57,20 +57,7 @@ def _axpy(x, h, k):  # pragma: no cover - compiled
 @njit(inline="always")
 def _slope(xs, u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
            floor_scale, flat, heights, gx0, gy0, cell, bearings):  # pragma: no cover - compiled
-    """The state derivative at ``xs`` with the floor's push at that pose.
-
-    :func:`floor_wrench_at` spreads the weight evenly over the pads, so its push acts
-    through the pads' centroid ``b``. On frictionless pads the loads balance the weight
-    about the centre of mass ``c`` instead, so on a plane the push acts through ``c`` (a
-    centre-of-mass offset makes no floor torque; the thrusters countering the push do):
-    to first order in ``c - b`` the moment about the marker gains ``R (c - b) x F``."""
-    fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, xs[0], xs[1], xs[2])
-    if not flat:
-        n_b = bearings.shape[0]
-        dx = com_x - np.sum(bearings[:, 0]) / n_b
-        dy = com_y - np.sum(bearings[:, 1]) / n_b
-        if dx != 0.0 or dy != 0.0:
-            c, s = math.cos(xs[2]), math.sin(xs[2])
-            mz += (c * dx - s * dy) * fy - (s * dx + c * dy) * fx
+    """The state derivative at ``xs`` with the floor's push (:func:`floor_push_at`) at that pose."""
+    fx, fy, mz = floor_push_at(flat, heights, gx0, gy0, cell, bearings, mass, com_x, com_y, xs[0], xs[1], xs[2])
     return rhs(xs, u, wx + floor_scale * fx, wy + floor_scale * fy, wz + floor_scale * mz,
                math.sin(xs[2]), math.cos(xs[2]), wrench, mass, body_inertia, wheel_inertia, com_x, com_y)

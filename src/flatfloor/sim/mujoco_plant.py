@@ -13,7 +13,7 @@ The MuJoCo model is generated from the :class:`~flatfloor.model.platform.Platfor
   at every RK4 stage, as :func:`~flatfloor.model.platform.rigid_body_rhs` does;
 - the floor's push is not MuJoCo contact (sub-millimetre relief on a 2 cm grid is far
   below what contact can resolve): it is the floor's wrench, from the map gradient at
-  the air bearings (:func:`flatfloor.model.floor.floor_wrench_at`), applied as
+  the air bearings (:func:`flatfloor.model.floor.floor_push_at`), applied as
   ``xfrc_applied`` on the body;
 - no gravity, no contacts, ``integrator = RK4``, ``timestep = dt``.
 
@@ -46,7 +46,7 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.signals import NX
-from flatfloor.model.floor import Floor, floor_wrench_at
+from flatfloor.model.floor import Floor, floor_push_at
 from flatfloor.model.platform import Platform
 from flatfloor.sim.actuators import (
     ThrusterSettings,
@@ -244,7 +244,7 @@ class MujocoPlant(PlantReadouts):
         return self.state
 
     def _push(self, x: float, y: float, theta: float) -> tuple[float, float, float]:
-        return floor_wrench_at(*self._floor_data, self._bearings, self.platform.mass, x, y, theta)
+        return floor_push_at(*self._floor_data, self._bearings, self.platform.mass, *self.platform.center_of_mass, x, y, theta)
 
     def advance(self, valves: np.ndarray, tau: float, n_steps: int = 1) -> np.ndarray:
         """Hold valve commands ``valves`` (n bools) and wheel torque ``tau`` (N m) for

@@ -32,7 +32,7 @@ from flatfloor.core.interfaces import DEFAULT_PLANT_DT
 from flatfloor.core.jit import njit
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX
-from flatfloor.model.floor import Floor, floor_wrench_at
+from flatfloor.model.floor import Floor, floor_push_at
 from flatfloor.model.kernels import rk4_step
 from flatfloor.model.platform import Platform
 from flatfloor.sim.actuators import (
@@ -179,7 +179,7 @@ def _advance_kernel(fs, flags, counts, cmd, tau_cmd, n_steps, tick0, ip, fp, lag
         u[0] = t_eff * torque_gain - wheel_friction(x[6], viscous, coulomb)
         x[:] = rk4_step(x, u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                         floor_scale, flat, heights, gx0, gy0, cell, bearings)
-    fx, fy, mz = floor_wrench_at(flat, heights, gx0, gy0, cell, bearings, mass, x[0], x[1], x[2])
+    fx, fy, mz = floor_push_at(flat, heights, gx0, gy0, cell, bearings, mass, com_x, com_y, x[0], x[1], x[2])
     fs[_F_FLOOR] = floor_scale * fx
     fs[_F_FLOOR + 1] = floor_scale * fy
     fs[_F_FLOOR + 2] = floor_scale * mz
