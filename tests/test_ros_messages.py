@@ -208,6 +208,20 @@ def test_estimate_control_command_and_trajectory_round_trip_exactly():
         assert np.array_equal(getattr(back, name), getattr(traj, name))
 
 
+def test_an_estimate_carries_a_safe_stop_exactly_and_refuses_a_malformed_one():
+    rng = np.random.default_rng(4)
+    est = Estimate(2.0, rng.normal(size=7), np.eye(7), np.zeros(3))
+    stop = {"t_start": 6.52, "t_end": 8.52, "x_start": [float(v) for v in rng.normal(size=7)], "reason": "why"}
+    m = codec.estimate_message(est, 2_000_000_000, None, stop)
+    wire = STORE.deserialize_cdr(STORE.serialize_cdr(m, m.__msgtype__), m.__msgtype__)
+    assert codec.safe_stop_from(wire) == {k: stop[k] for k in ("t_start", "t_end", "x_start")}
+    plain = codec.estimate_message(est, 2_000_000_000)
+    assert codec.safe_stop_from(STORE.deserialize_cdr(STORE.serialize_cdr(plain, m.__msgtype__), m.__msgtype__)) is None
+    wire.safe_stop = np.array([6.52, 8.52])
+    with pytest.raises(ValueError, match="Estimate.safe_stop must be empty or"):
+        codec.safe_stop_from(wire)
+
+
 def test_malformed_plan_message_is_refused_by_field():
     traj = Trajectory(np.array([0.0, 1.0]), np.zeros((2, 7)), np.zeros((2, 9)), np.zeros((2, 7)))
     msg = codec.trajectory_message(traj, 0)

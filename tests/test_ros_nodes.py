@@ -137,6 +137,31 @@ def test_lockstep_run_over_nodes_with_a_fault_is_the_in_process_run(tmp_path, ca
     assert "fault" in kinds and "fault_detected" in kinds
 
 
+def test_lockstep_run_over_nodes_ends_in_the_in_process_safe_stop(tmp_path, capsys):
+    # A duty limit below the 50 % the ESA layout needs makes a stuck-open T5 uncounterable:
+    # the observer node decides the safe stop, the controller node holds, the simulator ends
+    # the run at the hold's end, all as in-process, bit for bit.
+    scenario = tmp_path / "arc.yaml"
+    scenario.write_text(yaml.safe_dump(_scenario(3, seed=2)))
+    sets = ["--set", "bag.enabled=false", "--fault", "6:T5:stuck_open", "--set", "detector.max_counter_duty=0.3",
+            "--set", "detector.safe_stop_hold_s=2"]
+    assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == 5
+    code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN + 2),
+                 "--no-figures", "--startup-timeout", "600", *sets])
+    assert code == 5, capsys.readouterr().err
+    reference = json.loads((tmp_path / "inproc" / "metrics.json").read_text())
+    nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
+    assert reference["status"] == nodes["status"] == "safe_stop"
+    assert nodes["status_reason"] == reference["status_reason"]
+    for key in (*DETERMINISTIC_METRICS, "faults_detected", "safe_stop", "duration_s"):
+        assert nodes[key] == reference[key], key
+    assert reference["duration_s"] < 14.0  # the run ended at the hold's end, before the plan's
+    with np.load(tmp_path / "inproc" / "timeseries.npz") as a, np.load(tmp_path / "nodes" / "timeseries.npz") as b:
+        for key in a.files:
+            assert np.array_equal(a[key], b[key]), key
+    assert "safe_stop" in [e.get("kind") for e in _events(tmp_path / "nodes")]
+
+
 MULTI_RATE = ["controller.rate_hz=25", "modulator.rate_hz=50", "sensors.rate_hz=125"]
 """A rate per block: controller ticks every 40, modulator every 20, mocap every 8 ticks,
 so some event ticks are modulator-only and some rows fall between controller ticks."""

@@ -27,7 +27,7 @@ from flatfloor.ros.typestore import typestore
 __all__ = [
     "WORLD_FRAME", "BODY_FRAME", "WHEEL_JOINT", "SimClock", "yaw_to_quaternion", "quaternion_to_yaw",
     "stamp", "stamp_ns", "header", "clock", "measurement_messages", "measurement_from", "ground_truth",
-    "estimate_message", "estimate_from", "health_from", "same_health", "odometry", "control_message", "control_from", "command_messages",
+    "estimate_message", "estimate_from", "safe_stop_from", "health_from", "same_health", "odometry", "control_message", "control_from", "command_messages",
     "command_from", "floor_wrench", "trajectory_message", "trajectory_from", "path_message", "log_message",
     "LOG_LEVELS", "clock_payloads", "measurement_payloads", "odometry_payloads", "floor_wrench_payloads",
     "estimate_payloads", "control_payloads", "command_payloads",
@@ -264,16 +264,31 @@ def same_health(a: ThrusterHealth | None, b: ThrusterHealth | None) -> bool:
     return bool(np.array_equal(a.efficiency, b.efficiency) and np.array_equal(a.stuck_open, b.stuck_open))
 
 
-def estimate_message(estimate: Estimate, ns: int, health: ThrusterHealth | None = None):
+def estimate_message(estimate: Estimate, ns: int, health: ThrusterHealth | None = None,
+                     safe_stop: dict | None = None):
     """:class:`~flatfloor.core.interfaces.Estimate` -> ``flatfloor_msgs/Estimate`` (exact),
-    with the thruster ``health`` the detector believes (none: all healthy)."""
+    with the thruster ``health`` the detector believes (none: all healthy) and the
+    ``safe_stop`` under way (:func:`flatfloor.system.fault_response.safe_stop_for`; none: none)."""
+    stop = (np.array([safe_stop["t_start"], safe_stop["t_end"], *safe_stop["x_start"]], dtype=float)
+            if safe_stop is not None else np.zeros(0, dtype=float))
     return _t("flatfloor_msgs/msg/Estimate")(
         header(ns, WORLD_FRAME),
         np.array(estimate.x, dtype=float),
         np.array(estimate.covariance, dtype=float).reshape(NX * NX),
         np.array(estimate.disturbance, dtype=float),
         *_health_fields(health),
+        stop,
     )
+
+
+def safe_stop_from(msg) -> dict | None:
+    """The safe stop an ``Estimate`` carries, ``{t_start, t_end, x_start}`` (exact), or None."""
+    values = np.asarray(msg.safe_stop, dtype=float)
+    if values.size == 0:
+        return None
+    if values.size != 2 + NX:
+        raise ValueError(f"Estimate.safe_stop must be empty or [t_start, t_end, x_start ({NX})], got {values.size} values")
+    return {"t_start": float(values[0]), "t_end": float(values[1]), "x_start": [float(v) for v in values[2:]]}
 
 
 def estimate_from(msg, t: float) -> Estimate:

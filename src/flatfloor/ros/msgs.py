@@ -220,6 +220,7 @@ class Estimate(IdlStruct, typename="flatfloor_msgs::msg::dds_::Estimate_"):
     disturbance: array[float64, 3]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
     thruster_efficiency: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
     thruster_stuck_open: sequence[bool]  # type: ignore[type-arg]  # cyclonedds IDL type
+    safe_stop: sequence[float64]  # type: ignore[type-arg]  # cyclonedds IDL type
 
 
 @dataclass

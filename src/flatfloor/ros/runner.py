@@ -84,8 +84,8 @@ def finalize_run(out: str | Path, *, figures: bool = True) -> dict:
 
 def _merge_faults(out: Path, run, metrics: dict) -> None:
     """The run's fault metrics and events (as the in-process run's) from the faults
-    configured and the observer node's detections (its sidecar), when the run has a
-    detector or faults."""
+    configured and the observer node's detections and safe stop (its sidecar), when the
+    run has a detector or faults."""
     config = run.config
     if not (config.get("detector") or config.get("faults")):
         return
@@ -98,11 +98,16 @@ def _merge_faults(out: Path, run, metrics: dict) -> None:
     sidecar = out / "nodes" / "observer.json"
     names = [t.name for t in platform.thrusters]
     found = []
+    stop = None
     if sidecar.is_file():
-        for d in json.loads(sidecar.read_text()).get("detections", []):
+        data = json.loads(sidecar.read_text())
+        for d in data.get("detections", []):
             found.append(FaultDetection(names.index(d["thruster"]), d["thruster"], d["mode"], d["t_detected"],
                                         d["t_onset"], d["scale"]))
-    metrics.update(fault_metrics(parse_faults(config.get("faults"), platform), found, None, run.series, names))
+        stop = data.get("safe_stop")
+    metrics.update(fault_metrics(parse_faults(config.get("faults"), platform), found, stop, run.series, names))
+    if stop is not None and metrics.get("status") == "safe_stop":  # the observer's reason, as the in-process run's
+        metrics["status_reason"] = stop["reason"]
     events_path = out / "events.jsonl"
     events = [json.loads(line) for line in events_path.read_text().splitlines()] if events_path.is_file() else []
     write_events(out, sorted(events + fault_events(metrics), key=lambda e: e["t"]))

@@ -10,6 +10,11 @@ A stuck-open thruster whose wrench the others cannot cancel with margin
 moment, with zero velocity, and takes over (the remaining thrusters and the wheel hold
 the platform; the original, which sweeps may share between runs, is left as it was);
 the run ends ``safe_stop_hold_s`` later with status ``safe_stop``.
+
+The decision and the hold are written once, in :func:`safe_stop_for` and
+:func:`hold_of`: the in-process loop calls them through :class:`FaultResponse`, and over
+ROS 2 the observer node (which hosts the detector) decides and its estimates carry the
+safe stop to the controller node (which holds) and the simulator node (which ends the run).
 """
 
 from __future__ import annotations
@@ -22,20 +27,45 @@ import numpy as np
 
 from flatfloor.control.allocation import counter_duty
 from flatfloor.core.interfaces import Controller, FaultDetector
-from flatfloor.core.messages import Estimate, FaultDetection
+from flatfloor.core.messages import Estimate, FaultDetection, ThrusterHealth
 from flatfloor.core.signals import NX
 from flatfloor.core.trajectory import Trajectory
 from flatfloor.model.platform import Platform
 from flatfloor.system import ticks
 
-__all__ = ["FaultResponse", "hold_trajectory"]
+__all__ = ["FaultResponse", "hold_of", "hold_trajectory", "safe_stop_for"]
 
 
 def hold_trajectory(x: np.ndarray, t0: float, duration: float, nu: int) -> Trajectory:
     """A reference that holds the pose of ``x`` (7,) at rest from ``t0`` (s) for ``duration`` (s)."""
+    return _hold(x, t0, t0 + duration, nu)
+
+
+def _hold(x: np.ndarray, t0: float, t1: float, nu: int) -> Trajectory:
     hold = np.zeros(NX)
     hold[:3] = x[:3]
-    return Trajectory(np.array([t0, t0 + duration]), np.tile(hold, (2, 1)), np.zeros((2, nu)), np.zeros((2, NX)))
+    return Trajectory(np.array([t0, t1]), np.tile(hold, (2, 1)), np.zeros((2, nu)), np.zeros((2, NX)))
+
+
+def safe_stop_for(platform: Platform, health: ThrusterHealth, t: float, x: np.ndarray, *,
+                  max_counter_duty: float, hold_s: float) -> dict | None:
+    """The safe stop ``health`` calls for at time ``t`` (s) with the pose estimate ``x`` (7,):
+    ``{t_start, t_end, reason, x_start}``, or None when the healthy thrusters can cancel every
+    stuck-open one within ``max_counter_duty`` (:func:`~flatfloor.control.allocation.counter_duty`)."""
+    duty = counter_duty(platform, health)
+    if duty <= max_counter_duty:
+        return None
+    names = [platform.thrusters[i].name for i in np.flatnonzero(health.stuck_open)]
+    reason = (f"safe stop at t = {t:.3f} s: stuck-open thruster(s) {names} need "
+              + (f"{duty:.0%} duty of the healthy ones to counter" if np.isfinite(duty) else
+                 "more than the healthy thrusters can give to counter")
+              + f" (over detector.max_counter_duty = {max_counter_duty:g}); holding the pose for {hold_s:g} s")
+    return {"t_start": t, "t_end": t + hold_s, "reason": reason, "x_start": [float(v) for v in x]}
+
+
+def hold_of(safe_stop: dict, nu: int) -> Trajectory:
+    """The reference a safe stop ``{t_start, t_end, x_start, ...}`` holds (:func:`hold_trajectory`)."""
+    return _hold(np.asarray(safe_stop["x_start"], dtype=float), safe_stop["t_start"], safe_stop["t_end"], nu)
 
 
 @dataclass
@@ -79,21 +109,15 @@ class FaultResponse:
         ticks.reconfigure(health, *self.components)
         if self.safe_stop is not None:
             return
-        duty = counter_duty(self.platform, health)
-        if duty > self.max_counter_duty:
-            names = [self.platform.thrusters[i].name for i in np.flatnonzero(health.stuck_open)]
-            reason = (f"safe stop at t = {t:.3f} s: stuck-open thruster(s) {names} need "
-                      + (f"{duty:.0%} duty of the healthy ones to counter" if np.isfinite(duty) else
-                         "more than the healthy thrusters can give to counter")
-                      + f" (over detector.max_counter_duty = {self.max_counter_duty:g}); holding the pose for "
-                      f"{self.hold_s:g} s")
-            hold = hold_trajectory(est.x, t, self.hold_s, self.platform.nu)
+        stop = safe_stop_for(self.platform, health, t, est.x, max_counter_duty=self.max_counter_duty,
+                             hold_s=self.hold_s)
+        if stop is not None:
+            hold = hold_of(stop, self.platform.nu)
             self.hold_controller = copy.deepcopy(controller)
             self.hold_controller.reset(hold)
             if self.on_hold is not None:
                 self.on_hold(hold)
-            self.safe_stop = {"t_start": t, "t_end": t + self.hold_s, "reason": reason,
-                              "x_start": [float(v) for v in est.x]}
+            self.safe_stop = stop
 
     def ends(self, t: float) -> bool:
         """True when a safe stop's hold is over at time ``t`` (s)."""

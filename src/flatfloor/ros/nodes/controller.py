@@ -10,7 +10,9 @@ An estimate stamped with a controller tick is answered with that tick's input; a
 estimate repeated for the last tick is answered again with the same input. The thruster
 health an estimate carries (the observer node's fault detector) is handed to the
 allocator (:func:`flatfloor.system.ticks.reconfigure`) before the input is made, and
-goes on with the input to the modulator node.
+goes on with the input to the modulator node. The first estimate that carries a safe stop
+resets the controller onto holding its pose (:func:`flatfloor.system.fault_response.hold_of`),
+as the in-process loop's hold controller does, for the rest of the run.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import RosNode
 from flatfloor.system import ticks
+from flatfloor.system.fault_response import hold_of
 from flatfloor.system.registry import build_component
 from flatfloor.system.schedule import check_block_rate
 
@@ -46,6 +49,7 @@ class ControllerNode(RosNode):
         self._last: int | None = None
         self._u: np.ndarray | None = None  # control of the last tick
         self._health: ThrusterHealth | None = None  # the health the allocator was given (None: all healthy)
+        self._holding = False  # a safe stop's hold has taken over
 
     def run(self) -> int:
         if self.wait_for_plan(self._plan) is None:
@@ -93,6 +97,10 @@ class ControllerNode(RosNode):
         if not codec.same_health(health, self._health):
             self._health = health
             ticks.reconfigure(health or ThrusterHealth.nominal(self.setup.platform.n_thrusters), self.allocator)
+        if not self._holding and (stop := codec.safe_stop_from(msg)) is not None:
+            self.controller.reset(hold_of(stop, self.setup.platform.nu))
+            self._holding = True
+            self.log("warn", f"safe stop: holding the pose from t = {stop['t_start']:.3f} s")
         u = ticks.control(self.controller, self.allocator, t, estimate)
         self._u, self._last, self.sim_ns = u, tick, ns
         self._control_pub.publish(codec.control_message(u, ns, self._health))

@@ -23,8 +23,11 @@ new health (:func:`flatfloor.system.ticks.reconfigure`), and every estimate from
 carries it (``thruster_efficiency``, ``thruster_stuck_open``) to the controller node,
 which hands it on with its input to the modulator node. The detections go to /rosout
 and to the node's sidecar (``nodes/observer.json``), from which the run's
-``faults_detected`` are made. A safe stop is not run over nodes (the node logs that
-one was due).
+``faults_detected`` are made. A detection that calls for a safe stop
+(:func:`flatfloor.system.fault_response.safe_stop_for`, as in-process) starts one: every
+estimate from then on carries it (``safe_stop``), so the controller node holds the pose
+(:func:`~flatfloor.system.fault_response.hold_of`) and the simulator node ends the run
+with status ``safe_stop`` at its end; the sidecar keeps it for the run's metrics.
 """
 
 from __future__ import annotations
@@ -33,12 +36,12 @@ import bisect
 
 import numpy as np
 
-from flatfloor.control.allocation import counter_duty
 from flatfloor.core.messages import Estimate, FaultDetection, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.ros import codec
 from flatfloor.ros.interfaces import topic
 from flatfloor.ros.nodes.base import NodeError, RosNode, StampedInbox
 from flatfloor.system import ticks
+from flatfloor.system.fault_response import safe_stop_for
 from flatfloor.system.registry import build_component
 
 __all__ = ["ObserverNode"]
@@ -57,6 +60,7 @@ class ObserverNode(RosNode):
         self.detector = build_component("detector", section, ctx) if section else None
         self._detections: list[FaultDetection] = []
         self._health: ThrusterHealth | None = None  # what the estimates carry (None: all healthy)
+        self._safe_stop: dict | None = None  # the safe stop under way, which the estimates carry
         self._detect_every = 1
         self._plan = self.plan_subscription()
         self._pending: list[int] = []
@@ -206,14 +210,16 @@ class ObserverNode(RosNode):
         ticks.reconfigure(health, self.observer)
         for d in found:
             self.log("warn", f"fault detected at t = {t:.3f} s: thruster {d.name} {d.mode}")
-        duty = counter_duty(self.setup.platform, health)
         cfg = getattr(self.detector, "config", None)
-        if duty > getattr(cfg, "max_counter_duty", 0.7):
-            self.log("error", f"a safe stop is due at t = {t:.3f} s (stuck-open thrusters need {duty:.0%} duty to "
-                     "counter), but runs over nodes do not stop safely: the run goes on reconfigured")
+        if self._safe_stop is None:
+            self._safe_stop = safe_stop_for(self.setup.platform, health, t, self._current_estimate().x,
+                                            max_counter_duty=getattr(cfg, "max_counter_duty", 0.7),
+                                            hold_s=getattr(cfg, "safe_stop_hold_s", 10.0))
+            if self._safe_stop is not None:
+                self.log("error", self._safe_stop["reason"])
         self.write_sidecar({"detections": [
             {"thruster": d.name, "mode": d.mode, "t_detected": d.t_detected, "t_onset": d.t_onset, "scale": d.scale}
-            for d in self._detections]})
+            for d in self._detections], "safe_stop": self._safe_stop})
 
     def _current_estimate(self) -> Estimate:
         """The estimate so far (set by the reset on the first measurement)."""
@@ -224,7 +230,7 @@ class ObserverNode(RosNode):
     def _publish(self, tick: int) -> None:
         ns = self.clock.ns(tick)
         est = self._current_estimate()
-        self._estimate_pub.publish(codec.estimate_message(est, ns, self._health))
+        self._estimate_pub.publish(codec.estimate_message(est, ns, self._health, self._safe_stop))
         if self.schedule.measures(tick) and self._odom_pub.has_readers:
             self._odom_pub.publish(codec.odometry(est.x, ns, est.covariance))
 

@@ -22,6 +22,11 @@ on ``/rosout`` and in ``RUN_DIR/events.jsonl``, and keeps running at real-time p
 (``realtime_factor``), recording. When commands come again (a restarted node), it
 logs that and goes on.
 
+Safe stop: when the estimates carry a safe stop (the observer node's fault detector, see
+:mod:`flatfloor.ros.nodes.observer`), the simulator ends the run at its end, as the
+in-process loop does (the tick of ``t_end`` is neither sensed nor logged), with status
+``safe_stop``.
+
 With a run folder it writes ``config.yaml``, ``timeseries.npz``, ``metrics.json`` and
 ``events.jsonl`` at the end (or when stopped): the same series as the in-process loop,
 with the estimate and the controller's input taken from ``estimate`` and ``control``
@@ -88,6 +93,7 @@ class SimNode(RosNode):
         self._last_command_wall = 0.0
         self._announced: dict[int, float] = {}
         self._wall0: float | None = None
+        self._safe_stop: dict | None = None  # the safe stop the estimates announced
 
     # ------------------------------------------------------------------ run
     def run(self) -> int:
@@ -115,6 +121,8 @@ class SimNode(RosNode):
         while True:
             t, ns = clock.time(tick), clock.ns(tick)
             self.sim_ns = ns
+            if tick > 0 and self._safe_stop is not None and t >= self._safe_stop["t_end"] - 1e-9:
+                break  # the hold is over (as FaultResponse.ends in-process)
             if tick > 0 and sched.measures(tick):
                 meas = ticks.sense(self.sensors, t, x)
             self._announce(tick, x, meas)
@@ -142,7 +150,9 @@ class SimNode(RosNode):
                 self.report("progress", f"{tick * clock.dt:.3f} {sched.n_total * clock.dt:.3f}")
                 next_report = tick + report_every
         wall = time.perf_counter() - (self._wall0 if self._wall0 is not None else wall0)
-        self.event("info", "run finished" if finished else f"run stopped at t = {clock.time(tick):.3f} s", tick=tick)
+        ended = ("run finished" if self._safe_stop is None else
+                 f"run ended by the safe stop at t = {clock.time(tick):.3f} s")
+        self.event("info", ended if finished else f"run stopped at t = {clock.time(tick):.3f} s", tick=tick)
         self._collect(rows, finish_wait_s=1.0 if finished else 0.2)
         if self.out is not None and rows.n > 0:
             self._write(self.out, rows, wall, tick)
@@ -198,6 +208,8 @@ class SimNode(RosNode):
                 tick = self.clock.tick(codec.stamp_ns(msg.header.stamp))
                 if tick is not None:
                     self.series_log.put_estimate(tick, msg.state, msg.disturbance)
+                if self._safe_stop is None:
+                    self._safe_stop = codec.safe_stop_from(msg)
             for msg in self._log_subs["control"].take():
                 tick = self.clock.tick(codec.stamp_ns(msg.header.stamp))
                 if tick is not None:
@@ -341,8 +353,9 @@ class SimNode(RosNode):
 
     def _write(self, out: Path, rows: SeriesLog, wall: float, tick: int) -> None:
         series = rows.series(self.trajectory)
-        duration = tick * self.clock.dt
         traj = self.trajectory
+        # as the in-process loop: the whole run, or up to the last row when a safe stop ended it early
+        duration = tick * self.clock.dt if tick == self.schedule.n_total else float(series["t"][-1]) - traj.t0
         # plan_s, controller_setup_s and plan_cost are merged in by finalize_run.
         metrics = {
             **run_metrics(self.config, series, self.plant.stats, traj, wall, duration, self.plant.platform.wheel),
@@ -352,15 +365,25 @@ class SimNode(RosNode):
             "failsafe_s": self.failsafe_ticks * self.clock.dt,
             **latency_figures(self.latencies),
             "started_unix_ns": self.started_unix_ns,
-            "status": "failsafe" if self.failsafe_trips else "ok",
-            "status_reason": (f"the simulator's fail-safe closed the valves {self.failsafe_trips} time(s) for lack of "
-                              "commands (see events.jsonl)") if self.failsafe_trips else None,
+            **self._status(),
         }
         write_run_files(out, run_folder_config(self.setup, self.schedule), series, metrics)
         if not self.setup.reality.ideal:  # the drawn platform, for the record (as run_experiment writes it)
             truth = self.setup.reality.write_truth(out, self.setup.platform)
             record_outputs(out, sorted(truth.iterdir()))  # listed in the manifest if it is written already
         write_events(out, self.events)
+
+
+    def _status(self) -> dict:
+        """``status`` and ``status_reason`` of the run (the safe stop's reason is the observer's,
+        merged in by :func:`flatfloor.ros.runner.finalize_run`)."""
+        if self.failsafe_trips:
+            return {"status": "failsafe", "status_reason": f"the simulator's fail-safe closed the valves "
+                    f"{self.failsafe_trips} time(s) for lack of commands (see events.jsonl)"}
+        if self._safe_stop is not None:
+            return {"status": "safe_stop", "status_reason": f"safe stop from t = {self._safe_stop['t_start']:.3f} s "
+                    "(the observer node's fault detector; see nodes/observer.json)"}
+        return {"status": "ok", "status_reason": None}
 
 
 def latency_figures(latencies: list[float]) -> dict:
