@@ -58,7 +58,8 @@ def budget() -> int:
             cx, cy = true.platform.center_of_mass
             theta = x[:, 2]
             lever = (np.cos(theta) * cx - np.sin(theta) * cy) * w[:, 1] - (np.sin(theta) * cx + np.cos(theta) * cy) * w[:, 0]
-            rows.append((float(w[:, 2].sum() * dt), float(lever.sum() * dt), float(np.hypot(*impulse))))
+            own = w[:, 2] - lever  # Floor.wrench's moment is about the marker, the push through the CoM
+            rows.append((float(own.sum() * dt), float(lever.sum() * dt), float(np.hypot(*impulse))))
         capacity = setup.platform.wheel.inertia * setup.platform.wheel.max_speed
         a = np.array(rows)
         print(f"  {case.name:<15} push impulse {np.median(a[:, 2]):5.1f} N s; floor torque impulse "
