@@ -3,8 +3,11 @@ Underactuated Robotics), in discrete time at the controller rate.
 
 Offline, on the controller's grid ``t_k = t0 + k T``:
 
-1. linearise the model's own dynamics at the plan, ``A_k, B_k = df/dx, df/du``
-   (:meth:`flatfloor.Platform.jacobians`);
+1. linearise the design model at the plan, ``A_k, B_k = df/dx, df/du``
+   (:meth:`flatfloor.Platform.jacobians_along`): the platform's rigid-body dynamics
+   (``design_model: rigid_body``, the default), or the paper's eq. (3) as printed
+   (``design_model: printed``, :func:`flatfloor.model.platform.printed_rhs`), to
+   reproduce the paper's controller, which was designed on it;
 2. discretise with a zero-order hold, ``[A_d B_d; 0 I] = expm([A B; 0 0] T)``;
 3. run the Riccati recursion backwards from the infinite-horizon solution at the end
    of the plan, giving gains ``K_k``.
@@ -13,7 +16,9 @@ The weights come from the accuracy wanted (Bryson's rule, :mod:`flatfloor.contro
 ``*_tolerance`` options, scaled to the platform's thrust and wheel), unless ``Q`` and
 ``R`` are both given explicitly (one alone is refused: the two only mean something
 against each other). A platform without a reaction wheel drops ``omega_rw`` and
-``tau`` from the Riccati problem (their gains are zero).
+``tau`` from the Riccati problem (their gains are zero); the printed model drops
+``omega_rw`` (its eq. (3) row is zero, so the model cannot see or steer the wheel
+speed: its gain is zero, whatever ``Q`` puts there) and keeps ``tau``.
 
 Online: ``u = u_ref(t_k) - K_k (x_hat - x_ref(t_k))`` with the angle error wrapped
 (with ``retime``, ``t_k`` is the reference time of
@@ -42,6 +47,7 @@ from flatfloor.core.jit import njit
 from flatfloor.core.messages import Estimate
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
+from flatfloor.model.platform import DESIGN_MODELS
 
 __all__ = ["TVLQRConfig", "TVLQRController", "discretize_zoh", "discretize_zoh_batch", "riccati_backward"]
 
@@ -75,6 +81,12 @@ class TVLQRConfig(WeightOptions, RetimeOptions):
         heading corrections cost no pulses; the plan's own split (``u_ref``) is kept. The
         wheel's momentum is then managed by the allocator's unloading and the
         modulator's choice of pulses. No effect without a wheel.
+    design_model : {"rigid_body", "printed"}
+        The model the gains are designed on: the platform's rigid-body dynamics (the
+        plant's own), or the paper's eq. (3) as printed (its wheel ``I_b / I_w`` times
+        too strong on the heading, its wheel speed constant), as the paper's TVLQR was
+        (docs/reality.md, "The paper's controller"). Only the gains change; the
+        reference, the feed-forward and the online law are the same.
     """
 
     rate_hz: float = 10.0
@@ -82,6 +94,13 @@ class TVLQRConfig(WeightOptions, RetimeOptions):
     disturbance_feedforward: bool = False
     clip: bool = False
     wheel_feedback_torque: bool = False
+    design_model: str = "rigid_body"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.design_model not in DESIGN_MODELS:
+            raise ConfigError(f"controller.design_model: must be one of {list(DESIGN_MODELS)} (the plant's "
+                              f"rigid-body model, or the paper's eq. (3) as printed), got {self.design_model!r}")
 
 
 def discretize_zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
@@ -174,8 +193,10 @@ class TVLQRController:
         q, r = self.config.weights(self.platform)
         self._q = np.diag(q)
         self._r = np.diag(r)
-        # Without a wheel, omega_rw and tau are out of the Riccati problem (uncontrollable, fixed at 0).
-        self._states = np.arange(NX) if self.platform.has_wheel else np.arange(NX - 1)
+        # Without a wheel, omega_rw and tau are out of the Riccati problem (uncontrollable, fixed at 0);
+        # on the printed model omega_rw is (its row of eq. (3) is zero).
+        wheel_state = self.platform.has_wheel and self.config.design_model == "rigid_body"
+        self._states = np.arange(NX) if wheel_state else np.arange(NX - 1)
         self._inputs = np.arange(nu) if self.platform.has_wheel else np.arange(1, nu)
         # Weighted least-norm input for a wanted body wrench: u = W_R w, W_R = R^-1 W' (W R^-1 W')^-1.
         w = self.platform.wrench_matrix
@@ -211,7 +232,8 @@ class TVLQRController:
         a_d = np.empty((len(times), len(xs), len(xs)))
         b_d = np.empty((len(times), len(xs), len(us)))
         for lo in range(0, len(times), _CHUNK):  # bounded memory, and Ctrl-C between chunks
-            a, b = self.platform.jacobians_along(x_ref[lo:lo + _CHUNK], u_ref[lo:lo + _CHUNK])
+            a, b = self.platform.jacobians_along(x_ref[lo:lo + _CHUNK], u_ref[lo:lo + _CHUNK],
+                                                 self.config.design_model)
             a_d[lo:lo + _CHUNK], b_d[lo:lo + _CHUNK] = discretize_zoh_batch(a[:, xs][:, :, xs], b[:, xs][:, :, us],
                                                                            period)
         try:

@@ -26,6 +26,21 @@ The total angular momentum ``H = I thetadot + I_w omega_rw`` then obeys
 unchanged. (The printed eq. (3) instead puts ``-tau/I_w`` on ``thetaddot`` and keeps
 ``omega_rw`` constant, which conserves nothing.)
 
+The printed model, for controllers designed on it
+-------------------------------------------------
+:func:`printed_rhs` is eq. (3) as the paper prints it, for any thruster layout:
+
+    [xddot, yddot] = (R(theta) F_b + F_ext) / m
+    thetaddot      = (sum_i ((p_i - c) x d_i) f_i + M_ext) / I  -  tau / I_w
+    omegadot_rw    = 0
+
+with ``I`` the whole stack's inertia (eq. (3)'s ``I_b``, "the overall system") and no
+centre-of-mass coupling (eq. (3) has none). Its wheel moves the heading ``I_b / I_w``
+(about 260 on the ESA platform) times as hard as the real one, and its wheel speed never
+changes. The plant never runs it: it is a *design model* a controller may be told to
+linearise (:data:`DESIGN_MODELS`, :meth:`Platform.jacobians_along`), to reproduce a
+controller that was designed on it (the paper's TVLQR; docs/reality.md).
+
 Centre of mass away from the marker
 -----------------------------------
 The state is the pose and velocity of the *marker frame* (what motion capture tracks);
@@ -81,7 +96,13 @@ __all__ = [
     "platform_names",
     "missing_wrenches",
     "rigid_body_rhs",
+    "printed_rhs",
+    "DESIGN_MODELS",
 ]
+
+#: Models a controller may linearise: ``rigid_body`` (:func:`rigid_body_rhs`, the plant's
+#: own) and ``printed`` (:func:`printed_rhs`, the paper's eq. (3) as printed).
+DESIGN_MODELS = ("rigid_body", "printed")
 
 
 def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, body_inertia, wheel_inertia,
@@ -127,6 +148,27 @@ def rigid_body_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, b
         thetaddot = (mzb + mz_ext) / body_inertia
     omegadot = u[0] / wheel_inertia - thetaddot if wheel_inertia > 0.0 else 0.0
     return (x[3], x[4], x[5], xddot, yddot, thetaddot, omegadot)
+
+
+def printed_rhs(x, u, fx_ext, fy_ext, mz_ext, sin_th, cos_th, wrench, mass, inertia, wheel_inertia):
+    """The paper's eq. (3) as printed (module docstring), as a tuple of 7 scalars: the
+    thrusters' torque over the whole stack's ``inertia``, the wheel torque on the heading
+    as ``-u[0] / wheel_inertia`` (none without a wheel), ``omega_rw`` constant. Arguments
+    as :func:`rigid_body_rhs` (``inertia`` is the stack's, rotor included); the moment
+    ``mz_ext`` is taken as it comes (no centre-of-mass coupling)."""
+    fbx = 0.0
+    fby = 0.0
+    mzb = 0.0
+    for j in range(1, wrench.shape[1]):
+        fbx = fbx + wrench[0, j] * u[j]
+        fby = fby + wrench[1, j] * u[j]
+        mzb = mzb + wrench[2, j] * u[j]
+    xddot = (cos_th * fbx - sin_th * fby + fx_ext) / mass
+    yddot = (sin_th * fbx + cos_th * fby + fy_ext) / mass
+    thetaddot = (mzb + mz_ext) / inertia
+    if wheel_inertia > 0.0:
+        thetaddot = thetaddot - u[0] / wheel_inertia
+    return (x[3], x[4], x[5], xddot, yddot, thetaddot, 0.0)
 
 
 @dataclass(frozen=True)
@@ -551,29 +593,37 @@ class Platform:
 
     @cached_property
     def _casadi_jacobians(self):
+        return _jacobian_function(self.casadi_dynamics, self.nu, "platform_jacobians")
+
+    @cached_property
+    def _printed_casadi_jacobians(self):
         import casadi as ca
 
-        f = self.casadi_dynamics
         x = ca.SX.sym("x", NX)
         u = ca.SX.sym("u", self.nu)
         w = ca.SX.sym("w", 3)
-        xdot = f(x, u, w)
-        return ca.Function(
-            "platform_jacobians", [x, u, w], [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w)]
-        )
+        rhs = printed_rhs(x, u, w[0], w[1], w[2], ca.sin(x[2]), ca.cos(x[2]), self.wrench_matrix, self.mass,
+                          self.inertia, self.wheel.inertia)
+        f = ca.Function("f_printed", [x, u, w], [ca.vertcat(*rhs)], ["x", "u", "w"], ["xdot"])
+        return _jacobian_function(f, self.nu, "printed_jacobians")
 
     def jacobians(self, x: np.ndarray, u: np.ndarray, wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Linearisation ``(A, B) = (df/dx, df/du)`` at ``(x, u)``; shapes (7, 7), (7, nu)."""
         a, b, _ = self.full_jacobians(x, u, wrench)
         return a, b
 
-    def jacobians_along(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def jacobians_along(self, xs: np.ndarray, us: np.ndarray, model: str = "rigid_body") -> tuple[np.ndarray, np.ndarray]:
         """Linearisations at many points at once (no external wrench): ``xs`` (N, 7),
-        ``us`` (N, nu) -> ``A`` (N, 7, 7), ``B`` (N, 7, nu). One CasADi call, not N."""
+        ``us`` (N, nu) -> ``A`` (N, 7, 7), ``B`` (N, 7, nu). One CasADi call, not N.
+        ``model`` (:data:`DESIGN_MODELS`): the rigid-body dynamics (default) or the
+        paper's printed eq. (3) (:func:`printed_rhs`)."""
+        if model not in DESIGN_MODELS:
+            raise ConfigError(f"design model {model!r}: not one of {list(DESIGN_MODELS)}")
         xs = np.atleast_2d(np.asarray(xs, dtype=float))
         us = np.atleast_2d(np.asarray(us, dtype=float))
         n = xs.shape[0]
-        a, b, _ = self._casadi_jacobians.map(n)(xs.T, us.T, np.zeros((3, n)))
+        jac = self._casadi_jacobians if model == "rigid_body" else self._printed_casadi_jacobians
+        a, b, _ = jac.map(n)(xs.T, us.T, np.zeros((3, n)))
         a = np.array(a).reshape(NX, n, NX).transpose(1, 0, 2)
         b = np.array(b).reshape(NX, n, self.nu).transpose(1, 0, 2)
         return a, b
@@ -589,6 +639,17 @@ class Platform:
         works on one state (7,) or a series (..., 7)."""
         x = np.asarray(x, dtype=float)
         return self.inertia * x[..., 5] + self.wheel.inertia * x[..., 6]
+
+
+def _jacobian_function(f, nu: int, name: str):
+    """CasADi ``(x, u, w) -> (df/dx, df/du, df/dw)`` of a dynamics function ``f(x, u, w)``."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", NX)
+    u = ca.SX.sym("u", nu)
+    w = ca.SX.sym("w", 3)
+    xdot = f(x, u, w)
+    return ca.Function(name, [x, u, w], [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w)])
 
 
 # ---------------------------------------------------------------------- validation helpers
