@@ -15,12 +15,11 @@ push), against the wheel's momentum range ``I_w max_speed`` (docs/reality.md).
 
     python -m benchmarks reality --budget
 
-``--printed-model`` runs the ``paper`` preset on the hardware reality (reality seeds 0, 1;
-line and semicircle) twice: as shipped (TVLQR on the rigid-body model) and with its gains
-computed on the paper's printed eq. (3) instead (the wheel torque on ``thetaddot`` as
-``-1/I_w``, a zero ``omega_rw`` row), the model error of the paper's own controller. It
-sets the controller's gains from outside (no option for it: ``control/tvlqr.py``), so it
-is a diagnostic, not a preset.
+``--printed-model`` runs the ``paper`` preset on the hardware reality (reality seeds 0, 1:
+the development seeds; line and semicircle) with its TVLQR gains designed on each of the
+two models (``controller.design_model``): the rigid-body model and the paper's printed
+eq. (3) (the wheel torque on ``thetaddot`` as ``-1/I_w``, a zero ``omega_rw`` row), which
+the shipped preset uses (docs/reality.md, "The paper's controller").
 
     python -m benchmarks reality --printed-model
 """
@@ -69,49 +68,20 @@ def budget() -> int:
     return 0
 
 
-def _printed_model_gains(controller, platform):
-    """Replace ``controller``'s gains (reset on a plan) by the ones eq. (3) gives: the
-    same weights and Riccati recursion on the printed model, ``omega_rw`` (uncontrollable
-    there) left out with zero gain."""
-    import numpy as np
-    import scipy.linalg
-
-    from flatfloor.control.tvlqr import discretize_zoh_batch, riccati_backward
-
-    a, b = platform.jacobians_along(controller._x_ref, controller._u_ref)
-    a, b = a.copy(), b.copy()
-    b[:, 5, 0] = -1.0 / platform.wheel.inertia
-    a[:, 6, :] = 0.0
-    b[:, 6, :] = 0.0
-    a_d, b_d = discretize_zoh_batch(a, b, controller._period)
-    keep = np.arange(6)
-    q = controller._q[np.ix_(keep, keep)]
-    a_d, b_d = a_d[:, keep][:, :, keep], b_d[:, keep]
-    p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], q, controller._r)
-    gains = np.zeros_like(controller._gains)
-    gains[:, :, :6] = riccati_backward(a_d, b_d, q, controller._r, p_final)
-    controller._gains = gains
-
-
 def printed_model() -> int:
     """The paper preset with its TVLQR on the rigid-body model and on eq. (3) (module docstring)."""
     from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config
-    from flatfloor.system.registry import build_component
 
     keys = ("e_xy", "e_theta_deg", "firings_per_s", "wheel_speed_peak_frac", "wheel_saturated_s")
     for case in HARDWARE_CASES[:2]:
         plan = None
         for seed in (0, 1):
-            config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed})
-            setup = build_setup(config)
-            if plan is None:
-                plan, _ = plan_waypoints(setup)
-            for model in ("rigid body", "eq. (3)"):
-                controller = build_component("controller", config["controller"], setup.context)
-                controller.reset(plan.trajectory)
-                if model != "rigid body":
-                    _printed_model_gains(controller, setup.platform)
-                m = run_experiment(config, None, plan=plan, controller=controller, figures=False).metrics
+            for model in ("rigid_body", "printed"):
+                config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed})
+                config["controller"]["design_model"] = model
+                if plan is None:
+                    plan, _ = plan_waypoints(build_setup(config))
+                m = run_experiment(config, None, plan=plan, figures=False).metrics
                 cells = " ".join(f"{k} {m[k]:.3g}" for k in keys)
                 print(f"  {case.name:<15} reality seed {seed}, TVLQR on {model:<10}: {cells}", flush=True)
     return 0

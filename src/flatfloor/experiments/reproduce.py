@@ -132,11 +132,13 @@ def format_table(table: dict[str, dict[str, dict]], *, hardware: bool = False) -
             ("e_theta_deg", "deg", 1.0, "deg"), ("firings_per_s", "1/s", 1.0, "1/s")]
     if hardware:
         rows += [("wheel_saturated_s", "s", 1.0, "s"), ("wheel_saturated_high_s", "s", 1.0, "s"),
-                 ("wheel_saturated_low_s", "s", 1.0, "s"), ("limit_cycle_amplitude_deg", "deg", 1.0, "deg"),
-                 ("limit_cycle_period_s", "s", 1.0, "s"), ("loops", "", 1.0, "")]
+                 ("wheel_saturated_low_s", "s", 1.0, "s"), ("wheel_first_saturation_s", "s", 1.0, "s"),
+                 ("limit_cycle_amplitude_deg", "deg", 1.0, "deg"), ("limit_cycle_period_s", "s", 1.0, "s"),
+                 ("limit_cycle_cycles", "", 1.0, ""), ("loops", "", 1.0, "")]
     labels = {"e_theta_deg": "e_theta", "firings_per_s": "firings", "wheel_saturated_s": "wheel sat",
               "wheel_saturated_high_s": " at +limit", "wheel_saturated_low_s": " at -limit",
-              "limit_cycle_amplitude_deg": "cycle ampl", "limit_cycle_period_s": "cycle period"}
+              "wheel_first_saturation_s": " first at", "limit_cycle_amplitude_deg": "cycle ampl",
+              "limit_cycle_period_s": "cycle period", "limit_cycle_cycles": "cycles"}
     presets = list(table)
     lines = []
     for case in HARDWARE_CASES if hardware else CASES:

@@ -13,9 +13,12 @@ The paper's hardware failure mechanisms (:func:`mechanism_metrics`):
 
 - ``wheel_first_saturation_s``: when the wheel first reached its speed limit (the
   time at each end is counted by the plant, ``wheel_saturated_high_s`` / ``_low_s``);
-- ``limit_cycle_amplitude_deg``, ``limit_cycle_period_s``: the heading error's
-  oscillation after that (half its peak-to-peak, and twice the mean time between
-  crossings of its mean); None without a saturation;
+- ``limit_cycle_amplitude_deg``, ``limit_cycle_period_s``, ``limit_cycle_cycles``: the
+  heading error's oscillation after that (:func:`oscillation`: the median swing from its
+  mean, the mean period and the number of full cycles, counting only crossings of the
+  mean that go beyond a band, so a pulse's ripple is not a cycle); amplitude and period
+  None without a saturation or without one full cycle after it (a drift is no limit
+  cycle);
 - ``loops``: how often the ground track crossed itself around a loop at least
   :data:`LOOP_MIN_SIZE` across, less the reference's own loops (the platform sliding
   ahead and driving back to a stale reference draws a loop; hovering does not).
@@ -38,7 +41,7 @@ import numpy as np
 
 from flatfloor.core.jit import njit
 
-__all__ = ["tracking_errors", "actuation_metrics", "mechanism_metrics", "count_loops", "LOOP_MIN_SIZE",
+__all__ = ["tracking_errors", "actuation_metrics", "mechanism_metrics", "count_loops", "LOOP_MIN_SIZE", "oscillation",
            "wheel_metrics", "sign_reversals", "backtracking"]
 
 #: Size (m, the diagonal of its bounding box) a loop of the ground track must have to
@@ -116,11 +119,48 @@ def count_loops(xy: np.ndarray, min_size: float = LOOP_MIN_SIZE, spacing: float 
     return loops
 
 
+def oscillation(t: np.ndarray, y: np.ndarray, band: float = 0.25) -> dict[str, float | int | None]:
+    """The oscillation of ``y`` (N,) about its mean over times ``t`` (N,).
+
+    A crossing is counted when ``y - mean`` goes from above ``+b`` to below ``-b`` or
+    back (:func:`sign_reversals`' hysteresis), ``b = band`` times half the peak-to-peak
+    of ``y``: ripple smaller than that is not a crossing. Between two crossings lies one
+    swing; its size is the largest ``|y - mean|`` in it.
+
+    Returns
+    -------
+    dict
+        ``amplitude``: the median swing (a sine of amplitude ``A`` gives ``A``);
+        ``period``: twice the mean time between crossings; ``cycles``: full cycles
+        ((crossings - 1) // 2: the first full one ends at the third crossing). Amplitude and period are None below one full cycle (three
+        crossings: a drift or a single swing is not an oscillation).
+    """
+    y = np.asarray(y, dtype=float)
+    t = np.asarray(t, dtype=float)
+    out: dict[str, float | int | None] = {"amplitude": None, "period": None, "cycles": 0}
+    if len(y) < 3:
+        return out
+    centred = y - y.mean()
+    b = band * 0.5 * float(np.ptp(y))
+    if not b > 0:
+        return out
+    side = np.where(centred > b, 1, np.where(centred < -b, -1, 0))
+    where = np.nonzero(side)[0]
+    flips = where[1:][side[where][1:] != side[where][:-1]]  # first sample past the band on the new side
+    out["cycles"] = max(0, (len(flips) - 1) // 2)
+    if len(flips) < 3:
+        return out
+    out["period"] = float(2.0 * np.mean(np.diff(t[flips])))
+    swings = [float(np.max(np.abs(centred[lo:hi]))) for lo, hi in zip(flips[:-1], flips[1:], strict=True)]
+    out["amplitude"] = float(np.median(swings))
+    return out
+
+
 def mechanism_metrics(t: np.ndarray, x_true: np.ndarray, x_ref: np.ndarray, max_wheel_speed: float) -> dict:
     """The paper's hardware mechanisms (module docstring): first wheel saturation, the
     heading limit cycle after it, and loops of the ground track."""
     out: dict[str, float | int | None] = {"wheel_first_saturation_s": None, "limit_cycle_amplitude_deg": None,
-                                          "limit_cycle_period_s": None}
+                                          "limit_cycle_period_s": None, "limit_cycle_cycles": 0}
     out["loops"] = max(0, count_loops(x_true[:, :2]) - count_loops(x_ref[:, :2]))
     if max_wheel_speed <= 0 or len(t) < 3:
         return out
@@ -129,14 +169,10 @@ def mechanism_metrics(t: np.ndarray, x_true: np.ndarray, x_ref: np.ndarray, max_
         return out
     k = int(at_limit[0])
     out["wheel_first_saturation_s"] = float(t[k] - t[0])
-    err = np.degrees(x_true[k:, 2] - x_ref[k:, 2])
-    if len(err) < 3:
-        return out
-    out["limit_cycle_amplitude_deg"] = float(0.5 * (err.max() - err.min()))
-    centred = err - err.mean()
-    crossings = np.nonzero(np.signbit(centred[1:]) != np.signbit(centred[:-1]))[0]
-    if len(crossings) >= 3:
-        out["limit_cycle_period_s"] = float(2.0 * np.mean(np.diff(t[k:][crossings])))
+    cycle = oscillation(t[k:], np.degrees(x_true[k:, 2] - x_ref[k:, 2]))
+    out["limit_cycle_amplitude_deg"] = cycle["amplitude"]
+    out["limit_cycle_period_s"] = cycle["period"]
+    out["limit_cycle_cycles"] = cycle["cycles"]
     return out
 
 
