@@ -15,7 +15,7 @@ The paper's hardware failure mechanisms (:func:`mechanism_metrics`):
   time at each end is counted by the plant, ``wheel_saturated_high_s`` / ``_low_s``);
 - ``limit_cycle_amplitude_deg``, ``limit_cycle_period_s``, ``limit_cycle_cycles``: the
   heading error's oscillation after that (:func:`oscillation`: the median swing from its
-  mean, the mean period and the number of full cycles, counting only crossings of the
+  median, the mean period and the number of full cycles, counting only crossings of the
   mean that go beyond a band, so a pulse's ripple is not a cycle); amplitude and period
   None without a saturation or without one full cycle after it (a drift is no limit
   cycle);
@@ -120,28 +120,32 @@ def count_loops(xy: np.ndarray, min_size: float = LOOP_MIN_SIZE, spacing: float 
 
 
 def oscillation(t: np.ndarray, y: np.ndarray, band: float = 0.25) -> dict[str, float | int | None]:
-    """The oscillation of ``y`` (N,) about its mean over times ``t`` (N,).
+    """The oscillation of ``y`` (N,) about its median over times ``t`` (N,).
 
-    A crossing is counted when ``y - mean`` goes from above ``+b`` to below ``-b`` or
-    back (:func:`sign_reversals`' hysteresis), ``b = band`` times half the peak-to-peak
-    of ``y``: ripple smaller than that is not a crossing. Between two crossings lies one
-    swing; its size is the largest ``|y - mean|`` in it.
+    A crossing is counted when ``y - median`` goes from above ``+b`` to below ``-b`` or
+    back (:func:`sign_reversals`' hysteresis), ``b = band`` times the half-range of ``y``
+    between its 5th and 95th percentiles: ripple smaller than that is not a crossing,
+    and a short excursion at the end (a run that spins away) neither moves the centre
+    nor widens the band. Between two crossings lies one swing; its size is the largest
+    ``|y - median|`` in it.
 
     Returns
     -------
     dict
         ``amplitude``: the median swing (a sine of amplitude ``A`` gives ``A``);
         ``period``: twice the mean time between crossings; ``cycles``: full cycles
-        ((crossings - 1) // 2: the first full one ends at the third crossing). Amplitude and period are None below one full cycle (three
-        crossings: a drift or a single swing is not an oscillation).
+        ((crossings - 1) // 2: the first full one ends at the third crossing). Amplitude
+        and period are None below one full cycle (a drift or a single swing is not an
+        oscillation).
     """
     y = np.asarray(y, dtype=float)
     t = np.asarray(t, dtype=float)
     out: dict[str, float | int | None] = {"amplitude": None, "period": None, "cycles": 0}
     if len(y) < 3:
         return out
-    centred = y - y.mean()
-    b = band * 0.5 * float(np.ptp(y))
+    lo, mid, hi = np.percentile(y, [5.0, 50.0, 95.0])
+    centred = y - mid
+    b = band * 0.5 * float(hi - lo)
     if not b > 0:
         return out
     side = np.where(centred > b, 1, np.where(centred < -b, -1, 0))
@@ -151,7 +155,7 @@ def oscillation(t: np.ndarray, y: np.ndarray, band: float = 0.25) -> dict[str, f
     if len(flips) < 3:
         return out
     out["period"] = float(2.0 * np.mean(np.diff(t[flips])))
-    swings = [float(np.max(np.abs(centred[lo:hi]))) for lo, hi in zip(flips[:-1], flips[1:], strict=True)]
+    swings = [float(np.max(np.abs(centred[a:z]))) for a, z in zip(flips[:-1], flips[1:], strict=True)]
     out["amplitude"] = float(np.median(swings))
     return out
 
