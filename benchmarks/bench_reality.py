@@ -22,6 +22,15 @@ eq. (3) (the wheel torque on ``thetaddot`` as ``-1/I_w``, a zero ``omega_rw`` ro
 the shipped preset uses (docs/reality.md, "The paper's controller").
 
     python -m benchmarks reality --printed-model
+
+``--gap`` measures, on the development seeds 0 and 1 with the shipped ``paper`` preset,
+what the two candidate reasons for the semicircle's gap would give (docs/reality.md,
+"What remains out of band"): the wheel run in a window of +-26.2 rad/s about its
+starting speed (DFKI's 100-600 rpm window, started in the middle; a platform file with
+``max_speed: 26.2`` for controller and reality alike) and the true floor's relief doubled
+(``reality.floor_scale`` 3.4, twice ESA's stated bound). Diagnostics, not presets.
+
+    python -m benchmarks reality --gap
 """
 
 from __future__ import annotations
@@ -87,11 +96,45 @@ def printed_model() -> int:
     return 0
 
 
+WINDOW_SPEED = 26.2
+"""rad/s each way: half of DFKI's 100-600 rpm (10.5-62.8 rad/s) wheel window."""
+
+
+def gap() -> int:
+    """The semicircle's gap against the wheel window and the floor's size (module docstring)."""
+    import dataclasses
+    import tempfile
+    from pathlib import Path
+
+    from flatfloor import Platform
+    from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config
+
+    keys = ("e_xy", "e_theta_deg", "wheel_saturated_high_s", "wheel_saturated_low_s", "limit_cycle_amplitude_deg",
+            "limit_cycle_period_s", "loops")
+    nominal = Platform.default()
+    with tempfile.TemporaryDirectory() as tmp:
+        window = Path(tmp) / "window.yaml"
+        dataclasses.replace(nominal, wheel=dataclasses.replace(nominal.wheel, max_speed=WINDOW_SPEED)).save(window)
+        variants = {"shipped": ({}, {}), f"wheel +-{WINDOW_SPEED}": ({"platform": str(window)}, {}),
+                    "floor x2": ({}, {"floor_scale": 3.4})}
+        for case in HARDWARE_CASES:
+            for seed in (0, 1):
+                for name, (top, reality) in variants.items():
+                    config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed, **reality})
+                    config.update(top)
+                    m = run_experiment(config, None, figures=False).metrics
+                    cells = " ".join(f"{k} {m[k]:.3g}" if isinstance(m[k], (int, float)) else f"{k} -" for k in keys)
+                    print(f"  {case.name:<15} reality seed {seed}, {name:<14}: {cells}", flush=True)
+    return 0
+
+
 def main(argv: list[str]) -> int:
     if "--budget" in argv:
         return budget()
     if "--printed-model" in argv:
         return printed_model()
+    if "--gap" in argv:
+        return gap()
     quick = "--quick" in argv
     repeats, scenario = (2, "line") if quick else (5, "circle")
     base = resolve_config(scenario, preset="default", overrides={"floor": "default"})

@@ -141,3 +141,17 @@ def test_the_paper_preset_designs_on_the_printed_model_and_the_default_on_the_ri
 
     assert resolve_config("line", preset="paper")["controller"]["design_model"] == "printed"
     assert resolve_config("line", preset="default")["controller"].get("design_model", "rigid_body") == "rigid_body"
+
+
+def test_the_hardware_table_shows_the_mechanisms_with_counts_as_counts():
+    from flatfloor.experiments.reproduce import HARDWARE_CASES, format_table
+
+    m = {"e_xy": 0.3, "e_theta_deg": 40.0, "wheel_saturated_s": 5.0, "wheel_saturated_high_s": 3.0,
+         "wheel_saturated_low_s": 2.0, "wheel_first_saturation_s": 12.5, "limit_cycle_amplitude_deg": 30.0,
+         "limit_cycle_period_s": 16.0, "limit_cycle_cycles": 3, "loops": 1}
+    text = format_table({"paper": {c.name: m for c in HARDWARE_CASES}}, hardware=True)
+    line = text.split("semicircle_map")[0]
+    rows = {r.split("  ")[1].strip(): r.split()[-1] for r in line.splitlines()[1:] if r.strip()}
+    assert rows["first at [s]"] == "12.50" and rows["cycle period [s]"] == "16.00"
+    assert rows["cycles"] == "3" and rows["loops"] == "1"
+    assert rows["at +limit [s]"] == "3.00" and rows["at -limit [s]"] == "2.00"

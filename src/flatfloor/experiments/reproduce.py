@@ -152,7 +152,10 @@ def format_table(table: dict[str, dict[str, dict]], *, hardware: bool = False) -
             for p in presets:
                 m = table[p].get(case.name)
                 value = m.get(key) if m else None
-                cells.append(f"{value * scale:10.2f}" if isinstance(value, (int, float)) else f"{'-':>10}")
+                if isinstance(value, int) and not isinstance(value, bool):
+                    cells.append(f"{value:10d}")  # counts: loops, cycles
+                else:
+                    cells.append(f"{value * scale:10.2f}" if isinstance(value, float) else f"{'-':>10}")
             label = labels.get(key, key)
             lines.append(f"  {label + (' [' + unit + ']' if unit else ''):<14}" + "".join(cells))
         lines.append("")
