@@ -139,8 +139,10 @@ def test_design_model_is_checked_by_name():
 def test_the_paper_preset_designs_on_the_printed_model_and_the_default_on_the_rigid_body():
     from flatfloor.system.config import resolve_config
 
-    assert resolve_config("line", preset="paper")["controller"]["design_model"] == "printed"
-    assert resolve_config("line", preset="default")["controller"].get("design_model", "rigid_body") == "rigid_body"
+    paper, default = resolve_config("line", preset="paper"), resolve_config("line", preset="default")
+    assert paper["controller"]["design_model"] == "printed" and paper["planner"]["design_model"] == "printed"
+    assert default["controller"].get("design_model", "rigid_body") == "rigid_body"
+    assert default["planner"]["design_model"] == "rigid_body"
 
 
 def test_the_hardware_table_shows_the_mechanisms_with_counts_as_counts():
@@ -155,3 +157,36 @@ def test_the_hardware_table_shows_the_mechanisms_with_counts_as_counts():
     assert rows["first at [s]"] == "12.50" and rows["cycle period [s]"] == "16.00"
     assert rows["cycles"] == "3" and rows["loops"] == "1"
     assert rows["at +limit [s]"] == "3.00" and rows["at -limit [s]"] == "2.00"
+
+
+def _rest(x, y, theta, omega=0.0):
+    return np.array([x, y, theta, 0.0, 0.0, 0.0, omega])
+
+
+def test_a_plan_on_the_printed_model_obeys_eq_3_and_turns_with_the_wheel_alone():
+    from scipy.integrate import solve_ivp
+
+    from flatfloor.core.errors import InfeasiblePlanError
+    from flatfloor.planning.collocation import CollocationPlanner
+
+    printed = CollocationPlanner(P, design_model="printed", warm_start=False)
+    rigid = CollocationPlanner(P, warm_start=False)
+    x0, xf = _rest(0.5, 1.5, 0.0), _rest(1.0, 1.5, 0.5)  # half a metre and half a radian in 30 s
+    res_p, res_r = printed.solve_segment(x0, xf, 30.0), rigid.solve_segment(x0, xf, 30.0)
+    assert res_p.success and res_r.success
+    t = np.linspace(0.0, 30.0, 301)
+    xp, up = res_p.trajectory.sample(t)
+    xr, _ = res_r.trajectory.sample(t)
+    assert np.abs(xp[:, 6]).max() < 1e-9  # eq. (3): the wheel speed never changes
+    assert np.abs(xr[:, 6]).max() > 1.0  # the rigid body's wheel spins up to turn the body
+    # open loop on eq. (3) itself, the plan is followed: the planner and its interpolation use that model
+    sim = solve_ivp(lambda s, x: P.dynamics(x, res_p.trajectory.sample(np.array([s]))[1][0], model="printed"),
+                    (0.0, 30.0), x0, t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.05)
+    assert np.abs(sim.y.T[:, :3] - xp[:, :3]).max() < 1e-3
+    # its wheel torque is I_w / I_b of the rigid body's need: tiny on the real platform
+    assert np.abs(up[:, 0]).max() < 0.02 * P.wheel.max_torque
+    assert printed.info["design_model"] == "printed"
+    with pytest.raises(InfeasiblePlanError, match="keeps omega_rw constant"):
+        printed.check_segment(x0, _rest(1.0, 1.5, 0.5, omega=5.0), 30.0)
+    with pytest.raises(ConfigError, match="planner: design_model"):
+        CollocationPlanner(P, design_model="eq3")

@@ -38,8 +38,9 @@ with ``I`` the whole stack's inertia (eq. (3)'s ``I_b``, "the overall system") a
 centre-of-mass coupling (eq. (3) has none). Its wheel moves the heading ``I_b / I_w``
 (about 260 on the ESA platform) times as hard as the real one, and its wheel speed never
 changes. The plant never runs it: it is a *design model* a controller may be told to
-linearise (:data:`DESIGN_MODELS`, :meth:`Platform.jacobians_along`), to reproduce a
-controller that was designed on it (the paper's TVLQR; docs/reality.md).
+linearise or plan on (:data:`DESIGN_MODELS`, :meth:`Platform.jacobians_along`,
+:meth:`Platform.casadi_model`), to reproduce a controller that was designed on it (the
+paper's planner and TVLQR; docs/reality.md).
 
 Centre of mass away from the marker
 -----------------------------------
@@ -558,13 +559,15 @@ class Platform:
         return (self.wrench_matrix, self.mass, self.body_inertia, self.wheel.inertia, *self.center_of_mass)
 
     # ------------------------------------------------------------------ dynamics
-    def dynamics(self, x: np.ndarray, u: np.ndarray, wrench: np.ndarray | None = None) -> np.ndarray:
+    def dynamics(self, x: np.ndarray, u: np.ndarray, wrench: np.ndarray | None = None,
+                 model: str = "rigid_body") -> np.ndarray:
         """Continuous dynamics ``xdot = f(x, u, w)``, numpy.
 
         Parameters
         ----------
         x : (7,) state; u : (nu,) input; wrench : (3,) optional external world-frame
-        wrench ``[F_x, F_y, M_z]`` (N, N, N m), zero if omitted.
+        wrench ``[F_x, F_y, M_z]`` (N, N, N m), zero if omitted; model : one of
+        :data:`DESIGN_MODELS` (default the rigid body; ``printed``: :func:`printed_rhs`).
 
         Returns
         -------
@@ -578,7 +581,28 @@ class Platform:
             raise ValueError(f"u must have shape ({self.nu},) = [tau, f_0..f_{self.n_thrusters - 1}], got {u.shape}")
         w = np.zeros(3) if wrench is None else np.asarray(wrench, dtype=float)
         th = x[2]
+        if _design_model(model) == "printed":
+            return np.array(printed_rhs(x, u, w[0], w[1], w[2], math.sin(th), math.cos(th), *self._printed_params()))
         return np.array(rigid_body_rhs(x, u, w[0], w[1], w[2], math.sin(th), math.cos(th), *self._params()))
+
+    def casadi_model(self, model: str = "rigid_body"):
+        """CasADi ``f(x[7], u[nu], w[3]) -> xdot[7]`` of one of :data:`DESIGN_MODELS`:
+        :attr:`casadi_dynamics` (the rigid body) or the printed eq. (3)."""
+        return self.casadi_dynamics if _design_model(model) == "rigid_body" else self._casadi_printed_dynamics
+
+    def _printed_params(self) -> tuple:
+        """The trailing arguments of :func:`printed_rhs`."""
+        return (self.wrench_matrix, self.mass, self.inertia, self.wheel.inertia)
+
+    @cached_property
+    def _casadi_printed_dynamics(self):
+        import casadi as ca
+
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", self.nu)
+        w = ca.SX.sym("w", 3)
+        rhs = printed_rhs(x, u, w[0], w[1], w[2], ca.sin(x[2]), ca.cos(x[2]), *self._printed_params())
+        return ca.Function("f_printed", [x, u, w], [ca.vertcat(*rhs)], ["x", "u", "w"], ["xdot"])
 
     @cached_property
     def casadi_dynamics(self):
@@ -597,15 +621,7 @@ class Platform:
 
     @cached_property
     def _printed_casadi_jacobians(self):
-        import casadi as ca
-
-        x = ca.SX.sym("x", NX)
-        u = ca.SX.sym("u", self.nu)
-        w = ca.SX.sym("w", 3)
-        rhs = printed_rhs(x, u, w[0], w[1], w[2], ca.sin(x[2]), ca.cos(x[2]), self.wrench_matrix, self.mass,
-                          self.inertia, self.wheel.inertia)
-        f = ca.Function("f_printed", [x, u, w], [ca.vertcat(*rhs)], ["x", "u", "w"], ["xdot"])
-        return _jacobian_function(f, self.nu, "printed_jacobians")
+        return _jacobian_function(self._casadi_printed_dynamics, self.nu, "printed_jacobians")
 
     def jacobians(self, x: np.ndarray, u: np.ndarray, wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Linearisation ``(A, B) = (df/dx, df/du)`` at ``(x, u)``; shapes (7, 7), (7, nu)."""
@@ -617,8 +633,7 @@ class Platform:
         ``us`` (N, nu) -> ``A`` (N, 7, 7), ``B`` (N, 7, nu). One CasADi call, not N.
         ``model`` (:data:`DESIGN_MODELS`): the rigid-body dynamics (default) or the
         paper's printed eq. (3) (:func:`printed_rhs`)."""
-        if model not in DESIGN_MODELS:
-            raise ConfigError(f"design model {model!r}: not one of {list(DESIGN_MODELS)}")
+        _design_model(model)
         xs = np.atleast_2d(np.asarray(xs, dtype=float))
         us = np.atleast_2d(np.asarray(us, dtype=float))
         n = xs.shape[0]
@@ -639,6 +654,14 @@ class Platform:
         works on one state (7,) or a series (..., 7)."""
         x = np.asarray(x, dtype=float)
         return self.inertia * x[..., 5] + self.wheel.inertia * x[..., 6]
+
+
+def _design_model(model: str) -> str:
+    """``model`` if it is one of :data:`DESIGN_MODELS`, else a ConfigError naming them."""
+    if model not in DESIGN_MODELS:
+        raise ConfigError(f"design model {model!r}: not one of {list(DESIGN_MODELS)} (the rigid body, or the "
+                          "paper's eq. (3) as printed)")
+    return model
 
 
 def _jacobian_function(f, nu: int, name: str):

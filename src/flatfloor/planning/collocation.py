@@ -51,10 +51,21 @@ condition for the *transcribed* problem fails, so a solvable request is never re
 - a change of total angular momentum ``H = I thetadot + I_w omega_rw`` larger than the
   thrusters' torque can give in the time (``Hdot`` is the thrusters' torque alone, and
   Simpson's rule integrates it with weights summing to ``dt``, so this bound is exact).
+
+The paper's planner
+-------------------
+``design_model="printed"`` plans on the paper's eq. (3) as printed
+(:func:`~flatfloor.model.platform.printed_rhs`), as the paper's planner did ("propagated
+through the system dynamics as in equation (3)"): its wheel torque turns the heading
+``I_b / I_w`` times as hard, and ``omega_rw`` is constant, so the checks change with it:
+the heading's acceleration bound includes ``max_torque / I_w``, and instead of the
+angular momentum, a segment must keep ``omega_rw`` (refused otherwise). The trajectory
+between the knots is interpolated with the same model.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -66,7 +77,7 @@ from flatfloor.core.errors import ConfigError, InfeasiblePlanError
 from flatfloor.core.signals import NX, STATE_NAMES, STATE_UNITS, X
 from flatfloor.core.trajectory import Trajectory, concatenate
 from flatfloor.model.floor import Floor
-from flatfloor.model.platform import Platform
+from flatfloor.model.platform import DESIGN_MODELS, Platform
 from flatfloor.planning.problem import SegmentProblem, state_bounds
 from flatfloor.planning.protocol import Plan, ProgressCallback, SegmentFailedError, SegmentResult
 from flatfloor.planning.transcription import HermiteSimpson
@@ -163,6 +174,9 @@ class CollocationPlanner:
         cold, and the same segment always gives the same numbers.
     ipopt_options : mapping, optional
         IPOPT options over :data:`DEFAULT_IPOPT_OPTIONS` (e.g. ``{"print_level": 5}``).
+    design_model : {"rigid_body", "printed"}
+        The model the plan obeys: the platform's rigid-body dynamics (default) or the
+        paper's eq. (3) as printed (module docstring, "The paper's planner").
 
     Notes
     -----
@@ -184,10 +198,15 @@ class CollocationPlanner:
         wheel_speed_margin: float = 0.7,
         warm_start: bool = True,
         ipopt_options: Mapping[str, Any] | None = None,
+        design_model: str = "rigid_body",
     ) -> None:
         if not isinstance(platform, Platform):
             raise ConfigError(f"CollocationPlanner: platform must be a flatfloor.Platform, got {type(platform).__name__}")
         self.platform = platform
+        if design_model not in DESIGN_MODELS:
+            raise ConfigError(f"planner: design_model must be one of {list(DESIGN_MODELS)} (the rigid-body model, or "
+                              f"the paper's eq. (3) as printed), got {design_model!r}")
+        self.design_model = design_model
         n = knots_per_segment
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
             raise ConfigError(f"planner: knots_per_segment must be an integer >= 2 (both ends count), got {n!r}")
@@ -214,7 +233,8 @@ class CollocationPlanner:
                                                 self.wheel_speed_margin)
         self.u_min, self.u_max = platform.u_min, platform.u_max
         self._a_max, self._alpha_max, self._h_rate = self._authority()
-        self.problem = SegmentProblem(platform, self.x_min, self.x_max, self.R, cost_quadrature=cost_quadrature)
+        self.problem = SegmentProblem(platform, self.x_min, self.x_max, self.R, cost_quadrature=cost_quadrature,
+                                      design_model=design_model)
         """What each segment optimises (no solver)."""
         self.transcription = HermiteSimpson(self.problem, self.knots)
         """Its Hermite-Simpson NLP, built once."""
@@ -225,10 +245,10 @@ class CollocationPlanner:
     def from_config(cls, platform: Platform, config: Mapping[str, Any] | None, **overrides: Any) -> CollocationPlanner:
         """Build from a ``planner:`` mapping (keys ``name``, ``knots_per_segment``,
         ``R``, ``cost_quadrature``, ``floor_area``, ``edge_margin``, ``wheel_speed_margin``, ``warm_start``,
-        ``ipopt_options``); keyword ``overrides`` that are not None win over it."""
+        ``ipopt_options``, ``design_model``); keyword ``overrides`` that are not None win over it."""
         config = dict(config or {})
         allowed = {"name", "knots_per_segment", "R", "cost_quadrature", "floor_area", "edge_margin",
-                   "wheel_speed_margin", "warm_start", "ipopt_options"}
+                   "wheel_speed_margin", "warm_start", "ipopt_options", "design_model"}
         unknown = sorted(set(config) - allowed)
         if unknown:
             raise ConfigError(f"planner: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
@@ -250,6 +270,7 @@ class CollocationPlanner:
             "edge_margin": self.edge_margin,
             "wheel_speed_margin": self.wheel_speed_margin,
             "platform": self.platform.name,
+            "design_model": self.design_model,
             "transcription": "Hermite-Simpson, eq. (5)",
             "solver": "ipopt",
         }
@@ -280,9 +301,13 @@ class CollocationPlanner:
         arms = w[2, 1:]
         m_hi = float(np.sum(np.clip(arms, 0, None) * fmax))
         m_lo = float(np.sum(np.clip(arms, None, 0) * fmax))
-        body_torque = max(m_hi, -m_lo) + p.wheel.max_torque
         kappa = KAPPA_HERMITE_SIMPSON
-        return kappa * f_norm / p.mass, kappa * body_torque / p.body_inertia, (m_lo, m_hi)
+        if self.design_model == "printed":  # eq. (3): thrusters over I, the wheel over I_w
+            wheel = p.wheel.max_torque / p.wheel.inertia if p.has_wheel else 0.0
+            alpha = max(m_hi, -m_lo) / p.inertia + wheel
+        else:
+            alpha = (max(m_hi, -m_lo) + p.wheel.max_torque) / p.body_inertia
+        return kappa * f_norm / p.mass, kappa * alpha, (m_lo, m_hi)
 
     def _solvers(self):
         """IPOPT on the transcription: cold, and (if warm-starting) warm."""
@@ -334,6 +359,10 @@ class CollocationPlanner:
         for name, pi, vi, a in (("x", X.x, X.xdot, self._a_max), ("y", X.y, X.ydot, self._a_max),
                                 ("theta", X.theta, X.thetadot, self._alpha_max)):
             needs[name] = min_time_double_integrator(xf[pi] - x0[pi], x0[vi], xf[vi], a)
+        if self.design_model == "printed":  # eq. (3) keeps omega_rw: nothing can change it
+            dw = float(xf[X.omega_rw] - x0[X.omega_rw])
+            needs["wheel speed"] = 0.0 if abs(dw) <= 1e-12 * max(1.0, abs(x0[X.omega_rw])) else math.inf
+            return needs
         dh = float(self.platform.angular_momentum(xf) - self.platform.angular_momentum(x0))
         m_lo, m_hi = self._h_rate
         rate = m_hi if dh > 0 else -m_lo
@@ -363,6 +392,11 @@ class CollocationPlanner:
         xf = np.asarray(xf, dtype=float)
         for what, need in self._duration_needs(x0, xf).items():
             if duration < need * (1 - 1e-9):
+                if math.isinf(need) and what == "wheel speed":
+                    raise InfeasiblePlanError(
+                        f"{where}: the printed model (planner.design_model: printed, the paper's eq. (3)) keeps "
+                        "omega_rw constant, but the waypoints ask for a change; give both states the same omega_rw"
+                    )
                 if math.isinf(need):
                     raise InfeasiblePlanError(
                         f"{where}: the thrusters cannot change the {what} at all, but the waypoints ask for a change; "
@@ -441,7 +475,8 @@ class CollocationPlanner:
             self._last = {"x": sol.z, "lam_x": sol.lam_x, "lam_g": sol.lam_g}
         n = self.knots
         times = t0 + duration * np.linspace(0.0, 1.0, n)
-        traj = Trajectory.from_knots(times, sol.x, sol.u, self.platform.dynamics)
+        dynamics = functools.partial(self.platform.dynamics, model=self.design_model)
+        traj = Trajectory.from_knots(times, sol.x, sol.u, dynamics)
         return SegmentResult(
             index=index,
             t0=float(t0),

@@ -4,6 +4,7 @@ What is optimised (in the spirit of rockit: the problem is data, the transcripti
 :mod:`flatfloor.planning.transcription`):
 
 - dynamics ``xdot = f(x, u, w)``: the platform's own (:attr:`Platform.casadi_dynamics`),
+  or the paper's printed eq. (3) (``design_model="printed"``, :meth:`Platform.casadi_model`),
   with the external world wrench ``w`` (3,) either zero (the planner) or a known,
   constant input (a controller's estimate of the floor's push);
 - a stage cost, integrated by a knot quadrature ``sum_k w_k l(x_k, u_k)``:
@@ -83,6 +84,8 @@ class SegmentProblem:
     known_wrench : bool
         The external world wrench ``w`` is a parameter of the problem (a constant
         over the segment, N, N, N m) rather than zero.
+    design_model : {"rigid_body", "printed"}
+        The model the dynamics constraints use (:data:`~flatfloor.model.platform.DESIGN_MODELS`).
     """
 
     platform: Platform
@@ -95,6 +98,7 @@ class SegmentProblem:
     fixed_end: bool = True
     known_wrench: bool = False
     terminal_parameter: bool = False
+    design_model: str = "rigid_body"
 
     @property
     def nx(self) -> int:
@@ -119,8 +123,8 @@ class SegmentProblem:
 
     @property
     def dynamics(self):
-        """CasADi ``f(x[7], u[nu], w[3]) -> xdot[7]``."""
-        return self.platform.casadi_dynamics
+        """CasADi ``f(x[7], u[nu], w[3]) -> xdot[7]`` of :attr:`design_model`."""
+        return self.platform.casadi_model(self.design_model)
 
     def knot_weights(self, knots: int, duration: Any) -> list:
         """Quadrature weight ``w_k`` of each of ``knots`` knots (numbers, or CasADi

@@ -3,7 +3,9 @@
 # the thrust clipped to [0, f_max] and modulated by Sigma-Delta at 10 Hz, a standard
 # Kalman filter (no disturbance estimate). Values the paper does not give are chosen
 # here and marked "assumed".
-# The gains are designed on the model the paper prints, eq. (3) (design_model: printed):
+# The plan and the gains are designed on the model the paper prints, eq. (3)
+# (design_model: printed; the planner: "propagated through the system dynamics as in
+# equation (3)"):
 # "a simplified model that relaxes the binary condition on the thrusters for the planner
 # and parts of the tracker", the tracker "computes controls of the simplified model
 # online", and eq. (3) is the only model the paper gives (docs/reality.md, "The paper's
@@ -11,6 +13,8 @@
 # and its wheel speed never changes, so the gains hold the heading with the wheel alone,
 # under-damped on the real platform, with no wheel-speed feedback.
 description: the paper's design - low-gain TVLQR, clip, Sigma-Delta at 10 Hz, standard Kalman filter
+planner:
+  design_model: printed                        # the paper's eq. (3), as printed
 controller:
   name: tvlqr
   rate_hz: 10                                  # assumed (the hardware loop rate)
