@@ -123,11 +123,12 @@ def oscillation(t: np.ndarray, y: np.ndarray, band: float = 0.25) -> dict[str, f
     """The oscillation of ``y`` (N,) about its median over times ``t`` (N,).
 
     A crossing is counted when ``y - median`` goes from above ``+b`` to below ``-b`` or
-    back (:func:`sign_reversals`' hysteresis), ``b = band`` times the half-range of ``y``
-    between its 5th and 95th percentiles: ripple smaller than that is not a crossing,
-    and a short excursion at the end (a run that spins away) neither moves the centre
-    nor widens the band. Between two crossings lies one swing; its size is the largest
-    ``|y - median|`` in it.
+    back (:func:`sign_reversals`' hysteresis), ``b = band`` times the robust amplitude
+    ``sqrt(2) MAD`` (the median absolute deviation from the median; a sine's amplitude):
+    ripple smaller than that is not a crossing, and an excursion over less than half the
+    samples (a run that spins away at its end) neither moves the centre nor widens the
+    band. Between two crossings lies one swing; its size is the largest ``|y - median|``
+    in it.
 
     Returns
     -------
@@ -143,9 +144,8 @@ def oscillation(t: np.ndarray, y: np.ndarray, band: float = 0.25) -> dict[str, f
     out: dict[str, float | int | None] = {"amplitude": None, "period": None, "cycles": 0}
     if len(y) < 3:
         return out
-    lo, mid, hi = np.percentile(y, [5.0, 50.0, 95.0])
-    centred = y - mid
-    b = band * 0.5 * float(hi - lo)
+    centred = y - np.median(y)
+    b = band * math.sqrt(2.0) * float(np.median(np.abs(centred)))
     if not b > 0:
         return out
     side = np.where(centred > b, 1, np.where(centred < -b, -1, 0))
