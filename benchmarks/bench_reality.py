@@ -31,6 +31,12 @@ starting speed (DFKI's 100-600 rpm window, started in the middle; a platform fil
 (``reality.floor_scale`` 3.4, twice ESA's stated bound). Diagnostics, not presets.
 
     python -m benchmarks reality --gap
+
+``--semicircle-start`` runs the same preset and seeds on the four halves of the circle
+(start angles 0, 90, 180, 270 deg, counter-clockwise; the shipped semicircle is the
+first): how much of the semicircle's gap is where our assumed semicircle runs on the map.
+
+    python -m benchmarks reality --semicircle-start
 """
 
 from __future__ import annotations
@@ -128,6 +134,26 @@ def gap() -> int:
     return 0
 
 
+def semicircle_start() -> int:
+    """The paper preset on the four halves of the circle (module docstring)."""
+    import math
+
+    from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config
+    from flatfloor.planning.waypoints import semicircle
+
+    keys = ("e_xy", "e_theta_deg", "firings_per_s", "wheel_saturated_high_s", "wheel_saturated_low_s", "loops")
+    case = next(c for c in HARDWARE_CASES if c.scenario == "semicircle")
+    for degrees in (0, 90, 180, 270):
+        waypoints = semicircle(start_angle=math.radians(degrees)).to_dict()["waypoints"]
+        for seed in (0, 1):
+            config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed})
+            config["waypoints"] = waypoints
+            m = run_experiment(config, None, figures=False).metrics
+            cells = " ".join(f"{k} {m[k]:.3g}" for k in keys)
+            print(f"  semicircle from {degrees:>3} deg, reality seed {seed}: {cells}", flush=True)
+    return 0
+
+
 def main(argv: list[str]) -> int:
     if "--budget" in argv:
         return budget()
@@ -135,6 +161,8 @@ def main(argv: list[str]) -> int:
         return printed_model()
     if "--gap" in argv:
         return gap()
+    if "--semicircle-start" in argv:
+        return semicircle_start()
     quick = "--quick" in argv
     repeats, scenario = (2, "line") if quick else (5, "circle")
     base = resolve_config(scenario, preset="default", overrides={"floor": "default"})
