@@ -16,7 +16,7 @@ The paper's hardware failure mechanisms (:func:`mechanism_metrics`):
 - ``limit_cycle_amplitude_deg``, ``limit_cycle_period_s``, ``limit_cycle_cycles``: the
   heading error's oscillation after that (:func:`oscillation`: the median swing from its
   median, the mean period and the number of full cycles, counting only crossings of the
-  mean that go beyond a band, so a pulse's ripple is not a cycle); amplitude and period
+  median that go beyond a band, so a pulse's ripple is not a cycle); amplitude and period
   None without a saturation or without one full cycle after it (a drift is no limit
   cycle);
 - ``loops``: how often the ground track crossed itself around a loop at least
