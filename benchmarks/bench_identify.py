@@ -10,6 +10,13 @@ the platform exactly; if even the truth tracks worse than the nominal file, the 
 is at fault, not the identification).
 
     python -m benchmarks identify [--seeds=5,6] [--dir=DIR] [--loop] [--case=semicircle,line] [--allocator=auto]
+                                  [--runs=K] [--controller=tvlqr|mpc]
+
+``--runs=K`` tracks each case with run seeds 0..K-1 (sensor and pulse noise drawn
+anew, the instance the same) for every file, and reports per metric the mean and the
+paired difference against the nominal file with its standard error: a single run
+differs by +-25 % with the pulse sequence alone, so one run per file cannot show
+which file tracks better.
 
 Delays are compared as what the pose log shows of them: command latency + valve delay +
 the rise (fall) time constant + the motion capture's latency (not separable from pose and
@@ -93,18 +100,62 @@ def errors(run: Path):
     return e, extra, r, nominal
 
 
-def closed_loop(seed: int, case: str, model, allocator: str) -> dict:
-    """Track ``case`` on hardware seed ``seed`` with the default tracker built on ``model``
-    (None: the nominal file), its allocator ``allocator`` (``auto``: the default tracker's
-    own, pairs for counter-facing thrusters within the pair tolerance); the metrics."""
+LOOP_METRICS = ("e_xy_cm", "e_theta_deg", "firings_per_s", "impulse_Ns", "wheel_momentum_rms_Nms", "disturbance_N",
+                "disturbance_Nm")
+"""What the loop comparison reports per run: tracking errors, gas, the wheel, and the rms
+of the Kalman filter's disturbance states (force, torque): what the filter has to
+explain beyond its model (floor push and model error), the metric most directly set
+by the model the tracker is given."""
+
+
+def closed_loop(seed: int, case: str, model, allocator: str, run_seed: int = 0, controller: str = "tvlqr") -> dict:
+    """Track ``case`` on hardware seed ``seed`` (the drawn instance) with run seed
+    ``run_seed`` (sensor and pulse noise: another realisation on the same instance) and
+    the default tracker built on ``model`` (None: the nominal file), its allocator
+    ``allocator`` (``auto``: the default tracker's own) and controller ``controller``;
+    the metrics of :data:`LOOP_METRICS` and the run's status."""
     from flatfloor.experiments.run import run_experiment
     from flatfloor.system.config import resolve_config
 
-    overrides: dict = {"reality": {"preset": "hardware", "seed": seed}}
+    overrides: dict = {"reality": {"preset": "hardware", "seed": seed}, "seed": run_seed}
     if allocator != "auto":
         overrides["allocator"] = {"name": allocator}
+    if controller != "tvlqr":
+        overrides["controller"] = {"name": controller}
     config = resolve_config(case, overrides=overrides)
-    return run_experiment(config, None, figures=False, model=model).metrics
+    res = run_experiment(config, None, figures=False, model=model)
+    m = res.metrics
+    d = np.asarray(res.loop.series["disturbance_est"], dtype=float)
+    d = d[np.all(np.isfinite(d), axis=1)]
+    return {"e_xy_cm": 100 * m["e_xy"], "e_theta_deg": m["e_theta_deg"], "firings_per_s": m["firings_per_s"],
+            "impulse_Ns": m["impulse_Ns"], "wheel_momentum_rms_Nms": m["wheel_momentum_rms_Nms"],
+            "disturbance_N": float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2))) if d.size else float("nan"),
+            "disturbance_Nm": float(np.sqrt(np.mean(d[:, 2] ** 2))) if d.size else float("nan"), "status": m["status"]}
+
+
+def paired(a: list[float], b: list[float]) -> tuple[float, float]:
+    """Mean and standard error of the paired differences ``b - a`` (same run seeds)."""
+    d = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+    return float(np.mean(d)), float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else float("nan")
+
+
+def loop_report(seed: int, case: str, results: dict[str, list[dict]]) -> list[str]:
+    """Lines comparing the files on one instance and case: per metric the mean over the
+    run seeds per file, and the paired difference (identified - nominal, true - nominal)
+    with its standard error; ``*`` marks a difference beyond two standard errors."""
+    lines = [f"  {case} on hardware seed {seed}, {len(results['nominal'])} run seeds: mean per file; "
+             "paired difference vs nominal (+- s.e.)"]
+    for k in LOOP_METRICS:
+        cells = []
+        for label in ("nominal", "identified", "true"):
+            vals = [r[k] for r in results[label]]
+            cell = f"{label} {np.mean(vals):.4g}"
+            if label != "nominal":
+                mu, se = paired([r[k] for r in results["nominal"]], vals)
+                cell += f" ({mu:+.3g} +- {se:.2g}{' *' if abs(mu) > 2 * se else ''})"
+            cells.append(cell)
+        lines.append(f"    {k:<24} " + "; ".join(cells))
+    return lines
 
 
 def main(argv: list[str]) -> int:
@@ -113,6 +164,8 @@ def main(argv: list[str]) -> int:
     folder.mkdir(parents=True, exist_ok=True)
     cases = _arg(argv, "case", "semicircle").split(",")
     allocator = _arg(argv, "allocator", "auto")
+    runs = int(_arg(argv, "runs", "1"))
+    controller = _arg(argv, "controller", "tvlqr")
     status = 0
     for seed in seeds:
         run = excitation_run(seed, folder)
@@ -131,9 +184,14 @@ def main(argv: list[str]) -> int:
             ident = Platform.load(write_platform(r, nominal, folder / f"identified_hw{seed}.yaml"))
             truth = Platform.load(run / "truth" / "platform.yaml")
             for case in cases:
-                for label, model in (("nominal", None), ("identified", ident), ("true", truth)):
-                    m = closed_loop(seed, case, model, allocator)
-                    print(f"  {case} on hardware seed {seed}, allocator {allocator}, tracker on the {label} file: "
-                          f"e_xy {m['e_xy'] * 100:.2f} cm, e_theta {m['e_theta_deg']:.2f} deg, "
-                          f"firings {m['firings_per_s']:.2f}/s, status {m['status']}")
+                results: dict[str, list[dict]] = {"nominal": [], "identified": [], "true": []}
+                for run_seed in range(runs):
+                    for label, model in (("nominal", None), ("identified", ident), ("true", truth)):
+                        m = closed_loop(seed, case, model, allocator, run_seed, controller)
+                        results[label].append(m)
+                        print(f"  {case} on hardware seed {seed}, run seed {run_seed}, {controller}, allocator "
+                              f"{allocator}, tracker on the {label} file: "
+                              + ", ".join(f"{k} {m[k]:.4g}" for k in LOOP_METRICS) + f", status {m['status']}")
+                print("\n".join(loop_report(seed, case, results)))
+                sys.stdout.flush()
     return status

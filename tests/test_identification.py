@@ -310,3 +310,58 @@ def test_pulse_gls_is_the_dense_generalised_least_squares():
     post = np.linalg.inv(np.eye(k) / var + u @ u.T)
     eps = post @ u @ r
     assert math.isclose(new_var, float(np.mean(eps**2 + np.diag(post))), rel_tol=1e-9)
+
+
+def _bowl(curvature: float) -> Floor:
+    """A bowl ``h = curvature (x^2 + y^2)`` (m): a push towards its centre, growing with
+    the distance (0.87 N per m at curvature 2e-4 on the ESA platform)."""
+    cell = 0.05
+    x = np.arange(-2.0, 2.0 + cell / 2, cell)
+    xx, yy = np.meshgrid(x, x)
+    return Floor.from_array(curvature * (xx**2 + yy**2), cell, (-2.0, -2.0), (-1.8, 1.8, -1.8, 1.8), name="bowl")
+
+
+@pytest.fixture(scope="module")
+def bowl_series(truth):
+    """The test schedule on a floor whose relief is 1.6 times its map's (the hardware
+    reality's kind of unmapped relief)."""
+    from flatfloor.sim.reality.draw import PlantEffects
+
+    plant = Plant(truth, _bowl(1.6 * 2e-4), effects=PlantEffects(blowdown=BLOWDOWN))
+    sensors = Sensors(SensorConfig(), RandomStreams(0))
+    return simulate_schedule(plant, sensors, np.zeros(7), DURATION, _schedule()).series
+
+
+def test_a_floor_steeper_than_its_map_is_estimated_jointly(truth, bowl_series):
+    """The map's push is right up to a gain: estimated with the thrusters, the thrust is
+    recovered; taking the map as exact leaves the push the pulses' motion samples
+    (a restoring force) in the thrust estimates."""
+    thrust = np.array([t.force for t in truth.thrusters])
+    ang = np.array([math.atan2(t.direction[1], t.direction[0]) for t in truth.thrusters])
+    errors = {}
+    for gain in (True, False):
+        r = identify(_log(bowl_series), NOMINAL, _bowl(2e-4), IdentifyConfig(window=20.0, bootstrap=20, floor_gain=gain))
+        err_dir = np.angle(np.exp(1j * (np.arctan2(r.force[:, 1], r.force[:, 0]) - ang)))
+        errors[gain] = (np.abs(r.thrust / thrust - 1).max(), np.degrees(np.abs(err_dir)).max(), r)
+    thrust_err, dir_err, r = errors[True]
+    assert r.info["floor_gain_xy"] == pytest.approx(1.6, abs=0.05)
+    assert thrust_err < 0.01 and dir_err < 0.5
+    assert np.hypot(*(r.center_of_mass - truth.center_of_mass)) < 0.002
+    assert errors[False][0] > 2 * thrust_err  # the map taken as exact is measurably worse
+    assert "floor_gain_xy" not in identify(_log(bowl_series), NOMINAL, _bowl(2e-4),
+                                           IdentifyConfig(window=20.0, bootstrap=5, floor_gain=False)).info
+
+
+def test_excitation_blocks_cancel_pair_by_pair_on_the_esa_layout():
+    """Each block's pulses cancel in force and torque, and on the ESA layout every pair
+    of consecutive pulses already does (T0 then T1, T5 then T4): the platform is at rest
+    between pairs, so it moves and turns least during a block."""
+    from flatfloor.identification.excite import pulse_blocks
+
+    w = NOMINAL.wrench_matrix[:, 1:]
+    blocks = pulse_blocks(NOMINAL)
+    assert sorted(b[0] for b in blocks) == list(range(NOMINAL.n_thrusters))  # every thruster leads one
+    for b in blocks:
+        run = np.cumsum(w[:, list(b)], axis=1)
+        np.testing.assert_allclose(run[:, -1], 0.0, atol=1e-9)
+        np.testing.assert_allclose(run[:, 1], 0.0, atol=1e-9)

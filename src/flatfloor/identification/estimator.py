@@ -101,11 +101,18 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     # the map's push (acceleration, angular acceleration), double-integrated
     floor_acc = np.zeros((3, tv.size))
     if floor is not None and not getattr(floor, "is_flat", True):
+        cos_a, sin_a = np.cos(th_s[vidx]), np.sin(th_s[vidx])
         states = np.zeros((tv.size, 7))
         states[:, :3] = np.column_stack([pose[vidx, 0], pose[vidx, 1], th_s[vidx]])
         w = floor.wrench(states, nominal)
-        floor_acc = cumtrapz2(tv, np.vstack([w[:, 0] / nominal.mass, w[:, 1] / nominal.mass, w[:, 2] / nominal.inertia]))
-    win = Windows(t, valid, config.window, 2 + config.floor_drift, float(t[0]))
+        # the map's moment is about the marker for a push through the nominal centre of
+        # mass; the rotation needs the torque about the centre of mass, which is the same
+        # wherever that centre is (on a plane the push acts through it): subtract R c x F
+        cx, cy = nominal.center_of_mass
+        rcx, rcy = cx * cos_a - cy * sin_a, cx * sin_a + cy * cos_a
+        torque = w[:, 2] - (rcx * w[:, 1] - rcy * w[:, 0])
+        floor_acc = cumtrapz2(tv, np.vstack([w[:, 0] / nominal.mass, w[:, 1] / nominal.mass, torque / nominal.inertia]))
+    win = Windows(t, valid, config.window, 2 + config.floor_drift, float(t[0]), config.cluster)
     px, py, th = pose[vidx, 0], pose[vidx, 1], pose[vidx, 2]
     cos_s, sin_s = np.cos(th_s[vidx]), np.sin(th_s[vidx])
 
@@ -113,9 +120,11 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     d_open = np.zeros(n)
     d_close = np.zeros(n)
     beta = 0.0
-    # parameter layout: g (2n), c (2), rho, q (n), d_open (n), d_close (n), blowdown
+    # parameter layout: g (2n), c (2), rho, q (n), d_open (n), d_close (n), blowdown,
+    # the map push's gain less one in translation and in rotation (kxy, kth)
     ig, ic, ir, iq, io, ix, ib = 0, 2 * n, 2 * n + 2, 2 * n + 3, 3 * n + 3, 4 * n + 3, 5 * n + 3
-    n_par = 5 * n + 4
+    ikx, ikt = ib + 1, ib + 2
+    n_par = 5 * n + 6
     g = np.zeros((n, 2))
     q = np.zeros(n)
     thrust = nominal.thrust.copy()
@@ -128,13 +137,24 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     com_x = win.project(np.column_stack([-cos_s, sin_s]))
     com_y = win.project(np.column_stack([-sin_s, -cos_s]))
     phi_p = win.project(-phi[:, None])[:, 0]
+    fl_xy = win.project(floor_acc[:2].T)  # the map push's columns (its gain less one)
+    fl_x = np.concatenate([fl_xy[:, 0], fl_xy[:, 1]])
+    fl_t = win.project(floor_acc[2][:, None])[:, 0]
+    # a gain is fitted where the map's push shows in the poses: where its column alone
+    # would give it to +-0.1 or better at the poses' noise (a map without torque, e.g. a
+    # bowl, leaves kth out)
+    mapped = config.floor_gain and floor is not None and not getattr(floor, "is_flat", True)
+    fit_kx = mapped and float(np.linalg.norm(fl_x)) > 10.0 * sig_p
+    fit_kt = mapped and float(np.linalg.norm(fl_t)) > 10.0 * sig_th
+    kx_cols = np.r_[ikx:ikx + 1] if fit_kx else np.r_[0:0]
+    kt_cols = np.r_[ikt:ikt + 1] if fit_kt else np.r_[0:0]
     cos_t, sin_t = np.cos(th_s), np.sin(th_s)
     history = []
     gls = 0  # generalised least-squares passes done (after plain Gauss-Newton converged)
     for it in range(config.iterations + 3):
         nonlinear = it > 0  # delays and blowdown from the second pass on (they need g and q)
-        tcols = np.r_[ig:ir, io:n_par] if nonlinear else np.r_[ig:ir]
-        rcols = np.r_[ir:io, io:n_par] if nonlinear else np.r_[ir:io]
+        tcols = np.r_[ig:ir, io:ib + 1, kx_cols] if nonlinear else np.r_[ig:ir, kx_cols]
+        rcols = np.r_[ir:io, io:ib + 1, kt_cols] if nonlinear else np.r_[ir:io, kt_cols]
         jx = np.empty((2 * n_s, tcols.size), order="F")
         jr = np.empty((n_s, rcols.size), order="F")
         flows = [grid.on_fraction(s + d_open[i], np.maximum(e + d_close[i], s + d_open[i]))
@@ -159,6 +179,11 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
                 bt -= aj * q[i]
         jx[:n_s, ic:ir], jx[n_s:, ic:ir] = com_x, com_y
         jr[:, 0] = phi_p
+        if fit_kx:
+            jx[:, -1] = fl_x
+        if fit_kt:
+            jr[:, -1] = fl_t
+        nbx, nbt = -1 - int(fit_kx), -1 - int(fit_kt)  # the blowdown's columns
         if nonlinear:
             left_t = np.interp(t, grid.mid, left)
             for i, (s, e) in enumerate(pulses):
@@ -172,7 +197,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
                     jx[:n_s, col], jx[n_s:, col] = r[:, 0], r[:, 1]
                     jr[:, 1 + n + off + i] = r[:, 2]
             rb = win.project(grid.double(np.vstack([bx, by, bt])).T)
-            jx[:n_s, -1], jx[n_s:, -1], jr[:, -1] = rb[:, 0], rb[:, 1], rb[:, 2]
+            jx[:n_s, nbx], jx[n_s:, nbx], jr[:, nbt] = rb[:, 0], rb[:, 1], rb[:, 2]
         # model: z = J_lin p_lin + J_nl (d - d_cur); both blocks weighted by their noise
         blocks = [(jx / sig_p, zx / sig_p, tcols, 2), (jr / sig_th, zt / sig_th, rcols, 1)]
         if gls:
@@ -247,7 +272,9 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         sigma=sigma,
         residual_rms={"position_m": sig_p, "heading_rad": sig_th, **({"rotor_rad": wheel[2]} if wheel else {})},
         info={"iterations": len(history), "pulse_noise": math.sqrt(pulse_var), "motor_delay_s": motor_delay, "windows": int(win.n_windows), "samples": int(n_s),
-              "dropped_samples": int(t.size - n_s), "duration_s": float(t[-1] - t[0])},
+              "dropped_samples": int(t.size - n_s), "duration_s": float(t[-1] - t[0]),
+              **({"floor_gain_xy": 1.0 + float(p[ikx])} if fit_kx else {}),
+              **({"floor_gain_rot": 1.0 + float(p[ikt])} if fit_kt else {})},
     )
     check_observable(out, nominal, log.source)
     return out

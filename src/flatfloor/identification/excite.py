@@ -27,6 +27,7 @@ constant.
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -59,7 +60,11 @@ def torque_partners(platform: Platform) -> list[int]:
 def pulse_blocks(platform: Platform) -> list[tuple[int, ...]]:
     """Blocks of four thrusters whose pulses of one length cancel in force and torque:
     a thruster, its torque partner, the thruster pushing most nearly the other way, and
-    that one's partner (T0, T5, T1, T4 on the ESA layout). Every thruster leads a block."""
+    that one's partner. Every thruster leads a block; the other three follow in the
+    order that keeps the block's running wrench smallest (:func:`_calm_order`: on the
+    ESA layout T0, T1, T5, T4, each pair cancelling at once), so the platform moves
+    and turns least during a block: the floor's push then changes least within it,
+    and the station keeping has least to undo."""
     w = platform.wrench_matrix[:, 1:]
     partners = torque_partners(platform)
     blocks: list[tuple[int, ...]] = []
@@ -67,12 +72,29 @@ def pulse_blocks(platform: Platform) -> list[tuple[int, ...]]:
         j = partners[i]
         dots = [np.inf if k in (i, j) else float(w[0, i] * w[0, k] + w[1, i] * w[1, k]) for k in range(w.shape[1])]
         k = int(np.argmin(dots))
-        blocks.append((i, j, k, partners[k]))
+        blocks.append(_calm_order(w, (i, j, k, partners[k])))
     return blocks
 
 
+def _calm_order(w: np.ndarray, block: tuple[int, ...]) -> tuple[int, ...]:
+    """``block`` with its leader first and the rest in the order whose running sum of
+    wrenches (force over the mean thrust, torque over the mean thruster torque) is
+    smallest in square over the block: the velocity and spin the platform has between
+    the pulses, which its excursion integrates."""
+    scale = np.array([np.mean(np.hypot(w[0], w[1])), np.mean(np.hypot(w[0], w[1])), np.mean(np.abs(w[2]))])
+    scale[scale <= 0] = 1.0
+
+    def excursion(order: tuple[int, ...]) -> float:
+        run = np.cumsum(w[:, list(order)], axis=1) / scale[:, None]
+        return float(np.sum(run**2))
+
+    lead, rest = block[0], block[1:]
+    return min(((lead, *perm) for perm in itertools.permutations(rest)), key=excursion)
+
+
 def excitation_program(platform: Platform, duration: float, *, gap: float = 0.4, settle: float = 3.0,
-                       wheel_torque: float | None = None, guard: float = 0.3) -> list[dict[str, Any]]:
+                       wheel_torque: float | None = None, guard: float = 0.3,
+                       lengths: tuple[float, ...] = PULSE_LENGTHS) -> list[dict[str, Any]]:
     """The excitation modulator's program for a run of ``duration`` s (see module notes)."""
     blocks = pulse_blocks(platform)
     quarter = duration / len(HEADINGS_DEG)
@@ -86,7 +108,7 @@ def excitation_program(platform: Platform, duration: float, *, gap: float = 0.4,
             t = _wheel_block(program, platform, t, wheel_torque) + settle
         while True:
             block = blocks[k % len(blocks)]
-            length = PULSE_LENGTHS[(k + h) % len(PULSE_LENGTHS)]
+            length = lengths[(k + h) % len(lengths)]
             span = guard + len(block) * length + (len(block) - 1) * gap + guard
             if t + span + settle > end:
                 break

@@ -67,10 +67,18 @@ def normal_inverse(m: np.ndarray) -> np.ndarray:
 
 
 def sandwich(minv: np.ndarray, score: np.ndarray, win: Windows) -> np.ndarray:
-    """The window-clustered covariance ``M^-1 (sum_w s_w s_w') M^-1`` with the small-
-    sample factor ``nw / (nw - 1)`` over the usable windows, symmetrised."""
-    nw = max(int(np.count_nonzero(win.usable)), 2)
-    cov = minv @ (score.T @ score) @ minv * (nw / (nw - 1))
+    """The clustered covariance ``M^-1 (sum_g s_g s_g') M^-1``, ``s_g`` the score summed
+    over a cluster of ``win.cluster`` consecutive windows, with the small-sample factor
+    ``ng / (ng - 1)`` over the clusters holding a usable window, symmetrised."""
+    k = max(int(win.cluster), 1)
+    group = np.arange(score.shape[0]) // k
+    ng = int(group[-1]) + 1 if group.size else 0
+    sg = np.zeros((ng, score.shape[1]))
+    np.add.at(sg, group, score)
+    used = np.zeros(ng, dtype=bool)
+    used[group[win.usable]] = True
+    n_used = max(int(np.count_nonzero(used)), 2)
+    cov = minv @ (sg.T @ sg) @ minv * (n_used / (n_used - 1))
     return 0.5 * (cov + cov.T)
 
 

@@ -23,6 +23,10 @@ class IdentifyConfig:
     floor_drift : int
         0: the unmodelled push is a constant per window; 1: it may also change
         linearly over the window (a cubic in time for the position).
+    cluster : int
+        Consecutive windows the uncertainty treats as one cluster of correlated
+        residuals (the unmapped floor and the station keeping's wander last longer
+        than a window).
     fine_dt : float
         Step (s) of the grid the thrust is integrated on (edges resolved to a fraction of it).
     iterations : int
@@ -36,6 +40,10 @@ class IdentifyConfig:
         Pulses each thruster must have fired (with two lengths or more), else an error.
     min_rotation_deg : float
         Span of headings the log must cover (the centre of mass shows in rotation).
+    floor_gain : bool
+        Estimate the map push's gain (translation and rotation apart) jointly: a floor
+        whose relief differs from its map in scale, and nominal mass and inertia that
+        scale the map's accelerations wrongly.
     pulse_noise : bool
         Model each pulse's own thrust error (valve repeatability) as a random effect
         (generalised least squares, its variance estimated); else plain least squares.
@@ -45,12 +53,14 @@ class IdentifyConfig:
 
     window: float = 10.0
     floor_drift: int = 0
+    cluster: int = 1
     fine_dt: float = 5e-3
     iterations: int = 8
     bootstrap: int = 200
     outlier_sigma: float = 6.0
     min_pulses: int = 5
     min_rotation_deg: float = 60.0
+    floor_gain: bool = True
     pulse_noise: bool = True
     seed: int = 0
 

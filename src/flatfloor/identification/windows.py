@@ -14,7 +14,10 @@ class Windows:
     """Windows of the valid samples, and the projection that removes a polynomial in
     time of each window (its nuisance terms) from data and regressors."""
 
-    def __init__(self, t: np.ndarray, valid: np.ndarray, length: float, degree: int, t0: float) -> None:
+    def __init__(self, t: np.ndarray, valid: np.ndarray, length: float, degree: int, t0: float,
+                 cluster: int = 1) -> None:
+        self.cluster = cluster
+        """Consecutive windows whose residuals the covariance treats as correlated (one cluster)."""
         wid = np.floor((t - t0) / length).astype(np.int64)
         self.rows = np.flatnonzero(valid)
         self.wid = wid[self.rows]
