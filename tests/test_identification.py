@@ -365,3 +365,18 @@ def test_excitation_blocks_cancel_pair_by_pair_on_the_esa_layout():
         run = np.cumsum(w[:, list(b)], axis=1)
         np.testing.assert_allclose(run[:, -1], 0.0, atol=1e-9)
         np.testing.assert_allclose(run[:, 1], 0.0, atol=1e-9)
+
+
+def test_the_motion_captures_latency_behind_the_encoder_is_estimated(truth, series):
+    """Poses 10 ms old against the encoder's wheel speed (the hardware reality's motion
+    capture latency): the momentum balance pairs each heading with the wheel angle of
+    its own time, so the stack inertia stays unbiased and the latency is measured."""
+    t = series["t"][1:]
+    y = series["y_meas"]
+    log = IdentLog(t=t, pose=y[:-1, :3], wheel_t=t, wheel_speed=y[1:, 6], cmd_t=t, valves=series["valves"][1:],
+                   tau=series["tau"][1:], source="poses 10 ms late")
+    r = identify(log, NOMINAL, None, IdentifyConfig(window=20.0, bootstrap=20))
+    assert r.info["pose_lag_s"] == pytest.approx(0.010, abs=0.002)
+    # without the latency in the model the inertia came out 0.075 % high here (115 sigma)
+    assert r.inertia == pytest.approx(truth.inertia, rel=3e-4)
+    assert abs(r.inertia - truth.inertia) < 4 * float(r.sigma["inertia"]) + 2e-4 * truth.inertia

@@ -22,12 +22,18 @@ and the rotor's absolute angle ``psi = theta + phi`` obeys
 
 The floor's push
 ----------------
-The push the map predicts (``floor``) is subtracted; what the map misses is a constant
-world-frame acceleration (and angular acceleration) per window of ``window`` seconds:
-the ``B`` and ``Beta`` above, one per window, with ``P0, V0, Theta0, W0``. Each window's
-nuisance terms are projected out, so they cost nothing to estimate. The excitation keeps
-station, so over a window the unknown rest of the push hardly changes; pulses at four
-headings separate the body-frame thrust from the world-frame push.
+The push the map predicts (``floor``: its torque taken about the centre of mass,
+where the push acts) enters with a gain estimated jointly, one for translation and
+one for rotation (``floor_gain``): a floor whose relief differs from its map in scale
+(the hardware reality's is 1.7 times its map's) pushes harder where the pulses move the
+platform, which the thrust estimates would otherwise absorb; the rotation's gain also
+takes the nominal mass and inertia the map's accelerations are computed with. What the
+map misses beyond that is a constant world-frame acceleration (and angular
+acceleration) per window of ``window`` seconds: the ``B`` and ``Beta`` above, one per
+window, with ``P0, V0, Theta0, W0``. Each window's nuisance terms are projected out, so
+they cost nothing to estimate. The excitation keeps station, so over a window the
+unknown rest of the push hardly changes; pulses at four headings separate the
+body-frame thrust from the world-frame push.
 
 Estimation
 ----------
@@ -96,8 +102,9 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         wt, ws = wt[ok], ws[ok]
         phi_w = np.concatenate([[0.0], np.cumsum(0.5 * (ws[1:] + ws[:-1]) * np.diff(wt))])
         phi = np.interp(tv, wt, phi_w)
+        omega = np.interp(tv, wt, ws)
     else:
-        phi = np.zeros(tv.size)
+        phi = omega = np.zeros(tv.size)
     # the map's push (acceleration, angular acceleration), double-integrated
     floor_acc = np.zeros((3, tv.size))
     if floor is not None and not getattr(floor, "is_flat", True):
@@ -121,10 +128,11 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     d_close = np.zeros(n)
     beta = 0.0
     # parameter layout: g (2n), c (2), rho, q (n), d_open (n), d_close (n), blowdown,
-    # the map push's gain less one in translation and in rotation (kxy, kth)
+    # the map push's gain less one in translation and in rotation (kxy, kth), and rho
+    # times the poses' latency behind the encoder (kappa)
     ig, ic, ir, iq, io, ix, ib = 0, 2 * n, 2 * n + 2, 2 * n + 3, 3 * n + 3, 4 * n + 3, 5 * n + 3
-    ikx, ikt = ib + 1, ib + 2
-    n_par = 5 * n + 6
+    ikx, ikt, il = ib + 1, ib + 2, ib + 3
+    n_par = 5 * n + 7
     g = np.zeros((n, 2))
     q = np.zeros(n)
     thrust = nominal.thrust.copy()
@@ -137,6 +145,10 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     com_x = win.project(np.column_stack([-cos_s, sin_s]))
     com_y = win.project(np.column_stack([-sin_s, -cos_s]))
     phi_p = win.project(-phi[:, None])[:, 0]
+    # the motion capture's latency: the heading a pose shows is the one of tau_m ago, the
+    # encoder's wheel angle is now, so theta(t) + rho phi(t - tau_m) is the momentum:
+    # rho phi(t) - kappa omega(t), kappa = rho tau_m (it biased I by -0.7 % at 10 ms)
+    omega_p = win.project(omega[:, None])[:, 0]
     fl_xy = win.project(floor_acc[:2].T)  # the map push's columns (its gain less one)
     fl_x = np.concatenate([fl_xy[:, 0], fl_xy[:, 1]])
     fl_t = win.project(floor_acc[2][:, None])[:, 0]
@@ -154,7 +166,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     for it in range(config.iterations + 3):
         nonlinear = it > 0  # delays and blowdown from the second pass on (they need g and q)
         tcols = np.r_[ig:ir, io:ib + 1, kx_cols] if nonlinear else np.r_[ig:ir, kx_cols]
-        rcols = np.r_[ir:io, io:ib + 1, kt_cols] if nonlinear else np.r_[ir:io, kt_cols]
+        rcols = np.r_[ir:io, io:ib + 1, kt_cols, il] if nonlinear else np.r_[ir:io, kt_cols, il]
         jx = np.empty((2 * n_s, tcols.size), order="F")
         jr = np.empty((n_s, rcols.size), order="F")
         flows = [grid.on_fraction(s + d_open[i], np.maximum(e + d_close[i], s + d_open[i]))
@@ -181,9 +193,10 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         jr[:, 0] = phi_p
         if fit_kx:
             jx[:, -1] = fl_x
+        jr[:, -1] = omega_p
         if fit_kt:
-            jr[:, -1] = fl_t
-        nbx, nbt = -1 - int(fit_kx), -1 - int(fit_kt)  # the blowdown's columns
+            jr[:, -2] = fl_t
+        nbx, nbt = -1 - int(fit_kx), -2 - int(fit_kt)  # the blowdown's columns
         if nonlinear:
             left_t = np.interp(t, grid.mid, left)
             for i, (s, e) in enumerate(pulses):
@@ -237,7 +250,8 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         reps.append(pb)
     reps_a = np.array(reps) if reps else p[None, :]
 
-    wheel = wheel_fit(log, nominal, pose, valid, t, config) if nominal.has_wheel else None
+    pose_lag = float(p[il] / p[ir]) if nominal.has_wheel and p[ir] > 0 else 0.0
+    wheel = wheel_fit(log, nominal, pose, valid, t, config, pose_lag) if nominal.has_wheel else None
 
     def derive(pv: np.ndarray, wheel_pv: np.ndarray | None) -> dict[str, np.ndarray]:
         gg = pv[ig:ic].reshape(n, 2)
@@ -248,7 +262,8 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         arm = (pos[:, 0] - cc[0]) * gg[:, 1] - (pos[:, 1] - cc[1]) * gg[:, 0]
         mass = float(np.dot(tq, arm) / np.dot(arm, arm))
         return {"mass": np.array(mass), "inertia": np.array(inertia), "com": cc, "force": mass * gg, "torque": tq,
-                "open": pv[io:ix], "close": pv[ix:ib], "blowdown": np.array(pv[ib])}
+                "open": pv[io:ix], "close": pv[ix:ib], "blowdown": np.array(pv[ib]),
+                "floor_gain_xy": np.array(1.0 + pv[ikx]), "floor_gain_rot": np.array(1.0 + pv[ikt])}
 
     if not nominal.has_wheel:
         raise IdentificationError(f"platform {nominal.name}: no reaction wheel; the stack inertia and mass need the "
@@ -273,6 +288,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         residual_rms={"position_m": sig_p, "heading_rad": sig_th, **({"rotor_rad": wheel[2]} if wheel else {})},
         info={"iterations": len(history), "pulse_noise": math.sqrt(pulse_var), "motor_delay_s": motor_delay, "windows": int(win.n_windows), "samples": int(n_s),
               "dropped_samples": int(t.size - n_s), "duration_s": float(t[-1] - t[0]),
+              "pose_lag_s": pose_lag,
               **({"floor_gain_xy": 1.0 + float(p[ikx])} if fit_kx else {}),
               **({"floor_gain_rot": 1.0 + float(p[ikt])} if fit_kt else {})},
     )

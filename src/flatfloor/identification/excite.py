@@ -38,8 +38,14 @@ from flatfloor.model.platform import Platform
 
 __all__ = ["PULSE_LENGTHS", "torque_partners", "excitation_program", "excitation_scenario"]
 
-PULSE_LENGTHS = (0.2, 0.5, 0.3, 0.8, 0.1, 0.6, 0.4, 1.0)
-"""Scripted pulse lengths (s), used in this order (spread to decorrelate them from time)."""
+PULSE_LENGTHS = (0.2, 0.4, 0.3, 0.1, 0.5, 0.24, 0.36, 0.14)
+"""Scripted pulse lengths (s), used in this order (spread to decorrelate them from time).
+At most 0.5 s: a 1 s pulse of one ESA thruster turns the platform by ~20 deg before
+its partner stops it. With lengths up to 1 s (and 3 s to settle, 0.4 s gaps) the
+station keeping strayed up to 0.45-0.68 m and 18-27 deg from its point on hardware seeds
+0-4 (0.42-0.84 m with the blocks in their calm order; 1 m, a guard stop, on seed 6),
+spending 3180-3970 N s; with these (2 s to settle, 0.3 s gaps) 0.10-0.15 m and 7-8 deg,
+2340-2690 N s, and 46 pulses per thruster instead of 31."""
 
 HEADINGS_DEG = (0.0, 90.0, 180.0, 270.0)
 
@@ -92,7 +98,7 @@ def _calm_order(w: np.ndarray, block: tuple[int, ...]) -> tuple[int, ...]:
     return min(((lead, *perm) for perm in itertools.permutations(rest)), key=excursion)
 
 
-def excitation_program(platform: Platform, duration: float, *, gap: float = 0.4, settle: float = 3.0,
+def excitation_program(platform: Platform, duration: float, *, gap: float = 0.3, settle: float = 2.0,
                        wheel_torque: float | None = None, guard: float = 0.3,
                        lengths: tuple[float, ...] = PULSE_LENGTHS) -> list[dict[str, Any]]:
     """The excitation modulator's program for a run of ``duration`` s (see module notes)."""

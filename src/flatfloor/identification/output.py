@@ -75,6 +75,9 @@ def report_rows(r: Identification, nominal: Platform) -> list[tuple[str, float, 
             (f"{name}.open_delay", _f(r.open_delay[i]) * 1e3, _at(s["open"], i) * 1e3, None, "ms"),
             (f"{name}.close_delay", _f(r.close_delay[i]) * 1e3, _at(s["close"], i) * 1e3, None, "ms"),
         ]
+    for key, what in (("floor_gain_xy", "floor.map_gain_translation"), ("floor_gain_rot", "floor.map_gain_rotation")):
+        if key in r.info:  # the map push's gain, where it was fitted
+            rows.append((what, float(r.info[key]), _f(s[key]), 1.0, ""))
     if r.torque_gain is not None:
         rows += [
             ("wheel.torque_gain", r.torque_gain, _f(s["torque_gain"]), 1.0, ""),

@@ -17,10 +17,12 @@ __all__ = ["wheel_fit"]
 
 
 def wheel_fit(log: IdentLog, nominal: Platform, pose: np.ndarray, valid: np.ndarray, t: np.ndarray,
-              config: IdentifyConfig):
+              config: IdentifyConfig, lag: float = 0.0):
     """Rotor equation ``I_w psiddot = k tau(t - d) - b omega - c sign(omega)`` by linear
     least squares over windows (nuisance: angle and rate per window), the motor delay
-    ``d`` by a search; returns ``((k, b, c, d), sigmas of k, b, c, residual rms)``."""
+    ``d`` by a search, the poses taken ``lag`` s old against the encoder (the motion
+    capture's latency, from the main fit); returns ``((k, b, c, d, lag), sigmas of k,
+    b, c, residual rms)``."""
     w = nominal.wheel
     wt, ws = np.asarray(log.wheel_t, float), np.asarray(log.wheel_speed, float)
     ok = np.isfinite(ws)
@@ -63,7 +65,6 @@ def wheel_fit(log: IdentLog, nominal: Platform, pose: np.ndarray, valid: np.ndar
         return float(np.clip(x, values[0], values[-1]))
 
     grid_s = np.arange(0.0, 0.0801, 0.01)
-    lag = 0.0  # the motion capture's latency is not separated (it shows in the valve delays)
     delay = best(grid_s, lambda d: np.sum(fit(d, lag)[2] ** 2))
     sol, cov, res = fit(delay, lag)
     sig = np.sqrt(np.diag(cov))
