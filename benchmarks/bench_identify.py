@@ -10,7 +10,7 @@ the platform exactly; if even the truth tracks worse than the nominal file, the 
 is at fault, not the identification).
 
     python -m benchmarks identify [--seeds=5,6] [--dir=DIR] [--loop] [--case=semicircle,line] [--allocator=auto]
-                                  [--runs=K] [--controller=tvlqr|mpc]
+                                  [--runs=K] [--controller=tvlqr|mpc] [--preset=paper]
 
 ``--runs=K`` tracks each case with run seeds 0..K-1 (sensor and pulse noise drawn
 anew, the instance the same) for every file, and reports per metric the mean and the
@@ -108,12 +108,14 @@ explain beyond its model (floor push and model error), the metric most directly 
 by the model the tracker is given."""
 
 
-def closed_loop(seed: int, case: str, model, allocator: str, run_seed: int = 0, controller: str = "tvlqr") -> dict:
+def closed_loop(seed: int, case: str, model, allocator: str, run_seed: int = 0, controller: str = "tvlqr",
+                preset: str | None = None) -> dict:
     """Track ``case`` on hardware seed ``seed`` (the drawn instance) with run seed
     ``run_seed`` (sensor and pulse noise: another realisation on the same instance) and
     the default tracker built on ``model`` (None: the nominal file), its allocator
-    ``allocator`` (``auto``: the default tracker's own) and controller ``controller``;
-    the metrics of :data:`LOOP_METRICS` and the run's status."""
+    ``allocator`` (``auto``: the default tracker's own) and controller ``controller``
+    (or the tracker of ``preset``, e.g. ``paper``); the metrics of :data:`LOOP_METRICS`
+    and the run's status."""
     from flatfloor.experiments.run import run_experiment
     from flatfloor.system.config import resolve_config
 
@@ -122,7 +124,7 @@ def closed_loop(seed: int, case: str, model, allocator: str, run_seed: int = 0, 
         overrides["allocator"] = {"name": allocator}
     if controller != "tvlqr":
         overrides["controller"] = {"name": controller}
-    config = resolve_config(case, overrides=overrides)
+    config = resolve_config(case, preset=preset, overrides=overrides)
     res = run_experiment(config, None, figures=False, model=model)
     m = res.metrics
     d = np.asarray(res.loop.series["disturbance_est"], dtype=float)
@@ -141,8 +143,9 @@ def paired(a: list[float], b: list[float]) -> tuple[float, float]:
 
 def loop_report(seed: int, case: str, results: dict[str, list[dict]]) -> list[str]:
     """Lines comparing the files on one instance and case: per metric the mean over the
-    run seeds per file, and the paired difference (identified - nominal, true - nominal)
-    with its standard error; ``*`` marks a difference beyond two standard errors."""
+    run seeds per file, the paired difference (identified - nominal, true - nominal)
+    with its standard error (``*`` marks a difference beyond two standard errors), and
+    how far the identified file's runs are from the true file's against the nominal's."""
     lines = [f"  {case} on hardware seed {seed}, {len(results['nominal'])} run seeds: mean per file; "
              "paired difference vs nominal (+- s.e.)"]
     for k in LOOP_METRICS:
@@ -154,6 +157,11 @@ def loop_report(seed: int, case: str, results: dict[str, list[dict]]) -> list[st
                 mu, se = paired([r[k] for r in results["nominal"]], vals)
                 cell += f" ({mu:+.3g} +- {se:.2g}{' *' if abs(mu) > 2 * se else ''})"
             cells.append(cell)
+        # does the identified file make the loop behave like the true one? the runs'
+        # distance to the true file's, against the nominal file's (same run seeds)
+        far = np.mean([abs(a[k] - b[k]) for a, b in zip(results["nominal"], results["true"])])
+        near = np.mean([abs(a[k] - b[k]) for a, b in zip(results["identified"], results["true"])])
+        cells.append(f"|identified - true| / |nominal - true| {near / far:.2f}" if far > 0 else "")
         lines.append(f"    {k:<24} " + "; ".join(cells))
     return lines
 
@@ -166,6 +174,7 @@ def main(argv: list[str]) -> int:
     allocator = _arg(argv, "allocator", "auto")
     runs = int(_arg(argv, "runs", "1"))
     controller = _arg(argv, "controller", "tvlqr")
+    preset = _arg(argv, "preset", "") or None
     status = 0
     for seed in seeds:
         run = excitation_run(seed, folder)
@@ -187,9 +196,9 @@ def main(argv: list[str]) -> int:
                 results: dict[str, list[dict]] = {"nominal": [], "identified": [], "true": []}
                 for run_seed in range(runs):
                     for label, model in (("nominal", None), ("identified", ident), ("true", truth)):
-                        m = closed_loop(seed, case, model, allocator, run_seed, controller)
+                        m = closed_loop(seed, case, model, allocator, run_seed, controller, preset)
                         results[label].append(m)
-                        print(f"  {case} on hardware seed {seed}, run seed {run_seed}, {controller}, allocator "
+                        print(f"  {case} on hardware seed {seed}, run seed {run_seed}, {preset or controller}, allocator "
                               f"{allocator}, tracker on the {label} file: "
                               + ", ".join(f"{k} {m[k]:.4g}" for k in LOOP_METRICS) + f", status {m['status']}")
                 print("\n".join(loop_report(seed, case, results)))

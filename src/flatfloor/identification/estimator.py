@@ -263,7 +263,8 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         mass = float(np.dot(tq, arm) / np.dot(arm, arm))
         return {"mass": np.array(mass), "inertia": np.array(inertia), "com": cc, "force": mass * gg, "torque": tq,
                 "open": pv[io:ix], "close": pv[ix:ib], "blowdown": np.array(pv[ib]),
-                "floor_gain_xy": np.array(1.0 + pv[ikx]), "floor_gain_rot": np.array(1.0 + pv[ikt])}
+                "floor_gain_xy": np.array(1.0 + pv[ikx]), "floor_gain_rot": np.array(1.0 + pv[ikt]),
+                "pose_lag": np.array(pv[il] / pv[ir] if pv[ir] > 0 else 0.0)}
 
     if not nominal.has_wheel:
         raise IdentificationError(f"platform {nominal.name}: no reaction wheel; the stack inertia and mass need the "

@@ -78,6 +78,9 @@ def report_rows(r: Identification, nominal: Platform) -> list[tuple[str, float, 
     for key, what in (("floor_gain_xy", "floor.map_gain_translation"), ("floor_gain_rot", "floor.map_gain_rotation")):
         if key in r.info:  # the map push's gain, where it was fitted
             rows.append((what, float(r.info[key]), _f(s[key]), 1.0, ""))
+    if "pose_lag_s" in r.info:  # the motion capture's latency behind the encoder
+        rows.append(("motion_capture.lag_vs_encoder", float(r.info["pose_lag_s"]) * 1e3, _f(s["pose_lag"]) * 1e3,
+                     None, "ms"))
     if r.torque_gain is not None:
         rows += [
             ("wheel.torque_gain", r.torque_gain, _f(s["torque_gain"]), 1.0, ""),
