@@ -17,6 +17,8 @@ wheel's motor and bearing friction are internal), so with ``phi = int omega``:
 
     theta(t) + rho phi(t) = Theta0 + W0 t + Beta t^2 / 2 + sum_i q_i iint a_i,   rho = I_w / I,  q_i = tau_i / I
 
+(the motion capture's latency ``tau_m`` behind the encoder enters as ``- kappa omega``,
+``kappa = rho tau_m``: the heading a pose shows is older than the wheel angle beside it),
 and the rotor's absolute angle ``psi = theta + phi`` obeys
 ``I_w psiddot = k tau_cmd - b omega - c_f sign(omega)`` (motor gain, viscous and Coulomb friction).
 
