@@ -11,7 +11,8 @@ Every run writes ``RUN_DIR/bag/`` (``bag.mcap`` and ``metadata.yaml``), readable
 - an in-process run, and a lockstep run over nodes, is converted from its run folder
   by :func:`write_run_bag` (the same function for both, so their bags can be compared
   message for message): the
-  series rows (one per measurement tick) give ``/clock``, the sensor topics,
+  series rows (one per measurement tick) give ``/clock``, the sensor topics (``imu``,
+  with the IMU enabled, at the rows where it sampled: ``imu_gyro`` finite),
   ``ground_truth/odom``, ``wrench/floor``, ``estimate`` and ``odom``; ``control`` is
   written at the controller's ticks and the two command topics at the modulator's
   ticks, as far as they fall on measurement ticks (else at every row, holding the
@@ -42,8 +43,9 @@ from flatfloor.core.errors import ConfigError
 from flatfloor.io.bagoptions import BagOptions
 from flatfloor.io.runfolder import read_run, record_outputs
 from flatfloor.ros import codec
-from flatfloor.ros.interfaces import TOPICS, TopicSpec, resolve_name
+from flatfloor.ros.interfaces import TOPICS, TopicSpec, resolve_name, run_topics
 from flatfloor.ros.typestore import typestore
+from flatfloor.sim.sensors.config import SensorConfig
 from flatfloor.system.schedule import Schedule
 
 __all__ = ["BAG_DIR", "BAG_VERSION", "BagWriter", "run_schedule", "write_run_bag", "offered_qos"]
@@ -270,14 +272,17 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
     clock = codec.SimClock(t0, schedule.dt)
     total = float(t[-1] - t0) if t.size else 0.0
     epoch = BagOptions.from_config(config).epoch_ns(run.metrics.get("started_unix_ns"))
-    with BagWriter(Path(run_dir) / BAG_DIR, epoch_ns=epoch) as bag:
+    sensors = SensorConfig.from_dict(config.get("sensors"))
+    topics = run_topics(imu=sensors.imu.enabled)
+    with BagWriter(Path(run_dir) / BAG_DIR, topics=topics, epoch_ns=epoch) as bag:
         if trajectory is not None:
             name = str(config.get("scenario") or "plan")
             plan_msg = codec.trajectory_message(trajectory, clock.t0_ns, name)
             bag.write_message("planned_trajectory", clock.t0_ns, plan_msg)
             bag.write_message("planned_path", clock.t0_ns, codec.path_message(trajectory, clock.t0_ns))
         if t.size:
-            bag.write_batches(series_batches(s, clock, schedule))
+            imu_var = codec.imu_variances(sensors) if sensors.imu.enabled else (0.0, 0.0)
+            bag.write_batches(series_batches(s, clock, schedule, imu_var))
         if progress is not None:
             progress(total, total)
         for event in read_events(run_dir):
@@ -289,9 +294,12 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
     return Path(run_dir) / BAG_DIR
 
 
-def series_batches(s: dict, clock: codec.SimClock, schedule: Schedule) -> list[Batch]:
+def series_batches(s: dict, clock: codec.SimClock, schedule: Schedule,
+                   imu_var: tuple[float, float] = (0.0, 0.0)) -> list[Batch]:
     """The series topics of a run's rows, in :data:`TOPICS` order: every row gives
     ``/clock``, the sensor topics, ``ground_truth/odom`` and ``wrench/floor``; a row
+    where the IMU sampled (``imu_gyro`` finite) ``imu``, its covariances from
+    ``imu_var`` (:func:`flatfloor.ros.codec.imu_variances`); a row
     with a finite estimate ``estimate`` and ``odom``; ``control`` at the controller's
     ticks and the two command topics at the modulator's (at every row when their
     period is not a multiple of the sensors')."""
@@ -305,6 +313,7 @@ def series_batches(s: dict, clock: codec.SimClock, schedule: Schedule) -> list[B
     out: list[Batch] = [
         ("clock", ns, codec.clock_payloads(ns)),
         *zip(("pose", "twist", "joint_states"), (ns,) * 3, codec.measurement_payloads(y, ns)),
+        *_imu_batches(s, ns, imu_var),
         ("ground_truth", ns, codec.odometry_payloads(x_true, ns)),
         ("floor_wrench", ns, codec.floor_wrench_payloads(np.asarray(s["floor_wrench"], dtype=float), ns)),
     ]
@@ -323,6 +332,15 @@ def series_batches(s: dict, clock: codec.SimClock, schedule: Schedule) -> list[B
                                            np.asarray(s["tau"], dtype=float)[mod_rows], ns[mod_rows])
     out += [("thrusters_command", ns[mod_rows], valves), ("wheel_command", ns[mod_rows], wheel)]
     return out
+
+
+def _imu_batches(s: dict, ns: np.ndarray, imu_var: tuple[float, float]) -> list[Batch]:
+    """``imu`` at the rows where the IMU sampled (none without an IMU series)."""
+    if "imu_gyro" not in s:
+        return []
+    gyro, accel = np.asarray(s["imu_gyro"], dtype=float), np.asarray(s["imu_accel"], dtype=float)
+    rows = np.isfinite(gyro)
+    return [("imu", ns[rows], codec.imu_payloads(gyro[rows], accel[rows], ns[rows], imu_var))]
 
 
 def read_events(run_dir: str | Path) -> list[dict]:

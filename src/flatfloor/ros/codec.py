@@ -23,6 +23,7 @@ from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ThrusterH
 from flatfloor.core.signals import NX, X
 from flatfloor.core.trajectory import Trajectory
 from flatfloor.ros.typestore import typestore
+from flatfloor.sim.sensors.config import SensorConfig
 
 __all__ = [
     "WORLD_FRAME", "BODY_FRAME", "WHEEL_JOINT", "SimClock", "yaw_to_quaternion", "quaternion_to_yaw",
@@ -30,7 +31,8 @@ __all__ = [
     "estimate_message", "estimate_from", "safe_stop_from", "health_from", "same_health", "odometry", "control_message", "control_from", "command_messages",
     "command_from", "floor_wrench", "trajectory_message", "trajectory_from", "path_message", "log_message",
     "LOG_LEVELS", "clock_payloads", "measurement_payloads", "odometry_payloads", "floor_wrench_payloads",
-    "estimate_payloads", "control_payloads", "command_payloads",
+    "estimate_payloads", "control_payloads", "command_payloads", "imu_variances", "imu_message", "imu_from",
+    "imu_payloads",
 ]
 
 WORLD_FRAME = "world"
@@ -175,8 +177,10 @@ def measurement_messages(measurement: Measurement, ns: int) -> tuple:
     return pose, twist, joint
 
 
-def measurement_from(pose, twist, joint, t: float) -> Measurement:
-    """The :class:`~flatfloor.sim.sensors.Measurement` at ``t`` (s) the three messages carry."""
+def measurement_from(pose, twist, joint, t: float, imu=None) -> Measurement:
+    """The :class:`~flatfloor.sim.sensors.Measurement` at ``t`` (s) the three messages
+    carry, with the IMU's channels (:func:`imu_from`) when an ``imu`` sample is given:
+    then ``channels`` lists every fresh channel, as the sensor suite's does."""
     y = np.empty(NX)
     p, q = pose.pose.position, pose.pose.orientation
     y[X.x], y[X.y], y[X.theta] = p.x, p.y, quaternion_to_yaw(q.z, q.w)
@@ -187,10 +191,50 @@ def measurement_from(pose, twist, joint, t: float) -> Measurement:
     except ValueError:
         raise ValueError(f"joint_states: no joint named {WHEEL_JOINT!r} (got {list(joint.name)})") from None
     y[X.omega_rw] = joint.velocity[index]
-    if np.all(np.isfinite(y)):
+    if imu is None and np.all(np.isfinite(y)):
         return Measurement(t, y)
     fresh = {name: y[list(rows)] for name, rows in Y_CHANNELS.items() if np.all(np.isfinite(y[list(rows)]))}
+    if imu is not None:
+        fresh.update(imu_from(imu))
     return Measurement(t, y, fresh)  # NaN channels were not sampled (a lost mocap frame)
+
+
+def imu_variances(sensors: SensorConfig) -> tuple[float, float]:
+    """Per-sample white-noise variances of the configured IMU, ``(gyro (rad/s)^2,
+    accelerometer per axis (m/s^2)^2)``: noise density squared times the IMU's rate
+    (:mod:`flatfloor.sim.sensors.imu`: per-sample sigma ``sigma / sqrt(T)``). The biases
+    are not in them (they are the filter's to estimate)."""
+    imu = sensors.imu
+    rate = imu.rate_hz or sensors.rate_hz
+    return imu.gyro_sigma**2 * rate, imu.accel_sigma**2 * rate
+
+
+def imu_message(gyro: float, accel: np.ndarray, ns: int, variances: tuple[float, float] = (0.0, 0.0)):
+    """An IMU sample -> ``sensor_msgs/Imu`` in ``base_link``: ``gyro`` (rad/s) as
+    ``angular_velocity.z``, ``accel`` (2,) (m/s^2) as ``linear_acceleration.x/y``.
+
+    Covariances per REP 145: no orientation is given, so ``orientation_covariance[0]``
+    is -1 (the orientation, identity, is to be ignored); ``angular_velocity_covariance``
+    has the gyro's variance at z-z and ``linear_acceleration_covariance`` the
+    accelerometer's at x-x and y-y (``variances``, :func:`imu_variances`); every other
+    entry is 0, unknown: the planar IMU does not measure x/y rates or z acceleration,
+    sent as 0."""
+    accel = np.asarray(accel, dtype=float)
+    orientation_cov = np.zeros(9)
+    orientation_cov[0] = -1.0
+    rate_cov, accel_cov = np.zeros(9), np.zeros(9)
+    rate_cov[8] = variances[0]
+    accel_cov[0] = accel_cov[4] = variances[1]
+    return _t("sensor_msgs/msg/Imu")(
+        header(ns, BODY_FRAME), _t("geometry_msgs/msg/Quaternion")(0.0, 0.0, 0.0, 1.0), orientation_cov,
+        _vector(0.0, 0.0, gyro), rate_cov, _vector(accel[0], accel[1], 0.0), accel_cov,
+    )
+
+
+def imu_from(msg) -> dict[str, np.ndarray]:
+    """The channels a ``sensor_msgs/Imu`` carries: ``{"gyro": (1,), "accel": (2,)}``."""
+    a = msg.linear_acceleration
+    return {"gyro": np.array([float(msg.angular_velocity.z)]), "accel": np.array([float(a.x), float(a.y)])}
 
 
 _POSE_ROWS = np.array([X.x, X.y, X.theta])
@@ -464,3 +508,11 @@ def command_payloads(valves: np.ndarray, tau: np.ndarray, ns: np.ndarray) -> tup
     stamps = _stamp_columns(ns)
     return (_pack("flatfloor_msgs/msg/ThrusterCommand", valves_t, len(ns), {**stamps, "valves": valves}),
             _pack("geometry_msgs/msg/WrenchStamped", wheel_t, len(ns), {**stamps, "wrench.torque.z": tau}))
+
+
+def imu_payloads(gyro: np.ndarray, accel: np.ndarray, ns: np.ndarray,
+                 variances: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """CDR of :func:`imu_message` of each IMU sample (gyro (n,), accel (n, 2))."""
+    return _pack("sensor_msgs/msg/Imu", imu_message(0.0, np.zeros(2), 0, variances), len(ns), {
+        **_stamp_columns(ns), "angular_velocity.z": gyro, "linear_acceleration.x": accel[:, 0],
+        "linear_acceleration.y": accel[:, 1]})

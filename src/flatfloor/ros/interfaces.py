@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from flatfloor.core.errors import ConfigError
 
-__all__ = ["TopicSpec", "TOPICS", "TF_TOPICS", "tf_topic", "SERVICES", "ServiceSpec", "topic", "dds_topic_name", "resolve_name"]
+__all__ = ["TopicSpec", "TOPICS", "OPTIONAL_TOPICS", "run_topics", "TF_TOPICS", "tf_topic", "SERVICES", "ServiceSpec", "topic", "dds_topic_name", "resolve_name"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,9 @@ TOPICS: tuple[TopicSpec, ...] = (
               "mocap rate", "motion-capture velocity in world (noisy)"),
     TopicSpec("joint_states", "joint_states", "sensor_msgs/msg/JointState", "default", "sim",
               "mocap rate", "wheel encoder: velocity of joint reaction_wheel relative to the body (noisy)"),
+    TopicSpec("imu", "imu", "sensor_msgs/msg/Imu", "default", "sim",
+              "IMU rate (sensors.imu.enabled only)",
+              "IMU in base_link: z-gyro as angular_velocity.z, accelerometer as linear_acceleration.x/y (noisy)"),
     TopicSpec("ground_truth", "ground_truth/odom", "nav_msgs/msg/Odometry", "default", "sim",
               "mocap rate", "true state of the simulated platform (for evaluation only)"),
     TopicSpec("floor_wrench", "wrench/floor", "geometry_msgs/msg/WrenchStamped", "default", "sim",
@@ -88,6 +91,17 @@ TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("rosout", "/rosout", "rcl_interfaces/msg/Log", "rosout", "every node",
               "on events", "log lines: start, ready, fail-safe tripped and cleared, end of run"),
 )
+
+
+OPTIONAL_TOPICS: dict[str, str] = {"imu": "sensors.imu.enabled"}
+"""Topics of :data:`TOPICS` a run has only with a setting on: key -> the setting. A
+run without it publishes, records and bags none of them (its bag has no such
+connection, as before the topic existed)."""
+
+
+def run_topics(*, imu: bool) -> tuple[TopicSpec, ...]:
+    """The loop's topics of a run: :data:`TOPICS`, ``imu`` only when the IMU is enabled."""
+    return TOPICS if imu else tuple(spec for spec in TOPICS if spec.key != "imu")
 
 
 TF_TOPICS: tuple[TopicSpec, ...] = (

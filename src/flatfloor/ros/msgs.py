@@ -126,6 +126,17 @@ class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
 
 
 @dataclass
+class Imu(IdlStruct, typename="sensor_msgs::msg::dds_::Imu_"):
+    header: Header
+    orientation: Quaternion
+    orientation_covariance: array[float64, 9]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
+    angular_velocity: Vector3
+    angular_velocity_covariance: array[float64, 9]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
+    linear_acceleration: Vector3
+    linear_acceleration_covariance: array[float64, 9]  # type: ignore[type-arg, valid-type]  # cyclonedds IDL type
+
+
+@dataclass
 class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
     header: Header
     child_frame_id: str
@@ -269,6 +280,7 @@ IDL_TYPES: dict[str, type] = {
     "geometry_msgs/msg/Wrench": Wrench,
     "geometry_msgs/msg/WrenchStamped": WrenchStamped,
     "sensor_msgs/msg/JointState": JointState,
+    "sensor_msgs/msg/Imu": Imu,
     "nav_msgs/msg/Odometry": Odometry,
     "nav_msgs/msg/Path": Path,
     "geometry_msgs/msg/Transform": Transform,

@@ -113,7 +113,7 @@ def run_closed_loop(
         detect_every = max(1, int(round(1.0 / (response.detector.rate_hz * dt))))
     u = np.zeros(platform.nu)
     command = ValveCommand(np.zeros(platform.n_thrusters, dtype=bool), 0.0)
-    log = SeriesLog(schedule, platform.n_thrusters, platform.nu)
+    log = SeriesLog(schedule, platform.n_thrusters, platform.nu, channels=getattr(sensors, "channels", None))
     report_every = max(1, n_total // 200)
     next_report = 0
 

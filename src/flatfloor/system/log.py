@@ -6,17 +6,33 @@ once; the simulator node records the plant's part (true state, measurement, comm
 floor push) and fills the estimate and the controller's input in as their messages
 arrive (:meth:`SeriesLog.put_estimate`, :meth:`SeriesLog.put_control`); what never
 arrives stays NaN.
+
+Sensor channels outside ``Measurement.y`` (the IMU's ``gyro`` and ``accel``, a plug-in
+sensor's) are kept when the log is given the suite's channels: one series per channel,
+``<sensor>_<channel>`` (``imu_gyro`` (N,), ``imu_accel`` (N, 2)), NaN in the rows where
+the channel was not sampled (:meth:`SeriesLog.put_channels`). A suite of mocap and
+encoder alone adds none, so such a run's series are what they always were.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from flatfloor.core.messages import Estimate, Measurement, ValveCommand
+from collections.abc import Mapping
+
+from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ValveCommand
 from flatfloor.core.signals import NX
 from flatfloor.system.schedule import Schedule
 
-__all__ = ["SeriesLog"]
+__all__ = ["SeriesLog", "channel_series"]
+
+
+def channel_series(channels: Mapping[str, tuple]) -> dict[str, tuple[str, int]]:
+    """Series key -> (channel, size) of every channel outside ``Measurement.y`` among a
+    suite's ``channels`` (:attr:`flatfloor.sim.sensors.Sensors.channels`: name ->
+    (sensor, unit, size)); the key is ``<sensor>_<channel>``."""
+    return {f"{sensor}_{name}": (name, int(size)) for name, (sensor, _unit, size) in channels.items()
+            if name not in Y_CHANNELS}
 
 
 class SeriesLog:
@@ -30,9 +46,14 @@ class SeriesLog:
     closed_loop : bool
         Log the estimate and the controller's input (``x_est``, ``disturbance_est``,
         ``u_cmd``, and ``x_ref`` from the trajectory); an open-loop run has none.
+    channels : mapping, optional
+        The sensor suite's channels (:attr:`flatfloor.sim.sensors.Sensors.channels`):
+        those outside ``y`` get a series each (:func:`channel_series`), filled by
+        :meth:`put_channels`.
     """
 
-    def __init__(self, schedule: Schedule, n_thrusters: int, nu: int, *, closed_loop: bool = True) -> None:
+    def __init__(self, schedule: Schedule, n_thrusters: int, nu: int, *, closed_loop: bool = True,
+                 channels: Mapping[str, tuple] | None = None) -> None:
         n = schedule.n_samples
         self.schedule = schedule
         self.closed_loop = closed_loop
@@ -48,6 +69,9 @@ class SeriesLog:
         self.disturbance_est = np.full((n, 3), np.nan)
         self.u_cmd = np.full((n, nu), np.nan)
         self._controls: set[int] = set()
+        self.channels: dict[str, tuple[str, np.ndarray]] = {
+            key: (name, np.full(n if size == 1 else (n, size), np.nan))
+            for key, (name, size) in channel_series(channels or {}).items()}
 
     def record(self, tick: int, t: float, x_true: np.ndarray, meas: Measurement, command: ValveCommand,
                floor_wrench: np.ndarray, estimate: Estimate | None = None, u: np.ndarray | None = None) -> int:
@@ -68,6 +92,17 @@ class SeriesLog:
             self.u_cmd[i] = u
         self.n = i + 1
         return i
+
+    def put_channels(self, row: int, meas: Measurement) -> None:
+        """Log the channels of ``meas`` that have a series (:attr:`channels`) and were
+        sampled now into row ``row``; the others stay NaN there."""
+        fresh = meas.channels
+        if not fresh:
+            return
+        for name, column in self.channels.values():
+            part = fresh.get(name)
+            if part is not None:
+                column[row] = part[0] if column.ndim == 1 else part
 
     def put_estimate(self, tick: int, x: np.ndarray, disturbance: np.ndarray) -> None:
         """The estimate of tick ``tick`` (kept for measurement ticks; the first wins)."""
@@ -110,4 +145,6 @@ class SeriesLog:
             out["x_ref"] = trajectory.state_at(np.clip(t, trajectory.t0, trajectory.tf))
             out["u_cmd"] = self.u_cmd[:n].copy()
         out.update(valves=self.valves[:n].copy(), tau=self.tau[:n].copy(), floor_wrench=self.floor_wrench[:n].copy())
+        for key, (_, column) in self.channels.items():
+            out[key] = column[:n].copy()
         return out

@@ -79,7 +79,7 @@ def simulate_schedule(
         return ValveCommand(valves, tau)
 
     x = plant.reset(np.asarray(x0, float))
-    log = SeriesLog(clock, n, plant.platform.nu, closed_loop=False)
+    log = SeriesLog(clock, n, plant.platform.nu, closed_loop=False, channels=sensors.channels)
     wall0 = _time.perf_counter()
     tick = 0
     while True:

@@ -109,5 +109,9 @@ def actuate(plant: PlantBackend, command: ValveCommand, steps: int) -> np.ndarra
 def log(series: SeriesLog, plant: PlantBackend, tick: int, t: float, x_true: np.ndarray, meas: Measurement,
         command: ValveCommand, est: Estimate | None = None, u: np.ndarray | None = None) -> int:
     """Log a series row for measurement tick ``tick`` (with the plant's floor push);
-    returns the row (a per-sample check, e.g. a divergence guard, reads it there)."""
-    return series.record(tick, t, x_true, meas, command, plant.floor_wrench, est, u)
+    returns the row (a per-sample check, e.g. a divergence guard, reads it there).
+    The channels outside ``y`` that the log keeps (the IMU's) go in with it."""
+    row = series.record(tick, t, x_true, meas, command, plant.floor_wrench, est, u)
+    if series.channels:
+        series.put_channels(row, meas)
+    return row

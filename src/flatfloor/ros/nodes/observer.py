@@ -1,10 +1,18 @@
 """The observer node: measurements and the commands applied in, estimates out.
 
 Subscribes ``pose``, ``twist``, ``joint_states``, ``thrusters_command``,
-``wrench/reaction_wheel``, the plan and, when some event ticks of the schedule are not
+``wrench/reaction_wheel``, the plan, ``imu`` when the config enables the IMU
+(``sensors.imu.enabled``) and, when some event ticks of the schedule are not
 measurement ticks, ``/clock`` (otherwise the samples announce every tick); publishes
 ``estimate`` at every event tick and ``odom`` at every measurement tick (when someone
 listens).
+
+With the IMU the node builds the measurement the in-process suite gives, channels
+included (:func:`flatfloor.ros.codec.measurement_from` with the IMU sample): at the
+measurement ticks where the IMU samples (:meth:`ObserverNode.imu_due`: every
+``sensors.imu.rate_hz`` decimation-th row, not the first) it waits for the ``imu``
+sample too; at the others the measurement has no IMU channels. Whether the filter fuses
+them is ``observer.use_imu`` (which refuses a config without the IMU, as in-process).
 
 Each announced tick ``k`` is handled by the tick function the in-process loop calls,
 :func:`flatfloor.system.ticks.estimate`: predict over every interval since the last
@@ -69,6 +77,8 @@ class ObserverNode(RosNode):
         self._estimate: Estimate | None = None
         n = self.setup.platform.n_thrusters
         self._closed = ValveCommand(np.zeros(n, dtype=bool), 0.0)
+        sensors = self.setup.sensor_config
+        self._imu_every: int | None = sensors.imu_decimation if sensors.imu.enabled else None
 
     def run(self) -> int:
         if self.wait_for_plan(self._plan) is None:
@@ -80,8 +90,11 @@ class ObserverNode(RosNode):
         self._use_clock = sched.control % sched.measure != 0 or sched.modulate % sched.measure != 0
         p = self.participant
         self._clock_sub = p.subscription(topic("clock")) if self._use_clock else None
+        keys = ("pose", "twist", "joint_states", "thrusters_command", "wheel_command")
+        if self._imu_every is not None:
+            keys += ("imu",)  # published before the mocap's samples: joint_states still completes a tick
         self._subs = {key: p.subscription(topic(key), wake=key == "joint_states" and not self._use_clock)
-                      for key in ("pose", "twist", "joint_states", "thrusters_command", "wheel_command")}
+                      for key in keys}
         self._inbox = {key: StampedInbox() for key in self._subs}
         self._estimate_pub = p.publisher(topic("estimate"))
         self._odom_pub = p.publisher(topic("odom"))
@@ -129,12 +142,28 @@ class ObserverNode(RosNode):
                 if announces and (fresh or key == "joint_states"):
                     self._announce(ns)
 
-    def _measurement(self, tick: int):
+    def imu_due(self, tick: int) -> bool:
+        """True when the IMU sampled at measurement tick ``tick``: the suite samples it
+        at rows ``0, k, 2k, ...`` (:class:`flatfloor.sim.sensors.Sensors`, ``k`` its
+        decimation) and its first sample, at row 0, has no increment yet and no
+        channels (:class:`flatfloor.sim.sensors.Imu`)."""
+        row = self.schedule.row(tick)
+        return self._imu_every is not None and row is not None and row > 0 and row % self._imu_every == 0
+
+    def _measurement(self, tick: int, may_skip: bool = False):
+        """The measurement of tick ``tick`` (with the IMU's sample when it is due); None
+        while a sample is missing (in real time, when it may skip, a missing IMU sample
+        only leaves its channels out)."""
         ns = self.clock.ns(tick)
         pose, twist, joint = (self._inbox[key].get(ns) for key in ("pose", "twist", "joint_states"))
         if pose is None or twist is None or joint is None:
             return None
-        return codec.measurement_from(pose, twist, joint, self.clock.time(tick))
+        imu = None
+        if self.imu_due(tick):
+            imu = self._inbox["imu"].get(ns)
+            if imu is None and not may_skip:
+                return None
+        return codec.measurement_from(pose, twist, joint, self.clock.time(tick), imu)
 
     def _command(self, m: int, may_skip: bool):
         """Command of modulator tick ``m`` (applied until the next); None to wait."""
@@ -166,7 +195,7 @@ class ObserverNode(RosNode):
         if self._last is None:  # start on the first measurement
             if not sched.measures(tick):
                 return True
-            meas = self._measurement(tick)
+            meas = self._measurement(tick, may_skip)
             if meas is None:
                 return may_skip
             self._estimate = self.observer.reset(meas)
@@ -178,7 +207,7 @@ class ObserverNode(RosNode):
             return True
         meas = None
         if sched.measures(tick):
-            meas = self._measurement(tick)
+            meas = self._measurement(tick, may_skip)
             if meas is None and not may_skip:
                 return False
         intervals = []

@@ -20,13 +20,19 @@ from pathlib import Path
 
 from flatfloor.io.bagoptions import BagOptions
 from flatfloor.ros.bag import BAG_DIR, BagWriter
-from flatfloor.ros.interfaces import TF_TOPICS, TOPICS
+from flatfloor.ros.interfaces import TF_TOPICS, TOPICS, TopicSpec, run_topics
 from flatfloor.ros.nodes.base import RosNode
 
-__all__ = ["RecorderNode", "cdr_stamp_ns", "tf_stamp_ns", "RECORDED_TOPICS"]
+__all__ = ["RecorderNode", "cdr_stamp_ns", "tf_stamp_ns", "RECORDED_TOPICS", "recorded_topics"]
 
 RECORDED_TOPICS = TOPICS + TF_TOPICS
-"""What the recorder records: everything flatfloor's nodes publish."""
+"""What the recorder can record: everything flatfloor's nodes publish (a run records
+:func:`recorded_topics`: ``imu`` only with the IMU enabled)."""
+
+
+def recorded_topics(*, imu: bool) -> tuple[TopicSpec, ...]:
+    """The topics the recorder records in a run, with or without the IMU."""
+    return run_topics(imu=imu) + TF_TOPICS
 
 _STAMP = struct.Struct("<iI")
 
@@ -45,7 +51,7 @@ def tf_stamp_ns(data: bytes) -> int:
 
 
 class RecorderNode(RosNode):
-    """Records all topics of :data:`RECORDED_TOPICS`.
+    """Records the topics of :func:`recorded_topics` (the run's config says whether ``imu``).
 
     ``bag_path`` (default ``RUN_DIR/bag``, or ``./bag`` without a run folder)."""
 
@@ -56,14 +62,15 @@ class RecorderNode(RosNode):
         if bag_path is None:
             bag_path = (self.out if self.out is not None else Path(".")) / BAG_DIR
         self.bag_path = Path(bag_path)
-        self._subs = {spec.key: self.participant.subscription(spec) for spec in RECORDED_TOPICS}
-        self._seen: dict[str, set[bytes]] = {spec.key: set() for spec in RECORDED_TOPICS}
-        self._stamp = {spec.key: tf_stamp_ns if spec in TF_TOPICS else cdr_stamp_ns for spec in RECORDED_TOPICS}
-        self.counts = {spec.key: 0 for spec in RECORDED_TOPICS}
+        self.topics = recorded_topics(imu=self.setup.sensor_config.imu.enabled)
+        self._subs = {spec.key: self.participant.subscription(spec) for spec in self.topics}
+        self._seen: dict[str, set[bytes]] = {spec.key: set() for spec in self.topics}
+        self._stamp = {spec.key: tf_stamp_ns if spec in TF_TOPICS else cdr_stamp_ns for spec in self.topics}
+        self.counts = {spec.key: 0 for spec in self.topics}
 
     def run(self) -> int:
         epoch = BagOptions.from_config(self.config).epoch_ns(None)  # the launcher fixed it to the run's start
-        bag = BagWriter(self.bag_path, topics=RECORDED_TOPICS, namespace=self.settings.namespace, epoch_ns=epoch)
+        bag = BagWriter(self.bag_path, topics=self.topics, namespace=self.settings.namespace, epoch_ns=epoch)
         try:
             self.ready()
             while not self.stopping:

@@ -2,7 +2,8 @@
 
 Publishes ``/clock`` at every event tick of the loop's schedule, the mocap and encoder
 samples (``pose``, ``twist``, ``joint_states``) and ``ground_truth/odom`` and
-``wrench/floor`` at every measurement tick; takes ``thrusters_command`` and
+``wrench/floor`` at every measurement tick, and with the IMU enabled its sample
+(``imu``) at the measurement ticks where it sampled (before the mocap's); takes ``thrusters_command`` and
 ``wrench/reaction_wheel`` and applies them to the plant.
 
 Lockstep (the default): at a modulator tick the simulator waits for the command
@@ -82,6 +83,10 @@ class SimNode(RosNode):
         self._log_subs = {key: p.subscription(topic(key), wake=False) for key in ("estimate", "control")}
         self._inbox = {key: StampedInbox() for key in ("thrusters_command", "wheel_command")}
         self.series_log: SeriesLog | None = None
+        # The IMU's samples (sensors.imu.enabled), with the covariances its config gives.
+        self._imu_var = codec.imu_variances(self.setup.sensor_config) if self.setup.sensor_config.imu.enabled else None
+        if self._imu_var is not None:
+            self._pubs["imu"] = p.publisher(topic("imu"))
         self._tf = TfBroadcaster(p, self.setup.platform)  # /tf from the ground truth, /tf_static (flatfloor.ros.tf)
         self.events: list[dict] = []
         self.latencies: list[float] = []
@@ -110,7 +115,7 @@ class SimNode(RosNode):
         spare.advance(self._closed.valves, 0.0, 1)
         x = self.plant.reset(traj.state_at(clock.t0))
         meas = ticks.sense(self.sensors, clock.t0, x)
-        self.series_log = rows = SeriesLog(sched, n, self.setup.platform.nu)
+        self.series_log = rows = SeriesLog(sched, n, self.setup.platform.nu, channels=self.sensors.channels)
         command = self._closed
         self.event("info", "run started", tick=0)
         wall0 = time.perf_counter()
@@ -181,6 +186,9 @@ class SimNode(RosNode):
         ns = self.clock.ns(tick)
         measures = self.schedule.measures(tick)
         if measures:
+            if self._imu_var is not None and meas.fresh("gyro"):
+                channels = meas.channels or {}
+                self._pubs["imu"].publish(codec.imu_message(channels["gyro"][0], channels["accel"], ns, self._imu_var))
             pose, twist, joint = codec.measurement_messages(meas, ns)
             self._pubs["pose"].publish(pose)
             self._pubs["twist"].publish(twist)
