@@ -18,7 +18,7 @@ mcap_reader = pytest.importorskip("mcap.reader")
 from flatfloor.experiments import resolve_config, run_experiment  # noqa: E402
 from flatfloor.planning.waypoints import circle  # noqa: E402
 from flatfloor.ros.bag import write_run_bag  # noqa: E402
-from flatfloor.ros.interfaces import TOPICS, resolve_name  # noqa: E402
+from flatfloor.ros.interfaces import TOPICS, resolve_name, run_topics  # noqa: E402
 from flatfloor.ros.typestore import typestore  # noqa: E402
 
 
@@ -52,7 +52,7 @@ def test_in_process_run_writes_a_ros2_bag_with_every_topic(run_dir):
     assert meta["storage_identifier"] == "mcap"
     listed = {t["topic_metadata"]["name"]: (t["topic_metadata"]["type"], t["message_count"])
               for t in meta["topics_with_message_count"]}
-    assert set(listed) == {resolve_name(spec.name) for spec in TOPICS}
+    assert set(listed) == {resolve_name(spec.name) for spec in run_topics(imu=False)}  # no IMU: no /imu
     messages, summary = read_bag(bag / "bag.mcap")
     schemas = {s.name: s for s in summary.schemas.values()}
     for channel in summary.channels.values():

@@ -37,7 +37,14 @@ u_cmd          (N, nu)     continuous command of the controller (optional)
 valves         (N, n)      valve states applied by the plant (bool)
 tau            (N,)        wheel torque applied, N m
 floor_wrench   (N, 3)      floor force x, y (N) and torque (N m), world frame
+imu_gyro       (N,)        IMU z-gyro, rad/s; NaN where it did not sample (only
+                           with ``sensors.imu.enabled``)
+imu_accel      (N, 2)      IMU accelerometer, body frame, m/s^2; NaN likewise
 =============  ==========  ===================================================
+
+Other sensor channels outside ``y_meas`` (a plug-in sensor's) are kept likewise as
+``<sensor>_<channel>`` (:mod:`flatfloor.system.log`); :func:`read_run` reads every
+series the file has.
 """
 
 from __future__ import annotations

@@ -16,9 +16,9 @@ encoder alone adds none, so such a run's series are what they always were.
 
 from __future__ import annotations
 
-import numpy as np
-
 from collections.abc import Mapping
+
+import numpy as np
 
 from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ValveCommand
 from flatfloor.core.signals import NX

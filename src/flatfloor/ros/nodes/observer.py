@@ -90,7 +90,7 @@ class ObserverNode(RosNode):
         self._use_clock = sched.control % sched.measure != 0 or sched.modulate % sched.measure != 0
         p = self.participant
         self._clock_sub = p.subscription(topic("clock")) if self._use_clock else None
-        keys = ("pose", "twist", "joint_states", "thrusters_command", "wheel_command")
+        keys: tuple[str, ...] = ("pose", "twist", "joint_states", "thrusters_command", "wheel_command")
         if self._imu_every is not None:
             keys += ("imu",)  # published before the mocap's samples: joint_states still completes a tick
         self._subs = {key: p.subscription(topic(key), wake=key == "joint_states" and not self._use_clock)
