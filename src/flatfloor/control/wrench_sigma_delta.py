@@ -35,6 +35,18 @@ commanded torque has given it, :attr:`WrenchSigmaDeltaModulator.momentum`): mome
 management at no cost in pulses. On a platform without a wheel the thrusters clear the
 torque too (a ``torque_weight`` below 1 then only trades heading error for fewer
 pulses).
+
+Health checks (``health_check_s``). A thruster that fails closed shows only when it is
+commanded, and a tracker may not need a given thruster for tens of seconds. With
+``health_check_s`` > 0 a usable thruster whose valve has not been commanded open for that
+long is fired for a test pulse of ``health_check_pulse_s``. The test pulse is a pulse like
+any other: its impulse is taken from the accumulator, which then owes it back, and the
+greedy choice repays it in the same period with the pulse that cancels it best (on a
+layout of counter-facing pairs, the partner on the same line of action: the pair gives no
+net force or torque, and the partner is checked too). A fault detector fed the commands
+(:mod:`flatfloor.estimation.fault_detector`) then sees whether the tested thruster gives
+thrust. One test starts per period (the longest idle first). The cost is two firings per
+pair per ``health_check_s`` that the tracking leaves a pair idle (docs/faults.md).
 """
 
 from __future__ import annotations
@@ -72,12 +84,20 @@ class WrenchSigmaDeltaConfig:
     wheel_absorbs_torque : bool
         The wheel counters, within its motor limit, the torque the open valves deliver
         beyond what was asked of the thrusters (see the module notes).
+    health_check_s : float
+        A usable thruster not commanded open for this long (s) is fired for a test pulse
+        (module notes); 0: no health checks.
+    health_check_pulse_s : float or None
+        Length of a test pulse (s), at least the valves' minimum on-time; None: that
+        minimum on-time.
     """
 
     rate_hz: float = 50.0
     threshold: float = 0.6
     torque_weight: float = 0.5
     wheel_absorbs_torque: bool = True
+    health_check_s: float = 0.0
+    health_check_pulse_s: float | None = None
 
 
 class WrenchSigmaDeltaModulator:
@@ -96,6 +116,8 @@ class WrenchSigmaDeltaModulator:
         self._period = period = 1.0 / cfg.rate_hz
         self._min_on = max(1, math.ceil(p.valves.min_on_time / period - 1e-9))
         self._min_off = max(1, math.ceil(p.valves.min_off_time / period - 1e-9))
+        self._check_after, self._check_len = _health_check_periods(cfg, period, self._min_on, self._min_off,
+                                                                   p.valves.min_on_time)
         self._w_thr = np.ascontiguousarray(p.wrench_matrix[:, 1:])
         arm = float(np.mean([abs(t.torque_arm) for t in p.thrusters])) or 1.0
         self._metric = np.array([1.0, 1.0, (cfg.torque_weight / arm) ** 2])
@@ -123,6 +145,8 @@ class WrenchSigmaDeltaModulator:
         self._momentum = np.zeros(1)
         self._on = np.zeros(n, dtype=bool)
         self._held = np.full(n, 10**6, dtype=np.int64)
+        self._idle = np.zeros(n, dtype=np.int64)  # periods since each valve was last commanded open
+        self._commit = np.full(n, self._min_on, dtype=np.int64)  # periods the pulse under way is committed to
 
     @property
     def owed(self) -> np.ndarray:
@@ -142,18 +166,41 @@ class WrenchSigmaDeltaModulator:
             self._owed, self._momentum, self._on, self._held, new_on, np.asarray(u, dtype=np.float64),
             self._f_max, self._w_thr, self._tick_impulse, self._tick_norm2, self._metric, self._bound,
             self._period, self._min_on, self._min_off, self.config.threshold,
-            self._wheel_absorbs, tau_max, self._usable,
+            self._wheel_absorbs, tau_max, self._usable, self._idle, self._commit, self._check_after, self._check_len,
         )
         self._on = new_on
         return ValveCommand(new_on.copy(), tau)
 
 
+def _health_check_periods(cfg: WrenchSigmaDeltaConfig, period: float, min_on: int, min_off: int,
+                          min_on_time: float) -> tuple[int, int]:
+    """``(idle periods before a test pulse (0: none), test pulse periods)`` of ``cfg``."""
+    if not cfg.health_check_s >= 0:
+        raise ConfigError(f"modulator.health_check_s must be zero (no health checks) or positive (s), "
+                          f"got {cfg.health_check_s!r}")
+    pulse = cfg.health_check_pulse_s
+    if pulse is not None and not pulse >= min_on_time - 1e-12:
+        raise ConfigError(f"modulator.health_check_pulse_s must be at least the valves' minimum on-time "
+                          f"({min_on_time:g} s), got {pulse!r}; leave it out for that minimum")
+    length = min_on if pulse is None else max(min_on, round(pulse / period))
+    if cfg.health_check_s == 0:
+        return 0, length
+    after = max(1, round(cfg.health_check_s / period))
+    if after < length + min_off:
+        raise ConfigError(f"modulator.health_check_s ({cfg.health_check_s:g} s) must exceed a test pulse and the "
+                          f"valves' minimum off-time ({(length + min_off) * period:g} s)")
+    return after, length
+
+
 @njit
 def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
-                     period, min_on, min_off, threshold, wheel_absorbs, tau_max, usable):  # pragma: no cover
-    """One modulator period, in place on ``owed`` (3,), ``momentum`` (1,), ``held`` (n,);
-    writes the new valve states into ``new_on`` and returns the wheel torque (see the
-    module notes). Only ``usable`` (n,) valves are opened, and only their demand counts."""
+                     period, min_on, min_off, threshold, wheel_absorbs, tau_max, usable, idle, commit, check_after,
+                     check_len):  # pragma: no cover
+    """One modulator period, in place on ``owed`` (3,), ``momentum`` (1,), ``held``,
+    ``idle`` and ``commit`` (n,); writes the new valve states into ``new_on`` and returns
+    the wheel torque (see the module notes). Only ``usable`` (n,) valves are opened, and
+    only their demand counts. With ``check_after`` > 0, a valve closed that many periods
+    is opened for a test pulse of ``check_len`` periods (one per period)."""
     n = f_max.shape[0]
     asked_torque = 0.0  # torque impulse asked of the thrusters this period (N m s)
     for i in range(n):
@@ -167,12 +214,12 @@ def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_imp
     forced = np.empty(n, dtype=np.bool_)
     candidate = np.empty(n, dtype=np.bool_)
     for i in range(n):
-        forced[i] = on[i] and held[i] < min_on and usable[i]
+        forced[i] = on[i] and held[i] < commit[i] and usable[i]
         candidate[i] = (not on[i]) and held[i] >= min_off and usable[i]
         new_on[i] = forced[i]
         if forced[i]:  # the rest of a committed pulse
             for r in range(3):
-                free[r] -= tick_impulse[r, i] * (min_on - held[i])
+                free[r] -= tick_impulse[r, i] * (commit[i] - held[i])
     # Open valves past their minimum on-time: one more period if it still helps.
     for i in range(n):
         if on[i] and not forced[i] and usable[i]:
@@ -183,6 +230,19 @@ def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_imp
                 new_on[i] = True
                 for r in range(3):
                     free[r] -= tick_impulse[r, i]
+    # A health check: the valve idle longest, if past check_after, opens for a test pulse,
+    # which the accumulator then owes back (repaid below by the pulse that cancels it).
+    if check_after > 0:
+        test = -1
+        for i in range(n):
+            if candidate[i] and idle[i] >= check_after and (test < 0 or idle[i] > idle[test]):
+                test = i
+        if test >= 0:
+            new_on[test] = True
+            candidate[test] = False
+            commit[test] = check_len
+            for r in range(3):
+                free[r] -= tick_impulse[r, test] * check_len
     # Closed valves: open the most helpful minimum pulse while one helps enough.
     while True:
         best = -1
@@ -207,6 +267,7 @@ def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_imp
             break
         new_on[best] = True
         candidate[best] = False
+        commit[best] = min_on
         for r in range(3):
             free[r] -= tick_impulse[r, best] * min_on
     for i in range(n):
@@ -228,4 +289,5 @@ def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_imp
     momentum[0] += tau * period
     for i in range(n):
         held[i] = held[i] + 1 if new_on[i] == on[i] else 1
+        idle[i] = 0 if new_on[i] else idle[i] + 1
     return tau

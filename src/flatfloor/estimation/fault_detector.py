@@ -168,14 +168,21 @@ class FaultDetectorConfig:
             raise ConfigError(f"detector.open_above must be in (0, 1), got {self.open_above}")
 
 
+_IDLE = -2
+"""What :func:`_update_kernel` returns when no time has passed since the last update."""
+
+
 @njit
-def _accumulate(b_on, m, last_on, prev, w, theta, valves, stuck, usable, extra, dt):  # pragma: no cover - compiled
-    """In place: add an interval of ``dt`` s with ``valves`` held to the interval's input
-    matrix ``b_on`` (3, n) (momentum change per unit efficiency of each thruster: its
-    world wrench times its on-time, the pulse's effective extra on-time ``extra`` added
-    when it closes), to the leak signatures ``m`` (3, n) and to the time since each
-    thruster was last commanded open ``last_on`` (n,); ``prev`` (n,) the valves before."""
+def _predict_kernel(acc, b_on, m, last_on, prev, w, valves, stuck, usable, extra, dt, tau):  # pragma: no cover - compiled
+    """In place: add an interval of ``dt`` s with ``valves`` held and wheel torque ``tau``
+    to the interval's input matrix ``b_on`` (3, n) (momentum change per unit efficiency
+    of each thruster: its world wrench times its on-time, the pulse's effective extra
+    on-time ``extra`` added when it closes), to the leak signatures ``m`` (3, n), to the
+    time since each thruster was last commanded open ``last_on`` (n,) and to ``acc`` =
+    ``[wheel impulse, interval length, heading at its start, turn rate]``; ``prev`` (n,)
+    the valves before."""
     n = w.shape[1]
+    theta = acc[2] + acc[3] * (acc[1] + 0.5 * dt)  # the heading mid-interval
     c, s = math.cos(theta), math.sin(theta)
     for i in range(n):
         wx = c * w[0, i] - s * w[1, i]
@@ -194,59 +201,25 @@ def _accumulate(b_on, m, last_on, prev, w, theta, valves, stuck, usable, extra, 
             m[2, i] += wz * (dt - on_time)
         last_on[i] = 0.0 if valves[i] else last_on[i] + dt
         prev[i] = valves[i]
+    acc[0] += tau * dt
+    acc[1] += dt
 
 
 @njit
-def _update_kernel(x, p, sens, a, c, b_on, tau_dt, m, period, q_rate, r, z, fuse):  # pragma: no cover - compiled
-    """In place: the no-fault filter on ``[p, b, e, k]`` (momentum, floor push,
-    thruster efficiencies, wheel-torque leak) predicted over ``period`` (s) with the
-    interval's input matrix ``b_on`` (3, n) and wheel impulse ``tau_dt``, then updated
-    with the measured momentum ``z`` (3,) of noise ``r`` (3, 3) if ``fuse``; each
-    hypothesis's signature ``sens`` (onsets, N, h), the response of the filter's error
-    to a unit fault, propagated alongside, and its sums ``a``, ``c`` (onsets, h) of
-    ``G' S^-1 nu`` and ``G' S^-1 G``. Hypotheses ``h < n`` are steps of the
-    efficiency state (set at their onsets), ``h >= n`` leaks (driven by ``m``)."""
-    N = x.shape[0]
-    n = b_on.shape[1]
-    f = np.eye(N)
-    for i in range(3):
-        f[i, 3 + i] = period
-        for j in range(n):
-            f[i, 6 + j] = b_on[i, j]
-    f[2, N - 1] = tau_dt
-    x[:] = f @ x
-    p[:, :] = f @ p @ f.T
-    for i in range(N):
-        p[i, i] += q_rate[i] * period
-    n_on, _, n_h = sens.shape
-    for o in range(n_on):
-        sens[o] = f @ sens[o]
-        for h in range(n, n_h):
-            for i in range(3):
-                sens[o, i, h] += m[i, h - n]
-    if not fuse:
-        return
-    nu = z - x[:3]
-    s = p[:3, :3] + r
-    s_inv = np.linalg.inv(s)
-    gain = np.ascontiguousarray(p[:, :3]) @ s_inv
-    x += gain @ nu
-    p -= gain @ np.ascontiguousarray(p[:3, :])
-    p[:, :] = 0.5 * (p + p.T)
-    w_nu = s_inv @ nu
-    for o in range(n_on):
-        g = sens[o, :3, :].copy()  # (3, h): the innovation's response to each hypothesis
-        wg = s_inv @ g
-        for h in range(n_h):
-            a[o, h] += g[0, h] * w_nu[0] + g[1, h] * w_nu[1] + g[2, h] * w_nu[2]
-            c[o, h] += g[0, h] * wg[0, h] + g[1, h] * wg[1, h] + g[2, h] * wg[2, h]
-        sens[o] -= gain @ g
+def _flush_kernel(count, valves, dts, taus, acc, b_on, m, last_on, prev, w, stuck, usable, extra):  # pragma: no cover
+    """:func:`_predict_kernel` over the ``count[0]`` intervals buffered in ``valves`` (K, n),
+    ``dts`` and ``taus`` (K,), in order; empties the buffer."""
+    for k in range(count[0]):
+        _predict_kernel(acc, b_on, m, last_on, prev, w, valves[k], stuck, usable, extra, dts[k], taus[k])
+    count[0] = 0
 
 
 @njit
-def _best_onsets(a, c, llr, theta, onset):  # pragma: no cover - compiled
+def _statistics_kernel(x, sens, a, c, n, llr, theta, after, onset):  # pragma: no cover - compiled
     """Per hypothesis, the onset with the largest likelihood ratio ``a^2 / c`` among those
-    whose least-squares ``theta = a / c`` is positive: writes it, its ``theta`` and its index."""
+    whose least-squares ``theta = a / c`` is positive: writes it, its ``theta``, the
+    efficiency it implies (``h < n``: the tracked one after the step) or the leak share
+    (``h >= n``: ``theta``), and the onset slot."""
     n_on, n_h = a.shape
     for h in range(n_h):
         llr[h] = 0.0
@@ -260,7 +233,249 @@ def _best_onsets(a, c, llr, theta, onset):  # pragma: no cover - compiled
                     llr[h] = value
                     theta[h] = th
                     onset[h] = o
+        if h < n:
+            after[h] = x[6 + h] + sens[onset[h], 6 + h, h] * theta[h]
+        else:
+            after[h] = theta[h]
 
+
+@njit
+def _update_kernel(x, p, sens, a, c, since, llr, theta, after, onset, count, valves, dts, taus, prev, stuck, usable,
+                   extra, b_on, m, acc, q_rate, r, last_on, edge_window, w, timing_s, y, body, fuse, t, heading, rate,
+                   limits):  # pragma: no cover - compiled
+    """One detector update, in place: the intervals still buffered (``count`` ...
+    ``extra``, as :func:`_flush_kernel`'s) accumulated, the no-fault filter on ``[p, b, e,
+    k]`` (momentum, floor push, thruster efficiencies, wheel-torque leak) predicted over
+    the interval accumulated in ``b_on`` (3, n), ``m`` and ``acc`` (:func:`_predict_kernel`,
+    cleared here for the next one), then, if ``fuse``, updated with the momentum of the measured
+    state ``y`` (``body`` = [mass, inertia, wheel inertia]), of the sensors' noise ``r``
+    (3, 3) plus, for each thruster commanded open within ``edge_window`` s, its wrench
+    over ``timing_s``. Each hypothesis's signature ``sens`` (onsets, N, h), the response
+    of the filter's error to a unit fault, is propagated alongside, with its sums ``a``,
+    ``c`` (onsets, h) of ``G' S^-1 nu`` and ``G' S^-1 G``; hypotheses ``h < n`` are
+    steps of the efficiency state (set at their onsets), ``h >= n`` leaks (driven by
+    ``m``). Then the statistics (:func:`_statistics_kernel`, into ``llr``, ``theta``,
+    ``after``, ``onset``) and the decision's arithmetic: ``limits`` = [threshold,
+    isolation, weak_below, open_above, confirm_s]; ``since`` (h,) when each hypothesis
+    became declare-worthy. Returns the hypothesis to declare now, or -1 (``_IDLE``, -2,
+    when no time has passed since the last update: only the buffer is taken in). ``heading``
+    and ``rate`` (the estimate's) start the next interval."""
+    _flush_kernel(count, valves, dts, taus, acc, b_on, m, last_on, prev, w, stuck, usable, extra)
+    if acc[1] <= 0.0:  # no time has passed since the last update: nothing to do
+        return _IDLE
+    N = x.shape[0]
+    n = b_on.shape[1]
+    period, tau_dt = acc[1], acc[0]
+    # The momentum's noise now (before the prediction: the heading and efficiencies of the last update).
+    s = r.copy()
+    cth, sth = math.cos(acc[2]), math.sin(acc[2])
+    for i in range(n):
+        if last_on[i] <= edge_window:
+            k = x[6 + i] * timing_s
+            v0 = (cth * w[0, i] - sth * w[1, i]) * k
+            v1 = (sth * w[0, i] + cth * w[1, i]) * k
+            v2 = w[2, i] * k
+            s[0, 0] += v0 * v0
+            s[0, 1] += v0 * v1
+            s[0, 2] += v0 * v2
+            s[1, 1] += v1 * v1
+            s[1, 2] += v1 * v2
+            s[2, 2] += v2 * v2
+    s[1, 0], s[2, 0], s[2, 1] = s[0, 1], s[0, 2], s[1, 2]
+    # Prediction x <- F x, P <- F P F' + Q: F is the identity but for rows 0-2 (the
+    # momentum), which take period * b, the interval's input matrix times e, and the
+    # wheel impulse times k; those rows read only states 3.. (unchanged), so in place.
+    for i in range(3):
+        acc_i = x[i] + period * x[3 + i]
+        for j in range(n):
+            acc_i += b_on[i, j] * x[6 + j]
+        if i == 2:
+            acc_i += tau_dt * x[N - 1]
+        x[i] = acc_i
+    for i in range(3):  # rows: F P
+        for col in range(N):
+            v = p[i, col] + period * p[3 + i, col]
+            for j in range(n):
+                v += b_on[i, j] * p[6 + j, col]
+            if i == 2:
+                v += tau_dt * p[N - 1, col]
+            p[i, col] = v
+    for i in range(3):  # columns: (F P) F'
+        for row in range(N):
+            v = p[row, i] + period * p[row, 3 + i]
+            for j in range(n):
+                v += b_on[i, j] * p[row, 6 + j]
+            if i == 2:
+                v += tau_dt * p[row, N - 1]
+            p[row, i] = v
+    for i in range(N):
+        p[i, i] += q_rate[i] * period
+    n_on, _, n_h = sens.shape
+    for o in range(n_on):
+        for i in range(3):
+            for h in range(n_h):
+                v = sens[o, i, h] + period * sens[o, 3 + i, h]
+                for j in range(n):
+                    v += b_on[i, j] * sens[o, 6 + j, h]
+                if i == 2:
+                    v += tau_dt * sens[o, N - 1, h]
+                sens[o, i, h] = v
+            for h in range(n, n_h):
+                sens[o, i, h] += m[i, h - n]
+    # The next interval starts here.
+    b_on[:, :] = 0.0
+    m[:, :] = 0.0
+    acc[0] = 0.0
+    acc[1] = 0.0
+    acc[2] = heading
+    acc[3] = rate
+    if not fuse:
+        return -1
+    z0 = body[0] * y[3]
+    z1 = body[0] * y[4]
+    z2 = body[1] * y[5] + body[2] * y[6]
+    nu = np.array([z0 - x[0], z1 - x[1], z2 - x[2]])
+    for i in range(3):
+        for j in range(3):
+            s[i, j] += p[i, j]
+    s_inv = np.linalg.inv(s)
+    gain = np.empty((N, 3))
+    for row in range(N):
+        for j in range(3):
+            gain[row, j] = p[row, 0] * s_inv[0, j] + p[row, 1] * s_inv[1, j] + p[row, 2] * s_inv[2, j]
+    top = p[:3, :].copy()
+    for row in range(N):
+        x[row] += gain[row, 0] * nu[0] + gain[row, 1] * nu[1] + gain[row, 2] * nu[2]
+        for col in range(N):
+            p[row, col] -= gain[row, 0] * top[0, col] + gain[row, 1] * top[1, col] + gain[row, 2] * top[2, col]
+    for row in range(N):
+        for col in range(row + 1, N):
+            v = 0.5 * (p[row, col] + p[col, row])
+            p[row, col] = v
+            p[col, row] = v
+    w_nu = s_inv @ nu
+    g = np.empty((3, n_h))
+    for o in range(n_on):
+        for i in range(3):
+            for h in range(n_h):
+                g[i, h] = sens[o, i, h]  # the innovation's response to each hypothesis
+        for h in range(n_h):
+            wg0 = s_inv[0, 0] * g[0, h] + s_inv[0, 1] * g[1, h] + s_inv[0, 2] * g[2, h]
+            wg1 = s_inv[1, 0] * g[0, h] + s_inv[1, 1] * g[1, h] + s_inv[1, 2] * g[2, h]
+            wg2 = s_inv[2, 0] * g[0, h] + s_inv[2, 1] * g[1, h] + s_inv[2, 2] * g[2, h]
+            a[o, h] += g[0, h] * w_nu[0] + g[1, h] * w_nu[1] + g[2, h] * w_nu[2]
+            c[o, h] += g[0, h] * wg0 + g[1, h] * wg1 + g[2, h] * wg2
+        for row in range(N):
+            for h in range(n_h):
+                sens[o, row, h] -= gain[row, 0] * g[0, h] + gain[row, 1] * g[1, h] + gain[row, 2] * g[2, h]
+    # The decision's arithmetic: the best hypothesis, if it passes the threshold, is
+    # plausible in its mode and beats every other by the isolation margin, for confirm_s.
+    _statistics_kernel(x, sens, a, c, n, llr, theta, after, onset)
+    threshold, isolation, weak_below, open_above, confirm_s = limits[0], limits[1], limits[2], limits[3], limits[4]
+    best = 0
+    for h in range(1, n_h):
+        if llr[h] > llr[best]:
+            best = h
+    flagged = llr[best] > threshold
+    if flagged:
+        rival = -np.inf
+        for h in range(n_h):
+            if h != best and llr[h] > rival:
+                rival = llr[h]
+        plausible = (after[best] < weak_below and theta[best] <= 1.5) if best < n else theta[best] > open_above
+        flagged = plausible and llr[best] - rival > isolation
+    for h in range(n_h):  # only the best can beat every other by a positive margin
+        if not (flagged and h == best):
+            since[h] = np.nan
+    if not flagged:
+        return -1
+    if not since[best] <= t:  # nan: it starts now
+        since[best] = t
+    return best if t - since[best] >= confirm_s - 1e-9 else -1
+
+
+_BUFFER = 8
+"""Intervals :meth:`FaultDetector.predict` buffers before it accumulates them itself (the
+update takes in the rest; two per update at the default rates)."""
+
+_FLOAT_PARTS = ("x", "p", "sens", "a", "c", "since", "llr", "theta", "after", "b_on", "m", "acc", "q_rate", "r",
+                "last_on", "buf_dt", "buf_tau", "w", "extra", "body", "limits", "consts")
+"""The detector's float state, in the order it is packed in one array (:func:`_pack`)."""
+_INT_HEAD = 4  # [buffered intervals, n, onsets, buffer size], then the float parts' offsets, then ``onset``
+
+
+def _float_shapes(n: int, n_on: int) -> dict[str, tuple[int, ...]]:
+    big, h = 7 + n, 2 * n
+    return {"x": (big,), "p": (big, big), "sens": (n_on, big, h), "a": (n_on, h), "c": (n_on, h), "since": (h,),
+            "llr": (h,), "theta": (h,), "after": (h,), "b_on": (3, n), "m": (3, n), "acc": (4,), "q_rate": (big,),
+            "r": (3, 3), "last_on": (n,), "buf_dt": (_BUFFER,), "buf_tau": (_BUFFER,), "w": (3, n), "extra": (n,),
+            "body": (3,), "limits": (5,), "consts": (2,)}
+
+
+def _pack(n: int, n_on: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """The detector's state as three flat arrays (float, int, bool), so that a compiled
+    call takes a handful of arguments (a numba call costs per argument), and named views
+    of their parts for the Python side (:func:`_unpack` is the compiled side's)."""
+    shapes = _float_shapes(n, n_on)
+    sizes = [int(np.prod(shapes[name])) for name in _FLOAT_PARTS]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    floats = np.zeros(int(offsets[-1]))
+    ints = np.zeros(_INT_HEAD + len(_FLOAT_PARTS) + 2 * n, dtype=np.int64)
+    ints[1:_INT_HEAD] = n, n_on, _BUFFER
+    ints[_INT_HEAD:_INT_HEAD + len(_FLOAT_PARTS)] = offsets[:-1]
+    bools = np.zeros(_BUFFER * n + 3 * n, dtype=np.bool_)
+    views = {name: floats[offsets[k]:offsets[k + 1]].reshape(shapes[name]) for k, name in enumerate(_FLOAT_PARTS)}
+    views["onset"] = ints[_INT_HEAD + len(_FLOAT_PARTS):]
+    views["buf_valves"] = bools[:_BUFFER * n].reshape(_BUFFER, n)
+    for k, name in enumerate(("prev", "stuck", "usable")):
+        views[name] = bools[_BUFFER * n + k * n:_BUFFER * n + (k + 1) * n]
+    return floats, ints, bools, views
+
+
+@njit
+def _unpack(F, I, B):  # pragma: no cover - compiled
+    """The named parts of the packed state (:func:`_pack`), as views, in its order."""
+    n, n_on, K = I[1], I[2], I[3]
+    big, h = 7 + n, 2 * n
+    o = I[_INT_HEAD:_INT_HEAD + 22]
+    x = F[o[0]:o[1]]
+    p = F[o[1]:o[2]].reshape((big, big))
+    sens = F[o[2]:o[3]].reshape((n_on, big, h))
+    a = F[o[3]:o[4]].reshape((n_on, h))
+    c = F[o[4]:o[5]].reshape((n_on, h))
+    since, llr, theta, after = F[o[5]:o[6]], F[o[6]:o[7]], F[o[7]:o[8]], F[o[8]:o[9]]
+    b_on = F[o[9]:o[10]].reshape((3, n))
+    m = F[o[10]:o[11]].reshape((3, n))
+    acc, q_rate = F[o[11]:o[12]], F[o[12]:o[13]]
+    r = F[o[13]:o[14]].reshape((3, 3))
+    last_on, buf_dt, buf_tau = F[o[14]:o[15]], F[o[15]:o[16]], F[o[16]:o[17]]
+    w = F[o[17]:o[18]].reshape((3, n))
+    extra, body, limits, consts = F[o[18]:o[19]], F[o[19]:o[20]], F[o[20]:o[21]], F[o[21]:]
+    onset = I[_INT_HEAD + 22:]
+    buf_valves = B[:K * n].reshape((K, n))
+    prev, stuck, usable = B[K * n:K * n + n], B[K * n + n:K * n + 2 * n], B[K * n + 2 * n:]
+    return (x, p, sens, a, c, since, llr, theta, after, onset, buf_valves, buf_dt, buf_tau, prev, stuck, usable, extra,
+            b_on, m, acc, q_rate, r, last_on, w, body, limits, consts)
+
+
+@njit
+def _flush_packed(F, I, B):  # pragma: no cover - compiled
+    """:func:`_flush_kernel` on the packed state."""
+    (_, _, _, _, _, _, _, _, _, _, buf_valves, buf_dt, buf_tau, prev, stuck, usable, extra,
+     b_on, m, acc, _, _, last_on, w, _, _, _) = _unpack(F, I, B)
+    count = I[:1]
+    _flush_kernel(count, buf_valves, buf_dt, buf_tau, acc, b_on, m, last_on, prev, w, stuck, usable, extra)
+
+
+@njit
+def _step_packed(F, I, B, y, fuse, t, heading, rate):  # pragma: no cover - compiled
+    """:func:`_update_kernel` on the packed state: the detector's update, one call."""
+    (x, p, sens, a, c, since, llr, theta, after, onset, buf_valves, buf_dt, buf_tau, prev, stuck, usable, extra,
+     b_on, m, acc, q_rate, r, last_on, w, body, limits, consts) = _unpack(F, I, B)
+    count = I[:1]
+    return _update_kernel(x, p, sens, a, c, since, llr, theta, after, onset, count, buf_valves, buf_dt, buf_tau, prev,
+                          stuck, usable, extra, b_on, m, acc, q_rate, r, last_on, consts[0], w, consts[1], y, body,
+                          fuse, t, heading, rate, limits)
 
 DEFAULT_DETECTOR_HZ = 50.0
 """The rate a detector aims at when its config gives none (Hz)."""
@@ -289,32 +504,45 @@ class FaultDetector:
         p = self.platform = context.platform
         n = self._n = p.n_thrusters
         self._names = [t.name for t in p.thrusters]
+        self._onsets = max(1, int(round(cfg.window_s / cfg.onset_spacing_s)))
+        # The state lives in three flat arrays; its named parts are views of them.
+        self._floats, self._ints, self._bools, v = _pack(n, self._onsets)
+        self._x, self._p, self._sens, self._a, self._c = v["x"], v["p"], v["sens"], v["a"], v["c"]
+        self._since, self._llr, self._th, self._after, self._best_onset = (v["since"], v["llr"], v["theta"],
+                                                                            v["after"], v["onset"])
+        self._b_on, self._m, self._acc, self._q_rate, self._last_on = v["b_on"], v["m"], v["acc"], v["q_rate"], v["last_on"]
+        self._buf_valves, self._buf_dt, self._buf_tau = v["buf_valves"], v["buf_dt"], v["buf_tau"]
+        self._prev, self._stuck_open, self._usable = v["prev"], v["stuck"], v["usable"]
+        self._buffered = 0  # intervals predicted since the last update, not yet accumulated
         # Body wrench of each thruster at full thrust, on [F_x, F_y, M_z] (3, n).
-        self._w = np.ascontiguousarray(p.wrench_matrix[:, 1:] * p.thrust)
+        v["w"][:] = self._w = p.wrench_matrix[:, 1:] * p.thrust
         # The pulse as the platform file states it: thrust starts open_delay after the
         # command and rises with rise_time, ends close_delay after it and falls with
         # fall_time, so a pulse gives (close_delay + fall_time - open_delay - rise_time)
         # more on-time than commanded (lumped at its end), and its edges take effect up to
         # the longer of the two lags (plus ``timing_s``) late.
         th = p.thrusters
-        self._extra = np.array([t.close_delay + t.fall_time - t.open_delay - t.rise_time for t in th])
-        self._edge_window = cfg.timing_s + max([max(t.open_delay + t.rise_time, t.close_delay + t.fall_time)
-                                                for t in th] + [0.0])
+        v["extra"][:] = [t.close_delay + t.fall_time - t.open_delay - t.rise_time for t in th]
+        edge_window = cfg.timing_s + max([max(t.open_delay + t.rise_time, t.close_delay + t.fall_time)
+                                          for t in th] + [0.0])
+        v["consts"][:] = edge_window, cfg.timing_s
         sig = context.sensors.sigmas
-        self._r = np.diag([(p.mass * sig[X.xdot]) ** 2, (p.mass * sig[X.ydot]) ** 2,
-                           (p.inertia * sig[X.thetadot]) ** 2 + (p.wheel.inertia * sig[X.omega_rw]) ** 2])
+        self._r = v["r"]
+        self._r[:] = np.diag([(p.mass * sig[X.xdot]) ** 2, (p.mass * sig[X.ydot]) ** 2,
+                              (p.inertia * sig[X.thetadot]) ** 2 + (p.wheel.inertia * sig[X.omega_rw]) ** 2])
         self._q_nominal = np.array([cfg.momentum_noise ** 2] * 2 + [cfg.angular_momentum_noise ** 2]
                                    + [cfg.force_walk ** 2] * 2 + [cfg.torque_walk ** 2]
                                    + [cfg.efficiency_walk ** 2] * n + [cfg.wheel_leak_walk ** 2])
-        self._onsets = max(1, int(round(cfg.window_s / cfg.onset_spacing_s)))
+        v["body"][:] = p.mass, p.inertia, p.wheel.inertia
+        v["limits"][:] = cfg.threshold, cfg.isolation, cfg.weak_below, cfg.open_above, cfg.confirm_s
         self.reset_health()
 
     # ------------------------------------------------------------------ state
     def reset_health(self) -> None:
         """Believe every thruster healthy again."""
         self._efficiency = np.ones(self._n)
-        self._stuck_open = np.zeros(self._n, dtype=np.bool_)
-        self._usable = np.ones(self._n, dtype=np.bool_)
+        self._stuck_open[:] = False
+        self._usable[:] = True
         self._detections: list[FaultDetection] = []
 
     @property
@@ -339,14 +567,13 @@ class FaultDetector:
                          p.inertia * y[X.thetadot] + p.wheel.inertia * y[X.omega_rw]])
 
     def _restart_hypotheses(self, t: float) -> None:
-        h = 2 * self._n
-        self._sens = np.zeros((self._onsets, self._x.size, h))  # d(filter error)/d(theta) per onset
+        self._sens[:] = 0.0  # d(filter error)/d(theta) per onset
         for o in range(self._onsets):
             self._start_onset(o)
-        self._a = np.zeros((self._onsets, h))  # sum G' S^-1 nu
-        self._c = np.zeros((self._onsets, h))  # sum G' S^-1 G
+        self._a[:] = 0.0  # sum G' S^-1 nu
+        self._c[:] = 0.0  # sum G' S^-1 G
         self._next_onset = t + self.config.onset_spacing_s
-        self._since = np.full(h, np.nan)
+        self._since[:] = np.nan
 
     def _start_onset(self, o: int) -> None:
         """Onset slot ``o`` starts now: a loss of thrust is a unit step down of the
@@ -359,105 +586,84 @@ class FaultDetector:
         """Start at the first measurement (all thrusters believed healthy)."""
         cfg, n = self.config, self._n
         self.reset_health()
-        self._x = np.zeros(7 + n)  # [p (3), b (3), efficiencies (n), wheel-torque leak]
+        self._x[:] = 0.0  # [p (3), b (3), efficiencies (n), wheel-torque leak]
         self._x[:3] = self._momentum(measurement.y)
         self._x[6:6 + n] = 1.0
-        self._p = np.zeros((7 + n, 7 + n))
+        self._p[:] = 0.0
         self._p[:3, :3] = self._r
         self._p[3:5, 3:5] = np.eye(2) * cfg.force_sigma ** 2
         self._p[5, 5] = cfg.torque_sigma ** 2
         self._p[6:6 + n, 6:6 + n] = np.eye(n) * cfg.efficiency_sigma ** 2
         self._p[6 + n, 6 + n] = cfg.wheel_leak_sigma ** 2
-        self._q_rate = self._q_nominal.copy()
-        self._theta = float(measurement.y[X.theta])
-        self._rate = float(measurement.y[X.thetadot])
-        self._last_on = np.full(n, np.inf)
-        self._prev = np.zeros(n, dtype=np.bool_)
+        self._q_rate[:] = self._q_nominal
+        self._last_on[:] = np.inf
+        self._prev[:] = False
         self._restart_hypotheses(measurement.t)
-        self._clear_interval()
-
-    def _clear_interval(self) -> None:
-        self._b_on = np.zeros((3, self._n))  # momentum change per unit efficiency of each thruster
-        self._m = np.zeros((3, self._n))  # momentum change per unit leak of each thruster
-        self._tau_dt = 0.0  # wheel motor impulse (N m s)
-        self._dt = 0.0
+        # The interval since the last update (cleared by each update's kernel): momentum
+        # change per unit efficiency and per unit leak of each thruster, and [wheel motor
+        # impulse (N m s), interval length (s), heading at its start (rad), turn rate (rad/s)].
+        self._b_on[:] = 0.0
+        self._m[:] = 0.0
+        self._acc[:] = 0.0, 0.0, float(measurement.y[X.theta]), float(measurement.y[X.thetadot])
+        self._buffered = 0
+        self._llr[:] = 0.0
 
     # ------------------------------------------------------------------ steps
     def predict(self, dt: float, command: ValveCommand) -> None:
-        """Accumulate an interval of ``dt`` s with ``command`` held."""
-        theta = self._theta + self._rate * (self._dt + 0.5 * dt)
-        _accumulate(self._b_on, self._m, self._last_on, self._prev, self._w, theta,
-                    np.asarray(command.valves, dtype=np.bool_), self._stuck_open, self._usable, self._extra, float(dt))
-        self._tau_dt += float(command.tau) * dt
-        self._dt += dt
+        """Accumulate an interval of ``dt`` s with ``command`` held (buffered: the next
+        :meth:`update` takes it in, in the same compiled call)."""
+        k = self._buffered
+        if k == _BUFFER:
+            self._flush()
+            k = 0
+        self._buf_valves[k] = command.valves
+        self._buf_dt[k] = dt
+        self._buf_tau[k] = command.tau
+        self._buffered = k + 1
 
-    def _measurement_noise(self) -> np.ndarray:
-        """The momentum's noise now: the sensors', plus, for each thruster commanded open
-        within the edge window, its wrench over ``timing_s`` (when its thrust starts and
-        ends is that uncertain: command path, valve and mocap latencies)."""
-        recent = self._last_on <= self._edge_window
-        if not recent.any():
-            return self._r
-        c, s = math.cos(self._theta), math.sin(self._theta)
-        w = self._w[:, recent] * self._x[6:6 + self._n][recent] * self.config.timing_s
-        v = np.vstack([c * w[0] - s * w[1], s * w[0] + c * w[1], w[2]])
-        return self._r + v @ v.T
+    def _flush(self) -> None:
+        self._ints[0] = self._buffered
+        _flush_packed(self._floats, self._ints, self._bools)
+        self._buffered = 0
 
     def update(self, t: float, measurement: Measurement, estimate: Estimate | None = None) -> list[FaultDetection]:
         """Fuse ``measurement`` (its velocities and wheel speed) at time ``t`` (s) after
         the intervals predicted since the last update; returns the faults declared now.
-        A sample without fresh mocap velocities (a dropout) only predicts."""
-        T = self._dt
-        if T <= 0.0:
-            return []
-        fuse = measurement.fresh("velocity")
-        _update_kernel(self._x, self._p, self._sens, self._a, self._c, self._b_on, self._tau_dt, self._m, T,
-                       self._q_rate, self._measurement_noise(), self._momentum(measurement.y), fuse)
+        A sample without fresh mocap velocities (a dropout) only predicts. The filter,
+        the statistics and the decision's arithmetic are one compiled call; Python runs
+        only to declare a fault and, once per ``onset_spacing_s``, to start an onset."""
         source = estimate.x if estimate is not None else measurement.y
-        self._theta, self._rate = float(source[X.theta]), float(source[X.thetadot])
-        self._clear_interval()
-        found = self._decide(t) if fuse else []
-        if not found and t >= self._next_onset - 1e-9:  # drop the oldest onset, start a new one
-            self._sens = np.roll(self._sens, -1, axis=0)
-            self._a = np.roll(self._a, -1, axis=0)
-            self._c = np.roll(self._c, -1, axis=0)
+        self._ints[0] = self._buffered
+        self._buffered = 0
+        h = _step_packed(self._floats, self._ints, self._bools, np.asarray(measurement.y, dtype=np.float64),
+                         measurement.fresh("velocity"), float(t), float(source[X.theta]), float(source[X.thetadot]))
+        if h >= 0:
+            return [self._declare(h, t)]
+        if h == _IDLE:
+            return []
+        if t >= self._next_onset - 1e-9:  # drop the oldest onset, start a new one
+            self._sens[:-1] = self._sens[1:].copy()
+            self._a[:-1] = self._a[1:].copy()
+            self._c[:-1] = self._c[1:].copy()
             self._start_onset(self._onsets - 1)
             self._a[-1] = 0.0
             self._c[-1] = 0.0
             self._next_onset += self.config.onset_spacing_s
-        return found
+        return []
 
     # ------------------------------------------------------------------ decisions
     def statistics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Per hypothesis (2n,), the best over the onsets: the likelihood ratio, its
+        """Per hypothesis (2n,), the best over the onsets now: the likelihood ratio, its
         ``theta``, the efficiency it implies (a loss) or the leak share, and the onset slot."""
         h = 2 * self._n
-        llr, theta, onset = np.empty(h), np.empty(h), np.empty(h, dtype=np.int64)
-        _best_onsets(self._a, self._c, llr, theta, onset)
-        n = self._n
-        idx = np.arange(n)
-        after = self._x[6 + idx] + self._sens[onset[:n], 6 + idx, idx] * theta[:n]
-        return llr, theta, np.concatenate([after, theta[n:]]), onset
+        llr, theta, after, onset = np.empty(h), np.empty(h), np.empty(h), np.empty(h, dtype=np.int64)
+        _statistics_kernel(self._x, self._sens, self._a, self._c, self._n, llr, theta, after, onset)
+        return llr, theta, after, onset
 
-    def _decide(self, t: float) -> list[FaultDetection]:
+    def _declare(self, h: int, t: float) -> FaultDetection:
+        """Declare hypothesis ``h`` at time ``t`` (s), with the statistics of this update."""
         cfg, n = self.config, self._n
-        best, th, after, onset = self.statistics()
-        if best.max() <= cfg.threshold:  # the common case: nothing to look at
-            self._since[:] = np.nan
-            return []
-        plausible = np.concatenate([(after[:n] < cfg.weak_below) & (th[:n] <= 1.5), th[n:] > cfg.open_above])
-        top = int(np.argmax(best))
-        second = np.full(2 * n, best[top])  # every other hypothesis's best rival ...
-        second[top] = np.max(np.delete(best, top))  # ... and the top one's
-        flagged = (best > cfg.threshold) & plausible & (best - second > cfg.isolation)
-        if not flagged.any():
-            self._since[:] = np.nan
-            return []
-        self._since = np.where(flagged, np.fmin(self._since, t), np.nan)
-        ready = flagged & (t - self._since >= cfg.confirm_s - 1e-9)
-        if not np.any(ready):
-            return []
-        h = int(np.argmax(np.where(ready, best, -np.inf)))
+        th, after, onset = self._th, self._after, self._best_onset
         i = h % n
         # The filter ran on the wrong model since the onset: correct its state by the
         # fault's estimated effect (the generalised likelihood ratio's state update).
@@ -482,11 +688,11 @@ class FaultDetector:
             self._x[k] = scale
             self._p[k, :] = self._p[:, k] = 0.0
             self._p[k, k] = cfg.efficiency_sigma ** 2
-        self._usable = ~self._stuck_open & (self._efficiency > 0.0)
+        self._usable[:] = ~self._stuck_open & (self._efficiency > 0.0)
         found = FaultDetection(i, self._names[i], mode, float(t), float(self._since[h]), scale)
         self._detections.append(found)
         # The floor's push may have taken part of the fault: let it re-converge.
         self._p[3:5, 3:5] += np.eye(2) * cfg.force_sigma ** 2
         self._p[5, 5] += cfg.torque_sigma ** 2
         self._restart_hypotheses(t)
-        return [found]
+        return found
