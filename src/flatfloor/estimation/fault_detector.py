@@ -424,7 +424,8 @@ def _pack(n: int, n_on: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[s
     ints[1:_INT_HEAD] = n, n_on, _BUFFER
     ints[_INT_HEAD:_INT_HEAD + len(_FLOAT_PARTS)] = offsets[:-1]
     bools = np.zeros(_BUFFER * n + 3 * n, dtype=np.bool_)
-    views = {name: floats[offsets[k]:offsets[k + 1]].reshape(shapes[name]) for k, name in enumerate(_FLOAT_PARTS)}
+    views: dict[str, np.ndarray] = {name: floats[offsets[k]:offsets[k + 1]].reshape(shapes[name])
+                                    for k, name in enumerate(_FLOAT_PARTS)}
     views["onset"] = ints[_INT_HEAD + len(_FLOAT_PARTS):]
     views["buf_valves"] = bools[:_BUFFER * n].reshape(_BUFFER, n)
     for k, name in enumerate(("prev", "stuck", "usable")):
@@ -433,46 +434,46 @@ def _pack(n: int, n_on: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[s
 
 
 @njit
-def _unpack(F, I, B):  # pragma: no cover - compiled
+def _unpack(floats, ints, bools):  # pragma: no cover - compiled
     """The named parts of the packed state (:func:`_pack`), as views, in its order."""
-    n, n_on, K = I[1], I[2], I[3]
+    n, n_on, K = ints[1], ints[2], ints[3]
     big, h = 7 + n, 2 * n
-    o = I[_INT_HEAD:_INT_HEAD + 22]
-    x = F[o[0]:o[1]]
-    p = F[o[1]:o[2]].reshape((big, big))
-    sens = F[o[2]:o[3]].reshape((n_on, big, h))
-    a = F[o[3]:o[4]].reshape((n_on, h))
-    c = F[o[4]:o[5]].reshape((n_on, h))
-    since, llr, theta, after = F[o[5]:o[6]], F[o[6]:o[7]], F[o[7]:o[8]], F[o[8]:o[9]]
-    b_on = F[o[9]:o[10]].reshape((3, n))
-    m = F[o[10]:o[11]].reshape((3, n))
-    acc, q_rate = F[o[11]:o[12]], F[o[12]:o[13]]
-    r = F[o[13]:o[14]].reshape((3, 3))
-    last_on, buf_dt, buf_tau = F[o[14]:o[15]], F[o[15]:o[16]], F[o[16]:o[17]]
-    w = F[o[17]:o[18]].reshape((3, n))
-    extra, body, limits, consts = F[o[18]:o[19]], F[o[19]:o[20]], F[o[20]:o[21]], F[o[21]:]
-    onset = I[_INT_HEAD + 22:]
-    buf_valves = B[:K * n].reshape((K, n))
-    prev, stuck, usable = B[K * n:K * n + n], B[K * n + n:K * n + 2 * n], B[K * n + 2 * n:]
+    o = ints[_INT_HEAD:_INT_HEAD + 22]
+    x = floats[o[0]:o[1]]
+    p = floats[o[1]:o[2]].reshape((big, big))
+    sens = floats[o[2]:o[3]].reshape((n_on, big, h))
+    a = floats[o[3]:o[4]].reshape((n_on, h))
+    c = floats[o[4]:o[5]].reshape((n_on, h))
+    since, llr, theta, after = floats[o[5]:o[6]], floats[o[6]:o[7]], floats[o[7]:o[8]], floats[o[8]:o[9]]
+    b_on = floats[o[9]:o[10]].reshape((3, n))
+    m = floats[o[10]:o[11]].reshape((3, n))
+    acc, q_rate = floats[o[11]:o[12]], floats[o[12]:o[13]]
+    r = floats[o[13]:o[14]].reshape((3, 3))
+    last_on, buf_dt, buf_tau = floats[o[14]:o[15]], floats[o[15]:o[16]], floats[o[16]:o[17]]
+    w = floats[o[17]:o[18]].reshape((3, n))
+    extra, body, limits, consts = floats[o[18]:o[19]], floats[o[19]:o[20]], floats[o[20]:o[21]], floats[o[21]:]
+    onset = ints[_INT_HEAD + 22:]
+    buf_valves = bools[:K * n].reshape((K, n))
+    prev, stuck, usable = bools[K * n:K * n + n], bools[K * n + n:K * n + 2 * n], bools[K * n + 2 * n:]
     return (x, p, sens, a, c, since, llr, theta, after, onset, buf_valves, buf_dt, buf_tau, prev, stuck, usable, extra,
             b_on, m, acc, q_rate, r, last_on, w, body, limits, consts)
 
 
 @njit
-def _flush_packed(F, I, B):  # pragma: no cover - compiled
+def _flush_packed(floats, ints, bools):  # pragma: no cover - compiled
     """:func:`_flush_kernel` on the packed state."""
     (_, _, _, _, _, _, _, _, _, _, buf_valves, buf_dt, buf_tau, prev, stuck, usable, extra,
-     b_on, m, acc, _, _, last_on, w, _, _, _) = _unpack(F, I, B)
-    count = I[:1]
+     b_on, m, acc, _, _, last_on, w, _, _, _) = _unpack(floats, ints, bools)
+    count = ints[:1]
     _flush_kernel(count, buf_valves, buf_dt, buf_tau, acc, b_on, m, last_on, prev, w, stuck, usable, extra)
 
 
 @njit
-def _step_packed(F, I, B, y, fuse, t, heading, rate):  # pragma: no cover - compiled
+def _step_packed(floats, ints, bools, y, fuse, t, heading, rate):  # pragma: no cover - compiled
     """:func:`_update_kernel` on the packed state: the detector's update, one call."""
     (x, p, sens, a, c, since, llr, theta, after, onset, buf_valves, buf_dt, buf_tau, prev, stuck, usable, extra,
-     b_on, m, acc, q_rate, r, last_on, w, body, limits, consts) = _unpack(F, I, B)
-    count = I[:1]
+     b_on, m, acc, q_rate, r, last_on, w, body, limits, consts) = _unpack(floats, ints, bools)
+    count = ints[:1]
     return _update_kernel(x, p, sens, a, c, since, llr, theta, after, onset, count, buf_valves, buf_dt, buf_tau, prev,
                           stuck, usable, extra, b_on, m, acc, q_rate, r, last_on, consts[0], w, consts[1], y, body,
                           fuse, t, heading, rate, limits)
