@@ -5,7 +5,9 @@ reconfiguration, status; and false alarms on fault-free runs over seeds and floo
 ``python -m benchmarks faults`` (``--quick``: fewer cases; ``--faults-only`` /
 ``--free-only``: one part; ``--cases=A:B``: fault cases A to B-1; ``--hardware``: on the
 hardware-like reality, platform drawn with reality seed ``100 +`` the case's seed, none of
-which the detector was designed on). The cases are spread over
+which the detector was designed on; ``--stuck-closed``: instead, every thruster stuck
+closed at t = 60 s, seeds 10-17 (20-27 with ``--hardware``); ``--health-check=S[,P]``: the
+modulator's health-check test pulses every ``S`` s of idleness, ``P`` s long). The cases are spread over
 thrusters, times and seeds; targets (issue 12): a stuck-closed thruster detected within
 5 s and e_xy <= 1 cm with status ok; a stuck-open one detected within 5 s and either
 e_xy <= 5 cm or a safe stop on the floor; no false alarm. For a stuck-closed or weak
@@ -34,6 +36,20 @@ FAULT_CASES = [
 FREE_CASES = [(seed, floor) for floor in ("default", "flat") for seed in (0, 1, 2, 3)]
 
 
+def _stuck_closed_cases(hardware: bool) -> list:
+    """Each thruster stuck closed at t = 60 s, each on its own seed (none used in tuning)."""
+    return [([(f"T{i}", "stuck_closed", 60.0, None)], (20 if hardware else 10) + i) for i in range(8)]
+
+
+def _health_check(argv: list[str]) -> dict:
+    for arg in argv:
+        if arg.startswith("--health-check="):
+            interval, _, pulse = arg[len("--health-check="):].partition(",")
+            return {"modulator": {"health_check_s": float(interval),
+                                  "health_check_pulse_s": float(pulse) if pulse else None}}
+    return {}
+
+
 def _fault(thruster, mode, t, scale=None):
     out = {"t": t, "thruster": thruster, "mode": mode}
     if scale is not None:
@@ -54,15 +70,20 @@ def main(argv: list[str]) -> int:
         if arg.startswith("--cases="):
             lo, _, hi = arg[len("--cases="):].partition(":")
             cases = FAULT_CASES[int(lo or 0):int(hi) if hi else None]
+    if "--stuck-closed" in argv:
+        cases = _stuck_closed_cases("--hardware" in argv)
     if "--free-only" in argv:
         cases = []
     where = "hardware reality, seed 100 + seed" if "--hardware" in argv else "ideal reality"
+    check = _health_check(argv)
+    if check:
+        where += f", health checks {check['modulator']}"
     print(f"fault cases (circle, default map, default preset + detector, {where}):")
     print(f"  {'fault':<26} {'seed':>4} {'detected':<22} {'delay s':>7} {'from cmd s':>10} {'e_xy cm':>7} "
           f"{'firings/s':>9}  status")
     for faults, seed in cases:
         cfg = resolve_config("circle", overrides={"seed": seed, "faults": [_fault(*f) for f in faults],
-                                                  **_reality(argv, seed)})
+                                                  **_reality(argv, seed), **check})
         m = run_experiment(cfg, None, plan=plan, figures=False).metrics
         hits = {(d["thruster"], d["t_fault"]): d for d in m["faults_detected"] if d["t_fault"] is not None}
         for j, (thruster, mode, t, scale) in enumerate(faults):
@@ -83,10 +104,10 @@ def main(argv: list[str]) -> int:
     print("fault-free runs (false alarms):")
     total = 0
     for seed, floor in (FREE_CASES[:2] if quick else FREE_CASES):
-        cfg = resolve_config("circle", overrides={"seed": seed, "floor": floor, **_reality(argv, seed)})
+        cfg = resolve_config("circle", overrides={"seed": seed, "floor": floor, **_reality(argv, seed), **check})
         m = run_experiment(cfg, None, plan=plan, figures=False).metrics
         total += m["false_alarms"]
         print(f"  seed {seed} {floor:>7} floor: e_xy {m['e_xy'] * 100:.3f} cm, false alarms {m['false_alarms']}, "
-              f"loop {m['wall_s']:.1f} s", flush=True)
+              f"firings/s {m['firings_per_s']:.2f}, loop {m['wall_s']:.1f} s", flush=True)
     print(f"false alarms in total: {total}")
     return 0

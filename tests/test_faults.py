@@ -292,3 +292,62 @@ def test_an_uncounterable_stuck_open_thruster_ends_in_a_safe_stop(tmp_path, caps
     assert drift.max() < 0.05  # held within 5 cm
     assert np.abs(s["x_true"][held, 5]).max() < 0.1  # no spin (rad/s)
     assert s["t"][-1] == pytest.approx(stop["t_end"], abs=0.02)
+
+
+# --------------------------------------------------------------------------- health checks
+
+
+def _idle_modulator(**options):
+    return WrenchSigmaDeltaModulator(BuildContext(PLATFORM, SensorConfig()), rate_hz=50, threshold=0.8,
+                                     torque_weight=0.5, **options)
+
+
+def test_health_checks_fire_each_idle_thruster_with_the_pulse_that_cancels_it():
+    modulator = _idle_modulator(health_check_s=2.0)
+    w = PLATFORM.wrench_matrix[:, 1:] * PLATFORM.thrust
+    rows = np.array([modulator.modulate(k / 50, np.zeros(9)).valves for k in range(500)])  # 10 s, nothing asked
+    starts = np.diff(np.vstack([np.zeros(8, dtype=bool), rows]).astype(int), axis=0) == 1
+    pairs = {(0, 1), (2, 3), (4, 5), (6, 7)}  # the counter-facing pairs on one mount
+    for k in np.flatnonzero(starts.any(axis=1)):
+        opened = tuple(np.flatnonzero(starts[k]))
+        assert opened in pairs, (k, opened)  # a test pulse and its partner, together
+    for i in range(8):  # each thruster tested within the interval (plus its pulse and the stagger of one per period)
+        t_on = np.flatnonzero(starts[:, i]) / 50
+        assert t_on[0] == pytest.approx(2.0 + 0.02 * (i // 2), abs=1e-9) and np.all(np.diff(t_on) <= 2.0 + 0.2)
+    assert np.allclose(w @ rows.sum(axis=0), 0.0) and np.allclose(modulator.owed, 0.0)  # no net wrench
+    assert not _idle_modulator().modulate(0.0, np.zeros(9)).valves.any()
+    assert not any(_idle_modulator().modulate(k / 50, np.zeros(9)).valves.any() for k in range(500))
+
+
+def test_health_checks_skip_failed_thrusters_and_use_the_test_pulse_length():
+    modulator = _idle_modulator(health_check_s=1.0, health_check_pulse_s=0.2)
+    modulator.set_health(ThrusterHealth(np.array([1, 1, 0, 1, 1, 1, 1, 1.0]), np.eye(8, dtype=bool)[5]))
+    rows = np.array([modulator.modulate(k / 50, np.zeros(9)).valves for k in range(300)])
+    assert not rows[:, 2].any() and not rows[:, 5].any()  # dead, stuck open: never tested
+    first = np.flatnonzero(rows[:, 0])
+    assert first[0] == 50 and np.array_equal(first[:10], np.arange(50, 60))  # T0's test: 0.2 s open
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"health_check_s": -1.0}, r"modulator\.health_check_s must be zero \(no health checks\) or positive"),
+    ({"health_check_s": 4.0, "health_check_pulse_s": 0.05}, r"modulator\.health_check_pulse_s must be at least"),
+    ({"health_check_s": 0.2}, r"modulator\.health_check_s \(0\.2 s\) must exceed a test pulse"),
+])
+def test_bad_health_check_options_are_refused_by_field(options, message):
+    with pytest.raises(ConfigError, match=message):
+        _idle_modulator(**options)
+
+
+def test_a_health_check_finds_a_stuck_closed_thruster_the_tracker_does_not_use(tmp_path):
+    # On this line T5 is first commanded 7.8 s after it sticks closed; a 3 s health check fires it sooner.
+    delays = {}
+    for interval in (0.0, 3.0):
+        config = resolve_config(dict(SHORT), overrides={"faults": [{"t": 6.0, "thruster": "T5", "mode": "stuck_closed"}],
+                                                        "floor": "flat", "bag": {"enabled": False},
+                                                        "modulator": {"health_check_s": interval}})
+        m = run_experiment(config, None, figures=False).metrics
+        assert m["status"] == "ok" and m["false_alarms"] == 0 and m["e_xy"] < 0.01
+        (d,) = m["faults_detected"]
+        assert (d["thruster"], d["mode"]) == ("T5", "stuck_closed")
+        delays[interval] = d["delay_s"]
+    assert delays[0.0] > 5.0 and delays[3.0] < 5.0
