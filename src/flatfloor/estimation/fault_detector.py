@@ -46,6 +46,14 @@ takes the new health (the same fault is not found twice; a weak thruster that di
 later is found again), the hypotheses restart, and :attr:`FaultDetector.health` is what
 the tracker reconfigures on (:mod:`flatfloor.system.fault_response`);
 :meth:`FaultDetector.efficiency_estimate` is what the filter has learnt of each thruster.
+
+Cost: the detector runs at every sensor sample of every run, so its update is one compiled
+call (:func:`_step_packed`) that takes in the intervals :meth:`FaultDetector.predict` has
+buffered, predicts and fuses, and does the statistics and the decision's arithmetic;
+Python runs only to declare a fault. Its state is packed in three flat arrays
+(:func:`_pack`) whose named parts are views, because a numba call costs per argument.
+A stuck-closed thruster the tracker leaves idle is tested by the modulator's health-check
+pulses (:mod:`flatfloor.control.wrench_sigma_delta`, ``health_check_s``).
 """
 
 from __future__ import annotations
