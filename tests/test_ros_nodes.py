@@ -137,6 +137,27 @@ def test_lockstep_run_over_nodes_with_a_fault_is_the_in_process_run(tmp_path, ca
     assert "fault" in kinds and "fault_detected" in kinds
 
 
+def test_lockstep_run_over_nodes_with_health_checks_is_the_in_process_run(tmp_path, capsys):
+    # The modulator node fires the same health-check test pulses at the same ticks: T1, stuck
+    # closed at 3 s and first commanded by the tracker at 6.9 s, is found by a test pulse.
+    scenario = tmp_path / "arc.yaml"
+    scenario.write_text(yaml.safe_dump(_scenario(3, seed=2)))
+    sets = ["--set", "bag.enabled=false", "--set", "modulator.health_check_s=2", "--fault", "3:T1:stuck_closed"]
+    assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == 0
+    code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN + 2),
+                 "--no-figures", "--startup-timeout", "600", *sets])
+    assert code == 0, capsys.readouterr().err
+    reference = json.loads((tmp_path / "inproc" / "metrics.json").read_text())
+    nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
+    (found,) = reference["faults_detected"]
+    assert (found["thruster"], found["mode"]) == ("T1", "stuck_closed") and found["delay_s"] < 2.5
+    for key in (*DETERMINISTIC_METRICS, "faults_detected", "false_alarms", "faults_missed"):
+        assert nodes[key] == reference[key], key
+    with np.load(tmp_path / "inproc" / "timeseries.npz") as a, np.load(tmp_path / "nodes" / "timeseries.npz") as b:
+        for key in a.files:
+            assert np.array_equal(a[key], b[key]), key
+
+
 MULTI_RATE = ["controller.rate_hz=25", "modulator.rate_hz=50", "sensors.rate_hz=125"]
 """A rate per block: controller ticks every 40, modulator every 20, mocap every 8 ticks,
 so some event ticks are modulator-only and some rows fall between controller ticks."""
