@@ -330,6 +330,8 @@ def test_health_checks_skip_failed_thrusters_and_use_the_test_pulse_length():
 
 @pytest.mark.parametrize("options, message", [
     ({"health_check_s": -1.0}, r"modulator\.health_check_s must be zero \(no health checks\) or positive"),
+    ({"health_check_s": "4"}, r"modulator\.health_check_s must be zero \(no health checks\) or positive"),
+    ({"health_check_s": True}, r"modulator\.health_check_s must be zero"),
     ({"health_check_s": 4.0, "health_check_pulse_s": 0.05}, r"modulator\.health_check_pulse_s must be at least"),
     ({"health_check_s": 0.2}, r"modulator\.health_check_s \(0\.2 s\) must exceed a test pulse"),
 ])

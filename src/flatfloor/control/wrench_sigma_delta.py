@@ -175,11 +175,14 @@ class WrenchSigmaDeltaModulator:
 def _health_check_periods(cfg: WrenchSigmaDeltaConfig, period: float, min_on: int, min_off: int,
                           min_on_time: float) -> tuple[int, int]:
     """``(idle periods before a test pulse (0: none), test pulse periods)`` of ``cfg``."""
-    if not cfg.health_check_s >= 0:
+    def number(value: object) -> bool:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+    if not (number(cfg.health_check_s) and cfg.health_check_s >= 0):
         raise ConfigError(f"modulator.health_check_s must be zero (no health checks) or positive (s), "
                           f"got {cfg.health_check_s!r}")
     pulse = cfg.health_check_pulse_s
-    if pulse is not None and not pulse >= min_on_time - 1e-12:
+    if pulse is not None and not (number(pulse) and pulse >= min_on_time - 1e-12):
         raise ConfigError(f"modulator.health_check_pulse_s must be at least the valves' minimum on-time "
                           f"({min_on_time:g} s), got {pulse!r}; leave it out for that minimum")
     length = min_on if pulse is None else max(min_on, round(pulse / period))
