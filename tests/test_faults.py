@@ -123,7 +123,7 @@ def _hardware_like(thrust_scale, delay=0.032):
     return Platform.from_dict(data)
 
 
-def _open_loop_detection(faults, seed=0, duration=12.0, true_platform=PLATFORM):
+def _open_loop_detection(faults, seed=0, duration=12.0, true_platform=PLATFORM, **options):
     """Drive the plant (of ``true_platform``) with a seeded pulse pattern (a random
     thruster, or a torque-free pair, every 0.4 s), the detector fed the commands and the
     mocap samples."""
@@ -131,7 +131,7 @@ def _open_loop_detection(faults, seed=0, duration=12.0, true_platform=PLATFORM):
     plant = _plant(faults, platform=true_platform)
     sensors = Sensors(SensorConfig(), RandomStreams(seed))
     context = BuildContext(PLATFORM, SensorConfig())
-    detector = FaultDetector(context)
+    detector = FaultDetector(context, **options)
     x = plant.state
     detector.reset(sensors.measure(0.0, x))
     found = []
@@ -201,6 +201,27 @@ def test_faults_are_found_against_the_tracked_efficiency(fault, mode):
     assert fault["t"] <= found[0].t_detected <= fault["t"] + 5.0
     if mode == "weak":  # half of a thruster that gave 1.05 of its nominal thrust
         assert found[0].scale == pytest.approx(0.5 * 1.05, abs=0.12)
+
+
+def test_the_level_test_declares_a_loss_the_filter_took_as_drift():
+    # With the likelihood-ratio test out of the way (threshold 1e12) only the level test can
+    # declare: T6 at half thrust from 3 s, on hardware-like thrusters the detector does not know.
+    fault = {"t": 3.0, "thruster": "T6", "mode": "weak", "scale": 0.5}
+    found, detector = _open_loop_detection([fault], seed=3, duration=45.0, true_platform=_hardware_like(TRUE_SCALE),
+                                           threshold=1e12)
+    assert [(d.name, d.mode) for d in found] == [("T6", "weak")]
+    assert 3.0 < found[0].t_detected < 3.0 + 30.0
+    assert found[0].scale == pytest.approx(0.5 * 1.05, abs=0.12)  # half of a thruster that gave 1.05
+    assert detector.health.efficiency[6] == pytest.approx(found[0].scale)
+    found, _ = _open_loop_detection([fault], seed=3, duration=45.0, true_platform=_hardware_like(TRUE_SCALE),
+                                    threshold=1e12, level_window_s=0.0)
+    assert found == []  # what the level test found, nothing else did
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_level_test_raises_no_false_alarm_on_unknown_thrusts(seed):
+    found, _ = _open_loop_detection([], seed=seed, duration=90.0, true_platform=_hardware_like(TRUE_SCALE))
+    assert found == []
 
 
 def test_the_detector_coasts_over_mocap_dropouts():

@@ -130,6 +130,14 @@ class FaultDetectorConfig:
         (:mod:`flatfloor.system.fault_response`).
     safe_stop_hold_s : float
         How long a safe stop holds the platform before the run ends (s).
+    level_window_s : float
+        The level test: a usable thruster whose tracked efficiency is now below
+        ``weak_below`` of what it was this long ago (s), by ``level_sigmas`` of the two
+        values' sigmas, is declared weak (stuck closed below ``closed_below``) at its
+        tracked efficiency. It catches a loss the efficiency walk has taken a pulse at a
+        time as drift (a rarely fired thruster). 0: no level test.
+    level_sigmas : float
+        How many sigmas the drop of the level test must be.
     """
 
     rate_hz: float | None = None
@@ -154,6 +162,8 @@ class FaultDetectorConfig:
     timing_s: float = 0.05
     max_counter_duty: float = 0.7
     safe_stop_hold_s: float = 10.0
+    level_window_s: float = 30.0
+    level_sigmas: float = 4.0
 
     def __post_init__(self) -> None:
         if self.rate_hz is not None and not self.rate_hz > 0:
@@ -163,7 +173,7 @@ class FaultDetectorConfig:
                 raise ConfigError(f"detector.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("isolation", "force_walk", "torque_walk", "force_sigma", "torque_sigma", "momentum_noise",
                      "angular_momentum_noise", "confirm_s", "efficiency_sigma", "efficiency_walk", "wheel_leak_sigma",
-                     "wheel_leak_walk", "timing_s"):
+                     "wheel_leak_walk", "timing_s", "level_window_s", "level_sigmas"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"detector.{name} must be zero or positive, got {getattr(self, name)!r}")
         if self.onset_spacing_s > self.window_s:
@@ -583,6 +593,7 @@ class FaultDetector:
         self._c[:] = 0.0  # sum G' S^-1 G
         self._next_onset = t + self.config.onset_spacing_s
         self._since[:] = np.nan
+        self._history: list[tuple[float, np.ndarray, np.ndarray]] = []  # the level test's (t, e, var)
 
     def _start_onset(self, o: int) -> None:
         """Onset slot ``o`` starts now: a loss of thrust is a unit step down of the
@@ -658,7 +669,43 @@ class FaultDetector:
             self._a[-1] = 0.0
             self._c[-1] = 0.0
             self._next_onset += self.config.onset_spacing_s
+            return self._level_test(t)
         return []
+
+    def _level_test(self, t: float) -> list[FaultDetection]:
+        """Once per onset spacing: keep the tracked efficiencies of the last
+        ``level_window_s`` and declare a thruster whose efficiency fell below
+        ``weak_below`` of where it was (config notes)."""
+        cfg, n = self.config, self._n
+        if cfg.level_window_s <= 0:
+            return []
+        e, var = self._x[6:6 + n].copy(), np.diag(self._p)[6:6 + n].copy()
+        self._history.append((t, e, var))
+        while self._history and self._history[0][0] < t - cfg.level_window_s - 1e-9:
+            self._history.pop(0)
+        t0, e0, var0 = self._history[0]
+        if t - t0 < cfg.level_window_s - cfg.onset_spacing_s - 1e-9:  # not a whole window yet
+            return []
+        drop = e0 - e
+        fell = self._usable & (e < cfg.weak_below * e0) & (drop > cfg.level_sigmas * np.sqrt(var + var0))
+        if not fell.any():
+            return []
+        i = int(np.argmax(np.where(fell, drop, -np.inf)))
+        k = 6 + i
+        if e[i] < cfg.closed_below:
+            mode, scale = "stuck_closed", None
+            self._efficiency[i] = 0.0
+            self._x[k] = 0.0
+            self._p[k, :] = self._p[:, k] = 0.0
+            self._q_rate[k] = 0.0
+        else:
+            mode, scale = "weak", float(e[i])
+            self._efficiency[i] = scale
+        self._usable[:] = ~self._stuck_open & (self._efficiency > 0.0)
+        found = FaultDetection(i, self._names[i], mode, float(t), float(t0), scale)
+        self._detections.append(found)
+        self._restart_hypotheses(t)
+        return [found]
 
     # ------------------------------------------------------------------ decisions
     def statistics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
