@@ -5,6 +5,7 @@ Kalman filter's kernels against dense numpy."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -101,25 +102,76 @@ def test_the_packed_plant_kernel_steps_as_the_reference_does(seed):
     np.testing.assert_allclose(plant.floor_wrench, [fx, fy, mz], rtol=1e-12, atol=1e-15)
 
 
-def _dense_predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn):
-    """Phi P Phi' + Q dt with Phi the dense central-difference Jacobian (numpy)."""
-    u = np.concatenate([[tau], np.where(valves, thrust, 0.0)])
-    args = (dt, np.ascontiguousarray(P.wrench_matrix), P.mass, P.body_inertia, P.wheel.inertia, *P.center_of_mass,
-            *NO_FLOOR)
+def _step_args(platform=P):
+    return (np.ascontiguousarray(platform.wrench_matrix), platform.mass, platform.body_inertia,
+            platform.wheel.inertia, *platform.center_of_mass)
+
+
+def _central_difference_jacobian(z, u, dt, n_dyn, platform=P, eps_scale=1e-6):
+    """``d rk4_step / d z`` (7, n_dyn) by central differences, the filter's Jacobian
+    before the analytic one (21 steps)."""
+    wrench, mass, ib, iw, cx, cy = _step_args(platform)
 
     def step(zz):
         d = zz[7:10] if n_dyn == 10 else (0.0, 0.0, 0.0)
-        return np.asarray(rk4_step(zz[:7].copy(), u, d[0], d[1], d[2], *args))
+        return np.asarray(rk4_step(zz[:7].copy(), u, d[0], d[1], d[2], dt, wrench, mass, ib, iw, cx, cy, *NO_FLOOR))
 
-    phi = np.eye(len(z))
+    jac = np.empty((7, n_dyn))
     for j in range(n_dyn):
-        eps = 1e-6 * max(1.0, abs(z[j]))
+        eps = eps_scale * max(1.0, abs(z[j]))
         plus, minus = z.copy(), z.copy()
         plus[j] += eps
         minus[j] -= eps
-        phi[:7, j] = (step(plus) - step(minus)) / (2 * eps)
+        jac[:, j] = (step(plus) - step(minus)) / (2 * eps)
+    return jac
+
+
+@pytest.mark.parametrize("n_dyn", [7, 10])
+@pytest.mark.parametrize("platform", ["default", "offset", "no wheel"])
+def test_the_analytic_step_jacobian_matches_central_differences(n_dyn, platform):
+    """The filter's Phi (analytic, through the RK4 stages) against the central
+    difference it replaced, at random states, inputs and wrenches, with the centre of
+    mass at the marker and away from it (the thetadot^2 and lever terms), with and
+    without a wheel. Tolerance: the central difference's own error is its rounding,
+    about 1e-16 |step| / eps (eps = 1e-6 max(1, |z|)) times a few, up to 1.1e-9 at
+    these states (measured); 1e-8 absolute leaves a margin of 10, and a wrong term (a
+    sign, a missed lever factor: 1e-4 and more at these states) fails by orders of
+    magnitude."""
+    from flatfloor.estimation.linearization import rk4_step_jacobian
+
+    plat = {"default": P, "offset": replace(P, center_of_mass=(0.03, -0.02)),
+            "no wheel": replace(P, wheel=replace(P.wheel, inertia=0.0))}[platform]
+    rng = np.random.default_rng(n_dyn)
+    wrench, mass, ib, iw, cx, cy = _step_args(plat)
+    scale = np.r_[1.0, 1.0, 3.0, 0.3, 0.3, 0.5, 20.0, 2.0, 2.0, 0.5][:n_dyn]
+    heading_terms = 0.0
+    for _ in range(10):
+        z = rng.normal(size=n_dyn) * scale
+        u = np.r_[rng.normal(0.0, 0.1), np.where(rng.random(plat.n_thrusters) < 0.5, plat.thrust, 0.0)]
+        d = z[7:10] if n_dyn == 10 else np.zeros(3)
+        dt = float(rng.choice([0.01, 0.02, 0.05]))
+        got = rk4_step_jacobian(z, u, d[0], d[1], d[2], dt, n_dyn, wrench, mass, ib, iw, cx, cy)
+        ref = _central_difference_jacobian(z, u, dt, n_dyn, plat)
+        np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-8)
+        heading_terms = max(heading_terms, np.abs(got[3:6, 2]).max())
+    assert heading_terms > 1e-4  # the heading terms are exercised
+
+
+def _dense_predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, jacobian="analytic"):
+    """Phi P Phi' + Q dt with the dense Phi (numpy): the step's analytic Jacobian, or
+    the central-difference one the filter used before."""
+    from flatfloor.estimation.linearization import rk4_step_jacobian
+
+    u = np.concatenate([[tau], np.where(valves, thrust, 0.0)])
+    wrench, mass, ib, iw, cx, cy = _step_args()
+    d = z[7:10] if n_dyn == 10 else (0.0, 0.0, 0.0)
+    phi = np.eye(len(z))
+    if jacobian == "analytic":
+        phi[:7, :n_dyn] = rk4_step_jacobian(z, u, d[0], d[1], d[2], dt, n_dyn, wrench, mass, ib, iw, cx, cy)
+    else:
+        phi[:7, :n_dyn] = _central_difference_jacobian(z, u, dt, n_dyn)
     out = z.copy()
-    out[:7] = step(z)
+    out[:7] = rk4_step(z[:7].copy(), u, d[0], d[1], d[2], dt, wrench, mass, ib, iw, cx, cy, *NO_FLOOR)
     return out, phi @ p @ phi.T + q_rate * dt
 
 
@@ -130,6 +182,11 @@ def _random_covariance(rng, n):
 
 @pytest.mark.parametrize("nz, n_dyn", [(7, 7), (10, 10), (13, 10)])
 def test_kalman_predict_equals_the_dense_formulation(nz, n_dyn):
+    """The kernel's structured products against dense Phi P Phi' + Q dt with the same
+    (analytic) Phi: rounding only, and P stays exactly symmetric. Against the
+    central-difference Phi the filter used before, P moves by the Jacobians' difference
+    (under 1e-8) times P (entries up to about 30): 1e-6 relative is ample, and a wrong
+    product fails by far more."""
     rng = np.random.default_rng(nz)
     model = np.array([P.mass, P.body_inertia, P.wheel.inertia, *P.center_of_mass])
     for _ in range(5):
@@ -137,9 +194,12 @@ def test_kalman_predict_equals_the_dense_formulation(nz, n_dyn):
         q = np.diag(rng.random(nz))
         valves = rng.random(P.n_thrusters) < 0.5
         z_ref, p_ref = _dense_predict(z, p, P.thrust, valves, 0.05, 0.01, q, n_dyn)
+        _, p_cd = _dense_predict(z, p, P.thrust, valves, 0.05, 0.01, q, n_dyn, jacobian="central")
         kalman._predict(z, p, P.thrust, valves, 0.05, 0.01, q, n_dyn, np.ascontiguousarray(P.wrench_matrix), model)
-        np.testing.assert_allclose(z, z_ref, rtol=1e-14, atol=1e-14)
+        np.testing.assert_array_equal(z, z_ref)  # the mean is the plant model's step, bit for bit
         np.testing.assert_allclose(p, p_ref, rtol=1e-12, atol=1e-12 * np.abs(p_ref).max())
+        np.testing.assert_array_equal(p, p.T)
+        np.testing.assert_allclose(p, p_cd, rtol=1e-6, atol=1e-8)
 
 
 @pytest.mark.parametrize("measured, angle_row", [([0, 1, 2, 3, 4, 5, 6], 2), ([0, 1, 2, 6], 2), ([3, 4, 5], -1)])

@@ -6,8 +6,9 @@ State of the filter: the platform state (7) and, with ``estimate_disturbance``, 
 external world wrench ``d = [F_x, F_y, M_z]`` as a random walk (the floor's push,
 which changes slowly as the platform moves over the map). The prediction is one RK4
 step of the model's own dynamics (:func:`flatfloor.model.platform.rigid_body_rhs`,
-compiled), and its state-transition matrix is the central-difference Jacobian of that
-same step. The filter runs at the mocap rate inside the closed loop, so predict and
+compiled), and its state-transition matrix is the exact (analytic) Jacobian of that
+same step (:mod:`flatfloor.estimation.linearization`; it was the central difference, 21
+steps per prediction). The filter runs at the mocap rate inside the closed loop, so predict and
 update are compiled (numba) rather than CasADi calls, whose Python overhead alone
 would halve the loop's speed. The angle innovation is wrapped, so the estimate
 crosses +-pi without a jump.
@@ -43,6 +44,7 @@ from flatfloor.core.jit import njit
 from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
+from flatfloor.estimation.linearization import rk4_step_jacobian
 from flatfloor.model.kernels import NO_FLOOR, rk4_step
 
 _Y_NAMES = frozenset(Y_CHANNELS)
@@ -101,7 +103,10 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pr
 
     The first 7 entries of ``z`` are the platform state, the next 3 the disturbance when
     ``n_dyn`` is 10 (7: none); any further entries (IMU biases) are random walks
-    (identity rows). ``Phi`` is the central-difference Jacobian of the step."""
+    (identity rows). ``Phi``'s first 7 rows are the step's analytic Jacobian
+    (:func:`~flatfloor.estimation.linearization.rk4_step_jacobian`), the rest the
+    identity's, and the products use that structure (explicit loops: a BLAS call costs
+    more than it computes on 10 x 10)."""
     nz = z.shape[0]
     u = np.empty(thrust.shape[0] + 1)
     u[0] = tau
@@ -109,30 +114,40 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pr
         u[1 + i] = thrust[i] if valves[i] else 0.0
     mass, body_inertia, wheel_inertia = model[_M_MASS], model[_M_BODY_INERTIA], model[_M_WHEEL_INERTIA]
     com_x, com_y = model[_M_COM_X], model[_M_COM_Y]
-    has_d = n_dyn == 10
-
-    def step(zz):
-        if has_d:
-            return rk4_step(zz[:7], u, zz[7], zz[8], zz[9], dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
-                            *NO_FLOOR)
-        return rk4_step(zz[:7], u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
-                        *NO_FLOOR)
-
-    x_next = step(z)
-    phi = np.eye(nz)
-    zz = z.copy()
-    for j in range(n_dyn):
-        eps = 1e-6 * max(1.0, abs(z[j]))
-        zz[j] = z[j] + eps
-        plus = step(zz)
-        zz[j] = z[j] - eps
-        minus = step(zz)
-        zz[j] = z[j]
-        for i in range(7):
-            phi[i, j] = (plus[i] - minus[i]) / (2.0 * eps)
+    wx, wy, wz = (z[7], z[8], z[9]) if n_dyn == 10 else (0.0, 0.0, 0.0)
+    x_next = rk4_step(z[:7], u, wx, wy, wz, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y, *NO_FLOOR)
+    a = rk4_step_jacobian(z, u, wx, wy, wz, dt, n_dyn, wrench, mass, body_inertia, wheel_inertia, com_x, com_y)
     for i in range(7):
         z[i] = x_next[i]
-    p[:, :] = phi @ p @ phi.T + q_rate * dt
+    m = np.empty((7, nz))  # the first 7 rows of Phi P (the others are P's)
+    for i in range(7):
+        for c in range(nz):
+            acc = 0.0
+            for k in range(n_dyn):
+                acc += a[i, k] * p[k, c]
+            m[i, c] = acc
+    # Phi P Phi': rows/columns of the first 7 from m and a, the rest P's; symmetric,
+    # so the lower triangle is computed and mirrored.
+    out = np.empty((nz, nz))
+    for r in range(7):
+        for c in range(r + 1):
+            acc = 0.0
+            for k in range(n_dyn):
+                acc += m[r, k] * a[c, k]
+            out[r, c] = acc
+    for r in range(7, nz):
+        for c in range(7):
+            acc = 0.0
+            for k in range(n_dyn):
+                acc += p[r, k] * a[c, k]
+            out[r, c] = acc
+        for c in range(7, r + 1):
+            out[r, c] = p[r, c]
+    for r in range(nz):
+        for c in range(r + 1):
+            v = out[r, c] + 0.5 * (q_rate[r, c] + q_rate[c, r]) * dt
+            p[r, c] = v
+            p[c, r] = v
 
 
 @njit
@@ -151,7 +166,13 @@ def _update_linear(z, p, innovation, h, r):  # pragma: no cover - compiled
 @njit
 def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
     """In place: Kalman update with ``H`` selecting ``measured`` states (Joseph form);
-    the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi)."""
+    the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi).
+
+    ``H`` is not formed: ``H P`` is rows of ``P``, ``H P H'`` entries of it, the gain a
+    Cholesky solve, and ``(I - K H) P (I - K H)' + K R K'`` is
+    ``T - T[:, H] K' + K R K'`` with ``T = P - K P[H, :]``; explicit loops (a BLAS or
+    LAPACK call costs more than it computes on 10 x 10). The result is symmetrised
+    (lower triangle mirrored)."""
     nz = z.shape[0]
     m = measured.shape[0]
     innovation = np.empty(m)
@@ -159,19 +180,52 @@ def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
         innovation[a] = y[measured[a]] - z[measured[a]]
     if angle_row >= 0:
         innovation[angle_row] = (innovation[angle_row] + math.pi) % (2.0 * math.pi) - math.pi
-    ph = np.empty((nz, m))
-    for a in range(m):
-        ph[:, a] = p[:, measured[a]]
-    s = np.empty((m, m))
-    for a in range(m):
-        s[a, :] = ph[measured[a], :]
-    s += r
-    gain = np.linalg.solve(s, ph.T).T
-    z += gain @ innovation
-    i_kh = np.eye(nz)
-    for a in range(m):
-        i_kh[:, measured[a]] -= gain[:, a]
-    p[:, :] = i_kh @ p @ i_kh.T + gain @ r @ gain.T
+    # S = H P H' + R, its Cholesky factor L, and K' = S^-1 H P (m, nz)
+    low = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = p[measured[i], measured[j]] + r[i, j]
+            for k in range(j):
+                acc -= low[i, k] * low[j, k]
+            low[i, j] = math.sqrt(acc) if i == j else acc / low[j, j]
+    gain_t = np.empty((m, nz))
+    for c in range(nz):
+        for i in range(m):  # forward: L w = (H P)[:, c]
+            acc = p[measured[i], c]
+            for k in range(i):
+                acc -= low[i, k] * gain_t[k, c]
+            gain_t[i, c] = acc / low[i, i]
+        for i in range(m - 1, -1, -1):  # back: L' k = w
+            acc = gain_t[i, c]
+            for k in range(i + 1, m):
+                acc -= low[k, i] * gain_t[k, c]
+            gain_t[i, c] = acc / low[i, i]
+    for i in range(nz):
+        acc = 0.0
+        for a in range(m):
+            acc += gain_t[a, i] * innovation[a]
+        z[i] += acc
+    t = np.empty((nz, nz))  # T = (I - K H) P = P - K (H P)
+    for i in range(nz):
+        for c in range(nz):
+            acc = p[i, c]
+            for a in range(m):
+                acc -= gain_t[a, i] * p[measured[a], c]
+            t[i, c] = acc
+    kr = np.empty((nz, m))  # K R
+    for i in range(nz):
+        for b in range(m):
+            acc = 0.0
+            for a in range(m):
+                acc += gain_t[a, i] * r[a, b]
+            kr[i, b] = acc
+    for i in range(nz):  # P = T (I - K H)' + K R K' = T - T[:, H] K' + K R K'
+        for c in range(i + 1):
+            acc = t[i, c]
+            for a in range(m):
+                acc += (kr[i, a] - t[i, measured[a]]) * gain_t[a, c]
+            p[i, c] = acc
+            p[c, i] = acc
 
 
 class KalmanObserver:
