@@ -105,3 +105,49 @@ def test_use_imu_needs_an_imu():
     ctx = BuildContext(Platform.default(), SensorConfig(), 1e-3, Floor.flat())
     with pytest.raises(ConfigError, match=r"observer.use_imu needs an IMU: set sensors: \{imu: \{enabled: true\}\}"):
         KalmanObserver(ctx, use_imu=True)
+
+
+@pytest.mark.parametrize("sensor_config, options", [
+    (SensorConfig(), {"estimate_disturbance": True}),
+    (SensorConfig(), {"use_velocity": False}),
+    (SensorConfig(mocap_rate_hz=20.0, encoder_rate_hz=50.0), {"estimate_disturbance": True}),
+    (SensorConfig(imu=ImuConfig(enabled=True)), {"use_imu": True, "estimate_disturbance": True}),
+], ids=["disturbance", "pose-only", "slow-mocap", "imu"])
+def test_the_ticks_fused_predict_update_is_predict_then_update_bit_for_bit(sensor_config, options):
+    """``ticks.estimate`` hands the last interval and the measurement to the filter's
+    ``predict_update`` (one compiled call): the same estimates, bit for bit, as
+    ``predict`` then ``update``, with held channels, an IMU and a stuck-open thruster."""
+    from flatfloor.core.messages import ThrusterHealth
+    from flatfloor.system import ticks
+
+    platform = Platform.default()
+    context = BuildContext(platform, sensor_config, 1e-3, Floor.flat())
+    fused, plain = KalmanObserver(context, **options), KalmanObserver(context, **options)
+    plant = Plant(platform, Floor.flat(), PlantConfig(), rng=RandomStreams(4).generator("plant"))
+    sensors = Sensors(sensor_config, RandomStreams(4))
+    commands = np.random.default_rng(4)
+    x = plant.reset(X0)
+    meas = sensors.measure(0.0, x)
+    est = fused.reset(meas)
+    plain.reset(meas)
+    for k in range(1, 301):
+        if k == 150:  # a stuck-open thruster the filter is told of
+            health = ThrusterHealth(np.ones(8), np.eye(8, dtype=bool)[3])
+            fused.set_health(health)
+            plain.set_health(health)
+        command = ValveCommand(commands.random(8) < 0.15, float(commands.normal(0.0, 0.1)))
+        x = plant.advance(command.valves, command.tau, PERIOD)
+        meas = sensors.measure(k * PERIOD * 1e-3, x)
+        intervals = ((4, command), (6, command)) if k % 3 == 0 else ((PERIOD, command),)
+        est = ticks.estimate(fused, 1e-3, intervals, meas, est)
+        for steps, cmd in intervals:
+            plain.predict(steps * 1e-3, cmd)
+        ref = plain.update(meas)
+        assert est.t == ref.t
+        np.testing.assert_array_equal(est.x, ref.x)
+        np.testing.assert_array_equal(est.covariance, ref.covariance)
+        np.testing.assert_array_equal(est.disturbance, ref.disturbance)
+    np.testing.assert_array_equal(fused.covariance, plain.covariance)
+    assert ticks.estimate(fused, 1e-3, (), None, est) is est  # nothing to do: the current estimate
+    np.testing.assert_array_equal(ticks.estimate(fused, 1e-3, ((5, command),), None, est).x,
+                                  plain.predict(5e-3, command).x)

@@ -228,6 +228,14 @@ def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
             p[c, i] = acc
 
 
+@njit
+def _predict_update(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model, y, measured, r,
+                    angle_row):  # pragma: no cover - compiled
+    """:func:`_predict` then :func:`_update`, one call from Python instead of two."""
+    _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model)
+    _update(z, p, y, measured, r, angle_row)
+
+
 class KalmanObserver:
     """Extended Kalman filter; build with ``KalmanObserver(context, **options)``.
 
@@ -289,8 +297,7 @@ class KalmanObserver:
 
     def _estimate(self) -> Estimate:
         z = self._z.copy()  # one copy; x and d are views of it
-        d = z[NX:NX + 3] if self._has_d else np.zeros(3)
-        return Estimate(self._t, z[:NX], self._p[:NX, :NX].copy(), d)
+        return Estimate(self._t, z[:NX], self._p[:NX, :NX].copy(), z[NX:NX + 3] if self._has_d else np.zeros(3))
 
     @property
     def imu_bias(self) -> np.ndarray:
@@ -331,39 +338,67 @@ class KalmanObserver:
             self._p[NX:NX + 2, NX:NX + 2] += np.eye(2) * self.config.initial_force_sigma**2
             self._p[NX + 2, NX + 2] += self.config.initial_torque_sigma**2
 
-    def predict(self, dt: float, command: ValveCommand) -> Estimate:
-        theta0 = self._z[X.theta]
-        valves = np.asarray(command.valves, dtype=np.bool_)
+    def _valves(self, command: ValveCommand) -> np.ndarray:
+        valves = command.valves
+        if not (isinstance(valves, np.ndarray) and valves.dtype == np.bool_):
+            valves = np.asarray(valves, dtype=np.bool_)
         if self._any_stuck:
             valves = valves | self._stuck_open  # a stuck-open valve thrusts
+        return valves
+
+    def _imu_window(self, dt: float, command: ValveCommand, valves: np.ndarray, theta0: float) -> None:
+        """Add an interval to the IMU period's predicted increments."""
+        u = np.empty(self.platform.nu)
+        u[0] = command.tau
+        u[1:] = self._thrust * valves
+        self._imu_dtheta += self._z[X.theta] - theta0
+        self._imu_impulse += (self._force_per_input @ u) * dt
+        self._imu_dt += dt
+
+    def predict(self, dt: float, command: ValveCommand) -> Estimate:
+        valves = self._valves(command)
+        theta0 = self._z.item(X.theta)
         _predict(self._z, self._p, self._thrust, valves, float(command.tau), dt, self._q_rate, self._n_dyn,
                  self._wrench, self._model)
         self._t += dt
         if self._use_imu:  # the IMU period's predicted increments
-            u = np.empty(self.platform.nu)
-            u[0] = command.tau
-            u[1:] = self._thrust * valves
-            self._imu_dtheta += self._z[X.theta] - theta0
-            self._imu_impulse += (self._force_per_input @ u) * dt
-            self._imu_dt += dt
+            self._imu_window(dt, command, valves, theta0)
         return self._estimate()
+
+    def _rows(self, measurement: Measurement) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """The update's ``(measured entries, their noise R, angle row)`` for the fresh
+        channels of ``measurement``; None when none is fresh."""
+        channels = measurement.channels
+        if channels is None or _Y_NAMES <= channels.keys():
+            return self._measured, self._r, self._angle_row
+        rows = [i for name, part in self._channel_rows.items() if measurement.fresh(name) for i in part]
+        if not rows:
+            return None
+        measured = np.array(rows, dtype=np.int64)
+        return measured, np.diag(self._r_diag[measured]), rows.index(X.theta) if X.theta in rows else -1
 
     def update(self, measurement: Measurement) -> Estimate:
         """Fuse the fresh channels of ``measurement`` (all of ``y`` for a measurement
         without channels)."""
-        rate_predicted = self._z[X.thetadot]  # before this update: the IMU's delta is the prediction's
-        channels = measurement.channels
-        if channels is None or _Y_NAMES <= channels.keys():
-            _update(self._z, self._p, measurement.y, self._measured, self._r, self._angle_row)
-        else:
-            rows = [i for name, part in self._channel_rows.items() if measurement.fresh(name) for i in part]
-            if rows:
-                measured = np.array(rows, dtype=np.int64)
-                angle_row = rows.index(X.theta) if X.theta in rows else -1
-                _update(self._z, self._p, measurement.y, measured, np.diag(self._r_diag[measured]),
-                        angle_row)
+        rate_predicted = self._z.item(X.thetadot)  # before this update: the IMU's delta is the prediction's
+        rows = self._rows(measurement)
+        if rows is not None:
+            _update(self._z, self._p, measurement.y, *rows)
         if self._use_imu and measurement.fresh("gyro"):
             self._fuse_imu(measurement, rate_predicted)
+        self._t = measurement.t
+        return self._estimate()
+
+    def predict_update(self, dt: float, command: ValveCommand, measurement: Measurement) -> Estimate:
+        """:meth:`predict` over ``dt`` then :meth:`update` with ``measurement``, bit for
+        bit, in one compiled call when it can be (no IMU, some channel fresh): the
+        closed loop does this at every measurement (:func:`flatfloor.system.ticks.estimate`)."""
+        rows = None if self._use_imu else self._rows(measurement)
+        if rows is None:
+            self.predict(dt, command)
+            return self.update(measurement)
+        _predict_update(self._z, self._p, self._thrust, self._valves(command), float(command.tau), dt, self._q_rate,
+                        self._n_dyn, self._wrench, self._model, measurement.y, *rows)
         self._t = measurement.t
         return self._estimate()
 

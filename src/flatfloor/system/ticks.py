@@ -58,13 +58,26 @@ def estimate(observer: Observer, dt: float, intervals: Iterable[tuple[int, Valve
              meas: Measurement | None, current: Estimate) -> Estimate:
     """Predict over ``intervals`` (``(steps, command applied)``, steps of ``dt`` s),
     then fuse ``meas`` if given; returns the observer's newest estimate (``current``,
-    the last one, when there was nothing to do)."""
+    the last one, when there was nothing to do).
+
+    An observer with a ``predict_update(dt, command, measurement)`` method (the same
+    as ``predict`` then ``update``, in one step: the Kalman filter's single compiled
+    call) gets the last interval and the measurement through it."""
     est = current
+    last = None
     for steps, command in intervals:
-        est = observer.predict(steps * dt, command)
-    if meas is not None:
-        est = observer.update(meas)
-    return est
+        if last is not None:
+            est = observer.predict(last[0] * dt, last[1])
+        last = (steps, command)
+    if meas is None:
+        return est if last is None else observer.predict(last[0] * dt, last[1])
+    if last is None:
+        return observer.update(meas)
+    fused = getattr(observer, "predict_update", None)
+    if fused is not None:
+        return fused(last[0] * dt, last[1], meas)
+    observer.predict(last[0] * dt, last[1])
+    return observer.update(meas)
 
 
 def detect(detector: FaultDetector, dt: float, intervals: Iterable[tuple[int, ValveCommand]], t: float,
