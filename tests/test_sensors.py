@@ -303,3 +303,64 @@ def test_mocap_and_encoder_samples_are_those_of_per_sample_draws():
         assert got["pose"][2] == compose_yaw(x[2], noise[2])
         assert np.array_equal(encoder.measure(0.01 * k, x)["wheel_speed"],
                               rng_e.standard_normal(1) * config.sigma_wheel + x[6])
+
+
+@pytest.mark.parametrize("block", [1, 7, 256])
+def test_uniforms_drawn_in_blocks_are_the_per_sample_draws_with_normals_between(block):
+    # the mocap's burst chain and outlier draws: blocks of uniforms, and now and then
+    # normals from the same stream, in the order the per-sample draws make them
+    from flatfloor.sim.streams import UniformBlocks
+
+    uniforms = UniformBlocks(np.random.default_rng(21), 2, block=block)
+    one_by_one = np.random.default_rng(21)
+    when = np.random.default_rng(0).random(2000) < 0.02
+    when[[block - 1, block, 2 * block - 1]] = True  # at and across block ends
+    for draw_normals in when:
+        assert uniforms.next() == one_by_one.random(2).tolist()
+        if draw_normals:
+            assert np.array_equal(uniforms.standard_normal(3), one_by_one.standard_normal(3))
+    with pytest.raises(ValueError, match="block must be at least 1"):
+        UniformBlocks(np.random.default_rng(0), 2, block=0)
+    legacy = UniformBlocks(np.random.Generator(np.random.MT19937(3)), 2)  # no advance: one sample at a time
+    reference = np.random.Generator(np.random.MT19937(3))
+    assert legacy.block == 1
+    for _ in range(50):
+        assert legacy.next() == reference.random(2).tolist()
+    assert np.array_equal(legacy.standard_normal(2), reference.standard_normal(2))
+
+
+def test_mocap_effects_draw_as_the_per_frame_formulation():
+    # latency ring, burst chain, outliers: the frames of the per-frame draws (a deque
+    # of past states, two uniforms a frame, three normals on an outlier), bit for bit
+    from collections import deque
+
+    from flatfloor.sim.reality.draw import MocapEffects
+
+    config = SensorConfig()
+    effects = MocapEffects(latency=0.03, dropout_rate=0.05, dropout_burst=3.0, outlier_rate=0.02,
+                           outlier_position=0.05, outlier_angle=0.1)
+    mocap = Mocap(config, np.random.default_rng(8), effects, np.random.default_rng(9))
+    noise, gaps = NormalBlocks(np.random.default_rng(8), config.sigmas[:6]), np.random.default_rng(9)
+    past: deque = deque(maxlen=4)
+    p_start, in_burst = 0.05 / (3.0 * 0.95), False
+    states = np.random.default_rng(1).normal(size=(3000, 7)) * [1, 1, 3, 0.1, 0.1, 0.1, 10]
+    lost = outliers = 0
+    for k, x in enumerate(states):
+        got = mocap.measure(0.01 * k, x)
+        past.append(x[:6].copy())
+        u = gaps.random(2)
+        in_burst = (u[0] >= 1 / 3.0) if in_burst else (u[0] < p_start)
+        n = noise.next().copy()
+        if in_burst:
+            assert got == {}
+            lost += 1
+            continue
+        if u[1] < 0.02:
+            gross = gaps.standard_normal(3)
+            n[:2] += 0.05 * gross[:2]
+            n[2] += 0.1 * gross[2]
+            outliers += 1
+        expected = n + past[0]
+        expected[2] = compose_yaw(past[0][2], n[2])
+        assert np.array_equal(np.concatenate([got["pose"], got["velocity"]]), expected)
+    assert mocap.dropped == lost > 50 and outliers > 20 and mocap.frames == len(states)

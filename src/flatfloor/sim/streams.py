@@ -16,7 +16,7 @@ import numpy as np
 
 from flatfloor.core.errors import ConfigError
 
-__all__ = ["STREAM_INDEX", "RandomStreams", "NormalBlocks"]
+__all__ = ["STREAM_INDEX", "RandomStreams", "NormalBlocks", "UniformBlocks"]
 
 #: Stable spawn index per component name. Append only: changing an entry changes runs.
 STREAM_INDEX: dict[str, int] = {
@@ -113,3 +113,57 @@ class NormalBlocks:
             k = 0
         self._next = k + 1
         return self._rows[k]
+
+
+class UniformBlocks:
+    """Uniforms on [0, 1) of one stream, ``width`` per sample, drawn a block of samples
+    at a time, for a consumer that now and then draws something else from the same
+    stream (:meth:`standard_normal`).
+
+    Sample ``k`` (:meth:`next`) is bit for bit ``rng.random(width)`` of the ``k``-th
+    per-sample call, and :meth:`standard_normal` gives what ``rng.standard_normal``
+    would give right after the samples handed out so far: it rewinds the stream to the
+    block's start and advances it by the draws handed out (a uniform double is one
+    64-bit draw), then the blocks go on after the normals. That needs a bit generator
+    with ``advance`` (PCG64, the one :class:`RandomStreams` makes; Philox); any other
+    is drawn from one sample at a time, the same numbers at the per-sample cost.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    width : int
+        Uniforms per sample.
+    block : int
+        Samples drawn per generator call.
+    """
+
+    def __init__(self, rng: np.random.Generator, width: int, block: int = 256) -> None:
+        self.rng = rng
+        self.width = int(width)
+        if int(block) < 1:
+            raise ValueError(f"block must be at least 1 sample, got {block}")
+        self.block = int(block) if hasattr(rng.bit_generator, "advance") else 1
+        self._rows: list[list[float]] = []
+        self._next = 0
+        self._start: dict | None = None  # the bit generator's state at the block's start
+
+    def next(self) -> list[float]:
+        """The next sample: ``width`` Python floats (do not write to the list)."""
+        k = self._next
+        if k == len(self._rows):
+            bits = self.rng.bit_generator
+            self._start = bits.state if self.block > 1 else None
+            self._rows = self.rng.random((self.block, self.width)).tolist()
+            k = 0
+        self._next = k + 1
+        return self._rows[k]
+
+    def standard_normal(self, size: int) -> np.ndarray:
+        """``size`` standard normals from the stream where the per-sample draws would have
+        left it; the next sample's uniforms come after them."""
+        if self._start is not None and self._next < len(self._rows):  # part of the block is unused: rewind
+            bits = self.rng.bit_generator
+            bits.state = self._start
+            bits.advance(self._next * self.width)  # type: ignore[attr-defined]
+        self._rows, self._next, self._start = [], 0, None
+        return self.rng.standard_normal(size)

@@ -20,7 +20,6 @@ stay those of the ideal sensor:
 
 from __future__ import annotations
 
-from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,7 +27,7 @@ import numpy as np
 from flatfloor.core.interfaces import Channel
 from flatfloor.sim.sensors.config import SensorConfig
 from flatfloor.sim.sensors.quaternion import compose_yaw
-from flatfloor.sim.streams import NormalBlocks
+from flatfloor.sim.streams import NormalBlocks, UniformBlocks
 
 if TYPE_CHECKING:
     from flatfloor.sim.reality.draw import MocapEffects
@@ -68,8 +67,11 @@ class Mocap:
                 raise ValueError("Mocap with effects needs gaps_rng, the stream of its dropouts and outliers")
             e = self.effects
             self._gaps = gaps_rng
+            self._uniforms = UniformBlocks(gaps_rng, 2)  # per frame: burst chain, outlier
             self._lag = int(round(e.latency * self.rate_hz))
-            self._past: deque = deque(maxlen=self._lag + 1)
+            # the last lag + 1 frames' true pose and velocity, a ring; row _slot is the newest
+            self._past = np.empty((self._lag + 1, 6))
+            self._slot = -1
             self._p_start = e.dropout_rate / (e.dropout_burst * (1.0 - e.dropout_rate)) if e.dropout_rate else 0.0
             self._p_end = 1.0 / e.dropout_burst
             self._in_burst = False
@@ -87,19 +89,24 @@ class Mocap:
         """:meth:`measure` with the reality's latency, dropouts and outliers."""
         e = self.effects
         assert e is not None
-        self._past.append(np.array(x[:6]))
-        seen = self._past[0]  # the state ``lag`` frames ago (the oldest kept)
-        u = self._gaps.random(2)
-        self._in_burst = (u[0] >= self._p_end) if self._in_burst else (u[0] < self._p_start)
-        noise = self._noise.next().copy()  # drawn for every frame, lost or not: the noise stays frame-aligned
+        past = self._past
+        if self._slot < 0:  # the first frame: the older ones are not there, report it
+            past[:] = x[:6]
+        slot = self._slot = (self._slot + 1) % len(past)
+        past[slot] = x[:6]
+        seen = past[(slot + 1) % len(past)]  # the state ``lag`` frames ago (the oldest kept)
+        u_burst, u_outlier = self._uniforms.next()
+        self._in_burst = (u_burst >= self._p_end) if self._in_burst else (u_burst < self._p_start)
+        noise = self._noise.next()  # drawn for every frame, lost or not: the noise stays frame-aligned
         self.frames += 1
         if self._in_burst:
             self.dropped += 1
             return {}
-        if u[1] < e.outlier_rate:
-            gross = self._gaps.standard_normal(3)
+        if u_outlier < e.outlier_rate:
+            gross = self._uniforms.standard_normal(3)
+            noise = noise.copy()
             noise[:2] += e.outlier_position * gross[:2]
             noise[2] += e.outlier_angle * gross[2]
         sample = noise + seen
-        sample[2] = compose_yaw(float(seen[2]), float(noise[2]))
+        sample[2] = compose_yaw(seen.item(2), noise.item(2))
         return {"pose": sample[:3], "velocity": sample[3:]}
