@@ -204,3 +204,35 @@ def test_edge_inputs_of_the_commands_get_clean_errors(tmp_path, capsys):
     assert main(["simulate", "--duration", "0.5", "--out", str(tmp_path / "sim")]) == 2
     assert "exists and is not empty" in capsys.readouterr().err
     assert main(["simulate", "--duration", "0.5", "--out", str(tmp_path / "sim"), "--overwrite"]) == 0
+
+
+def test_the_guard_as_the_loops_stop_check_reads_the_logged_row_as_check_does():
+    from flatfloor.core.messages import Measurement, ValveCommand
+    from flatfloor.core.trajectory import Trajectory
+    from flatfloor.system.guards import DivergenceGuard
+    from flatfloor.system.log import SeriesLog
+    from flatfloor.system.schedule import Schedule
+
+    t = np.linspace(0.0, 2.0, 201)
+    xs = np.zeros((201, 7))
+    xs[:, 0] = 0.1 * t
+    xdot = np.zeros_like(xs)
+    xdot[:, 0] = 0.1
+    traj = Trajectory(t, xs, np.zeros((201, 9)), xdot)
+    guard = DivergenceGuard(GuardConfig(max_position_error_m=0.05, max_heading_error_deg=10.0), traj, 0.01,
+                            (-1.0, 0.12, -1.0, 1.0))
+    schedule = Schedule.for_rates(1e-3, 100.0, 50.0, 50.0, 2.0)
+    log = SeriesLog(schedule, 8, 9)
+    rng = np.random.default_rng(0)
+    command = ValveCommand(np.zeros(8, bool), 0.0)
+    verdicts = []
+    for k in range(150):
+        x = xs[k] + rng.normal(0.0, [0.02, 0.02, 0.1, 0, 0, 0, 0])
+        if k == 140:
+            x[:3] = xs[k, :3]  # on the plan, which has left the floor area (x > 0.12 m)
+        row = log.record(10 * k, t[k], x, Measurement(t[k], x), command, np.zeros(3))
+        verdicts.append(guard(log, row))
+        assert verdicts[-1] == guard.check(t[k], x)
+    kinds = {v.split(" ")[0] if v else None for v in verdicts}
+    assert kinds >= {None, "position", "heading"}, kinds
+    assert verdicts[140] is not None and "left the floor area" in verdicts[140]

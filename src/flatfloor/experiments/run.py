@@ -327,7 +327,7 @@ def run_experiment(
                                  on_hold=lambda hold: guard.retarget(hold, position=False))
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory, schedule,
                            allocator=allocator, progress=progress,
-                           stop=lambda log, row: guard.check(float(log.t[row]), log.x_true[row]), response=response)
+                           stop=guard, response=response)
     s = loop.series
     metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s, plant.platform.wheel)
     if detector is not None or config.get("faults"):

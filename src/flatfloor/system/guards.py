@@ -18,11 +18,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.options import section_config
+
+if TYPE_CHECKING:
+    from flatfloor.system.log import SeriesLog
 
 __all__ = ["RUN_STATUSES", "GuardConfig", "DivergenceGuard", "check_limits", "estimated_memory_mb"]
 
@@ -121,6 +125,7 @@ class DivergenceGuard:
         self._dt = float(sample_dt)
         self._area = floor_area if config.on_floor else None
         self._max_heading = math.radians(config.max_heading_error_deg)
+        self._max_xy = config.max_position_error_m
         self._t0 = float(trajectory.t0)
         self._first = 0
         self._ref: list[list[float]] = []  # rows (x, y, theta) of the reference from sample _first
@@ -150,10 +155,19 @@ class DivergenceGuard:
     def check(self, t: float, x: np.ndarray) -> str | None:
         """None while the sample at time ``t`` (s) of true state ``x`` (7,) is within
         the guards, else the reason (which guard, time, values, the key to change)."""
-        rx, ry, rth = self._reference(int(round((t - self._t0) / self._dt)))
         px, py, th = x[:3].tolist()
+        return self._check(float(t), px, py, th)
+
+    def __call__(self, log: SeriesLog, row: int) -> str | None:
+        """The loop's stop check (:data:`flatfloor.system.executor.StopCheck`):
+        :meth:`check` on row ``row`` of ``log``."""
+        x = log.x_true
+        return self._check(log.t.item(row), x.item(row, 0), x.item(row, 1), x.item(row, 2))
+
+    def _check(self, t: float, px: float, py: float, th: float) -> str | None:
+        rx, ry, rth = self._reference(int(round((t - self._t0) / self._dt)))
         e_xy = math.hypot(px - rx, py - ry)
-        if self._check_position and not e_xy <= self.config.max_position_error_m:  # NaN fails too
+        if self._check_position and not e_xy <= self._max_xy:  # NaN fails too
             return (f"position error {e_xy:.3g} m at t = {t:.3f} s exceeds guards.max_position_error_m = "
                     f"{self.config.max_position_error_m:g} m")
         e_th = abs(th - rth)
