@@ -129,17 +129,12 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pr
     # Phi P Phi': rows/columns of the first 7 from m and a, the rest P's; symmetric,
     # so the lower triangle is computed and mirrored.
     out = np.empty((nz, nz))
-    for r in range(7):
-        for c in range(r + 1):
+    for r in range(nz):
+        row = m if r < 7 else p
+        for c in range(min(r + 1, 7)):
             acc = 0.0
             for k in range(n_dyn):
-                acc += m[r, k] * a[c, k]
-            out[r, c] = acc
-    for r in range(7, nz):
-        for c in range(7):
-            acc = 0.0
-            for k in range(n_dyn):
-                acc += p[r, k] * a[c, k]
+                acc += row[r, k] * a[c, k]
             out[r, c] = acc
         for c in range(7, r + 1):
             out[r, c] = p[r, c]
@@ -180,7 +175,9 @@ def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
         innovation[a] = y[measured[a]] - z[measured[a]]
     if angle_row >= 0:
         innovation[angle_row] = (innovation[angle_row] + math.pi) % (2.0 * math.pi) - math.pi
-    # S = H P H' + R, its Cholesky factor L, and K' = S^-1 H P (m, nz)
+    # S = H P H' + R, its Cholesky factor L, and K' = S^-1 H P (m, nz). Each sum runs
+    # in order into its own output entry, the loop over the outputs innermost (no chain
+    # of dependent additions).
     low = np.empty((m, m))
     for i in range(m):
         for j in range(i + 1):
@@ -189,43 +186,60 @@ def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
                 acc -= low[i, k] * low[j, k]
             low[i, j] = math.sqrt(acc) if i == j else acc / low[j, j]
     gain_t = np.empty((m, nz))
-    for c in range(nz):
-        for i in range(m):  # forward: L w = (H P)[:, c]
-            acc = p[measured[i], c]
-            for k in range(i):
-                acc -= low[i, k] * gain_t[k, c]
-            gain_t[i, c] = acc / low[i, i]
-        for i in range(m - 1, -1, -1):  # back: L' k = w
-            acc = gain_t[i, c]
-            for k in range(i + 1, m):
-                acc -= low[k, i] * gain_t[k, c]
-            gain_t[i, c] = acc / low[i, i]
+    for i in range(m):  # forward: L w = H P, all columns at once
+        for c in range(nz):
+            gain_t[i, c] = p[measured[i], c]
+        for k in range(i):
+            lik = low[i, k]
+            for c in range(nz):
+                gain_t[i, c] -= lik * gain_t[k, c]
+        d = low[i, i]
+        for c in range(nz):
+            gain_t[i, c] /= d
+    for i in range(m - 1, -1, -1):  # back: L' K' = w
+        for k in range(i + 1, m):
+            lki = low[k, i]
+            for c in range(nz):
+                gain_t[i, c] -= lki * gain_t[k, c]
+        d = low[i, i]
+        for c in range(nz):
+            gain_t[i, c] /= d
     for i in range(nz):
         acc = 0.0
         for a in range(m):
             acc += gain_t[a, i] * innovation[a]
         z[i] += acc
-    t = np.empty((nz, nz))  # T = (I - K H) P = P - K (H P)
+    t = p.copy()  # T = (I - K H) P = P - K (H P)
     for i in range(nz):
-        for c in range(nz):
-            acc = p[i, c]
-            for a in range(m):
-                acc -= gain_t[a, i] * p[measured[a], c]
-            t[i, c] = acc
-    kr = np.empty((nz, m))  # K R
-    for i in range(nz):
+        for a in range(m):
+            g = gain_t[a, i]
+            ma = measured[a]
+            for c in range(nz):
+                t[i, c] -= g * p[ma, c]
+    kr = np.zeros((nz, m))  # K R
+    diagonal = True
+    for a in range(m):
         for b in range(m):
-            acc = 0.0
+            if a != b and r[a, b] != 0.0:
+                diagonal = False
+    for i in range(nz):
+        if diagonal:  # the same sums without their zero terms
+            for b in range(m):
+                kr[i, b] = gain_t[b, i] * r[b, b]
+        else:
             for a in range(m):
-                acc += gain_t[a, i] * r[a, b]
-            kr[i, b] = acc
+                g = gain_t[a, i]
+                for b in range(m):
+                    kr[i, b] += g * r[a, b]
     for i in range(nz):  # P = T (I - K H)' + K R K' = T - T[:, H] K' + K R K'
         for c in range(i + 1):
-            acc = t[i, c]
-            for a in range(m):
-                acc += (kr[i, a] - t[i, measured[a]]) * gain_t[a, c]
-            p[i, c] = acc
-            p[c, i] = acc
+            p[i, c] = t[i, c]
+        for a in range(m):
+            w = kr[i, a] - t[i, measured[a]]
+            for c in range(i + 1):
+                p[i, c] += w * gain_t[a, c]
+        for c in range(i):
+            p[c, i] = p[i, c]
 
 
 @njit
