@@ -12,6 +12,9 @@ New components append a name with the next free index; existing entries never ch
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
@@ -145,7 +148,7 @@ class UniformBlocks:
         self.block = int(block) if hasattr(rng.bit_generator, "advance") else 1
         self._rows: list[list[float]] = []
         self._next = 0
-        self._start: dict | None = None  # the bit generator's state at the block's start
+        self._start: Mapping[str, Any] | None = None  # the bit generator's state at the block's start
 
     def next(self) -> list[float]:
         """The next sample: ``width`` Python floats (do not write to the list)."""
