@@ -123,6 +123,11 @@ def test_slow_mocap_is_fresh_every_kth_call_and_held_between():
         if k % 5:
             np.testing.assert_array_equal(m.y[:6], ms[5 * (k // 5)].y[:6])
     assert ms[1].y[6] != ms[0].y[6]
+    assert len({id(m.y) for m in ms}) == len(ms)  # each measurement owns its y: a held one never changes
+    for m in ms:  # y is the latest of each channel, fresh ones included
+        if m.fresh("pose"):
+            np.testing.assert_array_equal(m.y, np.concatenate([m.channels["pose"], m.channels["velocity"],
+                                                               m.channels["wheel_speed"]]))
     assert Measurement(0.0, x).fresh("pose") and not Measurement(0.0, x).fresh("gyro")
 
 
