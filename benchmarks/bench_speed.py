@@ -15,7 +15,10 @@ The loop is timed in a fresh process per tree, the trees alternating, each timin
 median of ``REPEATS`` runs of one plan. The baseline is the source tree named by
 ``FLATFLOOR_BASELINE_SRC`` (default ``/tmp/base/src``; make it with
 ``git archive 1f67e82 | tar -x -C /tmp/base``, the code before the one-executor
-redesign); without it only this tree is timed. ``--no-runcmd`` skips part 2.
+redesign); without it only this tree is timed. ``FLATFLOOR_OTHER_SRC`` names one more
+tree to time in the same rounds (e.g. the code before a change: ``git archive <commit> src
+| tar -x -C DIR``, then ``DIR/src``); ``--rounds=N`` sets the rounds (default 2).
+``--no-runcmd`` skips part 2.
 """
 
 from __future__ import annotations
@@ -72,7 +75,11 @@ def main(argv: list[str]) -> int:
     here = Path(__file__).resolve().parents[1] / "src"
     base = Path(os.environ.get("FLATFLOOR_BASELINE_SRC", "/tmp/base/src"))
     trees = {"this tree": here, **({"baseline": base} if (base / "flatfloor").is_dir() else {})}
-    rows = alternating(trees, _CHILD, ROUNDS, str(REPEATS))
+    other = os.environ.get("FLATFLOOR_OTHER_SRC")
+    if other:
+        trees["other"] = Path(other)
+    rounds = next((int(a.split("=", 1)[1]) for a in argv if a.startswith("--rounds=")), ROUNDS)
+    rows = alternating(trees, _CHILD, rounds, str(REPEATS))
     status = 0
     summary = {}
     for name, runs in rows.items():
@@ -87,6 +94,9 @@ def main(argv: list[str]) -> int:
     if "baseline" in summary:
         (w, c), (bw, bc) = summary["this tree"], summary["baseline"]
         print(f"  this tree / baseline ({base}): wall {w / bw:.2f}, CPU {c / bc:.2f} (below 1: faster)")
+    if "other" in summary:
+        (w, c), (ow, oc) = summary["this tree"], summary["other"]
+        print(f"  this tree / other ({other}): wall {w / ow:.2f}, CPU {c / oc:.2f} (below 1: faster)")
     print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     if "--no-runcmd" not in argv:
         from benchmarks import bench_runcmd
