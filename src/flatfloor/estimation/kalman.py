@@ -6,8 +6,9 @@ State of the filter: the platform state (7) and, with ``estimate_disturbance``, 
 external world wrench ``d = [F_x, F_y, M_z]`` as a random walk (the floor's push,
 which changes slowly as the platform moves over the map). The prediction is one RK4
 step of the model's own dynamics (:func:`flatfloor.model.platform.rigid_body_rhs`,
-compiled), and its state-transition matrix is the central-difference Jacobian of that
-same step. The filter runs at the mocap rate inside the closed loop, so predict and
+compiled), and its state-transition matrix is the exact (analytic) Jacobian of that
+same step (:mod:`flatfloor.estimation.linearization`; it was the central difference, 21
+steps per prediction). The filter runs at the mocap rate inside the closed loop, so predict and
 update are compiled (numba) rather than CasADi calls, whose Python overhead alone
 would halve the loop's speed. The angle innovation is wrapped, so the estimate
 crosses +-pi without a jump.
@@ -43,6 +44,7 @@ from flatfloor.core.jit import njit
 from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
+from flatfloor.estimation.linearization import rk4_step_jacobian
 from flatfloor.model.kernels import NO_FLOOR, rk4_step
 
 _Y_NAMES = frozenset(Y_CHANNELS)
@@ -101,7 +103,10 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pr
 
     The first 7 entries of ``z`` are the platform state, the next 3 the disturbance when
     ``n_dyn`` is 10 (7: none); any further entries (IMU biases) are random walks
-    (identity rows). ``Phi`` is the central-difference Jacobian of the step."""
+    (identity rows). ``Phi``'s first 7 rows are the step's analytic Jacobian
+    (:func:`~flatfloor.estimation.linearization.rk4_step_jacobian`), the rest the
+    identity's, and the products use that structure (explicit loops: a BLAS call costs
+    more than it computes on 10 x 10)."""
     nz = z.shape[0]
     u = np.empty(thrust.shape[0] + 1)
     u[0] = tau
@@ -109,30 +114,35 @@ def _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model):  # pr
         u[1 + i] = thrust[i] if valves[i] else 0.0
     mass, body_inertia, wheel_inertia = model[_M_MASS], model[_M_BODY_INERTIA], model[_M_WHEEL_INERTIA]
     com_x, com_y = model[_M_COM_X], model[_M_COM_Y]
-    has_d = n_dyn == 10
-
-    def step(zz):
-        if has_d:
-            return rk4_step(zz[:7], u, zz[7], zz[8], zz[9], dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
-                            *NO_FLOOR)
-        return rk4_step(zz[:7], u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
-                        *NO_FLOOR)
-
-    x_next = step(z)
-    phi = np.eye(nz)
-    zz = z.copy()
-    for j in range(n_dyn):
-        eps = 1e-6 * max(1.0, abs(z[j]))
-        zz[j] = z[j] + eps
-        plus = step(zz)
-        zz[j] = z[j] - eps
-        minus = step(zz)
-        zz[j] = z[j]
-        for i in range(7):
-            phi[i, j] = (plus[i] - minus[i]) / (2.0 * eps)
+    wx, wy, wz = (z[7], z[8], z[9]) if n_dyn == 10 else (0.0, 0.0, 0.0)
+    x_next = rk4_step(z[:7], u, wx, wy, wz, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y, *NO_FLOOR)
+    a = rk4_step_jacobian(z, u, wx, wy, wz, dt, n_dyn, wrench, mass, body_inertia, wheel_inertia, com_x, com_y)
     for i in range(7):
         z[i] = x_next[i]
-    p[:, :] = phi @ p @ phi.T + q_rate * dt
+    m = np.empty((7, nz))  # the first 7 rows of Phi P (the others are P's)
+    for i in range(7):
+        for c in range(nz):
+            acc = 0.0
+            for k in range(n_dyn):
+                acc += a[i, k] * p[k, c]
+            m[i, c] = acc
+    # Phi P Phi': rows/columns of the first 7 from m and a, the rest P's; symmetric,
+    # so the lower triangle is computed and mirrored.
+    out = np.empty((nz, nz))
+    for r in range(nz):
+        row = m if r < 7 else p
+        for c in range(min(r + 1, 7)):
+            acc = 0.0
+            for k in range(n_dyn):
+                acc += row[r, k] * a[c, k]
+            out[r, c] = acc
+        for c in range(7, r + 1):
+            out[r, c] = p[r, c]
+    for r in range(nz):
+        for c in range(r + 1):
+            v = out[r, c] + 0.5 * (q_rate[r, c] + q_rate[c, r]) * dt
+            p[r, c] = v
+            p[c, r] = v
 
 
 @njit
@@ -151,7 +161,13 @@ def _update_linear(z, p, innovation, h, r):  # pragma: no cover - compiled
 @njit
 def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
     """In place: Kalman update with ``H`` selecting ``measured`` states (Joseph form);
-    the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi)."""
+    the innovation at ``angle_row`` (-1: none) is wrapped to [-pi, pi).
+
+    ``H`` is not formed: ``H P`` is rows of ``P``, ``H P H'`` entries of it, the gain a
+    Cholesky solve, and ``(I - K H) P (I - K H)' + K R K'`` is
+    ``T - T[:, H] K' + K R K'`` with ``T = P - K P[H, :]``; explicit loops (a BLAS or
+    LAPACK call costs more than it computes on 10 x 10). The result is symmetrised
+    (lower triangle mirrored)."""
     nz = z.shape[0]
     m = measured.shape[0]
     innovation = np.empty(m)
@@ -159,19 +175,79 @@ def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
         innovation[a] = y[measured[a]] - z[measured[a]]
     if angle_row >= 0:
         innovation[angle_row] = (innovation[angle_row] + math.pi) % (2.0 * math.pi) - math.pi
-    ph = np.empty((nz, m))
+    # S = H P H' + R, its Cholesky factor L, and K' = S^-1 H P (m, nz). Each sum runs
+    # in order into its own output entry, the loop over the outputs innermost (no chain
+    # of dependent additions).
+    low = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = p[measured[i], measured[j]] + r[i, j]
+            for k in range(j):
+                acc -= low[i, k] * low[j, k]
+            low[i, j] = math.sqrt(acc) if i == j else acc / low[j, j]
+    gain_t = np.empty((m, nz))
+    for i in range(m):  # forward: L w = H P, all columns at once
+        for c in range(nz):
+            gain_t[i, c] = p[measured[i], c]
+        for k in range(i):
+            lik = low[i, k]
+            for c in range(nz):
+                gain_t[i, c] -= lik * gain_t[k, c]
+        d = low[i, i]
+        for c in range(nz):
+            gain_t[i, c] /= d
+    for i in range(m - 1, -1, -1):  # back: L' K' = w
+        for k in range(i + 1, m):
+            lki = low[k, i]
+            for c in range(nz):
+                gain_t[i, c] -= lki * gain_t[k, c]
+        d = low[i, i]
+        for c in range(nz):
+            gain_t[i, c] /= d
+    for i in range(nz):
+        acc = 0.0
+        for a in range(m):
+            acc += gain_t[a, i] * innovation[a]
+        z[i] += acc
+    t = p.copy()  # T = (I - K H) P = P - K (H P)
+    for i in range(nz):
+        for a in range(m):
+            g = gain_t[a, i]
+            ma = measured[a]
+            for c in range(nz):
+                t[i, c] -= g * p[ma, c]
+    kr = np.zeros((nz, m))  # K R
+    diagonal = True
     for a in range(m):
-        ph[:, a] = p[:, measured[a]]
-    s = np.empty((m, m))
-    for a in range(m):
-        s[a, :] = ph[measured[a], :]
-    s += r
-    gain = np.linalg.solve(s, ph.T).T
-    z += gain @ innovation
-    i_kh = np.eye(nz)
-    for a in range(m):
-        i_kh[:, measured[a]] -= gain[:, a]
-    p[:, :] = i_kh @ p @ i_kh.T + gain @ r @ gain.T
+        for b in range(m):
+            if a != b and r[a, b] != 0.0:
+                diagonal = False
+    for i in range(nz):
+        if diagonal:  # the same sums without their zero terms
+            for b in range(m):
+                kr[i, b] = gain_t[b, i] * r[b, b]
+        else:
+            for a in range(m):
+                g = gain_t[a, i]
+                for b in range(m):
+                    kr[i, b] += g * r[a, b]
+    for i in range(nz):  # P = T (I - K H)' + K R K' = T - T[:, H] K' + K R K'
+        for c in range(i + 1):
+            p[i, c] = t[i, c]
+        for a in range(m):
+            w = kr[i, a] - t[i, measured[a]]
+            for c in range(i + 1):
+                p[i, c] += w * gain_t[a, c]
+        for c in range(i):
+            p[c, i] = p[i, c]
+
+
+@njit
+def _predict_update(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model, y, measured, r,
+                    angle_row):  # pragma: no cover - compiled
+    """:func:`_predict` then :func:`_update`, one call from Python instead of two."""
+    _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model)
+    _update(z, p, y, measured, r, angle_row)
 
 
 class KalmanObserver:
@@ -235,8 +311,7 @@ class KalmanObserver:
 
     def _estimate(self) -> Estimate:
         z = self._z.copy()  # one copy; x and d are views of it
-        d = z[NX:NX + 3] if self._has_d else np.zeros(3)
-        return Estimate(self._t, z[:NX], self._p[:NX, :NX].copy(), d)
+        return Estimate(self._t, z[:NX], self._p[:NX, :NX].copy(), z[NX:NX + 3] if self._has_d else np.zeros(3))
 
     @property
     def imu_bias(self) -> np.ndarray:
@@ -277,39 +352,67 @@ class KalmanObserver:
             self._p[NX:NX + 2, NX:NX + 2] += np.eye(2) * self.config.initial_force_sigma**2
             self._p[NX + 2, NX + 2] += self.config.initial_torque_sigma**2
 
-    def predict(self, dt: float, command: ValveCommand) -> Estimate:
-        theta0 = self._z[X.theta]
-        valves = np.asarray(command.valves, dtype=np.bool_)
+    def _valves(self, command: ValveCommand) -> np.ndarray:
+        valves = command.valves
+        if not (isinstance(valves, np.ndarray) and valves.dtype == np.bool_):
+            valves = np.asarray(valves, dtype=np.bool_)
         if self._any_stuck:
             valves = valves | self._stuck_open  # a stuck-open valve thrusts
+        return valves
+
+    def _imu_window(self, dt: float, command: ValveCommand, valves: np.ndarray, theta0: float) -> None:
+        """Add an interval to the IMU period's predicted increments."""
+        u = np.empty(self.platform.nu)
+        u[0] = command.tau
+        u[1:] = self._thrust * valves
+        self._imu_dtheta += self._z[X.theta] - theta0
+        self._imu_impulse += (self._force_per_input @ u) * dt
+        self._imu_dt += dt
+
+    def predict(self, dt: float, command: ValveCommand) -> Estimate:
+        valves = self._valves(command)
+        theta0 = self._z.item(X.theta)
         _predict(self._z, self._p, self._thrust, valves, float(command.tau), dt, self._q_rate, self._n_dyn,
                  self._wrench, self._model)
         self._t += dt
         if self._use_imu:  # the IMU period's predicted increments
-            u = np.empty(self.platform.nu)
-            u[0] = command.tau
-            u[1:] = self._thrust * valves
-            self._imu_dtheta += self._z[X.theta] - theta0
-            self._imu_impulse += (self._force_per_input @ u) * dt
-            self._imu_dt += dt
+            self._imu_window(dt, command, valves, theta0)
         return self._estimate()
+
+    def _rows(self, measurement: Measurement) -> tuple[np.ndarray, np.ndarray, int] | None:
+        """The update's ``(measured entries, their noise R, angle row)`` for the fresh
+        channels of ``measurement``; None when none is fresh."""
+        channels = measurement.channels
+        if channels is None or _Y_NAMES <= channels.keys():
+            return self._measured, self._r, self._angle_row
+        rows = [i for name, part in self._channel_rows.items() if measurement.fresh(name) for i in part]
+        if not rows:
+            return None
+        measured = np.array(rows, dtype=np.int64)
+        return measured, np.diag(self._r_diag[measured]), rows.index(X.theta) if X.theta in rows else -1
 
     def update(self, measurement: Measurement) -> Estimate:
         """Fuse the fresh channels of ``measurement`` (all of ``y`` for a measurement
         without channels)."""
-        rate_predicted = self._z[X.thetadot]  # before this update: the IMU's delta is the prediction's
-        channels = measurement.channels
-        if channels is None or _Y_NAMES <= channels.keys():
-            _update(self._z, self._p, measurement.y, self._measured, self._r, self._angle_row)
-        else:
-            rows = [i for name, part in self._channel_rows.items() if measurement.fresh(name) for i in part]
-            if rows:
-                measured = np.array(rows, dtype=np.int64)
-                angle_row = rows.index(X.theta) if X.theta in rows else -1
-                _update(self._z, self._p, measurement.y, measured, np.diag(self._r_diag[measured]),
-                        angle_row)
+        rate_predicted = self._z.item(X.thetadot)  # before this update: the IMU's delta is the prediction's
+        rows = self._rows(measurement)
+        if rows is not None:
+            _update(self._z, self._p, measurement.y, *rows)
         if self._use_imu and measurement.fresh("gyro"):
             self._fuse_imu(measurement, rate_predicted)
+        self._t = measurement.t
+        return self._estimate()
+
+    def predict_update(self, dt: float, command: ValveCommand, measurement: Measurement) -> Estimate:
+        """:meth:`predict` over ``dt`` then :meth:`update` with ``measurement``, bit for
+        bit, in one compiled call when it can be (no IMU, some channel fresh): the
+        closed loop does this at every measurement (:func:`flatfloor.system.ticks.estimate`)."""
+        rows = None if self._use_imu else self._rows(measurement)
+        if rows is None:
+            self.predict(dt, command)
+            return self.update(measurement)
+        _predict_update(self._z, self._p, self._thrust, self._valves(command), float(command.tau), dt, self._q_rate,
+                        self._n_dyn, self._wrench, self._model, measurement.y, *rows)
         self._t = measurement.t
         return self._estimate()
 
