@@ -112,10 +112,31 @@ class NormalBlocks:
         """The next sample (width,): a row of the current block (do not write to it)."""
         k = self._next
         if k == len(self._rows):
-            self._rows = self.rng.standard_normal((self.block, self.scale.size)) * self.scale
+            self._draw()
             k = 0
         self._next = k + 1
         return self._rows[k]
+
+    def _draw(self) -> None:
+        """The next block from the stream (scaled), none of it handed out yet."""
+        self._rows = self.rng.standard_normal((self.block, self.scale.size)) * self.scale
+        self._next = 0
+
+    @property
+    def unread(self) -> int:
+        """Samples of the current block not handed out yet (0: the next one starts a block)."""
+        return len(self._rows) - self._next
+
+    def claim(self) -> np.ndarray:
+        """Every sample not handed out yet of the current block (a new block's when none
+        is left), (n, width), marked handed out: for a consumer that reads them in order
+        itself, e.g. the sensor suite's one-call frame (:mod:`flatfloor.sim.sensors.frame`).
+        The next :meth:`next` starts the following block. Do not write to the rows."""
+        if self._next == len(self._rows):
+            self._draw()
+        rows = self._rows[self._next:]
+        self._next = len(self._rows)
+        return rows
 
 
 class UniformBlocks:

@@ -29,8 +29,8 @@ class Encoder:
     def __init__(self, config: SensorConfig, rng: np.random.Generator) -> None:
         self.rate_hz = config.encoder_rate_hz or config.rate_hz
         self.rng = rng
-        self._noise = NormalBlocks(rng, config.sigma_wheel)
+        self.noise = NormalBlocks(rng, config.sigma_wheel)  # the wheel-speed noise of each sample
 
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
         """Noisy wheel speed of the true state ``x`` (7,)."""
-        return {"wheel_speed": self._noise.next() + x[X.omega_rw]}
+        return {"wheel_speed": self.noise.next() + x[X.omega_rw]}

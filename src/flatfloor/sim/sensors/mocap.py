@@ -58,7 +58,7 @@ class Mocap:
                  gaps_rng: np.random.Generator | None = None) -> None:
         self.rate_hz = config.mocap_rate_hz or config.rate_hz
         self.rng = rng
-        self._noise = NormalBlocks(rng, config.sigmas[:6])
+        self.noise = NormalBlocks(rng, config.sigmas[:6])  # the six noise values of each frame, in channel order
         self.effects = effects if effects is not None and not effects.ideal else None
         self.dropped = 0
         self.frames = 0
@@ -80,7 +80,7 @@ class Mocap:
         """Noisy pose and velocity of the true state ``x`` (7,); no channels for a lost frame."""
         if self.effects is not None:
             return self._measure_real(x)
-        noise = self._noise.next()
+        noise = self.noise.next()
         sample = noise + x[:6]
         sample[2] = compose_yaw(x.item(2), noise.item(2))
         return {"pose": sample[:3], "velocity": sample[3:]}
@@ -97,7 +97,7 @@ class Mocap:
         seen = past[(slot + 1) % len(past)]  # the state ``lag`` frames ago (the oldest kept)
         u_burst, u_outlier = self._uniforms.next()
         self._in_burst = (u_burst >= self._p_end) if self._in_burst else (u_burst < self._p_start)
-        noise = self._noise.next()  # drawn for every frame, lost or not: the noise stays frame-aligned
+        noise = self.noise.next()  # drawn for every frame, lost or not: the noise stays frame-aligned
         self.frames += 1
         if self._in_burst:
             self.dropped += 1

@@ -13,6 +13,7 @@ from flatfloor.core.messages import Y_CHANNELS, Measurement
 from flatfloor.core.signals import NX
 from flatfloor.sim.sensors.config import SensorConfig, decimation
 from flatfloor.sim.sensors.encoder import Encoder
+from flatfloor.sim.sensors.frame import IdealFrames
 from flatfloor.sim.sensors.imu import GravityField, Imu
 from flatfloor.sim.sensors.mocap import Mocap
 from flatfloor.sim.streams import RandomStreams
@@ -88,6 +89,17 @@ class Sensors:
         self._y_order = [name for name, _ in self._y_slices]  # rows in order, contiguous, covering y
         self._y_names = Y_CHANNELS.keys()
         self._schedule = [(sensor, self._every[name]) for name, sensor in self.sensors.items()]
+        self._frames = self._ideal_frames()
+
+    def _ideal_frames(self) -> IdealFrames | None:
+        """The one-call frames of the common case (:mod:`flatfloor.sim.sensors.frame`):
+        an ideal mocap and the encoder, both at every call, and no other sensor."""
+        mocap, encoder = self.sensors["mocap"], self.sensors["encoder"]
+        if (len(self.sensors) != 2 or type(mocap) is not Mocap or type(encoder) is not Encoder
+                or mocap.effects is not None or self._every["mocap"] != 1 or self._every["encoder"] != 1
+                or mocap.noise.block != encoder.noise.block):
+            return None
+        return IdealFrames(mocap.noise, encoder.noise)
 
     @property
     def rate_hz(self) -> float:
@@ -105,6 +117,14 @@ class Sensors:
         ``Measurement.channels`` holds the channels sampled now; ``Measurement.y`` the
         latest mocap and encoder values (held between their samples).
         """
+        frames = self._frames
+        if frames is not None:
+            y = frames.next(x)
+            if y is not None:  # the common frame in one call; channels are views of y
+                self._calls += 1
+                self._y = y
+                (pose, p), (velocity, v), (wheel, w) = self._y_slices
+                return Measurement(t, y, {pose: y[p], velocity: y[v], wheel: y[w]})
         fresh: dict[str, np.ndarray] = {}
         calls = self._calls
         for sensor, every in self._schedule:
