@@ -7,7 +7,7 @@ and the wheel noise plus the true wheel speed. Done one sensor at a time in Pyth
 is ~8 us a frame, a sixth of the closed loop's time at 100 Hz; here the two sensors'
 noise blocks (each drawn from the sensor's own stream by its
 :class:`~flatfloor.sim.streams.NormalBlocks`) are joined into one ``(n, 7)`` array and
-row ``k`` becomes frame ``k``'s ``y`` in place (:func:`ideal_frame`), one compiled call
+row ``k`` becomes frame ``k``'s ``y`` in place (:func:`add_noise`), one compiled call
 a frame. It is not a second sensor model: the noise is the sensors' own, and the values
 are those of :meth:`Mocap.measure <flatfloor.sim.sensors.Mocap.measure>` and
 :meth:`Encoder.measure <flatfloor.sim.sensors.Encoder.measure>`, bit for bit (the same
@@ -27,20 +27,21 @@ from flatfloor.core.jit import njit
 from flatfloor.sim.sensors.quaternion import compose_yaw
 from flatfloor.sim.streams import NormalBlocks
 
-__all__ = ["IdealFrames", "ideal_frame"]
+__all__ = ["IdealFrames", "add_noise"]
 
 _compose_yaw = njit(compose_yaw)
 
 
 @njit
-def ideal_frame(y, x):  # pragma: no cover - compiled
-    """Frame noise ``y`` (7,: the mocap's six, the encoder's one) -> the measurement, in
-    place: ``y + x`` with the angle entry ``compose_yaw(x[2], noise[2])``; ``x`` is the
-    true state (7,)."""
-    if x.shape[0] < 7 or y.shape[0] != 7:
-        raise ValueError("ideal_frame: the true state x must have 7 entries (and the frame row 7)")
+def add_noise(y, x):  # pragma: no cover - compiled
+    """Noise ``y`` -> the measurement of the true state ``x``, in place, for the entries
+    ``y`` has (6: the mocap's pose and velocity; 7: and the encoder's wheel speed):
+    ``y + x[:len(y)]`` with the angle entry ``compose_yaw(x[2], noise[2])``."""
+    n = y.shape[0]
+    if n < 3 or x.shape[0] < n:
+        raise ValueError("add_noise: the noise needs at least the 3 pose entries and the true state x as many")
     angle = y[2]
-    for i in range(7):
+    for i in range(n):
         y[i] += x[i]
     y[2] = _compose_yaw(x[2], angle)
 
@@ -73,7 +74,7 @@ class IdealFrames:
             k = 0
         self._k = k + 1
         y = self._rows[k]
-        ideal_frame(y, x)
+        add_noise(y, x)
         return y
 
     def _join(self) -> bool:

@@ -26,7 +26,7 @@ import numpy as np
 
 from flatfloor.core.interfaces import Channel
 from flatfloor.sim.sensors.config import SensorConfig
-from flatfloor.sim.sensors.quaternion import compose_yaw
+from flatfloor.sim.sensors.frame import add_noise
 from flatfloor.sim.streams import NormalBlocks, UniformBlocks
 
 if TYPE_CHECKING:
@@ -80,9 +80,8 @@ class Mocap:
         """Noisy pose and velocity of the true state ``x`` (7,); no channels for a lost frame."""
         if self.effects is not None:
             return self._measure_real(x)
-        noise = self.noise.next()
-        sample = noise + x[:6]
-        sample[2] = compose_yaw(x.item(2), noise.item(2))
+        sample = self.noise.next().copy()
+        add_noise(sample, x)
         return {"pose": sample[:3], "velocity": sample[3:]}
 
     def _measure_real(self, x: np.ndarray) -> dict[str, np.ndarray]:
@@ -102,11 +101,10 @@ class Mocap:
         if self._in_burst:
             self.dropped += 1
             return {}
+        sample = noise.copy()
         if u_outlier < e.outlier_rate:
             gross = self._uniforms.standard_normal(3)
-            noise = noise.copy()
-            noise[:2] += e.outlier_position * gross[:2]
-            noise[2] += e.outlier_angle * gross[2]
-        sample = noise + seen
-        sample[2] = compose_yaw(seen.item(2), noise.item(2))
+            sample[:2] += e.outlier_position * gross[:2]
+            sample[2] += e.outlier_angle * gross[2]
+        add_noise(sample, seen)
         return {"pose": sample[:3], "velocity": sample[3:]}

@@ -86,8 +86,6 @@ class Sensors:
         self._calls = 0
         # Y_CHANNELS' rows are contiguous: slices, not index lists, on the hot path.
         self._y_slices = [(name, slice(rows[0], rows[-1] + 1)) for name, rows in Y_CHANNELS.items()]
-        self._y_order = [name for name, _ in self._y_slices]  # rows in order, contiguous, covering y
-        self._y_names = Y_CHANNELS.keys()
         self._schedule = [(sensor, self._every[name]) for name, sensor in self.sensors.items()]
         self._frames = self._ideal_frames()
 
@@ -131,13 +129,10 @@ class Sensors:
             if every == 1 or calls % every == 0:
                 fresh.update(sensor.measure(t, x))
         self._calls = calls + 1
-        if self._y_names <= fresh.keys():  # every entry of y fresh: one new array
-            y = np.concatenate([fresh[name] for name in self._y_order])
-        else:  # some held: the last y with the fresh channels written over (a new array: the last one was handed out)
-            y = self._y.copy()
-            for name, rows in self._y_slices:
-                part = fresh.get(name)
-                if part is not None:
-                    y[rows] = part
+        y = self._y.copy()  # the last y with the fresh channels written over (a new array: the last was handed out)
+        for name, rows in self._y_slices:
+            part = fresh.get(name)
+            if part is not None:
+                y[rows] = part
         self._y = y
         return Measurement(t, y, fresh)
