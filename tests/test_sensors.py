@@ -369,3 +369,91 @@ def test_mocap_effects_draw_as_the_per_frame_formulation():
         expected[2] = compose_yaw(past[0][2], n[2])
         assert np.array_equal(np.concatenate([got["pose"], got["velocity"]]), expected)
     assert mocap.dropped == lost > 50 and outliers > 20 and mocap.frames == len(states)
+
+
+def _states(n, seed=1):
+    """True states that cross the angle's wrap and leave [-pi, pi) (an unwrapped heading)."""
+    x = np.random.default_rng(seed).normal(size=(n, 7)) * [1, 1, 3, 0.1, 0.1, 0.1, 10]
+    x[::7, 2] = math.pi - 1e-5
+    x[3::7, 2] = -math.pi
+    x[5::11, 2] = 7.0 + x[5::11, 2]
+    return x
+
+
+def test_the_suites_one_call_frame_is_the_per_sensor_path_bit_for_bit():
+    # the ideal mocap + encoder frame runs in one compiled call: y and every channel
+    # must be what Mocap.measure and Encoder.measure give on the same streams, across
+    # noise blocks (256 samples) and the angle's wrap, each y a new array
+    config = SensorConfig(sigma_angle=0.5)  # large angle noise: many frames wrap
+    suite = Sensors(config, RandomStreams(3))
+    assert suite._frames is not None  # the fast path is the one under test
+    streams = RandomStreams(3)
+    mocap, encoder = Mocap(config, streams.generator("mocap")), Encoder(config, streams.generator("encoder"))
+    last = None
+    for k, x in enumerate(_states(700)):
+        got = suite.measure(0.01 * k, x)
+        expected = {**mocap.measure(0.01 * k, x), **encoder.measure(0.01 * k, x)}
+        assert got.t == 0.01 * k and got.channels is not None and list(got.channels) == list(expected)
+        for name, value in expected.items():
+            assert got.channels[name].tobytes() == value.tobytes(), (k, name)
+        assert got.y.tobytes() == np.concatenate(list(expected.values())).tobytes()
+        assert -math.pi <= got.y[2] < math.pi
+        assert last is None or not np.shares_memory(last.y, got.y)  # a handed-out y is never written again
+        last = got
+    with pytest.raises(ValueError, match="true state x"):
+        Sensors(config, RandomStreams(3)).measure(0.0, np.zeros(5))
+
+
+def test_add_noise_is_the_python_formula_bit_for_bit():
+    from flatfloor.sim.sensors.frame import add_noise
+
+    states = _states(3000, seed=2)
+    noise = np.random.default_rng(3).normal(size=(3000, 7)) * [1e-3, 1e-3, 2.0, 5e-3, 5e-3, 5e-3, 0.05]
+    for x, n in zip(states, noise):
+        for width in (6, 7):
+            got = n[:width].copy()
+            add_noise(got, x)
+            expected = n[:width] + x[:width]
+            expected[2] = compose_yaw(float(x[2]), float(n[2]))
+            assert got.tobytes() == expected.tobytes()
+
+
+def test_claimed_noise_blocks_keep_the_stream_order():
+    # claim() hands out the rest of a block; next() then starts the following block:
+    # every per-sample draw is handed out once, in order
+    scale = np.array([1.0, 2.0])
+    blocks = NormalBlocks(np.random.default_rng(4), scale, block=8)
+    reference = np.random.default_rng(4).standard_normal((24, 2)) * scale
+    assert blocks.unread == 0
+    first = [blocks.next() for _ in range(3)]
+    assert blocks.unread == 5
+    rest = blocks.claim()
+    assert rest.shape == (5, 2) and blocks.unread == 0
+    whole = blocks.claim()  # none left: a new block, whole
+    after = blocks.next()
+    assert np.array_equal(np.vstack([*first, rest, whole, after]), reference[:17])
+    assert blocks.unread == 7
+
+
+def test_a_suite_sensor_sampled_on_its_own_takes_the_next_unclaimed_draw():
+    # the suite claims its mocap's and encoder's noise a block at a time; sampling the
+    # mocap directly in between takes the first draw after the claimed block, and the
+    # suite goes on with no draw used twice or skipped (one sensor at a time once the
+    # two sensors' blocks are out of step)
+    config = SensorConfig()
+    suite = Sensors(config, RandomStreams(5))
+    draws = RandomStreams(5)
+    mocap_noise = draws.generator("mocap").standard_normal((600, 6)) * config.sigmas[:6]
+    wheel_noise = draws.generator("encoder").standard_normal(600) * config.sigma_wheel
+    x = np.array([0.5, -1.0, 0.2, 0.01, 0.02, 0.003, 4.0])
+    got = []
+    for k in range(520):
+        got.append(suite.measure(0.01 * k, x).y)
+        if k == 100:
+            direct = suite.sensors["mocap"].measure(0.0, x)
+            assert np.array_equal(direct["velocity"], mocap_noise[256, 3:] + x[3:6])
+    got = np.array(got)
+    order = [*range(256), *range(257, 521)]  # the suite's mocap draws: all but the one taken directly
+    assert np.array_equal(got[:, 3:6], mocap_noise[order, 3:] + x[3:6])
+    assert np.array_equal(got[:, :2], mocap_noise[order, :2] + x[:2])
+    assert np.array_equal(got[:, 6], wheel_noise[:520] + x[6])
