@@ -3,8 +3,10 @@ encoder, both sampled at every call of :meth:`flatfloor.sim.sensors.Sensors.meas
 
 Per frame the suite needs the mocap's six noise values plus the true pose and velocity,
 the orientation composed as a rotation (:func:`~flatfloor.sim.sensors.quaternion.compose_yaw`),
-and the wheel noise plus the true wheel speed. Done one sensor at a time in Python that
-is ~8 us a frame, a sixth of the closed loop's time at 100 Hz; here the two sensors'
+and the wheel noise plus the true wheel speed. Done one sensor at a time in Python,
+with the channels merged into ``y``, that cost about three times what the suite now
+spends a frame, and the 200 s circle's closed loop (20001 frames) a fifth more CPU time
+(``python -m benchmarks speed``, this tree against the one before). Here the two sensors'
 noise blocks (each drawn from the sensor's own stream by its
 :class:`~flatfloor.sim.streams.NormalBlocks`) are joined into one ``(n, 7)`` array and
 row ``k`` becomes frame ``k``'s ``y`` in place (:func:`add_noise`), one compiled call

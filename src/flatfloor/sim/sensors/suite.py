@@ -29,7 +29,9 @@ class Sensors:
 
     The loop calls :meth:`measure` once per suite period (``config.rate_hz``), the
     first time at the run's start. A sensor whose rate is the suite's divided by ``k``
-    samples at calls ``0, k, 2k, ...``.
+    samples at calls ``0, k, 2k, ...``. The common case, an ideal mocap and the encoder
+    at every call and no other sensor, runs as one compiled call a frame
+    (:mod:`flatfloor.sim.sensors.frame`): the values of sampling them one by one, bit for bit.
 
     Parameters
     ----------
@@ -96,6 +98,10 @@ class Sensors:
         if (len(self.sensors) != 2 or type(mocap) is not Mocap or type(encoder) is not Encoder
                 or mocap.effects is not None or self._every["mocap"] != 1 or self._every["encoder"] != 1
                 or mocap.noise.block != encoder.noise.block):
+            return None
+        # the frame is y in the state's order, mocap's channels then the encoder's
+        names = [c.name for c in (*mocap.channels, *encoder.channels)]
+        if names != list(Y_CHANNELS) or [i for rows in Y_CHANNELS.values() for i in rows] != list(range(NX)):
             return None
         return IdealFrames(mocap.noise, encoder.noise)
 
