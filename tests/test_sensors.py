@@ -457,3 +457,17 @@ def test_a_suite_sensor_sampled_on_its_own_takes_the_next_unclaimed_draw():
     assert np.array_equal(got[:, 3:6], mocap_noise[order, 3:] + x[3:6])
     assert np.array_equal(got[:, :2], mocap_noise[order, :2] + x[:2])
     assert np.array_equal(got[:, 6], wheel_noise[:520] + x[6])
+
+
+@pytest.mark.parametrize("imu_rate", [None, 50.0, 25.0])
+def test_the_imu_reports_at_the_calls_the_config_says(imu_rate):
+    # SensorConfig.imu_reports_at is what the ROS observer node waits for: it must be
+    # exactly the calls at which the suite's measurement carries IMU channels.
+    cfg = SensorConfig.from_dict({"rate_hz": 100.0, "imu": {"enabled": True, "rate_hz": imu_rate}})
+    suite = Sensors(cfg, np.random.default_rng(2))
+    x = np.zeros(7)
+    for call in range(13):
+        x[3] = 0.01 * call
+        meas = suite.measure(0.01 * call, x)
+        assert meas.fresh("gyro") == meas.fresh("accel") == cfg.imu_reports_at(call), call
+    assert not SensorConfig.from_dict({"rate_hz": 100.0}).imu_reports_at(4)

@@ -78,6 +78,7 @@ class ObserverNode(RosNode):
         n = self.setup.platform.n_thrusters
         self._closed = ValveCommand(np.zeros(n, dtype=bool), 0.0)
         sensors = self.setup.sensor_config
+        self._sensors = sensors
         self._imu_every: int | None = sensors.imu_decimation if sensors.imu.enabled else None
 
     def run(self) -> int:
@@ -143,12 +144,10 @@ class ObserverNode(RosNode):
                     self._announce(ns)
 
     def imu_due(self, tick: int) -> bool:
-        """True when the IMU sampled at measurement tick ``tick``: the suite samples it
-        at rows ``0, k, 2k, ...`` (:class:`flatfloor.sim.sensors.Sensors`, ``k`` its
-        decimation) and its first sample, at row 0, has no increment yet and no
-        channels (:class:`flatfloor.sim.sensors.Imu`)."""
+        """True when the IMU sampled at measurement tick ``tick``: the suite's rule
+        (:meth:`flatfloor.sim.sensors.config.SensorConfig.imu_reports_at`) at its row."""
         row = self.schedule.row(tick)
-        return self._imu_every is not None and row is not None and row > 0 and row % self._imu_every == 0
+        return row is not None and self._sensors.imu_reports_at(row)
 
     def _measurement(self, tick: int, may_skip: bool = False):
         """The measurement of tick ``tick`` (with the IMU's sample when it is due); None

@@ -22,6 +22,12 @@ def _check_rate(section: str, rate: float | None) -> None:
         raise ConfigError(f"{section} must be a positive number of Hz (or omitted for the suite's rate), got {rate}")
 
 
+def samples_at(call: int, every: int) -> bool:
+    """True when a sensor at ``1/every`` of the suite's rate samples at the suite's call
+    ``call``: calls ``0, every, 2 every, ...`` (the rule :class:`~flatfloor.sim.sensors.Sensors` runs)."""
+    return every == 1 or call % every == 0
+
+
 def decimation(section: str, rate_hz: float | None, suite_rate_hz: float) -> int:
     """How many suite periods one sample of a sensor at ``rate_hz`` spans (None = 1);
     refuses rates faster than the suite or not an integer fraction of it."""
@@ -177,6 +183,13 @@ class SensorConfig:
     def imu_decimation(self) -> int:
         """Suite periods per IMU sample."""
         return decimation("sensors.imu.rate_hz", self.imu.rate_hz, self.rate_hz)
+
+    def imu_reports_at(self, call: int) -> bool:
+        """True when the suite's call ``call`` (0 at the run's start) gives IMU channels: the
+        IMU is sampled at calls ``0, k, 2k, ...`` (:func:`samples_at`, ``k`` its decimation)
+        and its first sample has no increment yet (:class:`flatfloor.sim.sensors.imu.Imu`).
+        What a consumer of the samples (the ROS observer node) waits for."""
+        return self.imu.enabled and call > 0 and samples_at(call, self.imu_decimation)
 
     def period_ticks(self, dt: float) -> int:
         """Suite period in plant base steps; refuses rates that do not divide the plant rate."""

@@ -11,7 +11,7 @@ from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import Sensor
 from flatfloor.core.messages import Y_CHANNELS, Measurement
 from flatfloor.core.signals import NX
-from flatfloor.sim.sensors.config import SensorConfig, decimation
+from flatfloor.sim.sensors.config import SensorConfig, decimation, samples_at
 from flatfloor.sim.sensors.encoder import Encoder
 from flatfloor.sim.sensors.frame import IdealFrames
 from flatfloor.sim.sensors.imu import GravityField, Imu
@@ -132,7 +132,7 @@ class Sensors:
         fresh: dict[str, np.ndarray] = {}
         calls = self._calls
         for sensor, every in self._schedule:
-            if every == 1 or calls % every == 0:
+            if samples_at(calls, every):
                 fresh.update(sensor.measure(t, x))
         self._calls = calls + 1
         y = self._y.copy()  # the last y with the fresh channels written over (a new array: the last was handed out)
