@@ -31,16 +31,18 @@ def test_the_stamp_follows_the_imports_transitively_and_nothing_else(tmp_path, m
         "__init__.py": "",
         "a.py": "from flatfloor.b import helper\n",
         "b.py": "from typing import TYPE_CHECKING\nfrom flatfloor import c\nif TYPE_CHECKING:\n    import flatfloor.d\n",
-        "c.py": "VALUE = 1\n",
+        "c.py": "VALUE = 1\ndef lazy():\n    try:\n        pass\n    except ImportError:\n        with open(0):\n"
+                "            import flatfloor.f\n",
         "d.py": "",
         "e.py": "",
+        "f.py": "",
     })
     monkeypatch.setattr(jit, "PACKAGE_DIR", pkg)
-    for fn in (jit.dependency_files, jit.source_stamp):
+    for fn in (jit._imports, jit.dependency_files, jit.source_stamp):
         fn.cache_clear()
     monkeypatch.setattr(jit, "source_stamp", jit.source_stamp.__wrapped__)  # no memo: files change below
     a = str(pkg / "a.py")
-    assert [p.name for p in jit.dependency_files(a)] == ["__init__.py", "a.py", "b.py", "c.py"]
+    assert [p.name for p in jit.dependency_files(a)] == ["__init__.py", "a.py", "b.py", "c.py", "f.py"]
     before = jit.source_stamp(a)
     (pkg / "e.py").write_text("X = 2\n")  # not imported
     (pkg / "d.py").write_text("X = 2\n")  # imported for type checking only
@@ -48,6 +50,7 @@ def test_the_stamp_follows_the_imports_transitively_and_nothing_else(tmp_path, m
     (pkg / "c.py").write_text("VALUE = 2\n")  # two imports away
     assert jit.source_stamp(a) != before
     jit.dependency_files.cache_clear()
+    jit._imports.cache_clear()
 
 
 def test_every_cached_kernel_of_the_package_uses_the_dependency_keyed_locator():

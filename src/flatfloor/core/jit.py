@@ -46,10 +46,12 @@ def _type_checking(node: ast.AST) -> bool:
         or (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"))
 
 
-def _imports(path: Path) -> set[str]:
+@functools.cache
+def _imports(path: Path) -> frozenset[str]:
     """The flatfloor modules ``path`` imports, lazy imports included and ``if
     TYPE_CHECKING:`` ones not (``from flatfloor.x import y`` counts ``flatfloor.x`` and,
-    when it is a module, ``flatfloor.x.y``)."""
+    when it is a module, ``flatfloor.x.y``). Parsed once per file (kernels' closures
+    share most files); only statements are walked, as an import is one."""
     found: set[str] = set()
     todo: list[ast.AST] = [ast.parse(path.read_text(encoding="utf-8"))]
     while todo:
@@ -63,8 +65,14 @@ def _imports(path: Path) -> set[str]:
             module = node.module or "flatfloor"
             found.add(module)
             found.update(f"{module}.{a.name}" for a in node.names if _module_file(f"{module}.{a.name}") is not None)
-        todo.extend(ast.iter_child_nodes(node))
-    return found
+        for _, value in ast.iter_fields(node):  # bodies, else/finally blocks, handlers, match cases
+            if isinstance(value, list):
+                todo.extend(v for v in value if isinstance(v, _BLOCKS))
+    return frozenset(found)
+
+
+_BLOCKS = (ast.stmt, ast.excepthandler, ast.match_case)
+"""Nodes that hold statements (an import can only be one)."""
 
 
 @functools.cache
