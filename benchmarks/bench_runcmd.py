@@ -1,7 +1,10 @@
 """The whole command: ``flatfloor run circle --out DIR`` (imports, planning, TVLQR
 set-up, the loop, figures, bag, atomic write) against the tracking loop's own wall
 time (``metrics.json`` ``wall_s``), and the bag's size. Medians over repeats, each a
-fresh process (the numba cache warm: one unmeasured run first), with the time of
+fresh process (the numba cache and the bytecode cache warm: one unmeasured run first,
+with ``PYTHONDONTWRITEBYTECODE`` dropped from the commands' environment, as an
+installed flatfloor has its ``.pyc`` files; else every flatfloor module is compiled
+from source at each start, ~0.1 s), with the time of
 each stage (``benchmarks/_runcmd_stages.py``; CPU of the forked bag-and-figures
 process counted in ``cpu``).
 
@@ -35,9 +38,10 @@ def _children_cpu() -> float:
 
 def _run_once(out: Path, timings: Path, extra: list[str]) -> tuple[float, float]:
     """Wall and CPU (s, child processes included) of one command."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     cpu, start = _children_cpu(), time.perf_counter()
     subprocess.run([sys.executable, "-m", "benchmarks._runcmd_stages", str(timings), "run", "circle", "--out", str(out),
-                    *extra], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())
+                    *extra], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     return time.perf_counter() - start, _children_cpu() - cpu
 
 

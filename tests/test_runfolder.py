@@ -144,3 +144,30 @@ def test_metrics_json_is_strict_with_non_finite_values_as_null(tmp_path):
     with pytest.raises(ValueError, match=r"not finite, cannot be written as JSON: \['a\[1\]'\]"):
         dumps_json({"a": [1.0, float("nan")]})
     assert json.loads(dumps_json({"a": np.arange(2)})) == {"a": [0, 1]}
+
+
+def test_the_series_archive_deflates_what_shrinks_and_stores_noise_reading_back_exactly(tmp_path):
+    import zipfile
+
+    from flatfloor.io.runfolder import write_npz
+
+    rng = np.random.default_rng(3)
+    n = 20_000
+    arrays = {"t": np.arange(n) * 0.01, "noise": rng.normal(size=(n, 7)), "valves": rng.random((n, 8)) < 0.01,
+              "wide": np.arange(n) * 0.01, "small": np.array([1.5, -2.0]), "empty": np.zeros((0, 3)),
+              "scalar": np.float64(4.25), "ints": np.arange(n, dtype=np.int32) % 7}
+    arrays["wide"] = np.asfortranarray(np.stack([arrays["t"]] * 3, axis=1))  # not C-contiguous
+    path = write_npz(tmp_path / "s.npz", arrays)
+    with np.load(path) as z:
+        assert sorted(z.files) == sorted(arrays)
+        for key, value in arrays.items():
+            assert z[key].dtype == np.asarray(value).dtype and np.array_equal(z[key], value), key
+    kinds = {i.filename[:-4]: i.compress_type for i in zipfile.ZipFile(path).infolist()}
+    assert kinds["noise"] == zipfile.ZIP_STORED
+    assert kinds["valves"] == kinds["t"] == kinds["ints"] == zipfile.ZIP_DEFLATED
+    stored = tmp_path / "stored.npz"
+    np.savez(stored, **arrays)
+    assert path.stat().st_size < 0.8 * stored.stat().st_size  # the compressible arrays were deflated
+    packed = tmp_path / "packed.npz"
+    np.savez_compressed(packed, **arrays)
+    assert path.stat().st_size < 1.1 * packed.stat().st_size  # the stored noise costs little
