@@ -272,14 +272,15 @@ def write_npz(path: str | Path, arrays: dict[str, Any]) -> Path:
     with zipfile.ZipFile(path, "w", allowZip64=True) as archive:
         for key, value in arrays.items():
             array = np.asanyarray(value)
+            raw: np.ndarray | None
             try:
-                raw: Any = memoryview(np.ascontiguousarray(array)).cast("B")
-            except (TypeError, ValueError):  # no buffer (object, datetime arrays): deflate unjudged
+                raw = np.ascontiguousarray(array).reshape(-1).view(np.uint8)
+            except (TypeError, ValueError):  # no plain bytes (an object array): deflated unjudged
                 raw = None
             deflate = raw is None
-            if raw is not None and len(raw):
-                mid = max(0, (len(raw) - _SAMPLE_BYTES) // 2)
-                sample = bytes(raw[mid:mid + _SAMPLE_BYTES])
+            if raw is not None and raw.size:
+                mid = max(0, (raw.size - _SAMPLE_BYTES) // 2)
+                sample = raw[mid:mid + _SAMPLE_BYTES].tobytes()
                 deflate = len(zlib.compress(sample, 1)) < _DEFLATE_BELOW * len(sample)
             info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED if deflate else zipfile.ZIP_STORED
