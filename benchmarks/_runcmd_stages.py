@@ -66,7 +66,8 @@ def main(argv: list[str]) -> int:
     wrap(figures, "plot_run", "figures")
     wrap(runfolder, "_move_into_place", "rename")
     wall, cpu = time.perf_counter(), _cpu()
-    code = flatfloor.cli.main(args)
+    sys.argv = ["flatfloor", *args]
+    code = flatfloor.cli.main()  # as the program runs it (argv None: its exit path too)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     record("command", time.perf_counter() - wall, _cpu() - cpu)
     record("total", time.perf_counter() - _START, _cpu())

@@ -8,6 +8,7 @@ Each sub-command lives in its own module under :mod:`flatfloor.cli` and exposes
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import os
 import pkgutil
@@ -52,7 +53,22 @@ def exit_for_status(command: str, metrics: dict, where: str | None = None) -> in
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code: 0, 2 for a usage or input error,
     and for a run that did not end ``ok`` :data:`RUN_STATUS_EXIT` (3 diverged, 4
-    fail-safe, 5 safe stop, 130 interrupted), and 143 after SIGTERM (:mod:`flatfloor.cli._signals`)."""
+    fail-safe, 5 safe stop, 130 interrupted), and 143 after SIGTERM (:mod:`flatfloor.cli._signals`).
+
+    Run as the program (``argv`` None), the objects left when the command is done are
+    frozen out of the garbage collector (:func:`gc.freeze`): the interpreter's
+    teardown then frees them without its collections' passes over every object
+    (numba's, CasADi's), 0.09 s instead of 0.46-0.73 s after ``flatfloor run circle``.
+    Every file is closed by then (the run folder is renamed into place before this
+    returns); exit handlers still run. Called with ``argv`` (a test, a script), nothing
+    is frozen."""
+    code = _main(argv)
+    if argv is None:
+        gc.freeze()
+    return code
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
