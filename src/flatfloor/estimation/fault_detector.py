@@ -691,21 +691,30 @@ class FaultDetector:
         if not fell.any():
             return []
         i = int(np.argmax(np.where(fell, drop, -np.inf)))
-        k = 6 + i
         if e[i] < cfg.closed_below:
             mode, scale = "stuck_closed", None
-            self._efficiency[i] = 0.0
-            self._x[k] = 0.0
-            self._p[k, :] = self._p[:, k] = 0.0
-            self._q_rate[k] = 0.0
+            self._believe_closed(i)
         else:
             mode, scale = "weak", float(e[i])
             self._efficiency[i] = scale
-        self._usable[:] = ~self._stuck_open & (self._efficiency > 0.0)
-        found = FaultDetection(i, self._names[i], mode, float(t), float(t0), scale)
-        self._detections.append(found)
+        found = self._record(i, mode, t, t0, scale)
         self._restart_hypotheses(t)
         return [found]
+
+    def _believe_closed(self, i: int) -> None:
+        """Thruster ``i`` gives no thrust from now on: its efficiency state pinned at 0."""
+        k = 6 + i
+        self._efficiency[i] = 0.0
+        self._x[k] = 0.0
+        self._p[k, :] = self._p[:, k] = 0.0
+        self._q_rate[k] = 0.0
+
+    def _record(self, i: int, mode: str, t: float, t_onset: float, scale: float | None) -> FaultDetection:
+        """Keep the declaration of thruster ``i`` (the usable set follows the new health)."""
+        self._usable[:] = ~self._stuck_open & (self._efficiency > 0.0)
+        found = FaultDetection(i, self._names[i], mode, float(t), float(t_onset), scale)
+        self._detections.append(found)
+        return found
 
     # ------------------------------------------------------------------ decisions
     def statistics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -734,19 +743,14 @@ class FaultDetector:
             self._p[k, k] = cfg.efficiency_sigma ** 2
         elif after[h] < cfg.closed_below:
             mode, scale = "stuck_closed", None
-            self._efficiency[i] = 0.0
-            self._x[k] = 0.0
-            self._p[k, :] = self._p[:, k] = 0.0
-            self._q_rate[k] = 0.0
+            self._believe_closed(i)
         else:
             mode, scale = "weak", float(after[h])
             self._efficiency[i] = scale
             self._x[k] = scale
             self._p[k, :] = self._p[:, k] = 0.0
             self._p[k, k] = cfg.efficiency_sigma ** 2
-        self._usable[:] = ~self._stuck_open & (self._efficiency > 0.0)
-        found = FaultDetection(i, self._names[i], mode, float(t), float(self._since[h]), scale)
-        self._detections.append(found)
+        found = self._record(i, mode, t, self._since[h], scale)
         # The floor's push may have taken part of the fault: let it re-converge.
         self._p[3:5, 3:5] += np.eye(2) * cfg.force_sigma ** 2
         self._p[5, 5] += cfg.torque_sigma ** 2
