@@ -596,24 +596,23 @@ class Platform:
 
     @cached_property
     def _casadi_printed_dynamics(self):
-        import casadi as ca
-
-        x = ca.SX.sym("x", NX)
-        u = ca.SX.sym("u", self.nu)
-        w = ca.SX.sym("w", 3)
-        rhs = printed_rhs(x, u, w[0], w[1], w[2], ca.sin(x[2]), ca.cos(x[2]), *self._printed_params())
-        return ca.Function("f_printed", [x, u, w], [ca.vertcat(*rhs)], ["x", "u", "w"], ["xdot"])
+        return self._casadi_function("f_printed", printed_rhs, self._printed_params())
 
     @cached_property
     def casadi_dynamics(self):
         """CasADi function ``f(x[7], u[nu], w[3]) -> xdot[7]`` (SX), from :func:`rigid_body_rhs`."""
+        return self._casadi_function("f", rigid_body_rhs, self._params())
+
+    def _casadi_function(self, name: str, rhs_of, params: tuple):
+        """``name(x[7], u[nu], w[3]) -> xdot[7]`` (SX) from a right-hand side written for numpy,
+        CasADi and numba alike (``rhs_of(x, u, w..., sin, cos, *params)``)."""
         import casadi as ca
 
         x = ca.SX.sym("x", NX)
         u = ca.SX.sym("u", self.nu)
         w = ca.SX.sym("w", 3)
-        rhs = rigid_body_rhs(x, u, w[0], w[1], w[2], ca.sin(x[2]), ca.cos(x[2]), *self._params())
-        return ca.Function("f", [x, u, w], [ca.vertcat(*rhs)], ["x", "u", "w"], ["xdot"])
+        rhs = rhs_of(x, u, w[0], w[1], w[2], ca.sin(x[2]), ca.cos(x[2]), *params)
+        return ca.Function(name, [x, u, w], [ca.vertcat(*rhs)], ["x", "u", "w"], ["xdot"])
 
     @cached_property
     def _casadi_jacobians(self):
