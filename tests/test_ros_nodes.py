@@ -114,25 +114,32 @@ def test_lockstep_run_over_nodes_is_the_in_process_run(tmp_path, capsys):
         == ["run started", "run finished"]
 
 
+def _in_process_and_over_nodes(tmp_path: Path, capsys, sets: list[str], domain: int, code: int = 0) -> tuple[dict, dict]:
+    """Run three circle segments (seed 2) with ``sets`` in-process and over nodes in
+    lockstep; both must exit ``code`` and log the same series, bit for bit. Returns
+    their metrics (in-process, nodes)."""
+    scenario = tmp_path / "arc.yaml"
+    scenario.write_text(yaml.safe_dump(_scenario(3, seed=2)))
+    assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == code
+    got = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(domain),
+                "--no-figures", "--startup-timeout", "600", *sets])
+    assert got == code, capsys.readouterr().err
+    with np.load(tmp_path / "inproc" / "timeseries.npz") as a, np.load(tmp_path / "nodes" / "timeseries.npz") as b:
+        for key in a.files:
+            assert np.array_equal(a[key], b[key]), key
+    inproc, nodes = (json.loads((tmp_path / run / "metrics.json").read_text()) for run in ("inproc", "nodes"))
+    return inproc, nodes
+
+
 def test_lockstep_run_over_nodes_with_a_fault_is_the_in_process_run(tmp_path, capsys):
     # The observer node hosts the detector; the health it declares reaches the allocator
     # and the modulator with the estimate and the input of that tick, as in-process.
-    scenario = tmp_path / "arc.yaml"
-    scenario.write_text(yaml.safe_dump(_scenario(3, seed=2)))
     sets = ["--set", "bag.enabled=false", "--fault", "6:T5:stuck_open"]
-    assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == 0
-    code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN + 1),
-                 "--no-figures", "--startup-timeout", "600", *sets])
-    assert code == 0, capsys.readouterr().err
-    reference = json.loads((tmp_path / "inproc" / "metrics.json").read_text())
-    nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
+    reference, nodes = _in_process_and_over_nodes(tmp_path, capsys, sets, DOMAIN + 1)
     (found,) = reference["faults_detected"]
     assert (found["thruster"], found["mode"]) == ("T5", "stuck_open")
     for key in (*DETERMINISTIC_METRICS, "faults_detected", "false_alarms", "faults_missed"):
         assert nodes[key] == reference[key], key
-    with np.load(tmp_path / "inproc" / "timeseries.npz") as a, np.load(tmp_path / "nodes" / "timeseries.npz") as b:
-        for key in a.files:
-            assert np.array_equal(a[key], b[key]), key
     kinds = [e.get("kind") for e in _events(tmp_path / "nodes")]
     assert "fault" in kinds and "fault_detected" in kinds
 
@@ -141,46 +148,26 @@ def test_lockstep_run_over_nodes_ends_in_the_in_process_safe_stop(tmp_path, caps
     # A duty limit below the 50 % the ESA layout needs makes a stuck-open T5 uncounterable:
     # the observer node decides the safe stop, the controller node holds, the simulator ends
     # the run at the hold's end, all as in-process, bit for bit.
-    scenario = tmp_path / "arc.yaml"
-    scenario.write_text(yaml.safe_dump(_scenario(3, seed=2)))
     sets = ["--set", "bag.enabled=false", "--fault", "6:T5:stuck_open", "--set", "detector.max_counter_duty=0.3",
             "--set", "detector.safe_stop_hold_s=2"]
-    assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == 5
-    code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN + 2),
-                 "--no-figures", "--startup-timeout", "600", *sets])
-    assert code == 5, capsys.readouterr().err
-    reference = json.loads((tmp_path / "inproc" / "metrics.json").read_text())
-    nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
+    reference, nodes = _in_process_and_over_nodes(tmp_path, capsys, sets, DOMAIN + 2, code=5)
     assert reference["status"] == nodes["status"] == "safe_stop"
     assert nodes["status_reason"] == reference["status_reason"]
     for key in (*DETERMINISTIC_METRICS, "faults_detected", "safe_stop", "duration_s"):
         assert nodes[key] == reference[key], key
     assert reference["duration_s"] < 14.0  # the run ended at the hold's end, before the plan's
-    with np.load(tmp_path / "inproc" / "timeseries.npz") as a, np.load(tmp_path / "nodes" / "timeseries.npz") as b:
-        for key in a.files:
-            assert np.array_equal(a[key], b[key]), key
     assert "safe_stop" in [e.get("kind") for e in _events(tmp_path / "nodes")]
 
 
 def test_lockstep_run_over_nodes_with_health_checks_is_the_in_process_run(tmp_path, capsys):
     # The modulator node fires the same health-check test pulses at the same ticks: T1, stuck
     # closed at 3 s and first commanded by the tracker at 6.9 s, is found by a test pulse.
-    scenario = tmp_path / "arc.yaml"
-    scenario.write_text(yaml.safe_dump(_scenario(3, seed=2)))
     sets = ["--set", "bag.enabled=false", "--set", "modulator.health_check_s=2", "--fault", "3:T1:stuck_closed"]
-    assert main(["run", str(scenario), "--out", str(tmp_path / "inproc"), "--no-figures", *sets]) == 0
-    code = main(["run", str(scenario), "--nodes", "--out", str(tmp_path / "nodes"), "--domain-id", str(DOMAIN + 2),
-                 "--no-figures", "--startup-timeout", "600", *sets])
-    assert code == 0, capsys.readouterr().err
-    reference = json.loads((tmp_path / "inproc" / "metrics.json").read_text())
-    nodes = json.loads((tmp_path / "nodes" / "metrics.json").read_text())
+    reference, nodes = _in_process_and_over_nodes(tmp_path, capsys, sets, DOMAIN + 2)
     (found,) = reference["faults_detected"]
     assert (found["thruster"], found["mode"]) == ("T1", "stuck_closed") and found["delay_s"] < 2.5
     for key in (*DETERMINISTIC_METRICS, "faults_detected", "false_alarms", "faults_missed"):
         assert nodes[key] == reference[key], key
-    with np.load(tmp_path / "inproc" / "timeseries.npz") as a, np.load(tmp_path / "nodes" / "timeseries.npz") as b:
-        for key in a.files:
-            assert np.array_equal(a[key], b[key]), key
 
 
 MULTI_RATE = ["controller.rate_hz=25", "modulator.rate_hz=50", "sensors.rate_hz=125"]
