@@ -63,21 +63,17 @@ def estimate(observer: Observer, dt: float, intervals: Iterable[tuple[int, Valve
     An observer with a ``predict_update(dt, command, measurement)`` method (the same
     as ``predict`` then ``update``, in one step: the Kalman filter's single compiled
     call) gets the last interval and the measurement through it."""
+    intervals = tuple(intervals)
     est = current
-    last = None
-    for steps, command in intervals:
-        if last is not None:
-            est = observer.predict(last[0] * dt, last[1])
-        last = (steps, command)
-    if meas is None:
-        return est if last is None else observer.predict(last[0] * dt, last[1])
-    if last is None:
-        return observer.update(meas)
-    fused = getattr(observer, "predict_update", None)
-    if fused is not None:
-        return fused(last[0] * dt, last[1], meas)
-    observer.predict(last[0] * dt, last[1])
-    return observer.update(meas)
+    for steps, command in intervals[:-1]:
+        est = observer.predict(steps * dt, command)
+    if intervals:
+        steps, command = intervals[-1]
+        fused = getattr(observer, "predict_update", None) if meas is not None else None
+        if fused is not None:
+            return fused(steps * dt, command, meas)
+        est = observer.predict(steps * dt, command)
+    return observer.update(meas) if meas is not None else est
 
 
 def detect(detector: FaultDetector, dt: float, intervals: Iterable[tuple[int, ValveCommand]], t: float,
