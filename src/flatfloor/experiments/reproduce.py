@@ -17,6 +17,7 @@ loops of the ground track).
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,11 +31,24 @@ __all__ = ["CASES", "HARDWARE_CASES", "Case", "reproduce", "format_table", "case
 
 @dataclass(frozen=True)
 class Case:
-    """One column of Table 2: a built-in scenario on a floor."""
+    """One column of Table 2: a built-in scenario on a floor; ``start_angle_deg`` (the
+    circle and semicircle only) starts it elsewhere on the same circle than the
+    scenario's default (0 deg, counter-clockwise)."""
 
     name: str
     scenario: str
     floor: str
+    start_angle_deg: float | None = None
+
+    def scenario_config(self) -> str | dict:
+        """The scenario as :func:`~flatfloor.system.config.resolve_config` takes it."""
+        if self.start_angle_deg is None:
+            return self.scenario
+        from flatfloor.planning.waypoints import SCENARIOS
+
+        builder = SCENARIOS[self.scenario]
+        waypoints = builder(start_angle=math.radians(self.start_angle_deg))  # type: ignore[call-arg]
+        return {"scenario": self.scenario, "waypoints": waypoints.to_dict()["waypoints"]}
 
 
 CASES: tuple[Case, ...] = (
@@ -44,9 +58,17 @@ CASES: tuple[Case, ...] = (
     Case("semicircle_map", "semicircle", "default"),
 )
 
+HARDWARE_SEMICIRCLE_START_DEG = 90.0
+"""Where the hardware semicircle starts on the circle: at its top, (0.5, 2.5), so that it
+passes the steep minimum near (0, 2) half way and goes on to (0.5, 1.5). The paper's
+platform "slides down a steep slope (approximately at the local blue minimum at (0, 2))
+and gets ahead of the trajectory [...] it returns to a previous location. It then follows
+the trajectory": the minimum is inside its semicircle, with trajectory after it. The
+scenario's default half (from (1, 2), 0 deg) ends at that minimum (docs/reality.md)."""
+
 HARDWARE_CASES: tuple[Case, ...] = (
     Case("line_map", "line", "default"),
-    Case("semicircle_map", "semicircle", "default"),
+    Case("semicircle_map", "semicircle", "default", start_angle_deg=HARDWARE_SEMICIRCLE_START_DEG),
     Case("circle_map", "circle", "default"),
 )
 """The cases of a run on a drawn reality: the paper's two hardware runs, and the circle."""
@@ -71,7 +93,7 @@ def case_config(case: Case, preset: str, seed: int, reality: dict | None = None)
         overrides["reality"] = dict(reality)
         if reality.get("preset", "ideal") != "ideal":
             overrides["guards"] = dict(HARDWARE_GUARDS)
-    config = resolve_config(case.scenario, preset=preset, overrides=overrides)
+    config = resolve_config(case.scenario_config(), preset=preset, overrides=overrides)
     config["case"] = case.name
     return config
 
@@ -105,7 +127,7 @@ def reproduce(
             config = case_config(case, preset, seed, reality)
             if not bag:
                 config["bag"] = {**(config.get("bag") or {}), "enabled": False}
-            key = (case.scenario, json.dumps(config["planner"], sort_keys=True))
+            key = (case.scenario, case.start_angle_deg, json.dumps(config["planner"], sort_keys=True))
             if key not in plans:
                 plans[key] = plan_waypoints(build_setup(config))
             plan, plan_s = plans[key]

@@ -171,8 +171,17 @@ def draw_reality(spec: RealitySpec, platform: Platform, floor: Floor) -> Reality
                           "inertia_error and their sigmas")
     wheel = platform.wheel
     if wheel.present:
+        # The window: a wheel run one way between a minimum and a maximum speed, started
+        # in the middle, has the half-width each way. Planar dynamics do not see the
+        # bias speed (no gyroscopic coupling in 3 DoF), so the true wheel is the model's
+        # with that half-width as its speed limit (its friction at the bias is not modelled).
         wheel = replace(wheel, viscous_friction=spec.wheel_viscous * float(friction[0]),
                         coulomb_friction=spec.wheel_coulomb * float(friction[1]), torque_gain=float(gain))
+        if spec.wheel_speed_window > 0:
+            if spec.wheel_speed_window > wheel.max_speed:
+                raise ConfigError(f"reality.wheel_speed_window ({spec.wheel_speed_window} rad/s) is beyond the "
+                                  f"wheel's speed limit ({wheel.max_speed} rad/s); lower it or set 0")
+            wheel = replace(wheel, max_speed=float(spec.wheel_speed_window))
     true_platform = replace(platform, name=f"{platform.name} (drawn reality, seed {spec.seed})", mass=float(mass),
                             inertia=float(inertia), thrusters=tuple(thrusters), wheel=wheel,
                             center_of_mass=(float(com[0]), float(com[1])), source=f"reality seed {spec.seed}")

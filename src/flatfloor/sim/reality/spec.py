@@ -80,6 +80,11 @@ class RealitySpec:
         Relative spread of both (uniform).
     wheel_gain_sigma : float
         Relative sigma of the motor's torque constant (delivered / commanded torque).
+    wheel_speed_window : float
+        The wheel's usable speed range each way from where a run starts it (rad/s),
+        when the real wheel runs in a window narrower than the model's ``max_speed``
+        (a wheel kept between a minimum and a maximum speed one way, started in the
+        middle); 0: the model's range.
     command_latency : float
         Delay (s) from a command to the valve driver and the motor acting on it.
     mocap_latency : float
@@ -123,6 +128,7 @@ class RealitySpec:
     wheel_coulomb: float = 0.0
     wheel_friction_spread: float = 0.0
     wheel_gain_sigma: float = 0.0
+    wheel_speed_window: float = 0.0
     command_latency: float = 0.0
     mocap_latency: float = 0.0
     mocap_dropout_rate: float = 0.0
