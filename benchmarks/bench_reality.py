@@ -23,20 +23,23 @@ the shipped preset uses (docs/reality.md, "The paper's controller").
 
     python -m benchmarks reality --printed-model
 
-``--gap`` measures, on the development seeds 0 and 1 with the shipped ``paper`` preset,
-what the two candidate reasons for the semicircle's gap would give (docs/reality.md,
-"What remains out of band"): the wheel run in a window of +-26.2 rad/s about its
-starting speed (DFKI's 100-600 rpm window, started in the middle; a platform file with
-``max_speed: 26.2`` for controller and reality alike) and the true floor's relief doubled
-(``reality.floor_scale`` 3.4, twice ESA's stated bound). Diagnostics, not presets.
+``--gap`` measures, with the shipped ``paper`` preset, what two candidate reasons for the
+semicircle's gap give (docs/reality.md, "What remains out of band"): the hardware reality
+as shipped, with the wheel in DFKI's 100-600 rpm window (``reality.wheel_speed_window``
+26.18 rad/s each way from its start; off in the preset), and with the true floor's relief
+doubled (``reality.floor_scale`` 3.4, twice ESA's stated bound). Diagnostics, not presets.
 
-    python -m benchmarks reality --gap
+    python -m benchmarks reality --gap [--seeds 0,1]
 
-``--semicircle-start`` runs the same preset and seeds on the four halves of the circle
-(start angles 0, 90, 180, 270 deg, counter-clockwise; the shipped semicircle is the
-first): how much of the semicircle's gap is where our assumed semicircle runs on the map.
+``--semicircle-start`` runs the same preset on the four halves of the circle (start angles
+0, 90, 180, 270 deg, counter-clockwise; the hardware case is the 90 deg one, through the
+minimum near (0, 2) half way), and ``--heading`` the hardware semicircle with the heading
+held constant (shipped) and turning with the tangent (180 deg over the run), each without
+and with the wheel window: how much of the semicircle's gap is where and how our assumed
+semicircle runs. ``--seeds`` (default 0,1, the development seeds) picks the reality seeds.
 
-    python -m benchmarks reality --semicircle-start
+    python -m benchmarks reality --semicircle-start [--seeds 0,1]
+    python -m benchmarks reality --heading [--seeds 2,3,...]
 """
 
 from __future__ import annotations
@@ -103,55 +106,79 @@ def printed_model() -> int:
     return 0
 
 
-WINDOW_SPEED = 26.2
-"""rad/s each way: half of DFKI's 100-600 rpm (10.5-62.8 rad/s) wheel window."""
+_GAP_KEYS = ("e_xy", "e_theta_deg", "firings_per_s", "wheel_saturated_high_s", "wheel_saturated_low_s",
+             "limit_cycle_amplitude_deg", "limit_cycle_period_s", "loops")
 
 
-def gap() -> int:
-    """The semicircle's gap against the wheel window and the floor's size (module docstring)."""
-    import dataclasses
-    import tempfile
-    from pathlib import Path
+def _cells(m: dict) -> str:
+    return " ".join(f"{k} {m[k]:.3g}" if isinstance(m[k], (int, float)) else f"{k} -" for k in _GAP_KEYS)
 
-    from flatfloor import Platform
+
+WINDOW_SPEED = 26.18
+"""rad/s each way: DFKI's REACSA model keeps this wheel between 100 and 600 rpm one way and
+starts it at 350 rpm (``mimpc`` ``reacsa_constants``, ``examples/esa_reacsa/main.cpp``)."""
+
+
+def _seeds(argv: list[str]) -> tuple[int, ...]:
+    """``--seeds 2,3,4`` (default 0,1: the development seeds)."""
+    if "--seeds" not in argv:
+        return (0, 1)
+    return tuple(int(s) for s in argv[argv.index("--seeds") + 1].split(","))
+
+
+def gap(seeds: tuple[int, ...]) -> int:
+    """The wheel window and the floor's size (module docstring)."""
     from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config
 
-    keys = ("e_xy", "e_theta_deg", "wheel_saturated_high_s", "wheel_saturated_low_s", "limit_cycle_amplitude_deg",
-            "limit_cycle_period_s", "loops")
-    nominal = Platform.default()
-    with tempfile.TemporaryDirectory() as tmp:
-        window = Path(tmp) / "window.yaml"
-        dataclasses.replace(nominal, wheel=dataclasses.replace(nominal.wheel, max_speed=WINDOW_SPEED)).save(window)
-        variants = {"shipped": ({}, {}), f"wheel +-{WINDOW_SPEED}": ({"platform": str(window)}, {}),
-                    "floor x2": ({}, {"floor_scale": 3.4})}
-        for case in HARDWARE_CASES:
-            for seed in (0, 1):
-                for name, (top, reality) in variants.items():
-                    config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed, **reality})
-                    config.update(top)
-                    m = run_experiment(config, None, figures=False).metrics
-                    cells = " ".join(f"{k} {m[k]:.3g}" if isinstance(m[k], (int, float)) else f"{k} -" for k in keys)
-                    print(f"  {case.name:<15} reality seed {seed}, {name:<14}: {cells}", flush=True)
+    variants = {"shipped": {}, f"window {WINDOW_SPEED}": {"wheel_speed_window": WINDOW_SPEED},
+                "floor x2": {"floor_scale": 3.4}}
+    for case in HARDWARE_CASES:
+        for seed in seeds:
+            for name, reality in variants.items():
+                config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed, **reality})
+                m = run_experiment(config, None, figures=False).metrics
+                print(f"  {case.name:<15} reality seed {seed}, {name:<10}: {_cells(m)}", flush=True)
     return 0
 
 
-def semicircle_start() -> int:
+def semicircle_start(seeds: tuple[int, ...]) -> int:
     """The paper preset on the four halves of the circle (module docstring)."""
     import math
 
     from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config
     from flatfloor.planning.waypoints import semicircle
 
-    keys = ("e_xy", "e_theta_deg", "firings_per_s", "wheel_saturated_high_s", "wheel_saturated_low_s", "loops")
     case = next(c for c in HARDWARE_CASES if c.scenario == "semicircle")
     for degrees in (0, 90, 180, 270):
         waypoints = semicircle(start_angle=math.radians(degrees)).to_dict()["waypoints"]
-        for seed in (0, 1):
+        for seed in seeds:
             config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed})
             config["waypoints"] = waypoints
             m = run_experiment(config, None, figures=False).metrics
-            cells = " ".join(f"{k} {m[k]:.3g}" for k in keys)
-            print(f"  semicircle from {degrees:>3} deg, reality seed {seed}: {cells}", flush=True)
+            print(f"  semicircle from {degrees:>3} deg, reality seed {seed}: {_cells(m)}", flush=True)
+    return 0
+
+
+def heading(seeds: tuple[int, ...]) -> int:
+    """The hardware semicircle with a constant and a tangent heading, without and with the
+    wheel window (module docstring)."""
+    import math
+
+    from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config
+    from flatfloor.planning.waypoints import semicircle
+
+    case = next(c for c in HARDWARE_CASES if c.scenario == "semicircle")
+    for kind in ("constant", "tangent"):
+        waypoints = semicircle(start_angle=math.radians(case.start_angle_deg or 0.0),
+                               heading=kind).to_dict()["waypoints"]  # type: ignore[arg-type]
+        for window in (0.0, WINDOW_SPEED):
+            for seed in seeds:
+                config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed,
+                                                        "wheel_speed_window": window})
+                config["waypoints"] = waypoints
+                m = run_experiment(config, None, figures=False).metrics
+                print(f"  semicircle, heading {kind:<8}, wheel window {window:5.2f}, reality seed {seed}: "
+                      f"{_cells(m)}", flush=True)
     return 0
 
 
@@ -161,9 +188,11 @@ def main(argv: list[str]) -> int:
     if "--printed-model" in argv:
         return printed_model()
     if "--gap" in argv:
-        return gap()
+        return gap(_seeds(argv))
     if "--semicircle-start" in argv:
-        return semicircle_start()
+        return semicircle_start(_seeds(argv))
+    if "--heading" in argv:
+        return heading(_seeds(argv))
     quick = "--quick" in argv
     repeats, scenario = (2, "line") if quick else (5, "circle")
     base = resolve_config(scenario, preset="default", overrides={"floor": "default"})

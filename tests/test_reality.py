@@ -296,3 +296,38 @@ def valves(*open_ones: int) -> np.ndarray:
     v = CLOSED.copy()
     v[list(open_ones)] = True
     return v
+
+
+def test_the_wheel_window_narrows_the_true_wheels_range_and_the_tracker_keeps_the_model():
+    """``wheel_speed_window``: the true wheel saturates at the window, each way from its
+    start, while the nominal platform (what the tracker is given) keeps 600 rpm."""
+    assert reality_spec(reality_section("hardware")).wheel_speed_window == 0.0  # off in the preset
+    spec = reality_spec(reality_section({"preset": "hardware", "seed": 2, "wheel_speed_window": 250 * np.pi / 30}))
+    true = draw_reality(spec, P, Floor.flat()).platform  # DFKI's 100-600 rpm window, started at 350 rpm
+    assert true.wheel.max_speed == spec.wheel_speed_window and P.wheel.max_speed == 62.8
+    without = draw_reality(reality_spec(reality_section({"preset": "hardware", "seed": 2, "wheel_speed_window": 0})),
+                           P, Floor.flat()).platform
+    assert without.wheel.max_speed == 62.8
+    assert without.thrusters == true.thrusters and without.center_of_mass == true.center_of_mass  # same draw
+    for sign in (1.0, -1.0):  # full torque one way: the rotor stops at the window's end
+        plant = Plant(true, Floor.flat())
+        plant.reset(np.zeros(7))
+        plant.advance(CLOSED, sign * 1.0, 3000)
+        assert sign * plant.state[6] == pytest.approx(spec.wheel_speed_window, rel=1e-3)
+        assert (plant.stats.wheel_saturated_high_s if sign > 0 else plant.stats.wheel_saturated_low_s) > 1.0
+    with pytest.raises(ConfigError, match="wheel_speed_window .* beyond the wheel's speed limit"):
+        draw_reality(reality_spec({"wheel_speed_window": 70.0}), P, Floor.flat())
+
+
+def test_the_hardware_semicircle_passes_the_minimum_near_0_2_half_way():
+    """The paper's platform slid into the minimum near (0, 2) and then followed the rest
+    of its semicircle: the hardware case passes (0, 2) at mid-run, not at its end."""
+    from flatfloor.experiments.reproduce import CASES, HARDWARE_CASES, case_config
+
+    semi = next(c for c in HARDWARE_CASES if c.scenario == "semicircle")
+    w = case_config(semi, "paper", 0, {"preset": "hardware", "seed": 0})["waypoints"]
+    assert len(w) == 21 and (w[0]["x"], w[0]["y"]) == pytest.approx((0.5, 2.5))
+    assert (w[10]["x"], w[10]["y"], w[10]["t"]) == pytest.approx((0.0, 2.0, 50.0), abs=1e-12)
+    assert (w[-1]["x"], w[-1]["y"]) == pytest.approx((0.5, 1.5))
+    sim = next(c for c in CASES if c.scenario == "semicircle")  # the simulated columns keep the scenario's own
+    assert sim.scenario_config() == "semicircle"

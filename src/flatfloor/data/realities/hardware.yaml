@@ -20,7 +20,7 @@ wheel_viscous: 0.0001           # N m s/rad (6 mN m at 600 rpm)
 wheel_coulomb: 0.005            # N m
 wheel_friction_spread: 0.3
 wheel_gain_sigma: 0.03          # motor torque constant
-wheel_speed_window: 26.18       # rad/s each way: the wheel kept between 100 and 600 rpm one way, started at 350 rpm (DFKI's REACSA model of this platform)
+wheel_speed_window: 0.0         # rad/s each way; 0: the model's range. DFKI's REACSA model keeps this wheel in 100-600 rpm one way (26.18 from 350 rpm): not on here, see docs/reality.md
 # command path and motion capture
 command_latency: 0.02           # s, bus + driver
 mocap_latency: 0.01             # s
