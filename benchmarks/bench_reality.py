@@ -35,7 +35,8 @@ doubled (``reality.floor_scale`` 3.4, twice ESA's stated bound). Diagnostics, no
 0, 90, 180, 270 deg, counter-clockwise; the hardware case is the 90 deg one, through the
 minimum near (0, 2) half way), and ``--heading`` the hardware semicircle with the heading
 held constant (shipped) and turning with the tangent (180 deg over the run), each without
-and with the wheel window: how much of the semicircle's gap is where and how our assumed
+and with the wheel window (and first the simulated circles, ideal reality, with either
+heading): how much of the semicircle's gap is where and how our assumed
 semicircle runs. ``--seeds`` (default 0,1, the development seeds) picks the reality seeds.
 
     python -m benchmarks reality --semicircle-start [--seeds 0,1]
@@ -107,7 +108,7 @@ def printed_model() -> int:
 
 
 _GAP_KEYS = ("e_xy", "e_theta_deg", "firings_per_s", "wheel_saturated_high_s", "wheel_saturated_low_s",
-             "limit_cycle_amplitude_deg", "limit_cycle_period_s", "loops")
+             "limit_cycle_amplitude_deg", "limit_cycle_period_s", "loops", "duration_s")
 
 
 def _cells(m: dict) -> str:
@@ -164,9 +165,17 @@ def heading(seeds: tuple[int, ...]) -> int:
     wheel window (module docstring)."""
     import math
 
-    from flatfloor.experiments.reproduce import HARDWARE_CASES, case_config
-    from flatfloor.planning.waypoints import semicircle
+    from flatfloor.experiments.reproduce import CASES, HARDWARE_CASES, case_config
+    from flatfloor.planning.waypoints import circle, semicircle
 
+    for name in ("circle_flat", "circle_map"):  # the simulated columns, ideal reality: does a turning heading
+        sim = next(c for c in CASES if c.name == name)  # bring the paper's 4.5 deg on the flat floor?
+        for kind in ("constant", "tangent"):
+            config = case_config(sim, "paper", 0, None)
+            config["waypoints"] = circle(heading=kind).to_dict()["waypoints"]  # type: ignore[arg-type]
+            m = run_experiment(config, None, figures=False).metrics
+            print(f"  {name}, ideal reality, heading {kind:<8}: e_xy {m['e_xy']:.4f} e_theta_deg "
+                  f"{m['e_theta_deg']:.2f}", flush=True)
     case = next(c for c in HARDWARE_CASES if c.scenario == "semicircle")
     for kind in ("constant", "tangent"):
         waypoints = semicircle(start_angle=math.radians(case.start_angle_deg or 0.0),
