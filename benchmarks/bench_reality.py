@@ -29,7 +29,7 @@ as shipped, with the wheel in DFKI's 100-600 rpm window (``reality.wheel_speed_w
 26.18 rad/s each way from its start; off in the preset), and with the true floor's relief
 doubled (``reality.floor_scale`` 3.4, twice ESA's stated bound). Diagnostics, not presets.
 
-    python -m benchmarks reality --gap [--seeds 0,1]
+    python -m benchmarks reality --gap [--seeds=0,1]
 
 ``--semicircle-start`` runs the same preset on the four halves of the circle (start angles
 0, 90, 180, 270 deg, counter-clockwise; the hardware case is the 90 deg one, through the
@@ -37,10 +37,10 @@ minimum near (0, 2) half way), and ``--heading`` the hardware semicircle with th
 held constant (shipped) and turning with the tangent (180 deg over the run), each without
 and with the wheel window (and first the simulated circles, ideal reality, with either
 heading): how much of the semicircle's gap is where and how our assumed
-semicircle runs. ``--seeds`` (default 0,1, the development seeds) picks the reality seeds.
+semicircle runs. ``--seeds=`` (default 0,1, the development seeds) picks the reality seeds.
 
-    python -m benchmarks reality --semicircle-start [--seeds 0,1]
-    python -m benchmarks reality --heading [--seeds 2,3,...]
+    python -m benchmarks reality --semicircle-start [--seeds=0,1]
+    python -m benchmarks reality --heading [--seeds=2,3,...]
 """
 
 from __future__ import annotations
@@ -121,10 +121,9 @@ starts it at 350 rpm (``mimpc`` ``reacsa_constants``, ``examples/esa_reacsa/main
 
 
 def _seeds(argv: list[str]) -> tuple[int, ...]:
-    """``--seeds 2,3,4`` (default 0,1: the development seeds)."""
-    if "--seeds" not in argv:
-        return (0, 1)
-    return tuple(int(s) for s in argv[argv.index("--seeds") + 1].split(","))
+    """``--seeds=2,3,4`` (default 0,1: the development seeds)."""
+    given = [a.split("=", 1)[1] for a in argv if a.startswith("--seeds=")]
+    return tuple(int(s) for s in given[-1].split(",")) if given else (0, 1)
 
 
 def gap(seeds: tuple[int, ...]) -> int:
