@@ -331,3 +331,7 @@ def test_the_hardware_semicircle_passes_the_minimum_near_0_2_half_way():
     assert (w[-1]["x"], w[-1]["y"]) == pytest.approx((0.5, 1.5))
     sim = next(c for c in CASES if c.scenario == "semicircle")  # the simulated columns keep the scenario's own
     assert sim.scenario_config() == "semicircle"
+    from flatfloor.experiments.reproduce import Case
+
+    with pytest.raises(ConfigError, match="start_angle_deg applies to the circle and the semicircle"):
+        Case("line_map", "line", "default", start_angle_deg=90.0)

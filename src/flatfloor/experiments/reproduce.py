@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from flatfloor.core.errors import ConfigError
 from flatfloor.experiments.paper import PAPER_TABLE2
 from flatfloor.experiments.run import RunResult, build_setup, plan_waypoints, run_experiment
 from flatfloor.system.config import resolve_config
@@ -39,6 +40,11 @@ class Case:
     scenario: str
     floor: str
     start_angle_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.start_angle_deg is not None and self.scenario not in ("circle", "semicircle"):
+            raise ConfigError(f"case {self.name!r}: start_angle_deg applies to the circle and the semicircle, "
+                              f"not to the scenario {self.scenario!r}; drop it")
 
     def scenario_config(self) -> str | dict:
         """The scenario as :func:`~flatfloor.system.config.resolve_config` takes it."""
