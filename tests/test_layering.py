@@ -57,15 +57,16 @@ def _type_checking(node: ast.If) -> bool:
         isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
 
 
-def _imports(tree: ast.AST, module: str) -> list[tuple[str, str | None, int]]:
+def _imports(tree: ast.AST, module: str, *, type_checking: bool = False) -> list[tuple[str, str | None, int]]:
     """``(module imported, name or None, line)`` of every import statement outside
-    ``if TYPE_CHECKING:`` blocks, relative imports resolved."""
+    ``if TYPE_CHECKING:`` blocks (inside them too with ``type_checking``), relative
+    imports resolved."""
     out = []
     package = module if is_package(module) else module.rpartition(".")[0]
 
     def visit(node: ast.AST) -> None:
         for child in ast.iter_child_nodes(node):
-            if isinstance(child, ast.If) and _type_checking(child):
+            if isinstance(child, ast.If) and _type_checking(child) and not type_checking:
                 for sub in child.orelse:
                     visit_stmt(sub)
                 continue
@@ -94,8 +95,10 @@ def _tree(module: str) -> ast.Module:
 
 @cache
 def _reexport(package: str, name: str) -> str:
-    """The module that defines ``name`` as the package ``package`` exposes it."""
-    for source, imported, _ in _imports(_tree(package), package):
+    """The module that defines ``name`` as the package ``package`` exposes it (a
+    package that imports its names on first use, through a module ``__getattr__``,
+    says where from under ``if TYPE_CHECKING:``)."""
+    for source, imported, _ in _imports(_tree(package), package, type_checking=True):
         if imported == name and source in MODULES and source != package:
             if is_package(source):
                 return _reexport(source, name) if (source + "." + name) not in MODULES else source + "." + name

@@ -43,6 +43,15 @@ def _run(args: argparse.Namespace) -> int:
         from flatfloor.cli._nodes import run_over_nodes
 
         return run_over_nodes(args)
+    from flatfloor.experiments.outputs import output_worker
+
+    with output_worker(bag=not args.no_bag, figures=not args.no_figures) as outputs:
+        return _plan_track_write(args, outputs)
+
+
+def _plan_track_write(args: argparse.Namespace, outputs) -> int:
+    """Plan, track and write the run folder, its bag and figures by ``outputs`` (a
+    worker started before anything else: its imports overlap the planning and the loop)."""
     from flatfloor.cli import exit_for_status
     from flatfloor.cli._progress import segment_progress, sim_progress
     from flatfloor.experiments import run_experiment
@@ -59,7 +68,7 @@ def _run(args: argparse.Namespace) -> int:
     print(f"planned {plan.n_segments} segments in {plan_s:.2f} s (cost {plan.total_cost:.4g})")
     with sim_progress("tracking", plan.trajectory.duration) as tick:
         result = run_experiment(config, args.out, plan=plan, plan_s=plan_s, progress=tick,
-                                figures=not args.no_figures, overwrite=args.overwrite)
+                                figures=not args.no_figures, overwrite=args.overwrite, outputs=outputs)
     m = result.metrics
     print(f"tracked {m['duration_s']:.0f} s in {m['wall_s']:.2f} s wall ({_num(m['real_time_factor'], '.0f')}x "
           f"real time; controller set-up {m['controller_setup_s']:.2f} s)")

@@ -19,8 +19,9 @@ import numpy as np
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.messages import FaultDetection
+from flatfloor.experiments.outputs import OutputWorker, bag_function, write_outputs
 from flatfloor.io.bagoptions import BagOptions
-from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_events, write_run
+from flatfloor.io.runfolder import check_out_path, staged_run, write_events, write_run
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform, ReactionWheel
 from flatfloor.planning.protocol import Plan
@@ -254,6 +255,7 @@ def run_experiment(
     figures: bool = True,
     overwrite: bool = False,
     model: Platform | None = None,
+    outputs: OutputWorker | None = None,
 ) -> RunResult:
     """Plan (unless ``plan`` is given), track, and write the run folder ``out``.
 
@@ -285,6 +287,10 @@ def run_experiment(
         The platform the planner and tracker are built with, in place of the config's;
         the reality is still drawn around the config's (e.g. an identified platform file
         tracking the same hardware instance as the nominal one).
+    outputs : OutputWorker, optional
+        A worker started before the run (:func:`flatfloor.experiments.outputs.output_worker`)
+        to write the bag and draw the figures; by default they are made in this process
+        (and one it forks) once the run is done.
     """
     started_ns = time.time_ns()
     if controller is not None and plan is None:
@@ -342,15 +348,20 @@ def run_experiment(
     path = None
     if out is not None:
         path = Path(out)
-        write_run_folder(path, setup, schedule, plan, s, metrics, figures=figures, overwrite=overwrite)
+        write_run_folder(path, setup, schedule, plan, s, metrics, figures=figures, overwrite=overwrite,
+                         outputs=outputs)
     return RunResult(path, metrics, plan, loop)
 
 
 def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, series: dict, metrics: dict, *,
-                     figures: bool = True, overwrite: bool = False) -> None:
+                     figures: bool = True, overwrite: bool = False, outputs: OutputWorker | None = None) -> None:
     """Write a tracking run's folder atomically: series, config, plan, bag (unless
-    ``bag.enabled`` is false), figures and metrics."""
+    ``bag.enabled`` is false), figures and metrics. The bag and the figures are made
+    from the staged folder's files (:func:`flatfloor.experiments.outputs.write_outputs`),
+    by ``outputs`` when given (a worker started before the run), else here."""
     bag = BagOptions.from_config(setup.config)
+    want_bag = bag.enabled and len(series["t"]) > 0
+    want_figures = figures and len(series["t"]) > 0
     with staged_run(path, overwrite=overwrite) as tmp:
         write_run(tmp, run_folder_config(setup, schedule), series, metrics)
         events = fault_events(metrics)
@@ -359,69 +370,15 @@ def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, s
         if not setup.reality.ideal:  # truth/: the drawn platform, for the record (no controller reads it)
             setup.reality.write_truth(tmp, setup.platform)
         plan.save(tmp / "plan.json")
-        write_bag: Callable[[Path], Path] | None = None
-        if bag.enabled and len(series["t"]):
-            try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
-                from flatfloor.ros.bag import write_run_bag as write_bag
-            except ImportError as exc:
-                warnings.warn(f"{path}: no ROS 2 bag written, the 'ros' extra is missing ({exc}); "
-                              "pip install flatfloor[ros]", stacklevel=3)
-        if figures and len(series["t"]) > 0:
-            _bag_beside_figures(write_bag, tmp)
-        elif write_bag is not None:
-            write_bag(tmp)
-
-
-def _bag_beside_figures(write_bag: Callable | None, folder: Path) -> None:
-    """Write the bag (unless ``write_bag`` is None) and draw the figures in two
-    processes: a forked one starts with the bag, this one with the figures, and each
-    then draws the next figure neither has taken (a shared counter), so both end
-    about together whatever each piece costs. The two share nothing but the folder's
-    files. A failure in either is raised here, after the other is stopped (POSIX;
-    elsewhere one after the other)."""
-    import multiprocessing
-    import traceback
-
-    from flatfloor.viz.figures import plot_run, run_figure_names
-
-    run = read_run(folder)
-    if "fork" not in multiprocessing.get_all_start_methods():
-        if write_bag is not None:
-            write_bag(folder)
-        plot_run(run)
-        return
-    names = run_figure_names(run)
-    context = multiprocessing.get_context("fork")
-    taken = context.Value("i", 0)
-    errors = context.SimpleQueue()
-
-    def draw_figures() -> None:
-        while True:
-            with taken.get_lock():
-                k = taken.value
-                taken.value = k + 1
-            if k >= len(names):
-                return
-            plot_run(run, only=(names[k],))
-
-    def bag_then_figures() -> None:
-        try:
-            if write_bag is not None:
-                write_bag(folder)
-            draw_figures()
-        except BaseException as exc:  # reported to the parent, which raises it
-            errors.put(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-            raise SystemExit(1) from None
-
-    child = context.Process(target=bag_then_figures, name="flatfloor-bag", daemon=True)
-    child.start()
-    try:
-        draw_figures()
-        child.join()
-    except BaseException:  # Ctrl-C, SIGTERM, a figure's error: do not wait for the bag
-        child.kill()
-        child.join()
-        raise
-    if child.exitcode != 0:
-        reason = errors.get() if not errors.empty() else f"exit code {child.exitcode}"
-        raise RuntimeError(f"{folder}: the bag and figure process failed: {reason}")
+        if outputs is not None:
+            if want_bag or want_figures:
+                missing = outputs.write(tmp, bag=want_bag, figures=want_figures)
+                if missing:
+                    warnings.warn(f"{path}: {missing}", stacklevel=3)
+            return
+        write_bag = None
+        if want_bag:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
+            write_bag, missing = bag_function()
+            if missing:
+                warnings.warn(f"{path}: {missing}", stacklevel=3)
+        write_outputs(tmp, write_bag, want_figures)

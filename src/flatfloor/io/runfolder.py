@@ -71,6 +71,7 @@ from flatfloor.core.yamlio import safe_load
 
 __all__ = [
     "RUN_FORMAT", "REQUIRED_SERIES", "MANIFEST", "RunFolder", "RunFolderError", "check_out_path", "staged_run", "completing",
+    "staged_elsewhere",
     "write_run", "write_run_files", "write_metrics", "write_events", "read_run", "record_outputs", "dumps_json",
 ]
 
@@ -215,6 +216,23 @@ def staging_folders() -> list[Path]:
 
 def _is_staging(path: Path) -> bool:
     return path.resolve() in _STAGING
+
+
+@contextmanager
+def staged_elsewhere(path: str | Path) -> Iterator[Path]:
+    """Inside, treat ``path`` as a folder being staged, as :func:`staged_run` does in
+    the process that stages it: for a process that adds files to a folder another
+    process is staging (:mod:`flatfloor.experiments.outputs`), so that :func:`read_run`
+    reads it before its manifest exists. Writes nothing itself."""
+    path = Path(path)
+    key = path.resolve()
+    added = key not in _STAGING
+    _STAGING.add(key)
+    try:
+        yield path
+    finally:
+        if added:
+            _STAGING.discard(key)
 
 
 @contextmanager

@@ -1,0 +1,237 @@
+"""A run folder's bag and figures, made from the folder's files by two processes, and
+(for a command) by a worker process started before the run, so that its imports
+(matplotlib, rosbags) overlap the planning and the loop on another core.
+
+:func:`write_outputs` writes the bag and draws the figures of a folder being staged
+(:func:`flatfloor.io.runfolder.staged_run`): a forked process starts with the bag,
+the calling one with the figures, and each then draws the next figure neither has
+taken (a shared counter), so both end about together whatever each piece costs.
+
+:class:`OutputWorker` (from :func:`output_worker`) is a process forked at a command's
+start, before anything heavy is imported or compiled: it imports the figure and bag
+code and warms rosbags' type store, then waits for the one folder it is to finish and
+runs :func:`write_outputs` on it; the command's own process never imports matplotlib
+or rosbags. A failure in the worker (or in the process it forks) is raised in the
+command as a :class:`RuntimeError` with the worker's traceback, inside the staged
+folder's ``with``, so no half-written folder is left. The worker is its own process
+group (the command's Ctrl-C does not reach it; the command ends the group on any
+exception) and leaves when the command does (the end of its pipe).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import traceback
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+from flatfloor.io.runfolder import read_run, staged_elsewhere
+
+__all__ = ["OutputWorker", "bag_function", "output_worker", "write_outputs"]
+
+BagFunction = Callable[[Path], Any]
+
+
+def bag_function() -> tuple[BagFunction | None, str | None]:
+    """``(write_run_bag, None)``, or ``(None, why)`` when the 'ros' extra is missing."""
+    try:
+        from flatfloor.ros.bag import write_run_bag
+    except ImportError as exc:
+        return None, (f"no ROS 2 bag written, the 'ros' extra is missing ({exc}); pip install flatfloor[ros]")
+    return write_run_bag, None
+
+
+def write_outputs(folder: Path, write_bag: BagFunction | None, figures: bool) -> None:
+    """Write the bag of the staged run ``folder`` (unless ``write_bag`` is None) and,
+    with ``figures``, draw its figures, in two processes as the module docstring says.
+    A failure in either is raised here, after the other is stopped (POSIX; elsewhere
+    one after the other)."""
+    if not figures:
+        if write_bag is not None:
+            write_bag(folder)
+        return
+    from flatfloor.viz.figures import plot_run, run_figure_names
+
+    run = read_run(folder)
+    if "fork" not in multiprocessing.get_all_start_methods():
+        if write_bag is not None:
+            write_bag(folder)
+        plot_run(run)
+        return
+    names = run_figure_names(run)
+    context = multiprocessing.get_context("fork")
+    taken = context.Value("i", 0)
+    errors = context.SimpleQueue()
+
+    def draw_figures() -> None:
+        while True:
+            with taken.get_lock():
+                k = taken.value
+                taken.value = k + 1
+            if k >= len(names):
+                return
+            plot_run(run, only=(names[k],))
+
+    def bag_then_figures() -> None:
+        try:
+            if write_bag is not None:
+                write_bag(folder)
+            draw_figures()
+        except BaseException as exc:  # reported to the parent, which raises it
+            errors.put(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+            raise SystemExit(1) from None
+
+    child = context.Process(target=bag_then_figures, name="flatfloor-bag", daemon=True)
+    child.start()
+    try:
+        draw_figures()
+        child.join()
+    except BaseException:  # Ctrl-C, SIGTERM, a figure's error: do not wait for the bag
+        child.kill()
+        child.join()
+        raise
+    if child.exitcode != 0:
+        reason = errors.get() if not errors.empty() else f"exit code {child.exitcode}"
+        raise RuntimeError(f"{folder}: the bag and figure process failed: {reason}")
+
+
+def _prepare(bag: bool, figures: bool) -> tuple[BagFunction | None, str | None]:
+    """The worker's set-up before any run data exists: import what it will draw and
+    write with, and build rosbags' type store (cached for the process)."""
+    if figures:
+        import flatfloor.viz.figures  # noqa: F401  (matplotlib and the run-figure code)
+        from matplotlib.backends import backend_agg  # noqa: F401
+    if not bag:
+        return None, None
+    write_bag, missing = bag_function()
+    if write_bag is not None:
+        import ruamel.yaml  # noqa: F401  (rosbags writes metadata.yaml with it)
+
+        from flatfloor.ros.typestore import typestore
+
+        typestore()
+    return write_bag, missing
+
+
+def _serve(conn: Connection, parent_end: Connection, bag: bool, figures: bool) -> None:
+    """The worker's body: set up, wait for one job ``(folder, bag, figures)`` (or None:
+    nothing to do), run it, reply ``("ok", warning or None)`` or ``("error", text)``.
+    Always ends with :func:`os._exit` (no exit handlers of the forked command run)."""
+    parent_end.close()  # so that the command's exit shows here as the pipe's end
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to handle
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    code = 0
+    try:
+        os.setpgid(0, 0)
+        write_bag, missing = _prepare(bag, figures)
+        job = conn.recv()
+        if job is not None:
+            folder, want_bag, want_figures = job
+            with staged_elsewhere(folder):
+                write_outputs(Path(folder), write_bag if want_bag else None, want_figures)
+            conn.send(("ok", missing if want_bag else None))
+    except EOFError:  # the command ended without a job
+        pass
+    except BaseException as exc:  # noqa: BLE001  (reported to the command, which raises it)
+        code = 1
+        try:
+            conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+        except OSError:
+            pass
+    finally:
+        os._exit(code)
+
+
+class OutputWorker:
+    """A forked process that will write one staged run folder's bag and figures
+    (module docstring). Prefer :func:`output_worker`, which ends it on leaving.
+
+    Parameters
+    ----------
+    bag, figures : bool
+        What it prepares for (imports, type store); a job may ask for less.
+    """
+
+    def __init__(self, *, bag: bool = True, figures: bool = True) -> None:
+        context = multiprocessing.get_context("fork")
+        self._conn, child_end = context.Pipe()
+        self._process = context.Process(target=_serve, args=(child_end, self._conn, bag, figures),
+                                        name="flatfloor-outputs")
+        self._process.start()
+        child_end.close()
+        try:  # also here, so that the group exists before either side goes on
+            os.setpgid(self._process.pid, self._process.pid)
+        except OSError:  # it did so already, or has ended
+            pass
+        self._used = False
+
+    @property
+    def pid(self) -> int | None:
+        return self._process.pid
+
+    def write(self, folder: str | Path, *, bag: bool, figures: bool) -> str | None:
+        """Have the worker write ``folder``'s bag (``bag``) and figures (``figures``)
+        and wait until it has; returns a warning to give (the 'ros' extra missing) or
+        None. Raises :class:`RuntimeError` if the worker fails (it is then ended)."""
+        if self._used:
+            raise RuntimeError("OutputWorker.write: this worker has written its folder already; start another")
+        self._used = True
+        try:
+            self._conn.send((str(folder), bool(bag), bool(figures)))
+            status, detail = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            self.kill()
+            raise RuntimeError(f"{folder}: the bag and figure process ended without a reply "
+                               f"(exit code {self._process.exitcode}): {exc}") from None
+        except BaseException:  # Ctrl-C, SIGTERM: do not wait for the figures
+            self.kill()
+            raise
+        self._process.join()
+        if status != "ok":
+            raise RuntimeError(f"{folder}: the bag and figure process failed: {detail}")
+        return detail
+
+    def kill(self) -> None:
+        """End the worker and the process it forked, at once."""
+        pid = self._process.pid
+        if pid is not None and self._process.exitcode is None:
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except OSError:  # pragma: no cover - the group is gone already
+                self._process.kill()
+        self._process.join()
+
+    def close(self) -> None:
+        """Tell an idle worker there is no job and let it go; end a busy one."""
+        if self._process.exitcode is None and not self._used:
+            try:
+                self._conn.send(None)
+            except OSError:
+                pass
+            self._process.join(timeout=5.0)
+        self._conn.close()
+        if self._process.exitcode is None:
+            self.kill()
+
+
+@contextmanager
+def output_worker(*, bag: bool = True, figures: bool = True) -> Iterator[OutputWorker | None]:
+    """An :class:`OutputWorker` for the ``with`` block (ended on leaving), or None
+    where processes cannot be forked or there is nothing to prepare for (the caller
+    then writes in its own process)."""
+    if not (bag or figures) or "fork" not in multiprocessing.get_all_start_methods():
+        yield None
+        return
+    worker = OutputWorker(bag=bag, figures=figures)
+    try:
+        yield worker
+    except BaseException:
+        worker.kill()
+        raise
+    finally:
+        worker.close()
