@@ -1,19 +1,24 @@
 """``flatfloor run ...`` with each stage of the command timed (wall and CPU s), for
 ``bench_runcmd``: ``python -m benchmarks._runcmd_stages TIMINGS.jsonl run circle --out DIR``.
 
-The stage functions are wrapped where the command looks them up; each call appends
-one JSON line ``{stage, wall, cpu, pid}`` to TIMINGS (the bag and half the figures run
-in a forked process: its lines carry its pid). The TVLQR set-up's wall time is read from
-the run's ``metrics.json`` (``controller_setup_s``).
+The stage functions are wrapped where the command looks them up, each when its module
+is first imported (in whichever process imports it: the figure and bag code only in the
+output worker, as in the command itself); each call appends one JSON line ``{stage,
+wall, cpu, pid}`` to TIMINGS (the output worker and the process it forks write their
+own lines, with their pids). The TVLQR set-up's wall time is read from the run's
+``metrics.json`` (``controller_setup_s``).
 """
 
 from __future__ import annotations
 
+import importlib.abc
+import importlib.machinery
 import json
 import os
 import resource
 import sys
 import time
+from collections.abc import Callable
 
 _START = time.perf_counter()
 
@@ -21,6 +26,35 @@ _START = time.perf_counter()
 def _cpu() -> float:
     usage = resource.getrusage(resource.RUSAGE_SELF)
     return usage.ru_utime + usage.ru_stime
+
+
+class _WrapOnImport(importlib.abc.MetaPathFinder):
+    """Runs ``hooks[module](module)`` right after ``module`` is first executed; the
+    execution of a module in ``timed`` (its imports included) is reported to
+    ``record`` as the stage ``timed[module]``."""
+
+    def __init__(self, hooks: dict[str, Callable], timed: dict[str, str], record: Callable) -> None:
+        self.hooks, self.timed, self.record = hooks, timed, record
+
+    def find_spec(self, name, path, target=None):
+        hook, stage = self.hooks.get(name), self.timed.get(name)
+        if hook is None and stage is None:
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        if spec is None or spec.loader is None:
+            return spec
+        execute = spec.loader.exec_module
+
+        def exec_module(module):
+            wall, cpu = time.perf_counter(), _cpu()
+            execute(module)
+            if stage is not None:
+                self.record(stage, time.perf_counter() - wall, _cpu() - cpu)
+            if hook is not None:
+                hook(module)
+
+        spec.loader.exec_module = exec_module  # type: ignore[method-assign]
+        return spec
 
 
 def main(argv: list[str]) -> int:
@@ -46,25 +80,36 @@ def main(argv: list[str]) -> int:
     import flatfloor.cli
     import flatfloor.cli._config as cli_config
     import flatfloor.cli.run as cli_run
-    import flatfloor.experiments.run as run
-    import flatfloor.io.runfolder as runfolder
-    import flatfloor.planning.protocol as protocol
-    import flatfloor.ros.bag as bag
-    import flatfloor.viz.figures as figures
 
     flatfloor.cli.build_parser()  # imports every command module, as main() does
     record("imports", time.perf_counter() - _START, _cpu() - start_cpu)
     wrap(cli_config, "config_from_args", "resolve")
     cli_run.config_from_args = cli_config.config_from_args  # imported by name; the rest at call time
-    for attr, stage in (("build_setup", "setup"), ("preflight", "setup"), ("plan_waypoints", "plan"),
-                        ("run_closed_loop", "loop"),
-                        ("run_metrics", "metrics"), ("write_run", "npz+config+metrics"),
-                        ("_bag_beside_figures", "bag||figures")):
-        wrap(run, attr, stage)
-    wrap(protocol.Plan, "save", "plan.json")
-    wrap(bag, "write_run_bag", "bag")
-    wrap(figures, "plot_run", "figures")
+
+    def wraps(*pairs: tuple[str, str]) -> Callable:
+        return lambda module: [wrap(module, attr, stage) for attr, stage in pairs]
+
+    hooks = {
+        "flatfloor.experiments.run": wraps(
+            ("build_setup", "setup"), ("preflight", "setup"), ("plan_waypoints", "plan"),
+            ("run_closed_loop", "loop"), ("run_metrics", "metrics"), ("write_run", "npz+config+metrics"),
+            ("build_component", "components")),
+        "flatfloor.experiments.outputs": lambda module: (
+            wrap(module, "_prepare", "worker set-up"), wrap(module.OutputWorker, "write", "bag||figures")),
+        "flatfloor.ros.bag": wraps(("write_run_bag", "bag")),
+        "flatfloor.viz.figures": wraps(("plot_run", "figures")),
+        "flatfloor.control.tvlqr": lambda module: wrap(module.TVLQRController, "reset", "tvlqr"),
+    }
+    timed = {"flatfloor.experiments.run": "imports (tracker)"}
+    loaded = [name for name in hooks if name in sys.modules]
+    if loaded:
+        raise RuntimeError(f"{loaded} were imported before the stages could be wrapped")
+    sys.meta_path.insert(0, _WrapOnImport(hooks, timed, record))
+    import flatfloor.io.runfolder as runfolder
+    import flatfloor.planning.protocol as protocol  # imported by the command modules
+
     wrap(runfolder, "_move_into_place", "rename")
+    wrap(protocol.Plan, "save", "plan.json")
     wall, cpu = time.perf_counter(), _cpu()
     sys.argv = ["flatfloor", *args]
     code = flatfloor.cli.main()  # as the program runs it (argv None: its exit path too)

@@ -27,8 +27,8 @@ from pathlib import Path
 
 REPEATS = 3
 """Measured runs (``python -m benchmarks runcmd --repeats=N`` to change)."""
-STAGES = ("imports", "resolve", "setup", "plan", "tvlqr", "loop", "metrics", "npz+config+metrics", "plan.json",
-          "bag", "figures", "bag||figures", "rename")
+STAGES = ("imports", "imports (tracker)", "resolve", "setup", "components", "plan", "tvlqr", "loop", "metrics", "npz+config+metrics", "plan.json",
+          "worker set-up", "bag", "figures", "bag||figures", "rename")
 
 
 def _children_cpu() -> float:
@@ -54,7 +54,7 @@ def _stages(timings: Path, metrics: dict) -> dict[str, tuple[float, float]]:
         sums[row["stage"]][0] += row["wall"]
         sums[row["stage"]][1] += row["cpu"]
     sums["loop"][0] = float(metrics["wall_s"])  # the loop's own clock (its CPU from the wrapper)
-    sums["tvlqr"] = [float(metrics["controller_setup_s"] or 0.0), float("nan")]
+    sums["tvlqr"][0] = float(metrics["controller_setup_s"] or 0.0)  # the run's own clock (CPU from the wrapper)
     return {k: (v[0], v[1]) for k, v in sums.items()}
 
 

@@ -15,7 +15,9 @@ plan.png           a planned trajectory: ground track with knots, positions,   F
 =================  ==========================================================  ==========
 
 Only series present in the run are drawn (``x_ref``, ``x_est``, ``u_cmd`` are
-optional). Built on :class:`matplotlib.figure.Figure` directly (no pyplot, no global
+optional). The run figures are laid out by :class:`flatfloor.viz.layout.MarginLayout`
+(fixed gaps, measured y-side margins; 0.6x constrained layout's drawing time), the
+plan figure, with its legends beside the axes, by constrained layout. Built on :class:`matplotlib.figure.Figure` directly (no pyplot, no global
 state): the Agg canvas renders it whatever backend the session uses, and nothing is
 left open.
 """
@@ -36,6 +38,7 @@ from flatfloor.io.runfolder import RunFolder, record_outputs
 from flatfloor.io.runmodel import run_floor, run_platform
 from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform
+from flatfloor.viz.layout import MarginLayout
 
 __all__ = [
     "envelope",
@@ -140,7 +143,7 @@ def ground_track_figure(series: Mapping[str, np.ndarray], floor: Floor | None = 
     half = np.maximum((hi - lo) / 2, span / 4) + 0.15 * span
     mid = (lo + hi) / 2
     view = (mid[0] - half[0], mid[0] + half[0], mid[1] - half[1], mid[1] + half[1])
-    fig = Figure(figsize=(6.4, float(np.clip(4.6 * half[1] / half[0] + 1.8, 3.6, 8.0))), layout="constrained")
+    fig = Figure(figsize=(6.4, float(np.clip(4.6 * half[1] / half[0] + 1.8, 3.6, 8.0))), layout=MarginLayout())
     ax = fig.add_subplot()
     if floor is not None and not floor.is_flat:
         _floor_background(fig, ax, floor, view)
@@ -181,13 +184,13 @@ def _floor_background(fig: Figure, ax: Any, floor: Floor, view: tuple[float, flo
     h = floor.heights[np.ix_(iy, ix)] * 1e3
     image = ax.imshow(h, origin="lower", extent=(x[ix][0], x[ix][-1], y[iy][0], y[iy][-1]), cmap="jet",
                       alpha=0.45, interpolation="bilinear")
-    fig.colorbar(image, ax=ax, label="floor height (mm)", shrink=0.7)
+    fig.colorbar(image, ax=ax, label="floor height (mm)", shrink=0.7, fraction=0.05, pad=0.03)
 
 
 def _time_series_figure(series: Mapping[str, np.ndarray], cols: tuple[int, ...], labels: tuple[str, ...],
                         scales: tuple[float, ...], title: str) -> Figure:
     t = series["t"]
-    fig = Figure(figsize=(8.0, 6.4), layout="constrained")
+    fig = Figure(figsize=(8.0, 6.4), layout=MarginLayout())
     axes = fig.subplots(len(cols), 1, sharex=True)
     for ax, col, label, scale in zip(axes, cols, labels, scales):
         if "x_ref" in series:
@@ -226,7 +229,7 @@ def actuation_figure(series: Mapping[str, np.ndarray], platform: Platform) -> Fi
     t = series["t"]
     valves = np.asarray(series["valves"], dtype=bool)
     n = valves.shape[1]
-    fig = Figure(figsize=(10.0, 6.6), layout="constrained")
+    fig = Figure(figsize=(10.0, 6.6), layout=MarginLayout(hgap=0.6))
     grid = fig.add_gridspec(2, 2, height_ratios=(1.0, 1.3))
     ax_tau = fig.add_subplot(grid[0, 0])
     ax_w = fig.add_subplot(grid[0, 1], sharex=ax_tau)
@@ -277,7 +280,7 @@ def floor_push_figure(series: Mapping[str, np.ndarray]) -> Figure:
     """The floor's force (N, world frame) and torque (N m) on the platform over time."""
     t = series["t"]
     w = series["floor_wrench"]
-    fig = Figure(figsize=(8.0, 4.8), layout="constrained")
+    fig = Figure(figsize=(8.0, 4.8), layout=MarginLayout())
     ax_f, ax_m = fig.subplots(2, 1, sharex=True)
     _line(ax_f, t, w[:, 0], label="F_x")
     _line(ax_f, t, w[:, 1], label="F_y")
