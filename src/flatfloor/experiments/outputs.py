@@ -23,6 +23,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import threading
 import traceback
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -46,24 +47,33 @@ def bag_function() -> tuple[BagFunction | None, str | None]:
     return write_run_bag, None
 
 
-def write_outputs(folder: Path, write_bag: BagFunction | None, figures: bool) -> None:
+def write_outputs(folder: Path, write_bag: BagFunction | None, figures: bool,
+                  early_plan: tuple[Any, bytes] | None = None) -> None:
     """Write the bag of the staged run ``folder`` (unless ``write_bag`` is None) and,
     with ``figures``, draw its figures, in two processes as the module docstring says.
-    A failure in either is raised here, after the other is stopped (POSIX; elsewhere
-    one after the other)."""
+    ``early_plan``: ``(plan inputs, PNG bytes)`` of a plan figure drawn before the
+    folder existed (:func:`flatfloor.viz.figures.plan_inputs`), written as
+    ``plan.png`` when the folder's plan and waypoints are those it was drawn from (else
+    it is drawn again). A failure in either process is raised here, after the other is
+    stopped (POSIX; elsewhere one after the other)."""
     if not figures:
         if write_bag is not None:
             write_bag(folder)
         return
-    from flatfloor.viz.figures import plot_run, run_figure_names
+    from flatfloor.viz.figures import plan_inputs, plot_run, run_figure_names, same_plan_inputs
 
     run = read_run(folder)
+    names = run_figure_names(run)
+    if early_plan is not None and "plan.png" in names and same_plan_inputs(
+            early_plan[0], plan_inputs(run.plan_path, run.config.get("waypoints"))):
+        run.figures_dir.mkdir(parents=True, exist_ok=True)
+        (run.figures_dir / "plan.png").write_bytes(early_plan[1])
+        names.remove("plan.png")
     if "fork" not in multiprocessing.get_all_start_methods():
         if write_bag is not None:
             write_bag(folder)
-        plot_run(run)
+        plot_run(run, only=names)
         return
-    names = run_figure_names(run)
     context = multiprocessing.get_context("fork")
     taken = context.Value("i", 0)
     errors = context.SimpleQueue()
@@ -102,26 +112,48 @@ def write_outputs(folder: Path, write_bag: BagFunction | None, figures: bool) ->
 
 def _prepare(bag: bool, figures: bool) -> tuple[BagFunction | None, str | None]:
     """The worker's set-up before any run data exists: import what it will draw and
-    write with, and build rosbags' type store (cached for the process)."""
+    write with, draw a throwaway figure (:func:`flatfloor.viz.figures.warm_up`), build
+    rosbags' type store and the serializers of the bag's message types (cached for the
+    process, and for the one it forks to draw beside the bag)."""
     if figures:
-        import flatfloor.viz.figures  # noqa: F401  (matplotlib and the run-figure code)
-        from matplotlib.backends import backend_agg  # noqa: F401
+        import scipy.optimize  # noqa: F401  (imported by the platform's layout check, which the actuation figure runs)
+
+        from flatfloor.viz.figures import warm_up
+
+        warm_up()
     if not bag:
         return None, None
     write_bag, missing = bag_function()
     if write_bag is not None:
         import ruamel.yaml  # noqa: F401  (rosbags writes metadata.yaml with it)
 
+        from flatfloor.ros.interfaces import TOPICS
         from flatfloor.ros.typestore import typestore
 
-        typestore()
+        store = typestore()
+        for spec in TOPICS:
+            store.get_msgdef(spec.msgtype)
     return write_bag, missing
 
 
+def _draw_plan(plan: dict, waypoints: Any) -> tuple[Any, bytes] | None:
+    """The plan figure drawn ahead (see :func:`write_outputs`); None if it cannot be
+    (the figure is then drawn from the folder, where any error shows)."""
+    from flatfloor.viz.figures import plan_inputs, plan_png
+
+    try:
+        inputs = plan_inputs(plan, waypoints)
+        return inputs, plan_png(inputs)
+    except Exception:  # noqa: BLE001
+        return None
+
+
 def _serve(conn: Connection, parent_end: Connection, bag: bool, figures: bool) -> None:
-    """The worker's body: set up, wait for one job ``(folder, bag, figures)`` (or None:
-    nothing to do), run it, reply ``("ok", warning or None)`` or ``("error", text)``.
-    Always ends with :func:`os._exit` (no exit handlers of the forked command run)."""
+    """The worker's body: set up, then take messages until a job: ``("plan", plan,
+    waypoints)`` draws the plan figure ahead; ``("write", folder, bag, figures)`` is run
+    and answered ``("ok", warning or None)`` or ``("error", text)``; None means nothing
+    to do. Always ends with :func:`os._exit` (no exit handlers of the forked command
+    run)."""
     parent_end.close()  # so that the command's exit shows here as the pipe's end
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to handle
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -129,12 +161,16 @@ def _serve(conn: Connection, parent_end: Connection, bag: bool, figures: bool) -
     try:
         os.setpgid(0, 0)
         write_bag, missing = _prepare(bag, figures)
-        job = conn.recv()
-        if job is not None:
-            folder, want_bag, want_figures = job
+        early_plan = None
+        while (message := conn.recv()) is not None:
+            if message[0] == "plan":
+                early_plan = _draw_plan(*message[1:]) if figures else None
+                continue
+            _, folder, want_bag, want_figures = message
             with staged_elsewhere(folder):
-                write_outputs(Path(folder), write_bag if want_bag else None, want_figures)
+                write_outputs(Path(folder), write_bag if want_bag else None, want_figures, early_plan)
             conn.send(("ok", missing if want_bag else None))
+            break
     except EOFError:  # the command ended without a job
         pass
     except BaseException as exc:  # noqa: BLE001  (reported to the command, which raises it)
@@ -169,10 +205,28 @@ class OutputWorker:
         except OSError:  # it did so already, or has ended
             pass
         self._used = False
+        self._sending: threading.Thread | None = None
 
     @property
     def pid(self) -> int | None:
         return self._process.pid
+
+    def draw_plan(self, plan: dict, waypoints: Any) -> None:
+        """Have the worker draw the plan figure now, while the run goes on (``plan``: a
+        mapping with ``t``, ``x``, ``u`` and optionally ``waypoints``; ``waypoints``: the
+        rows the run folder's config will record). Returns at once: the message is
+        sent by a thread, as the worker may still be importing."""
+        if self._used or self._sending is not None:
+            return
+        self._sending = threading.Thread(target=self._send, args=(("plan", plan, waypoints),),
+                                         name="flatfloor-outputs-plan", daemon=True)
+        self._sending.start()
+
+    def _send(self, message: Any) -> None:
+        try:
+            self._conn.send(message)
+        except OSError:  # the worker is gone: write() reports it
+            pass
 
     def write(self, folder: str | Path, *, bag: bool, figures: bool) -> str | None:
         """Have the worker write ``folder``'s bag (``bag``) and figures (``figures``)
@@ -182,7 +236,9 @@ class OutputWorker:
             raise RuntimeError("OutputWorker.write: this worker has written its folder already; start another")
         self._used = True
         try:
-            self._conn.send((str(folder), bool(bag), bool(figures)))
+            if self._sending is not None:
+                self._sending.join()
+            self._conn.send(("write", str(folder), bool(bag), bool(figures)))
             status, detail = self._conn.recv()
         except (EOFError, OSError) as exc:
             self.kill()
@@ -210,6 +266,8 @@ class OutputWorker:
         """Tell an idle worker there is no job and let it go; end a busy one."""
         if self._process.exitcode is None and not self._used:
             try:
+                if self._sending is not None:
+                    self._sending.join(timeout=5.0)
                 self._conn.send(None)
             except OSError:
                 pass

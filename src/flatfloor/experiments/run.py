@@ -212,8 +212,16 @@ def run_folder_config(setup: Setup, schedule: Schedule) -> dict:
     resolved["platform"] = setup.platform.to_dict()
     resolved["platform_source"] = setup.platform.source
     resolved["floor"] = setup.floor.name if not setup.floor.is_flat else "flat"
-    resolved.setdefault("waypoints", setup.waypoints.to_dict()["waypoints"])
+    resolved["waypoints"] = recorded_waypoints(setup)
     return resolved
+
+
+def recorded_waypoints(setup: Setup) -> object:
+    """The ``waypoints`` a run folder's config records: the config's own entry when it
+    has one, else the scenario's rows."""
+    if "waypoints" in setup.config:
+        return setup.config["waypoints"]
+    return setup.waypoints.to_dict()["waypoints"]
 
 
 def plan_waypoints(setup: Setup, progress: Callable | None = None) -> tuple[Plan, float]:
@@ -331,6 +339,8 @@ def run_experiment(
                                  max_counter_duty=getattr(cfg, "max_counter_duty", 0.7),
                                  hold_s=getattr(cfg, "safe_stop_hold_s", 10.0),
                                  on_hold=lambda hold: guard.retarget(hold, position=False))
+    if outputs is not None and out is not None and figures:  # plan.png drawn while the loop runs
+        outputs.draw_plan(_plan_figure_data(plan), recorded_waypoints(setup))
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory, schedule,
                            allocator=allocator, progress=progress,
                            stop=guard, response=response)
@@ -351,6 +361,14 @@ def run_experiment(
         write_run_folder(path, setup, schedule, plan, s, metrics, figures=figures, overwrite=overwrite,
                          outputs=outputs)
     return RunResult(path, metrics, plan, loop)
+
+
+def _plan_figure_data(plan: Plan) -> dict:
+    """What the plan figure is drawn from, as ``plan.json`` holds it (arrays, not lists)."""
+    data = {"t": plan.trajectory.t, "x": plan.trajectory.x, "u": plan.trajectory.u}
+    if plan.waypoints is not None:
+        data["waypoints"] = plan.waypoints.states
+    return data
 
 
 def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, series: dict, metrics: dict, *,

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+from io import BytesIO
 from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
@@ -51,7 +52,11 @@ __all__ = [
     "actuation_figure",
     "floor_push_figure",
     "plan_figure",
+    "plan_inputs",
+    "plan_png",
+    "same_plan_inputs",
     "valve_intervals",
+    "warm_up",
 ]
 
 _TRUE: dict[str, Any] = dict(color="C0", lw=1.4, label="true")
@@ -359,11 +364,33 @@ def plot_run(run: RunFolder, *, dpi: int = 110, floor: Floor | None = None,
     return paths
 
 
-def _save(fig: Figure, path: Path, dpi: int) -> Path:
-    """Write ``fig`` as PNG at ``dpi`` on the Agg canvas, drawn once: the constrained
-    layout is solved first, at that resolution, and then frozen (``savefig`` draws a
+def warm_up(dpi: int = 110) -> None:
+    """Draw a small throwaway figure with the kinds of artist the run figures use
+    (lines, bars, an image with a colorbar, arrows, legends, titles, fonts at every
+    size used), writing nothing: fonts, glyph caches and the parts of matplotlib
+    imported on first use are then loaded before any run data exist (for a process
+    that waits for a run, :mod:`flatfloor.experiments.outputs`)."""
+    fig = Figure(figsize=(3.0, 3.0), layout=MarginLayout())
+    ax = fig.add_subplot()
+    image = ax.imshow(np.zeros((2, 2)), cmap="jet", alpha=0.45, interpolation="bilinear", extent=(0, 1, 0, 1))
+    fig.colorbar(image, ax=ax, label="c", shrink=0.7, fraction=0.05, pad=0.03)
+    ax.plot([0.0, 1.0], [0.0, 1.0], "o-", label="a")
+    ax.quiver([0.5], [0.5], [1.0], [0.0], angles="xy", scale_units="width", scale=25, width=0.004, label="q")
+    ax.broken_barh([(0.1, 0.2)], (0.4, 0.2), facecolors="C1")
+    ax.axhline(0.5, ls=":")
+    ax.set_yticks([0.25, 0.75], ["T0 (1)", "T1 (2)"], fontsize=8)
+    ax.set_title("t")
+    ax.set_xlabel("x (m)")
+    ax.legend(fontsize=7, loc="best")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=4, fontsize=8)
+    _save(fig, BytesIO(), dpi)
+
+
+def _save(fig: Figure, path: Any, dpi: int) -> Any:
+    """Write ``fig`` as PNG at ``dpi`` on the Agg canvas, drawn once: its layout
+    engine is run first, at that resolution, and then frozen (``savefig`` draws a
     figure with a layout engine twice, once without rendering to solve it), zlib level
-    :data:`_PNG_COMPRESS_LEVEL`."""
+    :data:`_PNG_COMPRESS_LEVEL`. ``path``: a Path, or a binary file object."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     canvas = FigureCanvasAgg(fig)
@@ -377,8 +404,9 @@ def _save(fig: Figure, path: Path, dpi: int) -> Path:
 
 
 # ---------------------------------------------------------------------- plans
-def _plan_arrays(plan: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
-    """``(t, x, u, source)`` from a plan file path, a mapping or an object with t, x, u."""
+def _plan_arrays(plan: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, Mapping]:
+    """``(t, x, u, data)`` from a plan file path, a mapping or an object with t, x, u
+    (``data``: the mapping read, for its other keys)."""
     if isinstance(plan, (str, Path)):
         path = Path(plan)
         try:
@@ -404,7 +432,34 @@ def _plan_arrays(plan: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
         raise ConfigError(
             f"{source}: shapes t {t.shape}, x {x.shape}, u {u.shape} do not fit; expected (K,), (K, 7), (K, nu)"
         )
-    return t, x, u, source
+    return t, x, u, data
+
+
+PlanInputs = tuple[np.ndarray, np.ndarray, np.ndarray, "np.ndarray | None"]
+"""What the plan figure is drawn from: ``(t, x, u, waypoint positions or None)``."""
+
+
+def plan_inputs(plan: Any, waypoints: Any = None) -> PlanInputs:
+    """The arrays :func:`plot_plan` draws ``plan`` from (same arguments): ``t``, ``x``,
+    ``u`` and the waypoint positions (``waypoints``, default the plan's own entry)."""
+    t, x, u, data = _plan_arrays(plan)
+    if waypoints is None:
+        waypoints = data.get("waypoints")
+    return t, x, u, _waypoints_xy(waypoints)
+
+
+def same_plan_inputs(a: PlanInputs, b: PlanInputs) -> bool:
+    """Whether two :func:`plan_inputs` draw the same figure (equal arrays, bit for bit)."""
+    return all((p is None and q is None) or (p is not None and q is not None and np.array_equal(p, q))
+               for p, q in zip(a, b))
+
+
+def plan_png(inputs: PlanInputs, *, dpi: int = 110) -> bytes:
+    """The plan figure of :func:`plan_inputs` as PNG bytes (what :func:`plot_plan` writes)."""
+    t, x, u, wp = inputs
+    buffer = BytesIO()
+    _save(plan_figure(t, x, u, waypoints=wp), buffer, dpi)
+    return buffer.getvalue()
 
 
 def plan_figure(t: np.ndarray, x: np.ndarray, u: np.ndarray, *, waypoints: np.ndarray | None = None) -> Figure:
@@ -494,15 +549,9 @@ def plot_plan(plan: Any, out: str | Path | None = None, *, dpi: int = 110, waypo
     Path
         The file written.
     """
-    t, x, u, source = _plan_arrays(plan)
+    t, x, u, wp = plan_inputs(plan, waypoints)
     if out is None:
         if not isinstance(plan, (str, Path)):
             raise ConfigError("plot_plan: pass out= (a PNG path) when the plan is not a file")
         out = Path(plan).with_name("plan.png")
-    if waypoints is None:
-        if isinstance(plan, (str, Path)):
-            waypoints = json.loads(Path(plan).read_text()).get("waypoints")
-        elif isinstance(plan, Mapping):
-            waypoints = plan.get("waypoints")
-    wp = _waypoints_xy(waypoints)
     return _save(plan_figure(t, x, u, waypoints=wp), Path(out), dpi)
