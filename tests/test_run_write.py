@@ -1,10 +1,14 @@
 """Writing a tracking run's folder: the bag and the figures are made by two processes
-(experiments/run.py ``_bag_beside_figures``), every figure once, and a failure in
-either leaves no folder behind."""
+(experiments/outputs.py ``write_outputs``), every figure once, and a failure in
+either leaves no folder behind; likewise with the output worker ``flatfloor run``
+starts before planning."""
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import pytest
 
@@ -60,3 +64,82 @@ def test_without_a_bag_the_figures_are_still_all_drawn(plan_and_run, tmp_path):
     run = read_run(out)
     assert not (out / "bag").exists()
     assert sorted(p.name for p in run.figures_dir.iterdir()) == sorted(run_figure_names(run))
+
+
+# ----------------------------------------------------------------- the output worker
+# (flatfloor run starts it before planning: experiments/outputs.py)
+
+def test_an_output_worker_writes_the_same_folder_with_the_plan_figure_drawn_ahead(plan_and_run, tmp_path):
+    plan, reference = plan_and_run
+    from flatfloor.experiments.outputs import output_worker
+
+    out = tmp_path / "run"
+    with output_worker() as worker:
+        assert worker is not None
+        run_experiment(_config(), out, plan=plan, outputs=worker)
+        pid = worker.pid
+    run = read_run(out)
+    assert sorted(p.name for p in run.figures_dir.iterdir()) == sorted(run_figure_names(run))
+    ref = json.loads((reference / MANIFEST).read_text())["files"]
+    files = json.loads((out / MANIFEST).read_text())["files"]
+    assert set(files) == set(ref)
+    # the plan figure drawn from the plan's arrays before the folder existed is the one drawn from plan.json
+    assert (out / "figures" / "plan.png").read_bytes() == (reference / "figures" / "plan.png").read_bytes()
+    with pytest.raises(ProcessLookupError):  # the worker has ended (and been reaped)
+        os.kill(pid, 0)
+
+
+@pytest.mark.parametrize("broken", ["flatfloor.ros.bag.write_run_bag", "flatfloor.viz.figures.actuation_figure"])
+def test_a_failure_in_the_output_worker_leaves_no_folder(plan_and_run, tmp_path, monkeypatch, broken):
+    plan, _ = plan_and_run
+    from flatfloor.experiments.outputs import output_worker
+
+    module, _, name = broken.rpartition(".")
+
+    def fail(*args, **kwargs):
+        raise OSError("disk full (test)")
+
+    monkeypatch.setattr(f"{module}.{name}", fail)  # before the worker is forked: it has the broken one
+    out = tmp_path / "run"
+    with pytest.raises(RuntimeError, match="disk full"):
+        with output_worker() as worker:
+            run_experiment(_config(), out, plan=plan, outputs=worker)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_early_plan_figure_of_another_plan_is_drawn_again(plan_and_run, tmp_path):
+    import shutil
+
+    from flatfloor.experiments.outputs import write_outputs
+    from flatfloor.io.runfolder import staged_elsewhere
+    from flatfloor.viz.figures import plan_inputs
+
+    _, reference = plan_and_run
+    folder = tmp_path / "staged"
+    shutil.copytree(reference, folder)
+    (folder / MANIFEST).unlink()
+    shutil.rmtree(folder / "figures")
+    t, x, u, wp = plan_inputs(folder / "plan.json", read_run(reference).config.get("waypoints"))
+    with staged_elsewhere(folder):
+        write_outputs(folder, None, True, early_plan=((t, x + 1e-9, u, wp), b"not this one"))
+        assert (folder / "figures" / "plan.png").read_bytes() == (reference / "figures" / "plan.png").read_bytes()
+        write_outputs(folder, None, True, early_plan=((t, x, u, wp), b"drawn ahead"))
+        assert (folder / "figures" / "plan.png").read_bytes() == b"drawn ahead"
+
+
+def test_an_idle_output_worker_ends_with_its_block_and_the_command_never_imports_matplotlib(tmp_path):
+    from flatfloor.experiments.outputs import output_worker
+
+    with output_worker(bag=False) as worker:
+        pid = worker.pid
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+    with output_worker(bag=False, figures=False) as worker:
+        assert worker is None  # nothing to prepare for: the caller writes in its own process
+    code = ("import sys; from flatfloor.cli import main; "
+            f"code = main(['run', 'circle', '--out', {str(tmp_path / 'run')!r}, '--set', 'controller.rate_hz=10', "
+            "'--no-bag']); "
+            "sys.exit(10 + code if any(m.split('.')[0] in ('matplotlib', 'rosbags') for m in sys.modules) else code)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / "run" / "figures" / "actuation.png").is_file()
