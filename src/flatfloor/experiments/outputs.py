@@ -200,8 +200,10 @@ class OutputWorker:
                                         name="flatfloor-outputs")
         self._process.start()
         child_end.close()
+        pid = self._process.pid
+        assert pid is not None  # started
         try:  # also here, so that the group exists before either side goes on
-            os.setpgid(self._process.pid, self._process.pid)
+            os.setpgid(pid, pid)
         except OSError:  # it did so already, or has ended
             pass
         self._used = False

@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import json
 import math
-from io import BytesIO
 from collections.abc import Collection, Mapping
+from io import BytesIO
 from pathlib import Path
 from typing import Any
 

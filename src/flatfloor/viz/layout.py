@@ -49,10 +49,10 @@ class MarginLayout(LayoutEngine):
         if not isinstance(fig, Figure):  # pragma: no cover - subfigures are not laid out here
             return
         g = self._gaps
-        renderer = fig._get_renderer()
+        renderer = fig._get_renderer()  # type: ignore[attr-defined]  # as matplotlib's own engines do
         dpi = fig.dpi
         width, height = fig.get_size_inches()
-        cells = [(ax, ax.get_subplotspec()) for ax in fig.axes if ax.get_subplotspec() is not None]
+        cells = [(ax, spec) for ax in fig.axes if (spec := ax.get_subplotspec()) is not None]
         tops = [spec.get_topmost_subplotspec() for _, spec in cells]
         if not tops:
             return
