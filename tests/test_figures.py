@@ -102,3 +102,38 @@ def test_each_figure_is_drawn_once(tmp_path, monkeypatch):
     assert len(draws) == len(paths) == len(set(map(id, draws)))  # the layout is solved without a second draw
     for p in paths:
         _png_ok(p)
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e4])
+def test_the_run_figures_layout_keeps_every_label_inside_the_figure_and_off_the_other_axes(tmp_path, scale):
+    """MarginLayout measures the y-side margins: wide tick labels (values x 1e4) get the
+    room they need, and nothing of one axes (tick labels, titles, labels) reaches into
+    another's box or outside the figure."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from flatfloor.io.runmodel import run_floor, run_platform
+    from flatfloor.viz.figures import (actuation_figure, coordinates_figure, floor_push_figure, ground_track_figure,
+                                       velocities_figure)
+
+    run = read_run(synthetic_circle_run(tmp_path / "run", duration=5.0))
+    s = {k: (v * scale if k in ("x_true", "x_est", "x_ref", "tau", "floor_wrench") else v) for k, v in run.series.items()}
+    figures = [ground_track_figure(s, run_floor(run)), coordinates_figure(s), velocities_figure(s),
+               actuation_figure(s, run_platform(run)), floor_push_figure(s)]
+    for fig in figures:
+        FigureCanvasAgg(fig)
+        fig.set_dpi(110)
+        fig.get_layout_engine().execute(fig)
+        renderer = fig.canvas.get_renderer()
+        page = fig.bbox
+        boxes = [(ax, ax.get_tightbbox(renderer), ax.get_window_extent(renderer)) for ax in fig.axes]
+        for ax, tight, _ in boxes:
+            assert tight.x0 >= page.x0 - 1 and tight.x1 <= page.x1 + 1, (fig.axes[0].get_title(), tight, page)
+            assert tight.y0 >= page.y0 - 1 and tight.y1 <= page.y1 + 1, (fig.axes[0].get_title(), tight, page)
+        for ax, tight, _ in boxes:
+            for other, _, box in boxes:
+                if other is not ax and ax.get_label() != "<colorbar>" and other.get_label() != "<colorbar>":
+                    overlap = min(tight.x1, box.x1) - max(tight.x0, box.x0), min(tight.y1, box.y1) - max(tight.y0, box.y0)
+                    assert min(overlap) <= 1, (ax.get_title(), other.get_title(), tight, box)
+        for legend in fig.legends:
+            extent = legend.get_window_extent(renderer)
+            assert all(extent.y1 <= box.y0 for _, _, box in boxes), "the figure legend covers an axes"
