@@ -112,8 +112,13 @@ def test_the_run_figures_layout_keeps_every_label_inside_the_figure_and_off_the_
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     from flatfloor.io.runmodel import run_floor, run_platform
-    from flatfloor.viz.figures import (actuation_figure, coordinates_figure, floor_push_figure, ground_track_figure,
-                                       velocities_figure)
+    from flatfloor.viz.figures import (
+        actuation_figure,
+        coordinates_figure,
+        floor_push_figure,
+        ground_track_figure,
+        velocities_figure,
+    )
 
     run = read_run(synthetic_circle_run(tmp_path / "run", duration=5.0))
     s = {k: (v * scale if k in ("x_true", "x_est", "x_ref", "tau", "floor_wrench") else v) for k, v in run.series.items()}
