@@ -131,7 +131,7 @@ def test_the_run_figures_layout_keeps_every_label_inside_the_figure_and_off_the_
         renderer = fig.canvas.get_renderer()
         page = fig.bbox
         boxes = [(ax, ax.get_tightbbox(renderer), ax.get_window_extent(renderer)) for ax in fig.axes]
-        for ax, tight, _ in boxes:
+        for _ax, tight, _ in boxes:
             assert tight.x0 >= page.x0 - 1 and tight.x1 <= page.x1 + 1, (fig.axes[0].get_title(), tight, page)
             assert tight.y0 >= page.y0 - 1 and tight.y1 <= page.y1 + 1, (fig.axes[0].get_title(), tight, page)
         for ax, tight, _ in boxes:
