@@ -9,6 +9,8 @@ each stage (``benchmarks/_runcmd_stages.py``; CPU of the forked bag-and-figures
 process counted in ``cpu``).
 
 Targets: whole command <= 3x the loop (wall); bag of the 200 s circle <= 10 MB.
+On a shared machine the wall ratio is inflated by the other jobs; the critical-path
+CPU estimate (:func:`_critical_cpu`) is printed beside it.
 """
 
 from __future__ import annotations
@@ -58,6 +60,25 @@ def _stages(timings: Path, metrics: dict) -> dict[str, tuple[float, float]]:
     return {k: (v[0], v[1]) for k, v in sums.items()}
 
 
+def _critical_cpu(timings: Path) -> float:
+    """The command's critical path in CPU seconds, what its wall time would be on an
+    idle machine with a core per busy process: the command's own process, plus what the
+    busiest other process spent on the bag and figures beyond the command's own share of
+    them (the output worker's set-up and early plan figure overlap the plan and the
+    loop, so they are not on it). A model, for a shared machine where wall times are
+    inflated; the wall ratio above is the measurement."""
+    main_pid, main_cpu = None, 0.0
+    outputs: dict[int, float] = defaultdict(float)
+    for line in timings.read_text().splitlines():
+        row = json.loads(line)
+        if row["stage"] == "total":
+            main_pid, main_cpu = row["pid"], row["cpu"]
+        elif row["stage"] in ("bag", "figures"):
+            outputs[row["pid"]] += row["cpu"]
+    own = outputs.pop(main_pid, 0.0)
+    return main_cpu + max(0.0, max(outputs.values(), default=0.0) - own)
+
+
 def main(argv: list[str]) -> int:
     repeats = int(next((a.split("=", 1)[1] for a in argv if a.startswith("--repeats=")), REPEATS))
     root = Path(tempfile.mkdtemp(prefix="flatfloor-bench-runcmd-"))
@@ -71,7 +92,7 @@ def main(argv: list[str]) -> int:
             stage = _stages(timings, metrics)
             stages.append(stage)
             rows.append((whole, metrics["wall_s"], cpu, (out / "bag" / "bag.mcap").stat().st_size / 1e6,
-                         stage["loop"][1]))
+                         stage["loop"][1], _critical_cpu(timings)))
         whole = statistics.median(r[0] for r in rows)
         loop = statistics.median(r[1] for r in rows)
         cpu = statistics.median(r[2] for r in rows)
@@ -91,6 +112,10 @@ def main(argv: list[str]) -> int:
         print(f"flatfloor run circle --out DIR: whole command {whole:.2f} s wall, {cpu:.2f} s CPU; tracking loop "
               f"{loop:.2f} s wall, {loop_cpu:.2f} s CPU: {ratio:.1f}x wall (target <= 3x), {cpu_ratio:.1f}x CPU; bag {bag_mb:.2f} MB "
               f"(target <= 10 MB); load average {os.getloadavg()[0]:.1f}")
+        critical = statistics.median(r[5] for r in rows)
+        print(f"critical path {critical:.2f} s CPU (the command's process and the longer output process beyond it) "
+              f"for a {loop_cpu:.2f} s CPU loop: {statistics.median(r[5] / r[4] for r in rows):.1f}x (an idle-machine "
+              "estimate, see _critical_cpu)")
         return 0 if ratio <= 3.0 and bag_mb <= 10.0 else 1
     finally:
         shutil.rmtree(root, ignore_errors=True)
