@@ -5,7 +5,8 @@
 :func:`write_outputs` writes the bag and draws the figures of a folder being staged
 (:func:`flatfloor.io.runfolder.staged_run`): a forked process starts with the bag,
 the calling one with the figures, and each then draws the next figure neither has
-taken (a shared counter), so both end about together whatever each piece costs.
+taken (a shared counter, dearest figures first), so both end about together whatever
+each piece costs.
 
 :class:`OutputWorker` (from :func:`output_worker`) is a process forked at a command's
 start, before anything heavy is imported or compiled: it imports the figure and bag
@@ -36,6 +37,13 @@ from flatfloor.io.runfolder import read_run, staged_elsewhere
 __all__ = ["OutputWorker", "bag_function", "output_worker", "write_outputs"]
 
 BagFunction = Callable[[Path], Any]
+
+_DEAREST_FIRST = ("plan.png", "actuation.png", "ground_track.png", "velocities.png", "coordinates.png",
+                  "floor_push.png")
+"""The run figures by their drawing cost, dearest first (200 s circle, s CPU: plan 0.5,
+actuation 0.33, ground track 0.2, velocities and coordinates 0.19, floor push 0.13):
+the order the two processes take them in, so that the last one taken is a cheap one
+and both end about together."""
 
 
 def bag_function() -> tuple[BagFunction | None, str | None]:
@@ -74,6 +82,7 @@ def write_outputs(folder: Path, write_bag: BagFunction | None, figures: bool,
             write_bag(folder)
         plot_run(run, only=names)
         return
+    names.sort(key=lambda name: _DEAREST_FIRST.index(name) if name in _DEAREST_FIRST else len(_DEAREST_FIRST))
     context = multiprocessing.get_context("fork")
     taken = context.Value("i", 0)
     errors = context.SimpleQueue()
