@@ -16,10 +16,11 @@ plan.png           a planned trajectory: ground track with knots, positions,   F
 
 Only series present in the run are drawn (``x_ref``, ``x_est``, ``u_cmd`` are
 optional). The run figures are laid out by :class:`flatfloor.viz.layout.MarginLayout`
-(fixed gaps, measured y-side margins; 0.6x constrained layout's drawing time), the
-plan figure, with its legends beside the axes, by constrained layout. Built on :class:`matplotlib.figure.Figure` directly (no pyplot, no global
-state): the Agg canvas renders it whatever backend the session uses, and nothing is
-left open.
+(fixed gaps, measured y-side margins: 0.7-0.8x the CPU of constrained layout to make,
+lay out and draw, docs/runs.md), the plan figure, with its legends beside the axes,
+by constrained layout. Built on :class:`matplotlib.figure.Figure` directly (no pyplot,
+no global state): the Agg canvas renders it whatever backend the session uses, and
+nothing is left open.
 """
 
 from __future__ import annotations

@@ -1,13 +1,13 @@
 """A figure layout that costs one measurement instead of constrained layout's solve.
 
 Constrained layout places the axes from the extents of every artist, in two passes,
-each updating every axis's ticks: about 40 % of drawing a run figure
-(:mod:`flatfloor.viz.figures`). :class:`MarginLayout` fixes the gaps that do not
-depend on the data (in inches: the title above, the x tick labels and x label below,
-the gaps between rows) and measures only those that do, once: the width of each
-grid column's y tick labels and y label (their tick update is one the draw reuses),
-what a colorbar's labels need on the right, and the height of a figure legend below
-the axes.
+each updating every axis's ticks: about 40 % of the CPU of drawing the run figures
+(:mod:`flatfloor.viz.figures`; 2.03 s with it, 1.23 s with no layout at all, 200 s
+circle). :class:`MarginLayout` fixes the gaps that do not depend on the data (in
+inches: the title above, the x tick labels and x label below, the gaps between rows)
+and measures only those that do, once: the width of each grid column's y tick labels
+and y label, what a colorbar's labels need on the right, and the height of a figure
+legend below the axes (coordinates figure: 0.04 s of its 0.19 s).
 """
 
 from __future__ import annotations
