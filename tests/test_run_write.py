@@ -143,3 +143,18 @@ def test_an_idle_output_worker_ends_with_its_block_and_the_command_never_imports
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     assert (tmp_path / "run" / "figures" / "actuation.png").is_file()
+
+
+def test_an_output_worker_that_fails_before_the_run_is_done_leaves_no_folder(plan_and_run, tmp_path, monkeypatch):
+    plan, _ = plan_and_run
+    from flatfloor.experiments import outputs
+
+    def broken(bag, figures):
+        raise ImportError("no matplotlib (test)")
+
+    monkeypatch.setattr(outputs, "_prepare", broken)
+    out = tmp_path / "run"
+    with pytest.raises(RuntimeError, match="no matplotlib"):
+        with outputs.output_worker() as worker:
+            run_experiment(_config(), out, plan=plan, outputs=worker)
+    assert list(tmp_path.iterdir()) == []

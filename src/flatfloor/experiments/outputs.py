@@ -249,7 +249,8 @@ class OutputWorker:
         try:
             if self._sending is not None:
                 self._sending.join()
-            self._conn.send(("write", str(folder), bool(bag), bool(figures)))
+            if not self._conn.poll():  # else it has failed already (its set-up): read why
+                self._conn.send(("write", str(folder), bool(bag), bool(figures)))
             status, detail = self._conn.recv()
         except (EOFError, OSError) as exc:
             self.kill()
