@@ -90,12 +90,13 @@ def main(argv: list[str]) -> int:
         return lambda module: [wrap(module, attr, stage) for attr, stage in pairs]
 
     hooks = {
+        "flatfloor.experiments.setup": wraps(("build_setup", "setup"), ("plan_waypoints", "plan")),
         "flatfloor.experiments.run": wraps(
-            ("build_setup", "setup"), ("preflight", "setup"), ("plan_waypoints", "plan"),
-            ("run_closed_loop", "loop"), ("run_metrics", "metrics"), ("write_run", "npz+config+metrics"),
-            ("build_component", "components")),
+            ("preflight", "setup"), ("run_closed_loop", "loop"), ("run_metrics", "metrics"),
+            ("write_run", "npz+config+metrics"), ("build_component", "components")),
         "flatfloor.experiments.outputs": lambda module: (
-            wrap(module, "_prepare", "worker set-up"), wrap(module.OutputWorker, "write", "bag||figures")),
+            wrap(module, "_prepare", "worker set-up"), wrap(module.OutputWorker, "write", "bag||figures"),
+            wrap(module.OutputWorker, "take_plan", "plan (wait)")),
         "flatfloor.ros.bag": wraps(("write_run_bag", "bag")),
         "flatfloor.viz.figures": wraps(("plot_run", "figures")),
         "flatfloor.control.tvlqr": lambda module: wrap(module.TVLQRController, "reset", "tvlqr"),
@@ -110,6 +111,9 @@ def main(argv: list[str]) -> int:
 
     wrap(runfolder, "_move_into_place", "rename")
     wrap(protocol.Plan, "save", "plan.json")
+    import flatfloor.core.jit as jit  # imported by the command modules
+
+    wrap(jit, "prepare", "numba set-up")
     wall, cpu = time.perf_counter(), _cpu()
     sys.argv = ["flatfloor", *args]
     code = flatfloor.cli.main()  # as the program runs it (argv None: its exit path too)

@@ -29,7 +29,8 @@ from pathlib import Path
 
 REPEATS = 3
 """Measured runs (``python -m benchmarks runcmd --repeats=N`` to change)."""
-STAGES = ("imports", "imports (tracker)", "resolve", "setup", "components", "plan", "tvlqr", "loop", "metrics", "npz+config+metrics", "plan.json",
+STAGES = ("imports", "imports (tracker)", "resolve", "setup", "components", "plan", "numba set-up", "plan (wait)",
+          "tvlqr", "loop", "metrics", "npz+config+metrics", "plan.json",
           "worker set-up", "bag", "figures", "bag||figures", "rename")
 
 

@@ -158,3 +158,42 @@ def test_an_output_worker_that_fails_before_the_run_is_done_leaves_no_folder(pla
         with outputs.output_worker() as worker:
             run_experiment(_config(), out, plan=plan, outputs=worker)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_output_worker_plans_the_same_plan_and_a_failed_plan_is_left_to_the_command(plan_and_run, tmp_path,
+                                                                                          monkeypatch):
+    import numpy as np
+
+    from flatfloor.experiments import outputs, setup
+
+    plan, _ = plan_and_run
+    seen = []
+    with outputs.output_worker(plan=_config()) as worker:
+        got, plan_s = worker.take_plan(lambda i, n, _result: seen.append((i, n)))
+        assert plan_s > 0
+        for key in ("t", "x", "u", "xdot"):
+            assert np.array_equal(getattr(got.trajectory, key), getattr(plan.trajectory, key))
+        assert got.total_cost == plan.total_cost and seen == [(i, got.n_segments) for i in range(got.n_segments)]
+        out = tmp_path / "run"
+        run_experiment(_config(), out, plan=got, plan_s=plan_s, outputs=worker)  # its plan figure drawn there
+    assert sorted(p.name for p in read_run(out).figures_dir.iterdir()) == sorted(run_figure_names(read_run(out)))
+
+    def fail(*args, **kwargs):
+        raise OSError("no solver (test)")
+
+    monkeypatch.setattr(setup, "plan_waypoints", fail)
+    with outputs.output_worker(plan=_config()) as worker:
+        assert worker.take_plan() is None  # the command plans itself, and raises what it raises
+        out = tmp_path / "second"
+        run_experiment(_config(), out, plan=plan, outputs=worker)
+    assert (out / "figures" / "plan.png").is_file()
+
+
+def test_a_worker_whose_plan_is_not_taken_still_writes_the_folder(plan_and_run, tmp_path):
+    from flatfloor.experiments.outputs import output_worker
+
+    plan, _ = plan_and_run
+    out = tmp_path / "run"
+    with output_worker(plan=_config()) as worker:
+        run_experiment(_config(), out, plan=plan, outputs=worker)
+    assert (out / "bag" / "bag.mcap").is_file() and (out / "figures" / "plan.png").is_file()

@@ -45,26 +45,30 @@ def _run(args: argparse.Namespace) -> int:
         return run_over_nodes(args)
     from flatfloor.experiments.outputs import output_worker
 
-    with output_worker(bag=not args.no_bag, figures=not args.no_figures) as outputs:
-        return _plan_track_write(args, outputs)
-
-
-def _plan_track_write(args: argparse.Namespace, outputs) -> int:
-    """Plan, track and write the run folder, its bag and figures by ``outputs`` (a
-    worker started before anything else: its imports overlap the planning and the loop)."""
-    from flatfloor.cli import exit_for_status
-    from flatfloor.cli._progress import segment_progress, sim_progress
-    from flatfloor.experiments import run_experiment
-    from flatfloor.experiments.run import build_setup, plan_waypoints, preflight
-
     config = config_from_args(args)
     if args.no_bag:
         config["bag"] = {**(config.get("bag") or {}), "enabled": False}
+    with output_worker(bag=not args.no_bag, figures=not args.no_figures, plan=config) as outputs:
+        return _plan_track_write(args, config, outputs)
+
+
+def _plan_track_write(args: argparse.Namespace, config: dict, outputs) -> int:
+    """Plan, track and write the run folder. ``outputs`` (a worker forked before the
+    tracker is imported, or None) plans while this process imports the tracker and
+    sets numba up, and writes the bag and figures (its imports overlap the loop)."""
+    from flatfloor.cli import exit_for_status
+    from flatfloor.cli._progress import segment_progress, sim_progress
+    from flatfloor.core.jit import prepare
+    from flatfloor.experiments import run_experiment
+    from flatfloor.experiments.run import build_setup, plan_waypoints, preflight
 
     setup = build_setup(config)
     preflight(setup, args.out, overwrite=args.overwrite)
+    if outputs is not None:
+        prepare()  # numba's set-up, which the TVLQR set-up would pay for, while the worker plans
     with segment_progress() as seg:
-        plan, plan_s = plan_waypoints(setup, seg)
+        planned = outputs.take_plan(seg) if outputs is not None else None
+        plan, plan_s = planned if planned is not None else plan_waypoints(setup, seg)
     print(f"planned {plan.n_segments} segments in {plan_s:.2f} s (cost {plan.total_cost:.4g})")
     with sim_progress("tracking", plan.trajectory.duration) as tick:
         result = run_experiment(config, args.out, plan=plan, plan_s=plan_s, progress=tick,

@@ -24,7 +24,7 @@ from typing import Any
 import numba
 from numba.core import caching
 
-__all__ = ["njit", "dependency_files", "source_stamp"]
+__all__ = ["njit", "dependency_files", "prepare", "source_stamp"]
 
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
 """The flatfloor package directory (module ``flatfloor.a.b`` is ``a/b.py`` or ``a/b/__init__.py`` in it)."""
@@ -155,3 +155,21 @@ def njit(func: Callable | None = None, **options: Any) -> Any:
     if func is None:
         return lambda f: numba.njit(cache=True, **options)(f)
     return numba.njit(cache=True, **options)(func)
+
+
+def _ready(x: float) -> float:  # pragma: no cover - compiled
+    return x + 1.0
+
+
+_ready_kernel: Any = None
+
+
+def prepare() -> None:
+    """Set numba's compiler up now (its typing and target registries, ~0.3 s CPU, which
+    the first kernel a process loads pays for otherwise), through a trivial cached
+    kernel: for a process that waits for something else in the meantime (``flatfloor
+    run`` while its output worker plans). Idempotent."""
+    global _ready_kernel
+    if _ready_kernel is None:
+        _ready_kernel = njit(_ready)
+    _ready_kernel(0.0)

@@ -157,20 +157,48 @@ def _draw_plan(plan: dict, waypoints: Any) -> tuple[Any, bytes] | None:
         return None
 
 
-def _serve(conn: Connection, parent_end: Connection, bag: bool, figures: bool) -> None:
-    """The worker's body: set up, then take messages until a job: ``("plan", plan,
-    waypoints)`` draws the plan figure ahead; ``("write", folder, bag, figures)`` is run
-    and answered ``("ok", warning or None)`` or ``("error", text)``; None means nothing
-    to do. Always ends with :func:`os._exit` (no exit handlers of the forked command
-    run)."""
+def _plan(conn: Connection, config: dict) -> tuple[Any, Any, threading.Thread] | None:
+    """Plan ``config``'s waypoints here, sending ``("progress", i, n)`` as segments are
+    done, then ``("planned", plan, plan_s)`` (by a thread: the command reads it when it
+    is ready, and this process goes on meanwhile), or ``("plan-failed", why)``: the
+    command then plans itself, and so raises the error as it always does. Returns the
+    setup, the plan and the sending thread, or None."""
+    from flatfloor.experiments.setup import build_setup, plan_waypoints
+
+    try:
+        setup = build_setup(config)
+        plan, plan_s = plan_waypoints(setup, lambda i, n, _result: conn.send(("progress", i, n)))
+    except Exception as exc:  # noqa: BLE001
+        conn.send(("plan-failed", f"{type(exc).__name__}: {exc}"))
+        return None
+    sending = threading.Thread(target=conn.send, args=(("planned", plan, plan_s),), daemon=True)
+    sending.start()
+    return setup, plan, sending
+
+
+def _serve(conn: Connection, parent_end: Connection, bag: bool, figures: bool, plan_for: dict | None) -> None:
+    """The worker's body: plan ``plan_for`` (a resolved config) first, if given
+    (:func:`_plan`), then set up, draw that plan's figure, and take messages until a
+    job: ``("plan", plan, waypoints)`` draws the plan figure ahead; ``("write", folder,
+    bag, figures)`` is run and answered ``("ok", warning or None)`` or ``("error",
+    text)``; None means nothing to do. Always ends with :func:`os._exit` (no exit
+    handlers of the forked command run)."""
     parent_end.close()  # so that the command's exit shows here as the pipe's end
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to handle
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     code = 0
     try:
         os.setpgid(0, 0)
+        planned = _plan(conn, plan_for) if plan_for is not None else None
         write_bag, missing = _prepare(bag, figures)
         early_plan = None
+        if planned is not None:
+            from flatfloor.experiments.setup import plan_figure_data, recorded_waypoints
+
+            setup, plan, sending = planned
+            if figures:
+                early_plan = _draw_plan(plan_figure_data(plan), recorded_waypoints(setup))
+            sending.join()  # the plan is read before anything else is sent
         while (message := conn.recv()) is not None:
             if message[0] == "plan":
                 early_plan = _draw_plan(*message[1:]) if figures else None
@@ -200,12 +228,15 @@ class OutputWorker:
     ----------
     bag, figures : bool
         What it prepares for (imports, type store); a job may ask for less.
+    plan : dict, optional
+        A resolved config whose waypoints it plans first (:meth:`take_plan`), while
+        the command imports the tracker and sets numba up.
     """
 
-    def __init__(self, *, bag: bool = True, figures: bool = True) -> None:
+    def __init__(self, *, bag: bool = True, figures: bool = True, plan: dict | None = None) -> None:
         context = multiprocessing.get_context("fork")
         self._conn, child_end = context.Pipe()
-        self._process = context.Process(target=_serve, args=(child_end, self._conn, bag, figures),
+        self._process = context.Process(target=_serve, args=(child_end, self._conn, bag, figures, plan),
                                         name="flatfloor-outputs")
         self._process.start()
         child_end.close()
@@ -217,17 +248,47 @@ class OutputWorker:
             pass
         self._used = False
         self._sending: threading.Thread | None = None
+        self._planning = plan is not None
+        self._planned = False
+        self._early_reply: tuple | None = None
 
     @property
     def pid(self) -> int | None:
         return self._process.pid
 
+    def take_plan(self, progress: Callable | None = None) -> tuple[Any, float] | None:
+        """The worker's plan and its wall time ``(plan, plan_s)``, waiting for it (and
+        calling ``progress(i, n, None)`` as its segments are reported); None if it was
+        not asked to plan or could not (the caller then plans itself)."""
+        if not self._planning:
+            return None
+        self._planning = False
+        try:
+            while True:
+                message = self._conn.recv()
+                if message[0] == "progress":
+                    if progress is not None:
+                        progress(message[1], message[2], None)
+                    continue
+                if message[0] == "planned":
+                    self._planned = True
+                    return message[1], message[2]
+                if message[0] != "plan-failed":  # the worker failed otherwise: write() says so
+                    self._early_reply = message
+                return None
+        except (EOFError, OSError):
+            return None
+        except BaseException:  # Ctrl-C, SIGTERM
+            self.kill()
+            raise
+
     def draw_plan(self, plan: dict, waypoints: Any) -> None:
         """Have the worker draw the plan figure now, while the run goes on (``plan``: a
         mapping with ``t``, ``x``, ``u`` and optionally ``waypoints``; ``waypoints``: the
         rows the run folder's config will record). Returns at once: the message is
-        sent by a thread, as the worker may still be importing."""
-        if self._used or self._sending is not None:
+        sent by a thread, as the worker may still be importing. Nothing to do when the
+        worker made the plan (it has drawn it already)."""
+        if self._used or self._sending is not None or self._planned:
             return
         self._sending = threading.Thread(target=self._send, args=(("plan", plan, waypoints),),
                                          name="flatfloor-outputs-plan", daemon=True)
@@ -245,13 +306,18 @@ class OutputWorker:
         None. Raises :class:`RuntimeError` if the worker fails (it is then ended)."""
         if self._used:
             raise RuntimeError("OutputWorker.write: this worker has written its folder already; start another")
+        if self._planning:  # its plan was not taken: read it off the pipe first
+            self.take_plan()
         self._used = True
         try:
             if self._sending is not None:
                 self._sending.join()
-            if not self._conn.poll():  # else it has failed already (its set-up): read why
-                self._conn.send(("write", str(folder), bool(bag), bool(figures)))
-            status, detail = self._conn.recv()
+            if self._early_reply is not None:
+                status, detail = self._early_reply
+            else:
+                if not self._conn.poll():  # else it has failed already (its set-up): read why
+                    self._conn.send(("write", str(folder), bool(bag), bool(figures)))
+                status, detail = self._conn.recv()
         except (EOFError, OSError) as exc:
             self.kill()
             raise RuntimeError(f"{folder}: the bag and figure process ended without a reply "
@@ -290,14 +356,14 @@ class OutputWorker:
 
 
 @contextmanager
-def output_worker(*, bag: bool = True, figures: bool = True) -> Iterator[OutputWorker | None]:
+def output_worker(*, bag: bool = True, figures: bool = True, plan: dict | None = None) -> Iterator[OutputWorker | None]:
     """An :class:`OutputWorker` for the ``with`` block (ended on leaving), or None
     where processes cannot be forked or there is nothing to prepare for (the caller
-    then writes in its own process)."""
+    then plans and writes in its own process). ``plan``: see :class:`OutputWorker`."""
     if not (bag or figures) or "fork" not in multiprocessing.get_all_start_methods():
         yield None
         return
-    worker = OutputWorker(bag=bag, figures=figures)
+    worker = OutputWorker(bag=bag, figures=figures, plan=plan)
     try:
         yield worker
     except BaseException:

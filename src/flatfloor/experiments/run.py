@@ -17,22 +17,20 @@ from pathlib import Path
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
-from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.messages import FaultDetection
 from flatfloor.experiments.outputs import OutputWorker, bag_function, write_outputs
+from flatfloor.experiments.setup import Setup, build_setup, plan_figure_data, plan_waypoints, recorded_waypoints
 from flatfloor.io.bagoptions import BagOptions
 from flatfloor.io.runfolder import check_out_path, staged_run, write_events, write_run
-from flatfloor.model.floor import Floor
 from flatfloor.model.platform import Platform, ReactionWheel
 from flatfloor.planning.protocol import Plan
-from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
 from flatfloor.sim.faults import FaultSchedule, ThrusterFault, parse_faults
 from flatfloor.sim.plant import Plant, PlantConfig
-from flatfloor.sim.reality import PlantEffects, Reality, draw_reality, reality_spec
-from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.sim.reality import PlantEffects
+from flatfloor.sim.sensors import Sensors
 from flatfloor.sim.sensors.imu import floor_gravity
 from flatfloor.sim.streams import RandomStreams
-from flatfloor.system.config import PLANT_BACKENDS, platform_of, validate_config
+from flatfloor.system.config import PLANT_BACKENDS
 from flatfloor.system.executor import LoopResult, run_closed_loop
 from flatfloor.system.fault_response import FaultResponse
 from flatfloor.system.guards import DivergenceGuard, GuardConfig, check_limits
@@ -46,20 +44,6 @@ __all__ = [
 ]
 
 @dataclass
-class Setup:
-    """The pieces a run config resolves to (before anything is planned or run)."""
-
-    config: dict
-    platform: Platform
-    floor: Floor
-    waypoints: Waypoints
-    sensor_config: SensorConfig
-    context: BuildContext
-    reality: Reality
-    """The true platform, floor and effects the plant and sensors run (never the tracker's)."""
-
-
-@dataclass
 class RunResult:
     """A finished run: where it was written, its metrics, its plan and logged series."""
 
@@ -67,31 +51,6 @@ class RunResult:
     metrics: dict
     plan: Plan
     loop: LoopResult
-
-
-def build_setup(config: dict) -> Setup:
-    """Load the platform, the floor, the waypoints and the sensor config of a run.
-
-    ``config`` is validated first (:func:`~flatfloor.system.config.validate_config`;
-    a resolved config passes unchanged), so ``setup.config`` holds every block's rate.
-    """
-    config = validate_config(config)
-    platform = platform_of(config)
-    floor = Floor.load(str(config["floor"]))
-    if config.get("waypoints") is not None:
-        waypoints = Waypoints.from_dict({"name": config["scenario"], "waypoints": config["waypoints"]},
-                                        source="config")
-    else:
-        waypoints = scenario_waypoints(str(config["scenario"]))
-    sensor_config = SensorConfig.from_dict(config["sensors"])
-    context = BuildContext(platform, sensor_config, float(config["plant"]["dt"]), floor)
-    spec = reality_spec(config["reality"])
-    base = platform if spec.platform is None else Platform.load(spec.platform)
-    if spec.ideal and base != platform:
-        raise ConfigError(f"reality.platform = {spec.platform!r} differs from the run's platform, but the reality "
-                          "is ideal (the plant would run the tracker's platform); draw a reality or drop reality.platform")
-    reality = draw_reality(spec, base, floor)
-    return Setup(config, platform, floor, waypoints, sensor_config, context, reality)
 
 
 def make_plant(setup: Setup, rng: np.random.Generator | None = None):
@@ -216,22 +175,6 @@ def run_folder_config(setup: Setup, schedule: Schedule) -> dict:
     return resolved
 
 
-def recorded_waypoints(setup: Setup) -> object:
-    """The ``waypoints`` a run folder's config records: the config's own entry when it
-    has one, else the scenario's rows."""
-    if "waypoints" in setup.config:
-        return setup.config["waypoints"]
-    return setup.waypoints.to_dict()["waypoints"]
-
-
-def plan_waypoints(setup: Setup, progress: Callable | None = None) -> tuple[Plan, float]:
-    """Plan with the configured planner; returns the plan and its wall time (s)."""
-    planner = build_component("planner", setup.config.get("planner"), setup.context)
-    start = time.perf_counter()
-    plan = planner.plan(setup.waypoints, progress=progress)
-    return plan, time.perf_counter() - start
-
-
 def preflight(setup: Setup, out: str | Path | None = None, *, overwrite: bool = False) -> None:
     """Checks made before any planning: the run folder can be written (``out``) and
     the run is within the limits of ``guards`` (duration, memory)."""
@@ -340,7 +283,7 @@ def run_experiment(
                                  hold_s=getattr(cfg, "safe_stop_hold_s", 10.0),
                                  on_hold=lambda hold: guard.retarget(hold, position=False))
     if outputs is not None and out is not None and figures:  # plan.png drawn while the loop runs
-        outputs.draw_plan(_plan_figure_data(plan), recorded_waypoints(setup))
+        outputs.draw_plan(plan_figure_data(plan), recorded_waypoints(setup))
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory, schedule,
                            allocator=allocator, progress=progress,
                            stop=guard, response=response)
@@ -361,14 +304,6 @@ def run_experiment(
         write_run_folder(path, setup, schedule, plan, s, metrics, figures=figures, overwrite=overwrite,
                          outputs=outputs)
     return RunResult(path, metrics, plan, loop)
-
-
-def _plan_figure_data(plan: Plan) -> dict:
-    """What the plan figure is drawn from, as ``plan.json`` holds it (arrays, not lists)."""
-    data = {"t": plan.trajectory.t, "x": plan.trajectory.x, "u": plan.trajectory.u}
-    if plan.waypoints is not None:
-        data["waypoints"] = plan.waypoints.states
-    return data
 
 
 def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, series: dict, metrics: dict, *,
