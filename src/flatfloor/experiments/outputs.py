@@ -1,6 +1,6 @@
 """A run folder's bag and figures, made from the folder's files by two processes, and
-(for a command) by a worker process started before the run, so that its imports
-(matplotlib, rosbags) overlap the planning and the loop on another core.
+(for a command) by a worker process forked before the run, which also plans the run,
+so that its work overlaps the command's imports and loop on another core.
 
 :func:`write_outputs` writes the bag and draws the figures of a folder being staged
 (:func:`flatfloor.io.runfolder.staged_run`): a forked process starts with the bag,
@@ -9,14 +9,17 @@ taken (a shared counter, dearest figures first), so both end about together what
 each piece costs.
 
 :class:`OutputWorker` (from :func:`output_worker`) is a process forked at a command's
-start, before anything heavy is imported or compiled: it imports the figure and bag
-code and warms rosbags' type store, then waits for the one folder it is to finish and
-runs :func:`write_outputs` on it; the command's own process never imports matplotlib
-or rosbags. A failure in the worker (or in the process it forks) is raised in the
-command as a :class:`RuntimeError` with the worker's traceback, inside the staged
-folder's ``with``, so no half-written folder is left. The worker is its own process
-group (the command's Ctrl-C does not reach it; the command ends the group on any
-exception) and leaves when the command does (the end of its pipe).
+start, once its config is resolved and before the tracker is imported: it plans the
+waypoints first when asked to (:meth:`OutputWorker.take_plan`; the command imports
+the tracker meanwhile, and plans itself if the worker could not), then imports the
+figure and bag code, draws a throwaway figure, warms rosbags' type store and draws the
+plan figure, and waits for the one folder it is to finish, on which it runs
+:func:`write_outputs`; the command's own process never imports matplotlib or rosbags.
+A failure in the worker (or in the process it forks) is raised in the command as a
+:class:`RuntimeError` with the worker's traceback, inside the staged folder's
+``with``, so no half-written folder is left. The worker is its own process group (the
+command's Ctrl-C does not reach it; the command ends the group on any exception) and
+leaves when the command does (the end of its pipe).
 """
 
 from __future__ import annotations
