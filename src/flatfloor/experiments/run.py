@@ -17,21 +17,20 @@ from pathlib import Path
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
-from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.messages import FaultDetection
+from flatfloor.experiments.outputs import OutputWorker, bag_function, write_outputs
+from flatfloor.experiments.setup import Setup, build_setup, plan_figure_data, plan_waypoints, recorded_waypoints
 from flatfloor.io.bagoptions import BagOptions
-from flatfloor.io.runfolder import check_out_path, read_run, staged_run, write_events, write_run
-from flatfloor.model.floor import Floor
+from flatfloor.io.runfolder import check_out_path, staged_run, write_events, write_run
 from flatfloor.model.platform import Platform, ReactionWheel
 from flatfloor.planning.protocol import Plan
-from flatfloor.planning.waypoints import Waypoints, scenario_waypoints
 from flatfloor.sim.faults import FaultSchedule, ThrusterFault, parse_faults
 from flatfloor.sim.plant import Plant, PlantConfig
-from flatfloor.sim.reality import PlantEffects, Reality, draw_reality, reality_spec
-from flatfloor.sim.sensors import SensorConfig, Sensors
+from flatfloor.sim.reality import PlantEffects
+from flatfloor.sim.sensors import Sensors
 from flatfloor.sim.sensors.imu import floor_gravity
 from flatfloor.sim.streams import RandomStreams
-from flatfloor.system.config import PLANT_BACKENDS, platform_of, validate_config
+from flatfloor.system.config import PLANT_BACKENDS
 from flatfloor.system.executor import LoopResult, run_closed_loop
 from flatfloor.system.fault_response import FaultResponse
 from flatfloor.system.guards import DivergenceGuard, GuardConfig, check_limits
@@ -45,20 +44,6 @@ __all__ = [
 ]
 
 @dataclass
-class Setup:
-    """The pieces a run config resolves to (before anything is planned or run)."""
-
-    config: dict
-    platform: Platform
-    floor: Floor
-    waypoints: Waypoints
-    sensor_config: SensorConfig
-    context: BuildContext
-    reality: Reality
-    """The true platform, floor and effects the plant and sensors run (never the tracker's)."""
-
-
-@dataclass
 class RunResult:
     """A finished run: where it was written, its metrics, its plan and logged series."""
 
@@ -66,31 +51,6 @@ class RunResult:
     metrics: dict
     plan: Plan
     loop: LoopResult
-
-
-def build_setup(config: dict) -> Setup:
-    """Load the platform, the floor, the waypoints and the sensor config of a run.
-
-    ``config`` is validated first (:func:`~flatfloor.system.config.validate_config`;
-    a resolved config passes unchanged), so ``setup.config`` holds every block's rate.
-    """
-    config = validate_config(config)
-    platform = platform_of(config)
-    floor = Floor.load(str(config["floor"]))
-    if config.get("waypoints") is not None:
-        waypoints = Waypoints.from_dict({"name": config["scenario"], "waypoints": config["waypoints"]},
-                                        source="config")
-    else:
-        waypoints = scenario_waypoints(str(config["scenario"]))
-    sensor_config = SensorConfig.from_dict(config["sensors"])
-    context = BuildContext(platform, sensor_config, float(config["plant"]["dt"]), floor)
-    spec = reality_spec(config["reality"])
-    base = platform if spec.platform is None else Platform.load(spec.platform)
-    if spec.ideal and base != platform:
-        raise ConfigError(f"reality.platform = {spec.platform!r} differs from the run's platform, but the reality "
-                          "is ideal (the plant would run the tracker's platform); draw a reality or drop reality.platform")
-    reality = draw_reality(spec, base, floor)
-    return Setup(config, platform, floor, waypoints, sensor_config, context, reality)
 
 
 def make_plant(setup: Setup, rng: np.random.Generator | None = None):
@@ -211,16 +171,8 @@ def run_folder_config(setup: Setup, schedule: Schedule) -> dict:
     resolved["platform"] = setup.platform.to_dict()
     resolved["platform_source"] = setup.platform.source
     resolved["floor"] = setup.floor.name if not setup.floor.is_flat else "flat"
-    resolved.setdefault("waypoints", setup.waypoints.to_dict()["waypoints"])
+    resolved["waypoints"] = recorded_waypoints(setup)
     return resolved
-
-
-def plan_waypoints(setup: Setup, progress: Callable | None = None) -> tuple[Plan, float]:
-    """Plan with the configured planner; returns the plan and its wall time (s)."""
-    planner = build_component("planner", setup.config.get("planner"), setup.context)
-    start = time.perf_counter()
-    plan = planner.plan(setup.waypoints, progress=progress)
-    return plan, time.perf_counter() - start
 
 
 def preflight(setup: Setup, out: str | Path | None = None, *, overwrite: bool = False) -> None:
@@ -254,6 +206,7 @@ def run_experiment(
     figures: bool = True,
     overwrite: bool = False,
     model: Platform | None = None,
+    outputs: OutputWorker | None = None,
 ) -> RunResult:
     """Plan (unless ``plan`` is given), track, and write the run folder ``out``.
 
@@ -285,6 +238,10 @@ def run_experiment(
         The platform the planner and tracker are built with, in place of the config's;
         the reality is still drawn around the config's (e.g. an identified platform file
         tracking the same hardware instance as the nominal one).
+    outputs : OutputWorker, optional
+        A worker started before the run (:func:`flatfloor.experiments.outputs.output_worker`)
+        to write the bag and draw the figures; by default they are made in this process
+        (and one it forks) once the run is done.
     """
     started_ns = time.time_ns()
     if controller is not None and plan is None:
@@ -325,6 +282,8 @@ def run_experiment(
                                  max_counter_duty=getattr(cfg, "max_counter_duty", 0.7),
                                  hold_s=getattr(cfg, "safe_stop_hold_s", 10.0),
                                  on_hold=lambda hold: guard.retarget(hold, position=False))
+    if outputs is not None and out is not None and figures:  # plan.png drawn while the loop runs
+        outputs.draw_plan(plan_figure_data(plan), recorded_waypoints(setup))
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory, schedule,
                            allocator=allocator, progress=progress,
                            stop=guard, response=response)
@@ -342,15 +301,20 @@ def run_experiment(
     path = None
     if out is not None:
         path = Path(out)
-        write_run_folder(path, setup, schedule, plan, s, metrics, figures=figures, overwrite=overwrite)
+        write_run_folder(path, setup, schedule, plan, s, metrics, figures=figures, overwrite=overwrite,
+                         outputs=outputs)
     return RunResult(path, metrics, plan, loop)
 
 
 def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, series: dict, metrics: dict, *,
-                     figures: bool = True, overwrite: bool = False) -> None:
+                     figures: bool = True, overwrite: bool = False, outputs: OutputWorker | None = None) -> None:
     """Write a tracking run's folder atomically: series, config, plan, bag (unless
-    ``bag.enabled`` is false), figures and metrics."""
+    ``bag.enabled`` is false), figures and metrics. The bag and the figures are made
+    from the staged folder's files (:func:`flatfloor.experiments.outputs.write_outputs`),
+    by ``outputs`` when given (a worker started before the run), else here."""
     bag = BagOptions.from_config(setup.config)
+    want_bag = bag.enabled and len(series["t"]) > 0
+    want_figures = figures and len(series["t"]) > 0
     with staged_run(path, overwrite=overwrite) as tmp:
         write_run(tmp, run_folder_config(setup, schedule), series, metrics)
         events = fault_events(metrics)
@@ -359,69 +323,15 @@ def write_run_folder(path: Path, setup: Setup, schedule: Schedule, plan: Plan, s
         if not setup.reality.ideal:  # truth/: the drawn platform, for the record (no controller reads it)
             setup.reality.write_truth(tmp, setup.platform)
         plan.save(tmp / "plan.json")
-        write_bag: Callable[[Path], Path] | None = None
-        if bag.enabled and len(series["t"]):
-            try:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
-                from flatfloor.ros.bag import write_run_bag as write_bag
-            except ImportError as exc:
-                warnings.warn(f"{path}: no ROS 2 bag written, the 'ros' extra is missing ({exc}); "
-                              "pip install flatfloor[ros]", stacklevel=3)
-        if figures and len(series["t"]) > 0:
-            _bag_beside_figures(write_bag, tmp)
-        elif write_bag is not None:
-            write_bag(tmp)
-
-
-def _bag_beside_figures(write_bag: Callable | None, folder: Path) -> None:
-    """Write the bag (unless ``write_bag`` is None) and draw the figures in two
-    processes: a forked one starts with the bag, this one with the figures, and each
-    then draws the next figure neither has taken (a shared counter), so both end
-    about together whatever each piece costs. The two share nothing but the folder's
-    files. A failure in either is raised here, after the other is stopped (POSIX;
-    elsewhere one after the other)."""
-    import multiprocessing
-    import traceback
-
-    from flatfloor.viz.figures import plot_run, run_figure_names
-
-    run = read_run(folder)
-    if "fork" not in multiprocessing.get_all_start_methods():
-        if write_bag is not None:
-            write_bag(folder)
-        plot_run(run)
-        return
-    names = run_figure_names(run)
-    context = multiprocessing.get_context("fork")
-    taken = context.Value("i", 0)
-    errors = context.SimpleQueue()
-
-    def draw_figures() -> None:
-        while True:
-            with taken.get_lock():
-                k = taken.value
-                taken.value = k + 1
-            if k >= len(names):
-                return
-            plot_run(run, only=(names[k],))
-
-    def bag_then_figures() -> None:
-        try:
-            if write_bag is not None:
-                write_bag(folder)
-            draw_figures()
-        except BaseException as exc:  # reported to the parent, which raises it
-            errors.put(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-            raise SystemExit(1) from None
-
-    child = context.Process(target=bag_then_figures, name="flatfloor-bag", daemon=True)
-    child.start()
-    try:
-        draw_figures()
-        child.join()
-    except BaseException:  # Ctrl-C, SIGTERM, a figure's error: do not wait for the bag
-        child.kill()
-        child.join()
-        raise
-    if child.exitcode != 0:
-        reason = errors.get() if not errors.empty() else f"exit code {child.exitcode}"
-        raise RuntimeError(f"{folder}: the bag and figure process failed: {reason}")
+        if outputs is not None:
+            if want_bag or want_figures:
+                missing = outputs.write(tmp, bag=want_bag, figures=want_figures)
+                if missing:
+                    warnings.warn(f"{path}: {missing}", stacklevel=3)
+            return
+        write_bag = None
+        if want_bag:  # the run as a ROS 2 bag, RUN_DIR/bag (needs the 'ros' extra)
+            write_bag, missing = bag_function()
+            if missing:
+                warnings.warn(f"{path}: {missing}", stacklevel=3)
+        write_outputs(tmp, write_bag, want_figures)
