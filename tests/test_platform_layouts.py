@@ -92,6 +92,35 @@ def test_torque_of_one_sign_needs_the_wheel():
         Platform.from_dict(data)
 
 
+def test_the_wrench_check_agrees_with_non_negative_least_squares_on_random_layouts():
+    """The exact subset test of missing_wrenches against scipy's NNLS (the check it
+    replaced): 400 seeded layouts of 1-9 thrusters, axis-aligned and skew, with and
+    without a wheel, covering every count of missing wrenches."""
+    import scipy.optimize
+
+    from flatfloor.model.platform import _AXES, missing_wrenches
+
+    rng = np.random.default_rng(7)
+    counts = set()
+    for _ in range(400):
+        layout = []
+        for _ in range(int(rng.integers(1, 10))):
+            angle = rng.integers(0, 4) * math.pi / 2 if rng.random() < 0.3 else rng.uniform(0, 2 * math.pi)
+            layout.append((tuple(rng.normal(size=2) * 0.3), (math.cos(angle), math.sin(angle))))
+        wheel = bool(rng.random() < 0.5)
+        cols = np.array([(d[0], d[1], p[0] * d[1] - p[1] * d[0]) for p, d in layout]).T
+        arms = np.abs(cols[2])[np.abs(cols[2]) > 1e-6]
+        cols[2] /= arms.mean() if arms.size else 1.0
+        if wheel:
+            cols = np.hstack([cols, [[0.0, 0.0], [0.0, 0.0], [1.0, -1.0]]])
+        expected = [label for k, label in enumerate(_AXES)
+                    if scipy.optimize.nnls(cols, np.eye(3)[k // 2] * (1.0 if k % 2 == 0 else -1.0))[1] > 1e-6]
+        got = missing_wrenches(layout, wheel_torque=wheel)
+        assert got == expected
+        counts.add(len(got))
+    assert counts == set(range(7))
+
+
 # ---------------------------------------------------------------------- Bryson weights
 def test_bryson_weights_reproduce_the_esa_tuning_up_to_scale():
     from flatfloor.experiments import resolve_config

@@ -73,6 +73,7 @@ CasADi symbols (planner, Jacobians) and compiled with numba (the plant).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -742,11 +743,10 @@ def missing_wrenches(
     vectors). A wrench is made when it is a non-negative combination of the thrusters'
     wrench columns ``(d_x, d_y, p x d)`` (and, with ``wheel_torque``, of pure torques of
     either sign). All six made means the columns positively span the wrench space, so
-    every body force and torque is possible. Checked by non-negative least squares,
-    with the torque row scaled by the mean arm so that the tolerance is relative.
+    every body force and torque is possible. The torque row is scaled by the mean arm
+    so that the tolerance is relative. Decided exactly by :func:`_in_cone` (numpy only:
+    this runs on every platform load, and scipy.optimize costs 0.2-0.4 s to import).
     """
-    import scipy.optimize
-
     cols = [(d[0], d[1], p[0] * d[1] - p[1] * d[0]) for p, d in thrusters]
     arms = [abs(c[2]) for c in cols if abs(c[2]) > tol]
     arm = float(np.mean(arms)) if arms else 1.0
@@ -758,7 +758,32 @@ def missing_wrenches(
     for k, label in enumerate(_AXES):
         target = np.zeros(3)
         target[k // 2] = 1.0 if k % 2 == 0 else -1.0
-        _, residual = scipy.optimize.nnls(w, target)
-        if residual > 1e-6:
+        if not _in_cone(w, target):
             missing.append(label)
     return missing
+
+
+def _in_cone(w: np.ndarray, target: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether ``target`` (3,) is a non-negative combination of the columns of ``w`` (3, n).
+
+    Conic Caratheodory: if it is, it is one of at most three linearly independent
+    columns, so trying every subset of one, two and three columns (least squares, at
+    most a few hundred tiny solves, batched) decides it exactly.
+    """
+    n = w.shape[1]
+    cols = w.T
+    for size in (1, 2, 3):
+        if size > n:
+            break
+        subsets = np.array(list(itertools.combinations(range(n), size)), dtype=int)
+        a = cols[subsets].transpose(0, 2, 1)  # (m, 3, size)
+        gram = a.transpose(0, 2, 1) @ a
+        independent = np.abs(np.linalg.det(gram)) > tol
+        if not independent.any():
+            continue
+        a, gram = a[independent], gram[independent]
+        u = np.linalg.solve(gram, (a.transpose(0, 2, 1) @ target)[..., None])[..., 0]
+        residual = np.linalg.norm((a @ u[..., None])[..., 0] - target, axis=1)
+        if np.any((residual <= 1e-6) & np.all(u >= -tol, axis=1)):
+            return True
+    return False
