@@ -9,8 +9,12 @@ identified one and on the true one (``RUN_DIR/truth/``: what the tracker could d
 the platform exactly; if even the truth tracks worse than the nominal file, the tracker
 is at fault, not the identification).
 
-    python -m benchmarks identify [--seeds=5,6] [--dir=DIR] [--loop] [--case=semicircle,line] [--allocator=auto]
-                                  [--runs=K] [--controller=tvlqr|mpc] [--preset=paper]
+    python -m benchmarks identify [--seeds=5,6] [--dir=DIR] [--run-seed=N] [--loop] [--case=semicircle,line]
+                                  [--allocator=auto] [--runs=K] [--controller=tvlqr|mpc] [--preset=paper]
+
+``--run-seed`` (default: each reality seed's own) seeds the excitation run's sensor and
+pulse noise; the last line gives, per estimate, the rms over the seeds of the error
+over the printed 1-sigma.
 
 ``--runs=K`` tracks each case with run seeds 0..K-1 (sensor and pulse noise drawn
 anew, the instance the same) for every file, and reports per metric the mean and the
@@ -45,16 +49,22 @@ def _arg(argv: list[str], name: str, default: str) -> str:
     return default
 
 
-def excitation_run(seed: int, folder: Path) -> Path:
-    """The excitation's run folder on hardware seed ``seed`` (run unless it exists)."""
-    run = folder / f"excite_hw{seed}"
+def excitation_run(seed: int, folder: Path, run_seed: int | None = None) -> Path:
+    """The excitation's run folder on hardware seed ``seed`` (run unless it exists),
+    with run seed ``run_seed`` (sensor and pulse noise; None: the reality seed, so that
+    every instance has its own noise: with one run seed for all, every instance saw the
+    same motion-capture noise and the same scripted pulses' thrust noise, and their
+    errors were alike, not independent trials)."""
+    run_seed = seed if run_seed is None else run_seed
+    run = folder / f"excite_hw{seed}_run{run_seed}"
     if (run / "manifest.json").is_file():
         return run
     from flatfloor.identification.excite import excitation_scenario
 
     scenario = excitation_scenario("default", 600.0)
     scenario["reality"] = {"preset": "hardware", "seed": seed}
-    path = folder / f"excite_hw{seed}.yaml"
+    scenario["seed"] = run_seed
+    path = folder / f"excite_hw{seed}_run{run_seed}.yaml"
     path.write_text(yaml.safe_dump(scenario, sort_keys=False))
     subprocess.run([sys.executable, "-m", "flatfloor", "run", str(path), "--out", str(run), "--overwrite",
                     "--no-figures", "--no-bag"], check=True, stdout=subprocess.DEVNULL)
@@ -91,7 +101,17 @@ def errors(run: Path):
         "delay_ms": 1e3 * float(max(np.max(np.abs(r.open_delay - d_open)), np.max(np.abs(r.close_delay - d_close)))),
         "time_s": wall,
     }
-    extra = {"cpu_s": cpu, "blowdown": (r.blowdown, spec["blowdown"]),
+    # z = error / printed 1-sigma, per estimate (1 in rms over instances: honest sigmas)
+    z = {"thrust": (r.thrust - thrust) / np.asarray(r.sigma["thrust"]),
+         "direction": np.angle(np.exp(1j * (np.arctan2(r.force[:, 1], r.force[:, 0]) - ang)))
+         / np.asarray(r.sigma["direction_rad"]),
+         "torque": (r.torque - torque) / np.asarray(r.sigma["torque"]),
+         "mass": np.atleast_1d((r.mass - truth.mass) / float(r.sigma["mass"])),
+         "inertia": np.atleast_1d((r.inertia - truth.inertia) / float(r.sigma["inertia"])),
+         "com": (r.center_of_mass - np.array(truth.center_of_mass)) / np.asarray(r.sigma["com"]),
+         "delays": np.concatenate([(r.open_delay - d_open) / np.asarray(r.sigma["open"]),
+                                   (r.close_delay - d_close) / np.asarray(r.sigma["close"])])}
+    extra = {"cpu_s": cpu, "z": z, "blowdown": (r.blowdown, spec["blowdown"]),
              "torque_gain": (r.torque_gain, truth.wheel.torque_gain),
              "viscous": (r.viscous_friction, truth.wheel.viscous_friction),
              "coulomb": (r.coulomb_friction, truth.wheel.coulomb_friction),
@@ -175,9 +195,11 @@ def main(argv: list[str]) -> int:
     runs = int(_arg(argv, "runs", "1"))
     controller = _arg(argv, "controller", "tvlqr")
     preset = _arg(argv, "preset", "") or None
+    run_seed = _arg(argv, "run-seed", "")
     status = 0
+    zs: dict[str, list[float]] = {}
     for seed in seeds:
-        run = excitation_run(seed, folder)
+        run = excitation_run(seed, folder, int(run_seed) if run_seed else None)
         e, extra, r, nominal = errors(run)
         print(f"hardware seed {seed} ({run}):")
         for k, target in TARGETS.items():
@@ -185,7 +207,12 @@ def main(argv: list[str]) -> int:
             status |= 0 if ok else 1
             print(f"  {k:<14} {e[k]:9.3f}   target <= {target:g}   {'ok' if ok else 'MISSED'}")
         print(f"  cpu_s {extra['cpu_s']:.1f}; " + "; ".join(
-            f"{k} {v[0]:.4g} (true {v[1]:.4g})" for k, v in extra.items() if k != "cpu_s"))
+            f"{k} {v[0]:.4g} (true {v[1]:.4g})" for k, v in extra.items() if k not in ("cpu_s", "z")))
+        print("  thrust error % " + " ".join(f"{v:+.2f}" for v in 100 * extra["z"]["thrust"]
+                                              * np.asarray(r.sigma["thrust"]) / r.thrust)
+              + "; 1-sigma % " + " ".join(f"{v:.2f}" for v in 100 * np.asarray(r.sigma["thrust"]) / r.thrust))
+        for k, v in extra["z"].items():
+            zs.setdefault(k, []).extend(np.asarray(v, dtype=float).tolist())
         if "--loop" in argv:
             from flatfloor.identification.output import write_platform
             from flatfloor.model.platform import Platform
@@ -203,4 +230,6 @@ def main(argv: list[str]) -> int:
                               + ", ".join(f"{k} {m[k]:.4g}" for k in LOOP_METRICS) + f", status {m['status']}")
                 print("\n".join(loop_report(seed, case, results)))
                 sys.stdout.flush()
+    print(f"printed 1-sigma against the errors, z = error / sigma over seeds {seeds} (rms 1: honest): "
+          + "; ".join(f"{k} rms {math.sqrt(float(np.mean(np.square(v)))):.2f} (n {len(v)})" for k, v in zs.items()))
     return status
