@@ -195,11 +195,11 @@ def main(argv: list[str]) -> int:
     runs = int(_arg(argv, "runs", "1"))
     controller = _arg(argv, "controller", "tvlqr")
     preset = _arg(argv, "preset", "") or None
-    run_seed = _arg(argv, "run-seed", "")
+    pinned = _arg(argv, "run-seed", "")  # not ``run_seed``: the loop below has its own run seeds
     status = 0
     zs: dict[str, list[float]] = {}
     for seed in seeds:
-        run = excitation_run(seed, folder, int(run_seed) if run_seed else None)
+        run = excitation_run(seed, folder, int(pinned) if pinned else None)
         e, extra, r, nominal = errors(run)
         print(f"hardware seed {seed} ({run}):")
         for k, target in TARGETS.items():
