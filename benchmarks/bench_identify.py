@@ -11,6 +11,12 @@ is at fault, not the identification).
 
     python -m benchmarks identify [--seeds=5,6] [--dir=DIR] [--run-seed=N] [--loop] [--case=semicircle,line]
                                   [--allocator=auto] [--runs=K] [--controller=tvlqr|mpc] [--preset=paper]
+                                  [--no-disturbance]
+
+``--case=circleP`` flies the built-in circle in ``P`` s with the heading along the track
+(e.g. ``circle40``: 7.9 cm/s, five times the built-in circle's speed); ``--no-disturbance``
+takes the Kalman filter's disturbance states and their feed-forward out of the tracker,
+so that its model alone maps the wanted wrench to the thrusters.
 
 ``--run-seed`` (default: each reality seed's own) seeds the excitation run's sensor and
 pulse noise; the last line gives, per estimate, the rms over the seeds of the error
@@ -128,14 +134,44 @@ explain beyond its model (floor push and model error), the metric most directly 
 by the model the tracker is given."""
 
 
+NO_DISTURBANCE = {"observer": {"estimate_disturbance": False}, "controller": {"disturbance_feedforward": False}}
+"""``--no-disturbance``: the tracker without the Kalman filter's disturbance states and
+their feed-forward, so that nothing but its model explains the thrusters' wrench (the
+default tracker's disturbance states absorb most of a model's error)."""
+
+
+def case_file(case: str, folder: Path) -> str:
+    """``case`` as ``resolve_config`` takes it: ``circleP`` is the built-in circle (radius
+    0.5 m, 40 states) flown in ``P`` s with the heading along the track (the built-in
+    one takes 200 s at a constant heading), written to ``folder``; any other name as is."""
+    if not (case.startswith("circle") and case[len("circle"):].replace(".", "", 1).isdigit()):
+        return case
+    from flatfloor.planning.waypoints import circle
+
+    w = circle(period=float(case[len("circle"):]), heading="tangent")
+    keys = ("x", "y", "theta", "xdot", "ydot", "thetadot", "omega_rw")
+    path = folder / f"{case}.yaml"
+    path.write_text(yaml.safe_dump({"scenario": case, "description": f"circle r 0.5 m in {case[6:]} s, heading tangent",
+                                    "waypoints": [{"t": float(t), **{k: float(v) for k, v in zip(keys, x)}}
+                                                  for t, x in zip(w.times, w.states)]}, sort_keys=False))
+    return str(path)
+
+
+def _merge(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
 def closed_loop(seed: int, case: str, model, allocator: str, run_seed: int = 0, controller: str = "tvlqr",
-                preset: str | None = None) -> dict:
+                preset: str | None = None, extra: dict | None = None) -> dict:
     """Track ``case`` on hardware seed ``seed`` (the drawn instance) with run seed
     ``run_seed`` (sensor and pulse noise: another realisation on the same instance) and
     the default tracker built on ``model`` (None: the nominal file), its allocator
     ``allocator`` (``auto``: the default tracker's own) and controller ``controller``
-    (or the tracker of ``preset``, e.g. ``paper``); the metrics of :data:`LOOP_METRICS`
-    and the run's status."""
+    (or the tracker of ``preset``, e.g. ``paper``), and the config overrides ``extra``
+    (e.g. :data:`NO_DISTURBANCE`); the metrics of :data:`LOOP_METRICS` and the run's status."""
     from flatfloor.experiments.run import run_experiment
     from flatfloor.system.config import resolve_config
 
@@ -144,7 +180,7 @@ def closed_loop(seed: int, case: str, model, allocator: str, run_seed: int = 0, 
         overrides["allocator"] = {"name": allocator}
     if controller != "tvlqr":
         overrides["controller"] = {"name": controller}
-    config = resolve_config(case, preset=preset, overrides=overrides)
+    config = resolve_config(case, preset=preset, overrides=_merge(overrides, extra or {}))
     res = run_experiment(config, None, figures=False, model=model)
     m = res.metrics
     d = np.asarray(res.loop.series["disturbance_est"], dtype=float)
@@ -190,7 +226,8 @@ def main(argv: list[str]) -> int:
     seeds = [int(s) for s in _arg(argv, "seeds", "5,6").split(",")]
     folder = Path(_arg(argv, "dir", "/tmp/flatfloor-bench-identify"))
     folder.mkdir(parents=True, exist_ok=True)
-    cases = _arg(argv, "case", "semicircle").split(",")
+    cases = [case_file(c, folder) for c in _arg(argv, "case", "semicircle").split(",")]
+    extra = NO_DISTURBANCE if "--no-disturbance" in argv else None
     allocator = _arg(argv, "allocator", "auto")
     runs = int(_arg(argv, "runs", "1"))
     controller = _arg(argv, "controller", "tvlqr")
@@ -223,7 +260,7 @@ def main(argv: list[str]) -> int:
                 results: dict[str, list[dict]] = {"nominal": [], "identified": [], "true": []}
                 for run_seed in range(runs):
                     for label, model in (("nominal", None), ("identified", ident), ("true", truth)):
-                        m = closed_loop(seed, case, model, allocator, run_seed, controller, preset)
+                        m = closed_loop(seed, case, model, allocator, run_seed, controller, preset, extra)
                         results[label].append(m)
                         print(f"  {case} on hardware seed {seed}, run seed {run_seed}, {preset or controller}, allocator "
                               f"{allocator}, tracker on the {label} file: "
