@@ -117,7 +117,8 @@ def errors(run: Path):
          "com": (r.center_of_mass - np.array(truth.center_of_mass)) / np.asarray(r.sigma["com"]),
          "delays": np.concatenate([(r.open_delay - d_open) / np.asarray(r.sigma["open"]),
                                    (r.close_delay - d_close) / np.asarray(r.sigma["close"])])}
-    extra = {"cpu_s": cpu, "z": z, "blowdown": (r.blowdown, spec["blowdown"]),
+    extra = {"cpu_s": cpu, "z": z, "thrust_%": (100 * (r.thrust / thrust - 1), 100 * np.asarray(r.sigma["thrust"]) / thrust),
+             "blowdown": (r.blowdown, spec["blowdown"]),
              "torque_gain": (r.torque_gain, truth.wheel.torque_gain),
              "viscous": (r.viscous_friction, truth.wheel.viscous_friction),
              "coulomb": (r.coulomb_friction, truth.wheel.coulomb_friction),
@@ -244,10 +245,10 @@ def main(argv: list[str]) -> int:
             status |= 0 if ok else 1
             print(f"  {k:<14} {e[k]:9.3f}   target <= {target:g}   {'ok' if ok else 'MISSED'}")
         print(f"  cpu_s {extra['cpu_s']:.1f}; " + "; ".join(
-            f"{k} {v[0]:.4g} (true {v[1]:.4g})" for k, v in extra.items() if k not in ("cpu_s", "z")))
-        print("  thrust error % " + " ".join(f"{v:+.2f}" for v in 100 * extra["z"]["thrust"]
-                                              * np.asarray(r.sigma["thrust"]) / r.thrust)
-              + "; 1-sigma % " + " ".join(f"{v:.2f}" for v in 100 * np.asarray(r.sigma["thrust"]) / r.thrust))
+            f"{k} {v[0]:.4g} (true {v[1]:.4g})" for k, v in extra.items() if k not in ("cpu_s", "z", "thrust_%")))
+        err_pct, sig_pct = extra["thrust_%"]
+        print("  thrust error % " + " ".join(f"{v:+.2f}" for v in err_pct)
+              + "; 1-sigma % " + " ".join(f"{v:.2f}" for v in sig_pct))
         for k, v in extra["z"].items():
             zs.setdefault(k, []).extend(np.asarray(v, dtype=float).tolist())
         if "--loop" in argv:
