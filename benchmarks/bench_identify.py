@@ -228,7 +228,7 @@ def main(argv: list[str]) -> int:
     folder = Path(_arg(argv, "dir", "/tmp/flatfloor-bench-identify"))
     folder.mkdir(parents=True, exist_ok=True)
     cases = [case_file(c, folder) for c in _arg(argv, "case", "semicircle").split(",")]
-    extra = NO_DISTURBANCE if "--no-disturbance" in argv else None
+    loop_overrides = NO_DISTURBANCE if "--no-disturbance" in argv else None
     allocator = _arg(argv, "allocator", "auto")
     runs = int(_arg(argv, "runs", "1"))
     controller = _arg(argv, "controller", "tvlqr")
@@ -261,7 +261,7 @@ def main(argv: list[str]) -> int:
                 results: dict[str, list[dict]] = {"nominal": [], "identified": [], "true": []}
                 for run_seed in range(runs):
                     for label, model in (("nominal", None), ("identified", ident), ("true", truth)):
-                        m = closed_loop(seed, case, model, allocator, run_seed, controller, preset, extra)
+                        m = closed_loop(seed, case, model, allocator, run_seed, controller, preset, loop_overrides)
                         results[label].append(m)
                         print(f"  {case} on hardware seed {seed}, run seed {run_seed}, {preset or controller}, allocator "
                               f"{allocator}, tracker on the {label} file: "
