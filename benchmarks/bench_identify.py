@@ -9,8 +9,18 @@ identified one and on the true one (``RUN_DIR/truth/``: what the tracker could d
 the platform exactly; if even the truth tracks worse than the nominal file, the tracker
 is at fault, not the identification).
 
-    python -m benchmarks identify [--seeds=5,6] [--dir=DIR] [--loop] [--case=semicircle,line] [--allocator=auto]
-                                  [--runs=K] [--controller=tvlqr|mpc] [--preset=paper]
+    python -m benchmarks identify [--seeds=5,6] [--dir=DIR] [--run-seed=N] [--loop] [--case=semicircle,line]
+                                  [--allocator=auto] [--runs=K] [--controller=tvlqr|mpc] [--preset=paper]
+                                  [--no-disturbance]
+
+``--case=circleP`` flies the built-in circle in ``P`` s with the heading along the track
+(e.g. ``circle40``: 7.9 cm/s, five times the built-in circle's speed); ``--no-disturbance``
+takes the Kalman filter's disturbance states and their feed-forward out of the tracker,
+so that its model alone maps the wanted wrench to the thrusters.
+
+``--run-seed`` (default: each reality seed's own) seeds the excitation run's sensor and
+pulse noise; the last line gives, per estimate, the rms over the seeds of the error
+over the printed 1-sigma.
 
 ``--runs=K`` tracks each case with run seeds 0..K-1 (sensor and pulse noise drawn
 anew, the instance the same) for every file, and reports per metric the mean and the
@@ -45,16 +55,22 @@ def _arg(argv: list[str], name: str, default: str) -> str:
     return default
 
 
-def excitation_run(seed: int, folder: Path) -> Path:
-    """The excitation's run folder on hardware seed ``seed`` (run unless it exists)."""
-    run = folder / f"excite_hw{seed}"
+def excitation_run(seed: int, folder: Path, run_seed: int | None = None) -> Path:
+    """The excitation's run folder on hardware seed ``seed`` (run unless it exists),
+    with run seed ``run_seed`` (sensor and pulse noise; None: the reality seed, so that
+    every instance has its own noise: with one run seed for all, every instance saw the
+    same motion-capture noise and the same scripted pulses' thrust noise, and their
+    errors were alike, not independent trials)."""
+    run_seed = seed if run_seed is None else run_seed
+    run = folder / f"excite_hw{seed}_run{run_seed}"
     if (run / "manifest.json").is_file():
         return run
     from flatfloor.identification.excite import excitation_scenario
 
     scenario = excitation_scenario("default", 600.0)
     scenario["reality"] = {"preset": "hardware", "seed": seed}
-    path = folder / f"excite_hw{seed}.yaml"
+    scenario["seed"] = run_seed
+    path = folder / f"excite_hw{seed}_run{run_seed}.yaml"
     path.write_text(yaml.safe_dump(scenario, sort_keys=False))
     subprocess.run([sys.executable, "-m", "flatfloor", "run", str(path), "--out", str(run), "--overwrite",
                     "--no-figures", "--no-bag"], check=True, stdout=subprocess.DEVNULL)
@@ -91,7 +107,18 @@ def errors(run: Path):
         "delay_ms": 1e3 * float(max(np.max(np.abs(r.open_delay - d_open)), np.max(np.abs(r.close_delay - d_close)))),
         "time_s": wall,
     }
-    extra = {"cpu_s": cpu, "blowdown": (r.blowdown, spec["blowdown"]),
+    # z = error / printed 1-sigma, per estimate (1 in rms over instances: honest sigmas)
+    z = {"thrust": (r.thrust - thrust) / np.asarray(r.sigma["thrust"]),
+         "direction": np.angle(np.exp(1j * (np.arctan2(r.force[:, 1], r.force[:, 0]) - ang)))
+         / np.asarray(r.sigma["direction_rad"]),
+         "torque": (r.torque - torque) / np.asarray(r.sigma["torque"]),
+         "mass": np.atleast_1d((r.mass - truth.mass) / float(r.sigma["mass"])),
+         "inertia": np.atleast_1d((r.inertia - truth.inertia) / float(r.sigma["inertia"])),
+         "com": (r.center_of_mass - np.array(truth.center_of_mass)) / np.asarray(r.sigma["com"]),
+         "delays": np.concatenate([(r.open_delay - d_open) / np.asarray(r.sigma["open"]),
+                                   (r.close_delay - d_close) / np.asarray(r.sigma["close"])])}
+    extra = {"cpu_s": cpu, "z": z, "thrust_%": (100 * (r.thrust / thrust - 1), 100 * np.asarray(r.sigma["thrust"]) / thrust),
+             "blowdown": (r.blowdown, spec["blowdown"]),
              "torque_gain": (r.torque_gain, truth.wheel.torque_gain),
              "viscous": (r.viscous_friction, truth.wheel.viscous_friction),
              "coulomb": (r.coulomb_friction, truth.wheel.coulomb_friction),
@@ -108,14 +135,44 @@ explain beyond its model (floor push and model error), the metric most directly 
 by the model the tracker is given."""
 
 
+NO_DISTURBANCE = {"observer": {"estimate_disturbance": False}, "controller": {"disturbance_feedforward": False}}
+"""``--no-disturbance``: the tracker without the Kalman filter's disturbance states and
+their feed-forward, so that nothing but its model explains the thrusters' wrench (the
+default tracker's disturbance states absorb most of a model's error)."""
+
+
+def case_file(case: str, folder: Path) -> str:
+    """``case`` as ``resolve_config`` takes it: ``circleP`` is the built-in circle (radius
+    0.5 m, 40 states) flown in ``P`` s with the heading along the track (the built-in
+    one takes 200 s at a constant heading), written to ``folder``; any other name as is."""
+    if not (case.startswith("circle") and case[len("circle"):].replace(".", "", 1).isdigit()):
+        return case
+    from flatfloor.planning.waypoints import circle
+
+    w = circle(period=float(case[len("circle"):]), heading="tangent")
+    keys = ("x", "y", "theta", "xdot", "ydot", "thetadot", "omega_rw")
+    path = folder / f"{case}.yaml"
+    path.write_text(yaml.safe_dump({"scenario": case, "description": f"circle r 0.5 m in {case[6:]} s, heading tangent",
+                                    "waypoints": [{"t": float(t), **{k: float(v) for k, v in zip(keys, x)}}
+                                                  for t, x in zip(w.times, w.states)]}, sort_keys=False))
+    return str(path)
+
+
+def _merge(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
 def closed_loop(seed: int, case: str, model, allocator: str, run_seed: int = 0, controller: str = "tvlqr",
-                preset: str | None = None) -> dict:
+                preset: str | None = None, extra: dict | None = None) -> dict:
     """Track ``case`` on hardware seed ``seed`` (the drawn instance) with run seed
     ``run_seed`` (sensor and pulse noise: another realisation on the same instance) and
     the default tracker built on ``model`` (None: the nominal file), its allocator
     ``allocator`` (``auto``: the default tracker's own) and controller ``controller``
-    (or the tracker of ``preset``, e.g. ``paper``); the metrics of :data:`LOOP_METRICS`
-    and the run's status."""
+    (or the tracker of ``preset``, e.g. ``paper``), and the config overrides ``extra``
+    (e.g. :data:`NO_DISTURBANCE`); the metrics of :data:`LOOP_METRICS` and the run's status."""
     from flatfloor.experiments.run import run_experiment
     from flatfloor.system.config import resolve_config
 
@@ -124,7 +181,7 @@ def closed_loop(seed: int, case: str, model, allocator: str, run_seed: int = 0, 
         overrides["allocator"] = {"name": allocator}
     if controller != "tvlqr":
         overrides["controller"] = {"name": controller}
-    config = resolve_config(case, preset=preset, overrides=overrides)
+    config = resolve_config(case, preset=preset, overrides=_merge(overrides, extra or {}))
     res = run_experiment(config, None, figures=False, model=model)
     m = res.metrics
     d = np.asarray(res.loop.series["disturbance_est"], dtype=float)
@@ -170,14 +227,17 @@ def main(argv: list[str]) -> int:
     seeds = [int(s) for s in _arg(argv, "seeds", "5,6").split(",")]
     folder = Path(_arg(argv, "dir", "/tmp/flatfloor-bench-identify"))
     folder.mkdir(parents=True, exist_ok=True)
-    cases = _arg(argv, "case", "semicircle").split(",")
+    cases = [case_file(c, folder) for c in _arg(argv, "case", "semicircle").split(",")]
+    loop_overrides = NO_DISTURBANCE if "--no-disturbance" in argv else None
     allocator = _arg(argv, "allocator", "auto")
     runs = int(_arg(argv, "runs", "1"))
     controller = _arg(argv, "controller", "tvlqr")
     preset = _arg(argv, "preset", "") or None
+    pinned = _arg(argv, "run-seed", "")  # not ``run_seed``: the loop below has its own run seeds
     status = 0
+    zs: dict[str, list[float]] = {}
     for seed in seeds:
-        run = excitation_run(seed, folder)
+        run = excitation_run(seed, folder, int(pinned) if pinned else None)
         e, extra, r, nominal = errors(run)
         print(f"hardware seed {seed} ({run}):")
         for k, target in TARGETS.items():
@@ -185,7 +245,12 @@ def main(argv: list[str]) -> int:
             status |= 0 if ok else 1
             print(f"  {k:<14} {e[k]:9.3f}   target <= {target:g}   {'ok' if ok else 'MISSED'}")
         print(f"  cpu_s {extra['cpu_s']:.1f}; " + "; ".join(
-            f"{k} {v[0]:.4g} (true {v[1]:.4g})" for k, v in extra.items() if k != "cpu_s"))
+            f"{k} {v[0]:.4g} (true {v[1]:.4g})" for k, v in extra.items() if k not in ("cpu_s", "z", "thrust_%")))
+        err_pct, sig_pct = extra["thrust_%"]
+        print("  thrust error % " + " ".join(f"{v:+.2f}" for v in err_pct)
+              + "; 1-sigma % " + " ".join(f"{v:.2f}" for v in sig_pct))
+        for k, v in extra["z"].items():
+            zs.setdefault(k, []).extend(np.asarray(v, dtype=float).tolist())
         if "--loop" in argv:
             from flatfloor.identification.output import write_platform
             from flatfloor.model.platform import Platform
@@ -196,11 +261,13 @@ def main(argv: list[str]) -> int:
                 results: dict[str, list[dict]] = {"nominal": [], "identified": [], "true": []}
                 for run_seed in range(runs):
                     for label, model in (("nominal", None), ("identified", ident), ("true", truth)):
-                        m = closed_loop(seed, case, model, allocator, run_seed, controller, preset)
+                        m = closed_loop(seed, case, model, allocator, run_seed, controller, preset, loop_overrides)
                         results[label].append(m)
                         print(f"  {case} on hardware seed {seed}, run seed {run_seed}, {preset or controller}, allocator "
                               f"{allocator}, tracker on the {label} file: "
                               + ", ".join(f"{k} {m[k]:.4g}" for k in LOOP_METRICS) + f", status {m['status']}")
                 print("\n".join(loop_report(seed, case, results)))
                 sys.stdout.flush()
+    print(f"printed 1-sigma against the errors, z = error / sigma over seeds {seeds} (rms 1: honest): "
+          + "; ".join(f"{k} rms {math.sqrt(float(np.mean(np.square(v)))):.2f} (n {len(v)})" for k, v in zs.items()))
     return status
