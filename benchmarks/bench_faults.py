@@ -6,7 +6,7 @@ reconfiguration, status; and false alarms on fault-free runs over seeds and floo
 ``--free-only``: one part; ``--cases=A:B``: fault cases A to B-1; ``--hardware``: on the
 hardware-like reality, platform drawn with reality seed ``100 +`` the case's seed, none of
 which the detector was designed on; ``--stuck-closed``: instead, every thruster stuck
-closed at t = 60 s, seeds 10-17 (20-27 with ``--hardware``); ``--health-check=S[,P]``: the
+closed at t = 60 s, seeds 10-17 (20-27 with ``--hardware``; ``--seeds=B``: B to B + 7); ``--health-check=S[,P]``: the
 modulator's health-check test pulses every ``S`` s of idleness, ``P`` s long). The cases are spread over
 thrusters, times and seeds; targets (issue 12): a stuck-closed thruster detected within
 5 s and e_xy <= 1 cm with status ok; a stuck-open one detected within 5 s and either
@@ -36,9 +36,14 @@ FAULT_CASES = [
 FREE_CASES = [(seed, floor) for floor in ("default", "flat") for seed in (0, 1, 2, 3)]
 
 
-def _stuck_closed_cases(hardware: bool) -> list:
-    """Each thruster stuck closed at t = 60 s, each on its own seed (none used in tuning)."""
-    return [([(f"T{i}", "stuck_closed", 60.0, None)], (20 if hardware else 10) + i) for i in range(8)]
+def _stuck_closed_cases(hardware: bool, argv: list[str]) -> list:
+    """Each thruster stuck closed at t = 60 s, each on its own seed (none used in tuning):
+    seeds 10-17 (20-27 on the hardware reality), or ``B`` to ``B + 7`` with ``--seeds=B``."""
+    base = 20 if hardware else 10
+    for arg in argv:
+        if arg.startswith("--seeds="):
+            base = int(arg[len("--seeds="):])
+    return [([(f"T{i}", "stuck_closed", 60.0, None)], base + i) for i in range(8)]
 
 
 def _health_check(argv: list[str]) -> dict:
@@ -71,7 +76,7 @@ def main(argv: list[str]) -> int:
             lo, _, hi = arg[len("--cases="):].partition(":")
             cases = FAULT_CASES[int(lo or 0):int(hi) if hi else None]
     if "--stuck-closed" in argv:
-        cases = _stuck_closed_cases("--hardware" in argv)
+        cases = _stuck_closed_cases("--hardware" in argv, argv)
     if "--free-only" in argv:
         cases = []
     where = "hardware reality, seed 100 + seed" if "--hardware" in argv else "ideal reality"
@@ -81,11 +86,14 @@ def main(argv: list[str]) -> int:
     print(f"fault cases (circle, default map, default preset + detector, {where}):")
     print(f"  {'fault':<26} {'seed':>4} {'detected':<22} {'delay s':>7} {'from cmd s':>10} {'e_xy cm':>7} "
           f"{'firings/s':>9}  status")
+    delays, firings = [], []
     for faults, seed in cases:
         cfg = resolve_config("circle", overrides={"seed": seed, "faults": [_fault(*f) for f in faults],
                                                   **_reality(argv, seed), **check})
         m = run_experiment(cfg, None, plan=plan, figures=False).metrics
         hits = {(d["thruster"], d["t_fault"]): d for d in m["faults_detected"] if d["t_fault"] is not None}
+        firings.append(m["firings_per_s"])
+        delays += [hits[(f[0], f[2])]["delay_s"] if (f[0], f[2]) in hits else float("inf") for f in faults]
         for j, (thruster, mode, t, scale) in enumerate(faults):
             d = hits.get((thruster, t))
             found = f"{d['thruster']} {d['mode']}" + (f" {d['scale']:.2f}" if d and d["scale"] else "") if d else "-"
@@ -99,6 +107,9 @@ def main(argv: list[str]) -> int:
             stop = m["safe_stop"]
             print(f"    safe stop from t = {stop['t_start']:.2f} s to {stop['t_end']:.2f} s: drift {stop['drift_m'] * 100:.1f} "
                   f"cm from the pose held, turn rate <= {stop['max_rate_deg_s']:.1f} deg/s", flush=True)
+    if cases:
+        print(f"  found within 5 s of the fault: {sum(d <= 5.0 for d in delays)} of {len(delays)}; "
+              f"firings/s {min(firings):.2f}-{max(firings):.2f}", flush=True)
     if "--faults-only" in argv:
         return 0
     print("fault-free runs (false alarms):")

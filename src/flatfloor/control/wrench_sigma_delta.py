@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -61,6 +62,9 @@ from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.jit import njit
 from flatfloor.core.messages import ThrusterHealth, ValveCommand
 from flatfloor.core.options import make_config
+
+if TYPE_CHECKING:
+    from flatfloor.model.platform import Platform
 
 __all__ = ["WrenchSigmaDeltaConfig", "WrenchSigmaDeltaModulator"]
 
@@ -99,25 +103,73 @@ class WrenchSigmaDeltaConfig:
     health_check_s: float = 0.0
     health_check_pulse_s: float | None = None
 
+    def __post_init__(self) -> None:
+        # The options model's range checks: run by config validation and ``flatfloor check``
+        # (no modulator built) and by the constructor alike.
+        if not (_number(self.rate_hz) and self.rate_hz > 0):
+            raise ConfigError(f"modulator.rate_hz must be positive (Hz), got {self.rate_hz!r}")
+        if not (_number(self.threshold) and 0.5 <= self.threshold <= 1.0):
+            raise ConfigError(f"modulator.threshold must be in [0.5, 1], got {self.threshold!r}")
+        if not (_number(self.torque_weight) and self.torque_weight >= 0):
+            raise ConfigError(f"modulator.torque_weight must be zero or positive, got {self.torque_weight!r}")
+        if not (_number(self.health_check_s) and self.health_check_s >= 0):
+            raise ConfigError(f"modulator.health_check_s must be zero (no health checks) or positive (s), "
+                              f"got {self.health_check_s!r}")
+        pulse = self.health_check_pulse_s
+        if pulse is not None and not (_number(pulse) and pulse > 0):
+            raise ConfigError(f"modulator.health_check_pulse_s must be a positive time (s), at least the valves' "
+                              f"minimum on-time, got {pulse!r}; leave it out for that minimum")
+        if pulse is not None and 0 < self.health_check_s <= pulse:
+            raise ConfigError(f"modulator.health_check_s ({self.health_check_s:g} s) must exceed the test pulse "
+                              f"(modulator.health_check_pulse_s = {pulse:g} s); raise it or shorten the pulse")
+
+    def check_platform(self, platform: Platform) -> None:
+        """The checks that need the valves of ``platform``: a test pulse is at least their
+        minimum on-time and the interval exceeds a test pulse and their minimum off-time.
+        Raises ConfigError naming the field."""
+        health_check_periods(self, platform)
+
+
+def _number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def health_check_periods(cfg: WrenchSigmaDeltaConfig, platform: Platform) -> tuple[int, int]:
+    """``(idle periods before a test pulse is due (0: no health checks), test pulse
+    periods)`` of ``cfg`` on ``platform``'s valves; raises ConfigError naming the field
+    when the pulse is below the minimum on-time or the interval is too short."""
+    period = 1.0 / cfg.rate_hz
+    valves = platform.valves
+    min_on = max(1, math.ceil(valves.min_on_time / period - 1e-9))
+    min_off = max(1, math.ceil(valves.min_off_time / period - 1e-9))
+    pulse = cfg.health_check_pulse_s
+    if pulse is not None and pulse < valves.min_on_time - 1e-12:
+        raise ConfigError(f"modulator.health_check_pulse_s must be at least the valves' minimum on-time "
+                          f"({valves.min_on_time:g} s), got {pulse!r}; leave it out for that minimum")
+    length = min_on if pulse is None else max(min_on, round(pulse / period))
+    if cfg.health_check_s == 0:
+        return 0, length
+    after = max(1, round(cfg.health_check_s / period))
+    if after < length + min_off:
+        raise ConfigError(f"modulator.health_check_s ({cfg.health_check_s:g} s) must exceed a test pulse and the "
+                          f"valves' minimum off-time ({(length + min_off) * period:g} s); raise it")
+    return after, length
+
 
 class WrenchSigmaDeltaModulator:
     """Vector Sigma-Delta on the body wrench, greedy valve selection, dwell times."""
 
     def __init__(self, context: BuildContext, **options) -> None:
         self.config = cfg = make_config(WrenchSigmaDeltaConfig, options, "modulator")
-        if not cfg.rate_hz > 0:
-            raise ConfigError(f"modulator.rate_hz must be positive, got {cfg.rate_hz}")
-        if not 0.5 <= cfg.threshold <= 1.0:
-            raise ConfigError(f"modulator.threshold must be in [0.5, 1], got {cfg.threshold}")
-        if not cfg.torque_weight >= 0:
-            raise ConfigError(f"modulator.torque_weight must be zero or positive, got {cfg.torque_weight}")
         self.platform = p = context.platform
         self.rate_hz = cfg.rate_hz
         self._period = period = 1.0 / cfg.rate_hz
         self._min_on = max(1, math.ceil(p.valves.min_on_time / period - 1e-9))
         self._min_off = max(1, math.ceil(p.valves.min_off_time / period - 1e-9))
-        self._check_after, self._check_len = _health_check_periods(cfg, period, self._min_on, self._min_off,
-                                                                   p.valves.min_on_time)
+        self._check_after, self._check_len = health_check_periods(cfg, p)
+        # Test pulses start at least interval / n apart: the detector sees each on its own
+        # (module notes), and a test of every valve still fits in one interval.
+        self._check_gap = self._check_after // max(1, p.n_thrusters)
         self._w_thr = np.ascontiguousarray(p.wrench_matrix[:, 1:])
         arm = float(np.mean([abs(t.torque_arm) for t in p.thrusters])) or 1.0
         self._metric = np.array([1.0, 1.0, (cfg.torque_weight / arm) ** 2])
@@ -146,6 +198,7 @@ class WrenchSigmaDeltaModulator:
         self._on = np.zeros(n, dtype=bool)
         self._held = np.full(n, 10**6, dtype=np.int64)
         self._idle = np.zeros(n, dtype=np.int64)  # periods since each valve was last commanded open
+        self._since_test = np.full(1, 10**6, dtype=np.int64)  # periods since the last test pulse started
         self._commit = np.full(n, self._min_on, dtype=np.int64)  # periods the pulse under way is committed to
 
     @property
@@ -167,43 +220,22 @@ class WrenchSigmaDeltaModulator:
             self._f_max, self._w_thr, self._tick_impulse, self._tick_norm2, self._metric, self._bound,
             self._period, self._min_on, self._min_off, self.config.threshold,
             self._wheel_absorbs, tau_max, self._usable, self._idle, self._commit, self._check_after, self._check_len,
+            self._check_gap, self._since_test,
         )
         self._on = new_on
         return ValveCommand(new_on.copy(), tau)
 
 
-def _health_check_periods(cfg: WrenchSigmaDeltaConfig, period: float, min_on: int, min_off: int,
-                          min_on_time: float) -> tuple[int, int]:
-    """``(idle periods before a test pulse (0: none), test pulse periods)`` of ``cfg``."""
-    def number(value: object) -> bool:
-        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-    if not (number(cfg.health_check_s) and cfg.health_check_s >= 0):
-        raise ConfigError(f"modulator.health_check_s must be zero (no health checks) or positive (s), "
-                          f"got {cfg.health_check_s!r}")
-    pulse = cfg.health_check_pulse_s
-    if pulse is not None and not (number(pulse) and pulse >= min_on_time - 1e-12):
-        raise ConfigError(f"modulator.health_check_pulse_s must be at least the valves' minimum on-time "
-                          f"({min_on_time:g} s), got {pulse!r}; leave it out for that minimum")
-    length = min_on if pulse is None else max(min_on, round(pulse / period))
-    if cfg.health_check_s == 0:
-        return 0, length
-    after = max(1, round(cfg.health_check_s / period))
-    if after < length + min_off:
-        raise ConfigError(f"modulator.health_check_s ({cfg.health_check_s:g} s) must exceed a test pulse and the "
-                          f"valves' minimum off-time ({(length + min_off) * period:g} s)")
-    return after, length
-
-
 @njit
 def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_impulse, tick_norm2, metric, bound,
                      period, min_on, min_off, threshold, wheel_absorbs, tau_max, usable, idle, commit, check_after,
-                     check_len):  # pragma: no cover
+                     check_len, check_gap, since_test):  # pragma: no cover
     """One modulator period, in place on ``owed`` (3,), ``momentum`` (1,), ``held``,
-    ``idle`` and ``commit`` (n,); writes the new valve states into ``new_on`` and returns
-    the wheel torque (see the module notes). Only ``usable`` (n,) valves are opened, and
-    only their demand counts. With ``check_after`` > 0, a valve closed that many periods
-    is opened for a test pulse of ``check_len`` periods (one per period)."""
+    ``idle`` and ``commit`` (n,) and ``since_test`` (1,); writes the new valve states into
+    ``new_on`` and returns the wheel torque (see the module notes). Only ``usable`` (n,)
+    valves are opened, and only their demand counts. Health checks (``check_after`` > 0):
+    a valve closed ``check_after`` periods opens for a test pulse of ``check_len`` periods,
+    the one idle longest first, at most one every ``check_gap`` periods."""
     n = f_max.shape[0]
     asked_torque = 0.0  # torque impulse asked of the thrusters this period (N m s)
     for i in range(n):
@@ -233,9 +265,11 @@ def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_imp
                 new_on[i] = True
                 for r in range(3):
                     free[r] -= tick_impulse[r, i]
-    # A health check: the valve idle longest, if past check_after, opens for a test pulse,
-    # which the accumulator then owes back (repaid below by the pulse that cancels it).
-    if check_after > 0:
+    # A health check overdue: the valve idle longest, if past check_after, opens for a test
+    # pulse, which the accumulator then owes back (repaid below by the pulse that cancels it).
+    checks = check_after > 0
+    tested = False
+    if checks and since_test[0] >= check_gap:
         test = -1
         for i in range(n):
             if candidate[i] and idle[i] >= check_after and (test < 0 or idle[i] > idle[test]):
@@ -244,6 +278,7 @@ def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_imp
             new_on[test] = True
             candidate[test] = False
             commit[test] = check_len
+            tested = True
             for r in range(3):
                 free[r] -= tick_impulse[r, test] * check_len
     # Closed valves: open the most helpful minimum pulse while one helps enough.
@@ -273,6 +308,8 @@ def _modulate_kernel(owed, momentum, on, held, new_on, u, f_max, w_thr, tick_imp
         commit[best] = min_on
         for r in range(3):
             free[r] -= tick_impulse[r, best] * min_on
+    if checks:
+        since_test[0] = 1 if tested else since_test[0] + 1
     for i in range(n):
         if new_on[i]:
             for r in range(3):

@@ -731,8 +731,11 @@ class FaultDetector:
         th, after, onset = self._th, self._after, self._best_onset
         i = h % n
         # The filter ran on the wrong model since the onset: correct its state by the
-        # fault's estimated effect (the generalised likelihood ratio's state update).
-        self._x += self._sens[onset[h], :, h] * th[h]
+        # fault's estimated effect (the generalised likelihood ratio's state update), and
+        # its covariance by that estimate's uncertainty (theta's variance is 1 / c).
+        g = self._sens[onset[h], :, h]
+        self._x += g * th[h]
+        self._p += np.outer(g, g) / max(self._c[onset[h], h], 1e-12)
         k = 6 + i
         if h >= n:
             mode, scale = "stuck_open", None
@@ -751,8 +754,5 @@ class FaultDetector:
             self._p[k, :] = self._p[:, k] = 0.0
             self._p[k, k] = cfg.efficiency_sigma ** 2
         found = self._record(i, mode, t, self._since[h], scale)
-        # The floor's push may have taken part of the fault: let it re-converge.
-        self._p[3:5, 3:5] += np.eye(2) * cfg.force_sigma ** 2
-        self._p[5, 5] += cfg.torque_sigma ** 2
         self._restart_hypotheses(t)
         return found
