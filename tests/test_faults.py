@@ -4,6 +4,7 @@ tracker's reconfiguration, safe stop, metrics and events."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from flatfloor.sim.faults import FaultSchedule, parse_fault_flag, parse_faults
 from flatfloor.sim.plant import Plant
 from flatfloor.sim.sensors import SensorConfig, Sensors
 from flatfloor.sim.streams import RandomStreams
+from flatfloor.system.registry import validate_section
 
 PLATFORM = Platform.default()
 NAMES = [t.name for t in PLATFORM.thrusters]
@@ -218,6 +220,21 @@ def test_the_level_test_declares_a_loss_the_filter_took_as_drift():
     assert found == []  # what the level test found, nothing else did
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2, 4])
+def test_a_second_fault_soon_after_the_first_is_isolated(seed):
+    # T3 sticks closed, then its partner T2 sticks open 0.3 s after T3 is declared: the
+    # leak must not hide in the floor-push states, which a declaration used to re-loosen
+    # to their prior (then T2 was missed or blamed on T0 on all four seeds).
+    true = _hardware_like(TRUE_SCALE)
+    first = {"t": 3.0, "thruster": "T3", "mode": "stuck_closed"}
+    (found,), _ = _open_loop_detection([first], seed=seed, duration=8.0, true_platform=true)
+    second = {"t": round(found.t_detected + 0.3, 2), "thruster": "T2", "mode": "stuck_open"}
+    found, detector = _open_loop_detection([first, second], seed=seed, duration=second["t"] + 5.0, true_platform=true)
+    assert [(d.name, d.mode) for d in found] == [("T3", "stuck_closed"), ("T2", "stuck_open")]
+    assert found[1].t_detected - second["t"] < 1.5
+    assert detector.health.stuck_open[2] and detector.health.efficiency[3] == 0.0
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_level_test_raises_no_false_alarm_on_unknown_thrusts(seed):
     found, _ = _open_loop_detection([], seed=seed, duration=90.0, true_platform=_hardware_like(TRUE_SCALE))
@@ -332,9 +349,12 @@ def test_health_checks_fire_each_idle_thruster_with_the_pulse_that_cancels_it():
     for k in np.flatnonzero(starts.any(axis=1)):
         opened = tuple(np.flatnonzero(starts[k]))
         assert opened in pairs, (k, opened)  # a test pulse and its partner, together
-    for i in range(8):  # each thruster tested within the interval (plus its pulse and the stagger of one per period)
+    gap = 0.24  # tests start at least health_check_s / 8 apart (in whole periods): one detection at a time
+    for i in range(8):  # each thruster tested within the interval, plus its pulse and the stagger
         t_on = np.flatnonzero(starts[:, i]) / 50
-        assert t_on[0] == pytest.approx(2.0 + 0.02 * (i // 2), abs=1e-9) and np.all(np.diff(t_on) <= 2.0 + 0.2)
+        assert t_on[0] == pytest.approx(2.0 + gap * (i // 2), abs=1e-9) and np.all(np.diff(t_on) <= 2.0 + 4 * gap)
+    t_test = np.flatnonzero(starts.any(axis=1)) / 50
+    assert np.all(np.diff(t_test) >= gap - 1e-9)
     assert np.allclose(w @ rows.sum(axis=0), 0.0) and np.allclose(modulator.owed, 0.0)  # no net wrench
     assert not _idle_modulator().modulate(0.0, np.zeros(9)).valves.any()
     assert not any(_idle_modulator().modulate(k / 50, np.zeros(9)).valves.any() for k in range(500))
@@ -349,16 +369,47 @@ def test_health_checks_skip_failed_thrusters_and_use_the_test_pulse_length():
     assert first[0] == 50 and np.array_equal(first[:10], np.arange(50, 60))  # T0's test: 0.2 s open
 
 
+BAD_HEALTH_CHECKS = [
+    ({"health_check_s": -1.0}, r"^modulator\.health_check_s must be zero \(no health checks\) or positive \(s\), "
+                               r"got -1\.0$"),
+    ({"health_check_s": float("nan")}, r"^modulator\.health_check_s must be zero \(no health checks\) or positive"),
+    ({"health_check_s": 4.0, "health_check_pulse_s": -0.1}, r"^modulator\.health_check_pulse_s must be a positive time"),
+    ({"health_check_s": 1.0, "health_check_pulse_s": 2.0},
+     r"^modulator\.health_check_s \(1 s\) must exceed the test pulse \(modulator\.health_check_pulse_s = 2 s\); "
+     r"raise it or shorten the pulse$"),
+    ({"health_check_s": 4.0, "health_check_pulse_s": 0.05},
+     r"^modulator\.health_check_pulse_s must be at least the valves' minimum on-time \(0\.1 s\), got 0\.05; "
+     r"leave it out for that minimum$"),
+    ({"health_check_s": 0.2}, r"^modulator\.health_check_s \(0\.2 s\) must exceed a test pulse and the valves' "
+                              r"minimum off-time \(0\.\d+ s\); raise it$"),
+]
+
+
 @pytest.mark.parametrize("options, message", [
-    ({"health_check_s": -1.0}, r"modulator\.health_check_s must be zero \(no health checks\) or positive"),
-    ({"health_check_s": "4"}, r"modulator\.health_check_s must be zero \(no health checks\) or positive"),
-    ({"health_check_s": True}, r"modulator\.health_check_s must be zero"),
-    ({"health_check_s": 4.0, "health_check_pulse_s": 0.05}, r"modulator\.health_check_pulse_s must be at least"),
-    ({"health_check_s": 0.2}, r"modulator\.health_check_s \(0\.2 s\) must exceed a test pulse"),
+    *BAD_HEALTH_CHECKS,
+    ({"health_check_s": "4"}, r"^modulator\.health_check_s must be zero \(no health checks\) or positive"),
+    ({"health_check_s": True}, r"^modulator\.health_check_s must be zero"),
 ])
 def test_bad_health_check_options_are_refused_by_field(options, message):
     with pytest.raises(ConfigError, match=message):
         _idle_modulator(**options)
+
+
+@pytest.mark.parametrize("options, message", BAD_HEALTH_CHECKS)
+def test_config_resolution_and_check_refuse_bad_health_checks_without_building(options, message, monkeypatch, capsys):
+    # The options model checks them (the platform-bound ones against the config's platform):
+    # nothing is built, so a modulator constructed here would be a failure.
+    def built(*args, **kwargs):
+        raise AssertionError("a modulator was built")
+
+    monkeypatch.setattr(WrenchSigmaDeltaModulator, "__init__", built)
+    with pytest.raises(ConfigError, match=message):
+        resolve_config("circle", overrides={"modulator": options})
+    with pytest.raises(ConfigError, match=message):
+        validate_section("modulator", {"name": "wrench_sigma_delta", **options}, platform=PLATFORM)
+    args = [arg for key, value in options.items() for arg in ("--option", f"{key}={value}")]
+    assert main(["check", "modulator", "wrench_sigma_delta", *args]) != 0
+    assert re.search(message[1:].rstrip("$"), capsys.readouterr().err)
 
 
 def test_a_health_check_finds_a_stuck_closed_thruster_the_tracker_does_not_use(tmp_path):

@@ -27,6 +27,8 @@ def make_config(cls: type[_T], options: Mapping[str, Any], section: str, noun: s
         values[key] = tuple(value) if isinstance(value, list) else value
     try:
         return cls(**values)
+    except ConfigError:
+        raise  # the dataclass's own check, which names the field already
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{section}: {exc}") from exc
 

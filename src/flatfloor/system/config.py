@@ -217,8 +217,9 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
 
     Checks the top-level keys and their types (:class:`RunConfig`), the plant and
     sensors sections (their settings dataclasses), each component section against
-    its options model (:func:`flatfloor.system.registry.validate_section`), the
-    platform file, and that every rate divides the plant rate.
+    its options model (:func:`flatfloor.system.registry.validate_section`, with the
+    platform for options it bounds), the platform file, and that every rate divides
+    the plant rate.
     """
     from flatfloor.system.schedule import period_ticks
 
@@ -237,6 +238,7 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
     out["sensors"] = _settings_section(config.get("sensors"), "sensors", sensor_models, {})
     out["reality"] = reality_section(config.get("reality"))
     _fill(out["sensors"], sensor_models[1], "rate_hz")
+    platform = platform_of(out)  # options bounded by the platform are checked against it
     for kind in KINDS:
         section = config.get(kind, out.get(kind) if kind != "planner" else top.planner)
         if not section:
@@ -245,7 +247,7 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
                                   f"{kind}: {{name: {sorted(BUILTINS[kind])[0]}}} (built-ins: {sorted(BUILTINS[kind])})")
             out.pop(kind, None)
             continue
-        out[kind] = validate_section(kind, section)
+        out[kind] = validate_section(kind, section, platform=platform)
     dt = float(out["plant"]["dt"])
     for kind in ("sensors", *RATED_KINDS):
         rate = check_rate(out[kind]["rate_hz"], f"{kind}.rate_hz")
@@ -253,12 +255,10 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
     if out.get("detector"):
         _check_detector_rate(out["detector"], float(out["sensors"]["rate_hz"]))
     _check_floor(top.floor)
-    if out.get("platform", "default") != "default" or out.get("faults"):  # the shipped platform is known good
-        platform = platform_of(out)
-        if out.get("faults") is not None:
-            from flatfloor.sim.faults import parse_faults
+    if out.get("faults") is not None:
+        from flatfloor.sim.faults import parse_faults
 
-            out["faults"] = [f.to_dict() for f in parse_faults(out["faults"], platform)]
+        out["faults"] = [f.to_dict() for f in parse_faults(out["faults"], platform)]
     return out
 
 

@@ -184,11 +184,15 @@ def _class_rate(kind: str, name: str) -> float | None:
     return float(rate) if isinstance(rate, (int, float)) and not isinstance(rate, bool) else None
 
 
-def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate: bool = True) -> dict[str, Any]:
+def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate: bool = True,
+                     platform: Any = None) -> dict[str, Any]:
     """Section ``{name, **options}`` checked against the component's options model,
     without building it: the options converted to their types, ``name`` first, and
     for :data:`RATED_KINDS` a ``rate_hz`` (the model's default when not given; with
     ``need_rate`` a component whose rate is unknown before it is built is refused).
+    A built-in's settings dataclass runs its own range checks, and with ``platform``
+    given its ``check_platform(platform)`` too, if it has one (options bounded by the
+    platform, e.g. a pulse no shorter than the valves' minimum on-time).
 
     Raises PluginError (unknown component) or ConfigError (a bad option, by field)."""
     _check_kind(kind)
@@ -211,7 +215,10 @@ def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate:
         if dataclasses.is_dataclass(settings):
             from flatfloor.core.options import make_config
 
-            make_config(settings, checked, kind)  # the dataclass's own range checks, if it has any
+            made = make_config(settings, checked, kind)  # the dataclass's own range checks, if it has any
+            check_platform = getattr(made, "check_platform", None)
+            if platform is not None and callable(check_platform):
+                check_platform(platform)
     out: dict[str, Any] = {"name": name, **checked}
     if kind in RATED_KINDS:
         if class_rate is not None:
@@ -251,7 +258,7 @@ def _factory_options(kind: str, name: str, section: dict[str, Any]) -> dict[str,
 def build_component(kind: str, section: dict | None, context: BuildContext) -> Any:
     """Build the component a config section names; ``section`` is ``{name: ..., **options}``,
     validated first (:func:`validate_section`)."""
-    checked = validate_section(kind, section, need_rate=False)
+    checked = validate_section(kind, section, need_rate=False, platform=context.platform)
     name = checked["name"]
     factory = resolve_component(kind, name)
     try:
