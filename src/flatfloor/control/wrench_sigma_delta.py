@@ -107,7 +107,7 @@ class WrenchSigmaDeltaConfig:
         # The options model's range checks: run by config validation and ``flatfloor check``
         # (no modulator built) and by the constructor alike.
         if not (_number(self.rate_hz) and self.rate_hz > 0):
-            raise ConfigError(f"modulator.rate_hz must be positive (Hz), got {self.rate_hz!r}")
+            raise ConfigError(f"modulator.rate_hz: must be > 0 (Hz), got {self.rate_hz!r}")
         if not (_number(self.threshold) and 0.5 <= self.threshold <= 1.0):
             raise ConfigError(f"modulator.threshold must be in [0.5, 1], got {self.threshold!r}")
         if not (_number(self.torque_weight) and self.torque_weight >= 0):
