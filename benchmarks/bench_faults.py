@@ -7,7 +7,9 @@ reconfiguration, status; and false alarms on fault-free runs over seeds and floo
 hardware-like reality, platform drawn with reality seed ``100 +`` the case's seed, none of
 which the detector was designed on; ``--stuck-closed``: instead, every thruster stuck
 closed at t = 60 s, seeds 10-17 (20-27 with ``--hardware``; ``--seeds=B``: B to B + 7); ``--health-check=S[,P]``: the
-modulator's health-check test pulses every ``S`` s of idleness, ``P`` s long). The cases are spread over
+modulator's health-check test pulses every ``S`` s of idleness, ``P`` s long; ``--floor-bound=S``: for each
+fault-free run also the fewest openings per second that open every valve once per ``S`` s given that
+run's own, :func:`_test_floor`). The cases are spread over
 thrusters, times and seeds; targets (issue 12): a stuck-closed thruster detected within
 5 s and e_xy <= 1 cm with status ok; a stuck-open one detected within 5 s and either
 e_xy <= 5 cm or a safe stop on the floor; no false alarm. For a stuck-closed or weak
@@ -16,6 +18,10 @@ no detector can see it.
 """
 
 from __future__ import annotations
+
+import math
+
+import numpy as np
 
 from flatfloor.experiments import resolve_config, run_experiment
 from flatfloor.experiments.run import build_setup, plan_waypoints
@@ -114,11 +120,39 @@ def main(argv: list[str]) -> int:
         return 0
     print("fault-free runs (false alarms):")
     total = 0
+    bound = _bound_interval(argv)
     for seed, floor in (FREE_CASES[:2] if quick else FREE_CASES):
         cfg = resolve_config("circle", overrides={"seed": seed, "floor": floor, **_reality(argv, seed), **check})
-        m = run_experiment(cfg, None, plan=plan, figures=False).metrics
+        result = run_experiment(cfg, None, plan=plan, figures=False)
+        m = result.metrics
         total += m["false_alarms"]
+        extra = ""
+        if bound:
+            extra = f", test-pulse floor at {bound:g} s: {_test_floor(result.loop.series, bound):.2f}/s"
         print(f"  seed {seed} {floor:>7} floor: e_xy {m['e_xy'] * 100:.3f} cm, false alarms {m['false_alarms']}, "
-              f"firings/s {m['firings_per_s']:.2f}, loop {m['wall_s']:.1f} s", flush=True)
+              f"firings/s {m['firings_per_s']:.2f}, loop {m['wall_s']:.1f} s{extra}", flush=True)
     print(f"false alarms in total: {total}")
     return 0
+
+
+def _bound_interval(argv: list[str]) -> float:
+    for arg in argv:
+        if arg.startswith("--floor-bound="):
+            return float(arg[len("--floor-bound="):])
+    return 0.0
+
+
+def _test_floor(series: dict, interval: float) -> float:
+    """The fewest openings per second that open every valve at least once per ``interval``
+    (s), given the run's own openings (a run without health checks): each stretch ``g`` a
+    valve stays closed needs ``ceil(g / interval) - 1`` test openings at the least, placed
+    with hindsight, and a test opening checks one valve (a pair test: two openings, two
+    valves). A floor for health checks that do not change the tracking's own pulses."""
+    valves = np.asarray(series["valves"]).astype(bool)
+    t = np.asarray(series["t"], dtype=float)
+    starts = np.diff(np.vstack([np.zeros((1, valves.shape[1]), dtype=bool), valves]).astype(int), axis=0) == 1
+    tests = 0
+    for i in range(valves.shape[1]):
+        gaps = np.diff(np.concatenate([[t[0]], t[starts[:, i]], [t[-1]]]))
+        tests += int(sum(max(0, math.ceil(g / interval - 1e-9) - 1) for g in gaps))
+    return float((starts.sum() + tests) / (t[-1] - t[0]))

@@ -45,8 +45,17 @@ greedy choice repays it in the same period with the pulse that cancels it best (
 layout of counter-facing pairs, the partner on the same line of action: the pair gives no
 net force or torque, and the partner is checked too). A fault detector fed the commands
 (:mod:`flatfloor.estimation.fault_detector`) then sees whether the tested thruster gives
-thrust. One test starts per period (the longest idle first). The cost is two firings per
-pair per ``health_check_s`` that the tracking leaves a pair idle (docs/faults.md).
+thrust. The tracking's own pulses count as tests (a valve's idle time restarts whenever it
+is commanded open), so only valves the tracking left idle for ``health_check_s`` are
+tested, the longest idle first. Tests start at least ``health_check_s / n`` apart (``n``
+thrusters): two tests fired together confound the detector's hypotheses (on the hardware
+reality a stuck-closed T4 tested in the same 0.1 s as the T0/T1 pair was not declared,
+docs/faults.md), and a test of every valve still fits in one interval. The cost is an
+opening per valve per ``health_check_s`` that the tracking leaves it idle, near the least
+any schedule of test pulses can do (docs/faults.md). The options' bounds are checked by
+:class:`WrenchSigmaDeltaConfig` (those set by the valves in
+:meth:`~WrenchSigmaDeltaConfig.check_platform`), so config resolution and ``flatfloor
+check`` refuse bad values without building a modulator.
 """
 
 from __future__ import annotations

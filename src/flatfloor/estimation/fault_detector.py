@@ -41,9 +41,11 @@ the ESA platform's 10 N thruster moves ``L`` by 0.35 N m s against a measurement
 signatures. A stuck-closed or weak thruster can only be seen when it is commanded; a
 stuck-open one is seen at once.
 
-After a detection the filter's state is corrected by the fault's estimated effect and
-takes the new health (the same fault is not found twice; a weak thruster that dies
-later is found again), the hypotheses restart, and :attr:`FaultDetector.health` is what
+After a detection the filter's state is corrected by the fault's estimated effect, its
+covariance grows by that estimate's uncertainty (the state's response to the fault times
+theta's variance; not a reset of the floor push to its prior, in which a second fault
+soon after the first would hide), and it takes the new health (the same fault is not
+found twice; a weak thruster that dies later is found again), the hypotheses restart, and :attr:`FaultDetector.health` is what
 the tracker reconfigures on (:mod:`flatfloor.system.fault_response`);
 :meth:`FaultDetector.efficiency_estimate` is what the filter has learnt of each thruster.
 
