@@ -8,8 +8,8 @@ hardware-like reality, platform drawn with reality seed ``100 +`` the case's see
 which the detector was designed on; ``--stuck-closed``: instead, every thruster stuck
 closed at t = 60 s, seeds 10-17 (20-27 with ``--hardware``; ``--seeds=B``: B to B + 7); ``--health-check=S[,P]``: the
 modulator's health-check test pulses every ``S`` s of idleness, ``P`` s long; ``--floor-bound=S``: for each
-fault-free run also the fewest openings per second that open every valve once per ``S`` s given that
-run's own, :func:`_test_floor`). The cases are spread over
+fault-free run without health checks also the fewest openings per second that open every valve once
+per ``S`` s given that run's own, :func:`_test_floor`). The cases are spread over
 thrusters, times and seeds; targets (issue 12): a stuck-closed thruster detected within
 5 s and e_xy <= 1 cm with status ok; a stuck-open one detected within 5 s and either
 e_xy <= 5 cm or a safe stop on the floor; no false alarm. For a stuck-closed or weak
@@ -127,7 +127,7 @@ def main(argv: list[str]) -> int:
         m = result.metrics
         total += m["false_alarms"]
         extra = ""
-        if bound:
+        if bound and not check:  # the floor is of a run's own openings, without test pulses
             extra = f", test-pulse floor at {bound:g} s: {_test_floor(result.loop.series, bound):.2f}/s"
         print(f"  seed {seed} {floor:>7} floor: e_xy {m['e_xy'] * 100:.3f} cm, false alarms {m['false_alarms']}, "
               f"firings/s {m['firings_per_s']:.2f}, loop {m['wall_s']:.1f} s{extra}", flush=True)
