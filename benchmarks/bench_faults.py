@@ -97,7 +97,10 @@ def main(argv: list[str]) -> int:
         cfg = resolve_config("circle", overrides={"seed": seed, "faults": [_fault(*f) for f in faults],
                                                   **_reality(argv, seed), **check})
         m = run_experiment(cfg, None, plan=plan, figures=False).metrics
-        hits = {(d["thruster"], d["t_fault"]): d for d in m["faults_detected"] if d["t_fault"] is not None}
+        hits: dict = {}  # the first declaration of each fault (a weak one may be declared again, dead)
+        for d in m["faults_detected"]:
+            if d["t_fault"] is not None:
+                hits.setdefault((d["thruster"], d["t_fault"]), d)
         firings.append(m["firings_per_s"])
         delays += [hits[(f[0], f[2])]["delay_s"] if (f[0], f[2]) in hits else float("inf") for f in faults]
         for j, (thruster, mode, t, scale) in enumerate(faults):

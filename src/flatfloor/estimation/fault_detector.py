@@ -137,7 +137,9 @@ class FaultDetectorConfig:
         ``weak_below`` of what it was this long ago (s), by ``level_sigmas`` of the two
         values' sigmas, is declared weak (stuck closed below ``closed_below``) at its
         tracked efficiency. It catches a loss the efficiency walk has taken a pulse at a
-        time as drift (a rarely fired thruster). 0: no level test.
+        time as drift (a rarely fired thruster). The drop must be there ``window_s`` ago
+        too: a newer loss is the likelihood ratio's, which sees the change itself. 0: no
+        level test.
     level_sigmas : float
         How many sigmas the drop of the level test must be.
     """
@@ -677,7 +679,8 @@ class FaultDetector:
     def _level_test(self, t: float) -> list[FaultDetection]:
         """Once per onset spacing: keep the tracked efficiencies of the last
         ``level_window_s`` and declare a thruster whose efficiency fell below
-        ``weak_below`` of where it was (config notes)."""
+        ``weak_below`` of where it was (config notes), and had already ``window_s`` ago
+        (a newer loss is the likelihood ratio's to judge)."""
         cfg, n = self.config, self._n
         if cfg.level_window_s <= 0:
             return []
@@ -688,8 +691,15 @@ class FaultDetector:
         t0, e0, var0 = self._history[0]
         if t - t0 < cfg.level_window_s - cfg.onset_spacing_s - 1e-9:  # not a whole window yet
             return []
+        # A loss is the likelihood ratio's while it is within its window (window_s): there it
+        # sees the change itself, where the tracked efficiency is still falling (a stuck-closed
+        # valve caught at "weak 0.54" by this test, 0.3 s after its first command, was then
+        # found stuck closed only 30 s later). So the drop must be there window_s ago already.
+        _, e_old, var_old = next((h for h in reversed(self._history) if h[0] <= t - cfg.window_s + 1e-9),
+                                 self._history[0])
         drop = e0 - e
-        fell = self._usable & (e < cfg.weak_below * e0) & (drop > cfg.level_sigmas * np.sqrt(var + var0))
+        fell = (self._usable & (e < cfg.weak_below * e0) & (drop > cfg.level_sigmas * np.sqrt(var + var0))
+                & (e_old < cfg.weak_below * e0) & (e0 - e_old > cfg.level_sigmas * np.sqrt(var_old + var0)))
         if not fell.any():
             return []
         i = int(np.argmax(np.where(fell, drop, -np.inf)))
