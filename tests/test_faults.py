@@ -220,6 +220,28 @@ def test_the_level_test_declares_a_loss_the_filter_took_as_drift():
     assert found == []  # what the level test found, nothing else did
 
 
+@pytest.mark.parametrize("fell_s_ago, declared", [(2.0, False), (6.0, True)])
+def test_the_level_test_leaves_a_fresh_loss_to_the_likelihood_ratio(fell_s_ago, declared):
+    # A tracked efficiency that fell from 1.0 to 0.5 within the likelihood ratio's window
+    # (window_s = 4 s) is still the ratio's to judge (it sees the change itself: a stuck
+    # valve caught mid-transient by the level test was believed weak 0.54, and found dead
+    # 30 s later); one that fell before it is the level test's.
+    detector = FaultDetector(BuildContext(PLATFORM, SensorConfig()))
+    detector.reset(Measurement(0.0, np.array([1.0, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0])))
+    t = 40.0
+    var = np.full(8, 0.05 ** 2)
+    for k in range(31):  # the tracked efficiencies once a second over the last 30 s
+        tk = t - 30.0 + k
+        e = np.ones(8)
+        e[2] = 0.5 if tk >= t - fell_s_ago else 1.0
+        detector._history.append((tk, e, var))
+    detector._x[6:14] = 0.5 * np.eye(8)[2] + (1 - np.eye(8)[2])
+    detector._p[6:14, 6:14] = np.diag(var)
+    detector._history.pop()  # the level test appends the value now itself
+    found = detector._level_test(t)
+    assert [(d.name, d.mode, d.scale) for d in found] == ([("T2", "weak", 0.5)] if declared else [])
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2, 4])
 def test_a_second_fault_soon_after_the_first_is_isolated(seed):
     # T3 sticks closed, then its partner T2 sticks open 0.3 s after T3 is declared: the
