@@ -428,7 +428,7 @@ def test_config_resolution_and_check_refuse_bad_health_checks_without_building(o
     with pytest.raises(ConfigError, match=message):
         resolve_config("circle", overrides={"modulator": options})
     with pytest.raises(ConfigError, match=message):
-        validate_section("modulator", {"name": "wrench_sigma_delta", **options}, platform=PLATFORM)
+        validate_section("modulator", {"name": "wrench_sigma_delta", **options}, platform=lambda: PLATFORM)
     args = [arg for key, value in options.items() for arg in ("--option", f"{key}={value}")]
     assert main(["check", "modulator", "wrench_sigma_delta", *args]) != 0
     assert re.search(message[1:].rstrip("$"), capsys.readouterr().err)

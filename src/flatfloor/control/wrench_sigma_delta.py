@@ -73,6 +73,8 @@ from flatfloor.core.messages import ThrusterHealth, ValveCommand
 from flatfloor.core.options import make_config
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from flatfloor.model.platform import Platform
 
 __all__ = ["WrenchSigmaDeltaConfig", "WrenchSigmaDeltaModulator"]
@@ -132,11 +134,13 @@ class WrenchSigmaDeltaConfig:
             raise ConfigError(f"modulator.health_check_s ({self.health_check_s:g} s) must exceed the test pulse "
                               f"(modulator.health_check_pulse_s = {pulse:g} s); raise it or shorten the pulse")
 
-    def check_platform(self, platform: Platform) -> None:
-        """The checks that need the valves of ``platform``: a test pulse is at least their
-        minimum on-time and the interval exceeds a test pulse and their minimum off-time.
-        Raises ConfigError naming the field."""
-        health_check_periods(self, platform)
+    def check_platform(self, platform: Callable[[], Platform]) -> None:
+        """The checks that need the platform's valves (``platform()`` loads it; called only
+        with health checks configured): a test pulse is at least their minimum on-time and
+        the interval exceeds a test pulse and their minimum off-time. Raises ConfigError
+        naming the field."""
+        if self.health_check_s > 0 or self.health_check_pulse_s is not None:
+            health_check_periods(self, platform())
 
 
 def _number(value: object) -> bool:

@@ -238,7 +238,13 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
     out["sensors"] = _settings_section(config.get("sensors"), "sensors", sensor_models, {})
     out["reality"] = reality_section(config.get("reality"))
     _fill(out["sensors"], sensor_models[1], "rate_hz")
-    platform = platform_of(out)  # options bounded by the platform are checked against it
+    loaded: list = []
+
+    def platform() -> Any:  # loaded once, and only if a check needs it (the shipped one is known good)
+        if not loaded:
+            loaded.append(platform_of(out))
+        return loaded[0]
+
     for kind in KINDS:
         section = config.get(kind, out.get(kind) if kind != "planner" else top.planner)
         if not section:
@@ -255,10 +261,12 @@ def validate_config(config: Mapping[str, Any], where: str = "config") -> dict[st
     if out.get("detector"):
         _check_detector_rate(out["detector"], float(out["sensors"]["rate_hz"]))
     _check_floor(top.floor)
-    if out.get("faults") is not None:
-        from flatfloor.sim.faults import parse_faults
+    if out.get("platform", "default") != "default" or out.get("faults"):
+        platform()  # a platform file is checked by loading it
+        if out.get("faults") is not None:
+            from flatfloor.sim.faults import parse_faults
 
-        out["faults"] = [f.to_dict() for f in parse_faults(out["faults"], platform)]
+            out["faults"] = [f.to_dict() for f in parse_faults(out["faults"], platform())]
     return out
 
 

@@ -185,14 +185,15 @@ def _class_rate(kind: str, name: str) -> float | None:
 
 
 def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate: bool = True,
-                     platform: Any = None) -> dict[str, Any]:
+                     platform: Callable[[], Any] | None = None) -> dict[str, Any]:
     """Section ``{name, **options}`` checked against the component's options model,
     without building it: the options converted to their types, ``name`` first, and
     for :data:`RATED_KINDS` a ``rate_hz`` (the model's default when not given; with
     ``need_rate`` a component whose rate is unknown before it is built is refused).
     A built-in's settings dataclass runs its own range checks, and with ``platform``
-    given its ``check_platform(platform)`` too, if it has one (options bounded by the
-    platform, e.g. a pulse no shorter than the valves' minimum on-time).
+    (a loader of the platform, called only if needed) its ``check_platform(platform)``
+    too, if it has one (options bounded by the platform, e.g. a pulse no shorter than
+    the valves' minimum on-time).
 
     Raises PluginError (unknown component) or ConfigError (a bad option, by field)."""
     _check_kind(kind)
@@ -258,7 +259,7 @@ def _factory_options(kind: str, name: str, section: dict[str, Any]) -> dict[str,
 def build_component(kind: str, section: dict | None, context: BuildContext) -> Any:
     """Build the component a config section names; ``section`` is ``{name: ..., **options}``,
     validated first (:func:`validate_section`)."""
-    checked = validate_section(kind, section, need_rate=False, platform=context.platform)
+    checked = validate_section(kind, section, need_rate=False, platform=lambda: context.platform)
     name = checked["name"]
     factory = resolve_component(kind, name)
     try:
