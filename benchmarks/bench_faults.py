@@ -6,8 +6,10 @@ reconfiguration, status; and false alarms on fault-free runs over seeds and floo
 ``--free-only``: one part; ``--cases=A:B``: fault cases A to B-1; ``--hardware``: on the
 hardware-like reality, platform drawn with reality seed ``100 +`` the case's seed, none of
 which the detector was designed on; ``--stuck-closed``: instead, every thruster stuck
-closed at t = 60 s, seeds 10-17 (20-27 with ``--hardware``); ``--health-check=S[,P]``: the
-modulator's health-check test pulses every ``S`` s of idleness, ``P`` s long). The cases are spread over
+closed at t = 60 s, seeds 10-17 (20-27 with ``--hardware``; ``--seeds=B``: B to B + 7); ``--health-check=S[,P]``: the
+modulator's health-check test pulses every ``S`` s of idleness, ``P`` s long; ``--floor-bound=S``: for each
+fault-free run without health checks also the fewest openings per second that open every valve once
+per ``S`` s given that run's own, :func:`_test_floor`). The cases are spread over
 thrusters, times and seeds; targets (issue 12): a stuck-closed thruster detected within
 5 s and e_xy <= 1 cm with status ok; a stuck-open one detected within 5 s and either
 e_xy <= 5 cm or a safe stop on the floor; no false alarm. For a stuck-closed or weak
@@ -16,6 +18,10 @@ no detector can see it.
 """
 
 from __future__ import annotations
+
+import math
+
+import numpy as np
 
 from flatfloor.experiments import resolve_config, run_experiment
 from flatfloor.experiments.run import build_setup, plan_waypoints
@@ -36,9 +42,14 @@ FAULT_CASES = [
 FREE_CASES = [(seed, floor) for floor in ("default", "flat") for seed in (0, 1, 2, 3)]
 
 
-def _stuck_closed_cases(hardware: bool) -> list:
-    """Each thruster stuck closed at t = 60 s, each on its own seed (none used in tuning)."""
-    return [([(f"T{i}", "stuck_closed", 60.0, None)], (20 if hardware else 10) + i) for i in range(8)]
+def _stuck_closed_cases(hardware: bool, argv: list[str]) -> list:
+    """Each thruster stuck closed at t = 60 s, each on its own seed (none used in tuning):
+    seeds 10-17 (20-27 on the hardware reality), or ``B`` to ``B + 7`` with ``--seeds=B``."""
+    base = 20 if hardware else 10
+    for arg in argv:
+        if arg.startswith("--seeds="):
+            base = int(arg[len("--seeds="):])
+    return [([(f"T{i}", "stuck_closed", 60.0, None)], base + i) for i in range(8)]
 
 
 def _health_check(argv: list[str]) -> dict:
@@ -71,7 +82,7 @@ def main(argv: list[str]) -> int:
             lo, _, hi = arg[len("--cases="):].partition(":")
             cases = FAULT_CASES[int(lo or 0):int(hi) if hi else None]
     if "--stuck-closed" in argv:
-        cases = _stuck_closed_cases("--hardware" in argv)
+        cases = _stuck_closed_cases("--hardware" in argv, argv)
     if "--free-only" in argv:
         cases = []
     where = "hardware reality, seed 100 + seed" if "--hardware" in argv else "ideal reality"
@@ -81,11 +92,17 @@ def main(argv: list[str]) -> int:
     print(f"fault cases (circle, default map, default preset + detector, {where}):")
     print(f"  {'fault':<26} {'seed':>4} {'detected':<22} {'delay s':>7} {'from cmd s':>10} {'e_xy cm':>7} "
           f"{'firings/s':>9}  status")
+    delays, firings = [], []
     for faults, seed in cases:
         cfg = resolve_config("circle", overrides={"seed": seed, "faults": [_fault(*f) for f in faults],
                                                   **_reality(argv, seed), **check})
         m = run_experiment(cfg, None, plan=plan, figures=False).metrics
-        hits = {(d["thruster"], d["t_fault"]): d for d in m["faults_detected"] if d["t_fault"] is not None}
+        hits: dict = {}  # the first declaration of each fault (a weak one may be declared again, dead)
+        for d in m["faults_detected"]:
+            if d["t_fault"] is not None:
+                hits.setdefault((d["thruster"], d["t_fault"]), d)
+        firings.append(m["firings_per_s"])
+        delays += [hits[(f[0], f[2])]["delay_s"] if (f[0], f[2]) in hits else float("inf") for f in faults]
         for j, (thruster, mode, t, scale) in enumerate(faults):
             d = hits.get((thruster, t))
             found = f"{d['thruster']} {d['mode']}" + (f" {d['scale']:.2f}" if d and d["scale"] else "") if d else "-"
@@ -99,15 +116,46 @@ def main(argv: list[str]) -> int:
             stop = m["safe_stop"]
             print(f"    safe stop from t = {stop['t_start']:.2f} s to {stop['t_end']:.2f} s: drift {stop['drift_m'] * 100:.1f} "
                   f"cm from the pose held, turn rate <= {stop['max_rate_deg_s']:.1f} deg/s", flush=True)
+    if cases:
+        print(f"  found within 5 s of the fault: {sum(d <= 5.0 for d in delays)} of {len(delays)}; "
+              f"firings/s {min(firings):.2f}-{max(firings):.2f}", flush=True)
     if "--faults-only" in argv:
         return 0
     print("fault-free runs (false alarms):")
     total = 0
+    bound = _bound_interval(argv)
     for seed, floor in (FREE_CASES[:2] if quick else FREE_CASES):
         cfg = resolve_config("circle", overrides={"seed": seed, "floor": floor, **_reality(argv, seed), **check})
-        m = run_experiment(cfg, None, plan=plan, figures=False).metrics
+        result = run_experiment(cfg, None, plan=plan, figures=False)
+        m = result.metrics
         total += m["false_alarms"]
+        extra = ""
+        if bound and not check:  # the floor is of a run's own openings, without test pulses
+            extra = f", test-pulse floor at {bound:g} s: {_test_floor(result.loop.series, bound):.2f}/s"
         print(f"  seed {seed} {floor:>7} floor: e_xy {m['e_xy'] * 100:.3f} cm, false alarms {m['false_alarms']}, "
-              f"firings/s {m['firings_per_s']:.2f}, loop {m['wall_s']:.1f} s", flush=True)
+              f"firings/s {m['firings_per_s']:.2f}, loop {m['wall_s']:.1f} s{extra}", flush=True)
     print(f"false alarms in total: {total}")
     return 0
+
+
+def _bound_interval(argv: list[str]) -> float:
+    for arg in argv:
+        if arg.startswith("--floor-bound="):
+            return float(arg[len("--floor-bound="):])
+    return 0.0
+
+
+def _test_floor(series: dict, interval: float) -> float:
+    """The fewest openings per second that open every valve at least once per ``interval``
+    (s), given the run's own openings (a run without health checks): each stretch ``g`` a
+    valve stays closed needs ``ceil(g / interval) - 1`` test openings at the least, placed
+    with hindsight, and a test opening checks one valve (a pair test: two openings, two
+    valves). A floor for health checks that do not change the tracking's own pulses."""
+    valves = np.asarray(series["valves"]).astype(bool)
+    t = np.asarray(series["t"], dtype=float)
+    starts = np.diff(np.vstack([np.zeros((1, valves.shape[1]), dtype=bool), valves]).astype(int), axis=0) == 1
+    tests = 0
+    for i in range(valves.shape[1]):
+        gaps = np.diff(np.concatenate([[t[0]], t[starts[:, i]], [t[-1]]]))
+        tests += int(sum(max(0, math.ceil(g / interval - 1e-9) - 1) for g in gaps))
+    return float((starts.sum() + tests) / (t[-1] - t[0]))

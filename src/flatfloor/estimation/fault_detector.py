@@ -41,9 +41,11 @@ the ESA platform's 10 N thruster moves ``L`` by 0.35 N m s against a measurement
 signatures. A stuck-closed or weak thruster can only be seen when it is commanded; a
 stuck-open one is seen at once.
 
-After a detection the filter's state is corrected by the fault's estimated effect and
-takes the new health (the same fault is not found twice; a weak thruster that dies
-later is found again), the hypotheses restart, and :attr:`FaultDetector.health` is what
+After a detection the filter's state is corrected by the fault's estimated effect, its
+covariance grows by that estimate's uncertainty (the state's response to the fault times
+theta's variance; not a reset of the floor push to its prior, in which a second fault
+soon after the first would hide), and it takes the new health (the same fault is not
+found twice; a weak thruster that dies later is found again), the hypotheses restart, and :attr:`FaultDetector.health` is what
 the tracker reconfigures on (:mod:`flatfloor.system.fault_response`);
 :meth:`FaultDetector.efficiency_estimate` is what the filter has learnt of each thruster.
 
@@ -135,7 +137,9 @@ class FaultDetectorConfig:
         ``weak_below`` of what it was this long ago (s), by ``level_sigmas`` of the two
         values' sigmas, is declared weak (stuck closed below ``closed_below``) at its
         tracked efficiency. It catches a loss the efficiency walk has taken a pulse at a
-        time as drift (a rarely fired thruster). 0: no level test.
+        time as drift (a rarely fired thruster). The drop must be there ``window_s`` ago
+        too: a newer loss is the likelihood ratio's, which sees the change itself. 0: no
+        level test.
     level_sigmas : float
         How many sigmas the drop of the level test must be.
     """
@@ -675,7 +679,8 @@ class FaultDetector:
     def _level_test(self, t: float) -> list[FaultDetection]:
         """Once per onset spacing: keep the tracked efficiencies of the last
         ``level_window_s`` and declare a thruster whose efficiency fell below
-        ``weak_below`` of where it was (config notes)."""
+        ``weak_below`` of where it was (config notes), and had already ``window_s`` ago
+        (a newer loss is the likelihood ratio's to judge)."""
         cfg, n = self.config, self._n
         if cfg.level_window_s <= 0:
             return []
@@ -686,8 +691,15 @@ class FaultDetector:
         t0, e0, var0 = self._history[0]
         if t - t0 < cfg.level_window_s - cfg.onset_spacing_s - 1e-9:  # not a whole window yet
             return []
+        # A loss is the likelihood ratio's while it is within its window (window_s): there it
+        # sees the change itself, where the tracked efficiency is still falling (a stuck-closed
+        # valve caught at "weak 0.54" by this test, 0.3 s after its first command, was then
+        # found stuck closed only 30 s later). So the drop must be there window_s ago already.
+        _, e_old, var_old = next((h for h in reversed(self._history) if h[0] <= t - cfg.window_s + 1e-9),
+                                 self._history[0])
         drop = e0 - e
-        fell = self._usable & (e < cfg.weak_below * e0) & (drop > cfg.level_sigmas * np.sqrt(var + var0))
+        fell = (self._usable & (e < cfg.weak_below * e0) & (drop > cfg.level_sigmas * np.sqrt(var + var0))
+                & (e_old < cfg.weak_below * e0) & (e0 - e_old > cfg.level_sigmas * np.sqrt(var_old + var0)))
         if not fell.any():
             return []
         i = int(np.argmax(np.where(fell, drop, -np.inf)))
@@ -731,8 +743,11 @@ class FaultDetector:
         th, after, onset = self._th, self._after, self._best_onset
         i = h % n
         # The filter ran on the wrong model since the onset: correct its state by the
-        # fault's estimated effect (the generalised likelihood ratio's state update).
-        self._x += self._sens[onset[h], :, h] * th[h]
+        # fault's estimated effect (the generalised likelihood ratio's state update), and
+        # its covariance by that estimate's uncertainty (theta's variance is 1 / c).
+        g = self._sens[onset[h], :, h]
+        self._x += g * th[h]
+        self._p += np.outer(g, g) / max(self._c[onset[h], h], 1e-12)
         k = 6 + i
         if h >= n:
             mode, scale = "stuck_open", None
@@ -751,8 +766,5 @@ class FaultDetector:
             self._p[k, :] = self._p[:, k] = 0.0
             self._p[k, k] = cfg.efficiency_sigma ** 2
         found = self._record(i, mode, t, self._since[h], scale)
-        # The floor's push may have taken part of the fault: let it re-converge.
-        self._p[3:5, 3:5] += np.eye(2) * cfg.force_sigma ** 2
-        self._p[5, 5] += cfg.torque_sigma ** 2
         self._restart_hypotheses(t)
         return found
