@@ -404,6 +404,40 @@ def test_the_suites_one_call_frame_is_the_per_sensor_path_bit_for_bit():
         Sensors(config, RandomStreams(3)).measure(0.0, np.zeros(5))
 
 
+def test_the_suites_one_call_frame_with_mocap_effects_is_the_per_sensor_path_bit_for_bit():
+    # a drawn reality's latency ring, dropout bursts and outliers in the compiled frame:
+    # y, the fresh channels (a lost frame has the wheel speed only, the mocap's entries
+    # held) and the counters must be what Mocap.measure and Encoder.measure give on the
+    # same streams, across noise and uniform blocks and outliers' normals between
+    from flatfloor.sim.reality.draw import MocapEffects
+
+    config = SensorConfig(sigma_angle=0.5)
+    effects = MocapEffects(latency=0.03, dropout_rate=0.05, dropout_burst=3.0, outlier_rate=0.03,
+                           outlier_position=0.05, outlier_angle=0.1)
+    suite = Sensors(config, RandomStreams(5), mocap_effects=effects)
+    assert suite._frames is not None  # the fast path is the one under test
+    streams = RandomStreams(5)
+    mocap = Mocap(config, streams.generator("mocap"), effects, streams.generator("mocap_gaps"))
+    encoder = Encoder(config, streams.generator("encoder"))
+    held = np.zeros(7)
+    last = None
+    for k, x in enumerate(_states(1500)):
+        got = suite.measure(0.01 * k, x)
+        expected = {**mocap.measure(0.01 * k, x), **encoder.measure(0.01 * k, x)}
+        assert got.channels is not None and list(got.channels) == list(expected), k
+        for name, value in expected.items():
+            assert got.channels[name].tobytes() == value.tobytes(), (k, name)
+        if "pose" in expected:
+            held = np.concatenate([expected["pose"], expected["velocity"], expected["wheel_speed"]])
+        else:
+            held[6:] = expected["wheel_speed"]
+        assert got.y.tobytes() == held.tobytes(), k
+        assert last is None or not np.shares_memory(last.y, got.y)
+        last = got
+    ours = suite.sensors["mocap"]
+    assert ours.frames == mocap.frames == 1500 and ours.dropped == mocap.dropped > 30
+
+
 def test_add_noise_is_the_python_formula_bit_for_bit():
     from flatfloor.sim.sensors.frame import add_noise
 

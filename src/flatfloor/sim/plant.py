@@ -129,14 +129,19 @@ _F_PULSE, _F_FRESH, _F_LEVEL, _F_THRUST = 0, 1, 2, 3  # rows of the per-thruster
  _P_TORQUE_GAIN, _P_VISCOUS, _P_COULOMB, _P_FLOOR_SCALE, _P_GX0, _P_GY0, _P_CELL) = range(16)
 _I_MIN_ON, _I_MIN_OFF, _I_ENFORCE, _I_FLAT, _I_DELAYS = 0, 1, 2, 3, 4
 
+_NO_NOISE = np.zeros(0)
+"""The kernel's ``noise`` when no pulse factors are drawn (the last ones hold)."""
+
 
 @njit
 def _advance_kernel(fs, flags, counts, cmd, tau_cmd, n_steps, tick0, ip, fp, lags, wrench, heights,
-                    bearings):  # pragma: no cover - compiled
+                    bearings, noise):  # pragma: no cover - compiled
     """Integrate ``n_steps`` RK4 steps in place: the float state ``fs`` (layout ``_F_*``)
     and the valve bank (``flags``, ``counts``: :class:`ValveBank`'s blocks), with the
     fixed parameters ``ip``, ``fp`` (``_I_*``, ``_P_*``) and ``lags`` (rise, fall, each
     (n, 2)); writes the floor wrench at the end; returns whether the state is finite.
+    ``noise`` (n,) are the relative thrust errors of the pulses that start in this call
+    (their factors ``1 + noise``; empty: the last call's factors hold).
 
     Valves and wheel motor follow :mod:`flatfloor.sim.actuators` (the rules both plants
     share); the thrust follows each valve's delays and rise/fall (:func:`thrust_level`),
@@ -150,6 +155,9 @@ def _advance_kernel(fs, flags, counts, cmd, tau_cmd, n_steps, tick0, ip, fp, lag
     last_switch, openings, violations, switch_at = counts[0], counts[1], counts[2], counts[3]
     open_ticks, close_ticks = ip[_I_DELAYS:_I_DELAYS + n], ip[_I_DELAYS + n:_I_DELAYS + 2 * n]
     rise, fall = lags[0], lags[1]
+    if noise.shape[0] == n:
+        for i in range(n):
+            fresh_factor[i] = 1.0 + noise[i]
     dt, mass, blowdown = fp[_P_DT], fp[_P_MASS], fp[_P_BLOWDOWN]
     body_inertia, wheel_inertia, com_x, com_y = fp[_P_BODY_INERTIA], fp[_P_WHEEL_INERTIA], fp[_P_COM_X], fp[_P_COM_Y]
     max_speed, torque_gain, viscous, coulomb = fp[_P_MAX_SPEED], fp[_P_TORQUE_GAIN], fp[_P_VISCOUS], fp[_P_COULOMB]
@@ -376,22 +384,24 @@ class Plant(PlantReadouts):
     def _integrate(self, cmd: np.ndarray, tau: float, n_steps: int) -> None:
         """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` applied (split at the
         fault ticks, each stretch with the faulty valves forced and thrusts scaled)."""
-        if self._noise is not None:  # factors for pulses that start during this call
-            np.add(1.0, self._noise.next(), out=self._fresh)
+        # the relative errors of pulses that start during this call (their factors 1 + noise)
+        noise = self._noise.next() if self._noise is not None else _NO_NOISE
         if not self.faults:
-            self._integrate_held(cmd, tau, n_steps)
+            self._integrate_held(cmd, tau, n_steps, noise)
             return
         for steps, forced, factor in self.faults.segments(self._tick, n_steps):
             np.multiply(self._valves.thrust, factor, out=self._thrust)
-            self._integrate_held(faulted_command(cmd, forced), tau, steps)
+            self._integrate_held(faulted_command(cmd, forced), tau, steps, noise)
+            noise = _NO_NOISE
 
-    def _integrate_held(self, cmd: np.ndarray, tau: float, n_steps: int) -> None:
+    def _integrate_held(self, cmd: np.ndarray, tau: float, n_steps: int, noise: np.ndarray) -> None:
         """Run the kernel for ``n_steps`` with ``cmd`` and ``tau`` held (the true thrusts
-        are ``self._thrust``)."""
+        are ``self._thrust``), the pulses starting now with thrust errors ``noise``
+        (empty: the factors drawn last)."""
         b = self._bank
         tick0 = self._tick
         finite = _advance_kernel(self._fs, b.flags, b.counts, cmd, tau, n_steps, tick0, self._ip, self._fp,
-                                 self._lags, self._wrench, self._heights, self._bearings)
+                                 self._lags, self._wrench, self._heights, self._bearings, noise)
         self._tick = tick0 + n_steps
         if not finite:
             self._refuse_non_finite(tick0)

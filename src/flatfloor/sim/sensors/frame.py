@@ -1,17 +1,22 @@
-"""The suite's common frame in one compiled call: ideal motion capture and the wheel
-encoder, both sampled at every call of :meth:`flatfloor.sim.sensors.Sensors.measure`.
+"""The suite's common frame in one compiled call: motion capture (ideal, or with a drawn
+reality's latency, dropouts and outliers) and the wheel encoder, both sampled at every
+call of :meth:`flatfloor.sim.sensors.Sensors.measure`.
 
-Per frame the suite needs the mocap's six noise values plus the true pose and velocity,
-the orientation composed as a rotation (:func:`~flatfloor.sim.sensors.quaternion.compose_yaw`),
-and the wheel noise plus the true wheel speed. Done one sensor at a time in Python,
-with the channels merged into ``y``, that cost about three times what the suite now
-spends a frame, and the 200 s circle's closed loop (20001 frames) a fifth more CPU time
-(``python -m benchmarks speed``, this tree against the one before). Here the two sensors'
-noise blocks (each drawn from the sensor's own stream by its
-:class:`~flatfloor.sim.streams.NormalBlocks`) are joined into one ``(n, 7)`` array and
-row ``k`` becomes frame ``k``'s ``y`` in place (:func:`add_noise`), one compiled call
-a frame. It is not a second sensor model: the noise is the sensors' own, and the values
-are those of :meth:`Mocap.measure <flatfloor.sim.sensors.Mocap.measure>` and
+Per frame the suite needs the mocap's six noise values plus the true pose and velocity
+(or, with a latency, the ones of ``lag`` frames ago), the orientation composed as a
+rotation (:func:`~flatfloor.sim.sensors.quaternion.compose_yaw`), and the wheel noise
+plus the true wheel speed. Done one sensor at a time in Python, with the channels
+merged into ``y``, that cost about three times what the suite now spends a frame, and
+the 200 s circle's closed loop (20001 frames) a fifth more CPU time (``python -m
+benchmarks speed``, this tree against the one before); on the hardware reality the
+per-sensor path cost ~7 us a frame against ~2.5 us. Here the two sensors' noise blocks
+(each drawn from the sensor's own stream by its :class:`~flatfloor.sim.streams.NormalBlocks`)
+are joined into one ``(n, 7)`` array and row ``k`` becomes frame ``k``'s ``y`` in place,
+one compiled call a frame (:func:`add_noise`; with effects :func:`mocap_frame`, which
+:meth:`Mocap.measure <flatfloor.sim.sensors.Mocap.measure>` runs too). It is not a
+second sensor model: the noise, the latency ring, the burst chain and the outlier draws
+are the sensors' own (:meth:`Mocap.gaps <flatfloor.sim.sensors.Mocap.gaps>`), and the
+values are those of :meth:`Mocap.measure <flatfloor.sim.sensors.Mocap.measure>` and
 :meth:`Encoder.measure <flatfloor.sim.sensors.Encoder.measure>`, bit for bit (the same
 additions, and the compiled form of the same scalar angle formula: ``tests/test_sensors.py``).
 
@@ -23,13 +28,18 @@ samples them one by one instead.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from flatfloor.core.jit import njit
 from flatfloor.sim.sensors.quaternion import compose_yaw
-from flatfloor.sim.streams import NormalBlocks
 
-__all__ = ["IdealFrames", "add_noise"]
+if TYPE_CHECKING:
+    from flatfloor.sim.sensors.encoder import Encoder
+    from flatfloor.sim.sensors.mocap import Mocap
+
+__all__ = ["Frames", "add_noise", "mocap_frame"]
 
 _compose_yaw = njit(compose_yaw)
 
@@ -48,27 +58,69 @@ def add_noise(y, x):  # pragma: no cover - compiled
     y[2] = _compose_yaw(x[2], angle)
 
 
-class IdealFrames:
-    """Frames of an ideal mocap (noise ``mocap``, width 6) and the encoder (``encoder``,
-    width 1), both sampled at every frame; see the module docstring.
+@njit
+def mocap_frame(y, x, past, ring, lost, outlier, gross, effects, held):  # pragma: no cover - compiled
+    """One frame of a motion capture with a reality's effects, in place on the noise
+    ``y`` (6: the mocap's; 7: and the encoder's wheel-speed noise, which gets ``x[6]``).
+
+    ``past`` (lag + 1, 6) is the ring of the last frames' true pose and velocity and
+    ``ring`` (1,) its newest row (-1 before the first frame, which fills the ring with
+    ``x``): the frame reports row ``ring + 1``, the state ``lag`` frames ago. A
+    ``lost`` frame reports nothing: ``y[:6]`` becomes ``held`` (the suite's last
+    values; left as it is when ``held`` is empty). An ``outlier`` adds ``effects[0]``
+    times ``gross[:2]`` to the position noise and ``effects[1]`` times ``gross[2]`` to
+    the angle noise before the noise is added (:func:`add_noise`)."""
+    n = past.shape[0]
+    if ring[0] < 0:
+        for r in range(n):
+            for i in range(6):
+                past[r, i] = x[i]
+    slot = (ring[0] + 1) % n
+    ring[0] = slot
+    for i in range(6):
+        past[slot, i] = x[i]
+    if lost:
+        for i in range(min(6, held.shape[0])):
+            y[i] = held[i]
+    else:
+        if outlier:
+            y[0] += effects[0] * gross[0]
+            y[1] += effects[0] * gross[1]
+            y[2] += effects[1] * gross[2]
+        add_noise(y[:6], past[(slot + 1) % n])
+    for i in range(6, y.shape[0]):
+        y[i] += x[i]
+
+
+_NO_GROSS = np.zeros(3)
+
+
+class Frames:
+    """Frames of the mocap (noise width 6, effects or none) and the encoder (width 1),
+    both sampled at every frame; see the module docstring.
 
     Parameters
     ----------
-    mocap, encoder : NormalBlocks
-        The two sensors' noise (``Mocap.noise``, ``Encoder.noise``), the same block size.
+    mocap : Mocap
+    encoder : Encoder
+        The two sensors, their noise blocks of one size.
     """
 
-    def __init__(self, mocap: NormalBlocks, encoder: NormalBlocks) -> None:
-        if mocap.scale.size != 6 or encoder.scale.size != 1 or mocap.block != encoder.block:
-            raise ValueError("IdealFrames needs the mocap's six-wide and the encoder's one-wide noise blocks of one size")
+    def __init__(self, mocap: Mocap, encoder: Encoder) -> None:
+        if mocap.noise.scale.size != 6 or encoder.noise.scale.size != 1 or mocap.noise.block != encoder.noise.block:
+            raise ValueError("Frames needs the mocap's six-wide and the encoder's one-wide noise blocks of one size")
         self._mocap, self._encoder = mocap, encoder
+        self._real = mocap.effects is not None
         self._rows = np.empty((0, 7))
         self._n = self._k = 0
+        self.lost = False
+        """Whether the last frame's mocap was lost (a dropout): its ``y[:6]`` is held."""
 
-    def next(self, x: np.ndarray) -> np.ndarray | None:
-        """The next frame's ``y`` (7,) from the true state ``x`` (7,): a new row each call
-        (handed out, never written again); None when the sensors' blocks are out of step
-        (the caller samples them one by one)."""
+    def next(self, x: np.ndarray, held: np.ndarray) -> np.ndarray | None:
+        """The next frame's ``y`` (7,) from the true state ``x`` (7,), ``held`` (7,) the
+        last frame's (for a lost mocap frame): a new row each call (handed out, never
+        written again); None when the sensors' blocks are out of step (the caller
+        samples them one by one)."""
         k = self._k
         if k == self._n:
             if not self._join():
@@ -76,13 +128,20 @@ class IdealFrames:
             k = 0
         self._k = k + 1
         y = self._rows[k]
-        add_noise(y, x)
+        if self._real:
+            mocap = self._mocap
+            lost, gross = mocap.gaps()
+            self.lost = lost
+            mocap_frame(y, x, mocap.past, mocap.ring, lost, gross is not None, _NO_GROSS if gross is None else gross,
+                        mocap.outlier_sigmas, held)
+        else:
+            add_noise(y, x)
         return y
 
     def _join(self) -> bool:
         """Claim the two sensors' unread noise as one ``(n, 7)`` block (a copy: the
         frames write into it); False when their blocks are out of step."""
-        mocap, encoder = self._mocap, self._encoder
+        mocap, encoder = self._mocap.noise, self._encoder.noise
         if mocap.unread != encoder.unread:
             return False
         self._rows = np.concatenate((mocap.claim(), encoder.claim()), axis=1)

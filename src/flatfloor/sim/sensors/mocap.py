@@ -26,13 +26,16 @@ import numpy as np
 
 from flatfloor.core.interfaces import Channel
 from flatfloor.sim.sensors.config import SensorConfig
-from flatfloor.sim.sensors.frame import add_noise
+from flatfloor.sim.sensors.frame import add_noise, mocap_frame
 from flatfloor.sim.streams import NormalBlocks, UniformBlocks
 
 if TYPE_CHECKING:
     from flatfloor.sim.reality.draw import MocapEffects
 
 __all__ = ["Mocap"]
+
+_NO_GROSS = np.zeros(3)
+_NOTHING = np.zeros(0)
 
 
 class Mocap:
@@ -69,11 +72,13 @@ class Mocap:
             self._gaps = gaps_rng
             self._uniforms = UniformBlocks(gaps_rng, 2)  # per frame: burst chain, outlier
             self._lag = int(round(e.latency * self.rate_hz))
-            # the last lag + 1 frames' true pose and velocity, a ring; row _slot is the newest
-            self._past = np.empty((self._lag + 1, 6))
-            self._slot = -1
+            # the last lag + 1 frames' true pose and velocity, a ring; row ring[0] is the newest
+            self.past = np.empty((self._lag + 1, 6))
+            self.ring = np.full(1, -1, dtype=np.int64)
+            self.outlier_sigmas = np.array([e.outlier_position, e.outlier_angle])
             self._p_start = e.dropout_rate / (e.dropout_burst * (1.0 - e.dropout_rate)) if e.dropout_rate else 0.0
             self._p_end = 1.0 / e.dropout_burst
+            self._outlier_rate = e.outlier_rate
             self._in_burst = False
 
     def measure(self, t: float, x: np.ndarray) -> dict[str, np.ndarray]:
@@ -84,27 +89,26 @@ class Mocap:
         add_noise(sample, x)
         return {"pose": sample[:3], "velocity": sample[3:]}
 
-    def _measure_real(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """:meth:`measure` with the reality's latency, dropouts and outliers."""
-        e = self.effects
-        assert e is not None
-        past = self._past
-        if self._slot < 0:  # the first frame: the older ones are not there, report it
-            past[:] = x[:6]
-        slot = self._slot = (self._slot + 1) % len(past)
-        past[slot] = x[:6]
-        seen = past[(slot + 1) % len(past)]  # the state ``lag`` frames ago (the oldest kept)
+    def gaps(self) -> tuple[bool, np.ndarray | None]:
+        """The reality's draws of the next frame (with ``effects``): whether it is lost
+        (the burst chain), and an outlier's three gross normals (None: no outlier);
+        counts the frame. The suite's one-call frame (:mod:`flatfloor.sim.sensors.frame`)
+        draws through this too."""
         u_burst, u_outlier = self._uniforms.next()
-        self._in_burst = (u_burst >= self._p_end) if self._in_burst else (u_burst < self._p_start)
-        noise = self.noise.next()  # drawn for every frame, lost or not: the noise stays frame-aligned
+        self._in_burst = lost = (u_burst >= self._p_end) if self._in_burst else (u_burst < self._p_start)
         self.frames += 1
-        if self._in_burst:
+        if lost:
             self.dropped += 1
+            return True, None
+        return False, self._uniforms.standard_normal(3) if u_outlier < self._outlier_rate else None
+
+    def _measure_real(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`measure` with the reality's latency, dropouts and outliers
+        (:func:`~flatfloor.sim.sensors.frame.mocap_frame`)."""
+        lost, gross = self.gaps()
+        sample = self.noise.next().copy()  # drawn for every frame, lost or not: the noise stays frame-aligned
+        mocap_frame(sample, x, self.past, self.ring, lost, gross is not None, _NO_GROSS if gross is None else gross,
+                    self.outlier_sigmas, _NOTHING)
+        if lost:
             return {}
-        sample = noise.copy()
-        if u_outlier < e.outlier_rate:
-            gross = self._uniforms.standard_normal(3)
-            sample[:2] += e.outlier_position * gross[:2]
-            sample[2] += e.outlier_angle * gross[2]
-        add_noise(sample, seen)
         return {"pose": sample[:3], "velocity": sample[3:]}

@@ -13,7 +13,7 @@ from flatfloor.core.messages import Y_CHANNELS, Measurement
 from flatfloor.core.signals import NX
 from flatfloor.sim.sensors.config import SensorConfig, decimation, samples_at
 from flatfloor.sim.sensors.encoder import Encoder
-from flatfloor.sim.sensors.frame import IdealFrames
+from flatfloor.sim.sensors.frame import Frames
 from flatfloor.sim.sensors.imu import GravityField, Imu
 from flatfloor.sim.sensors.mocap import Mocap
 from flatfloor.sim.streams import RandomStreams
@@ -29,9 +29,10 @@ class Sensors:
 
     The loop calls :meth:`measure` once per suite period (``config.rate_hz``), the
     first time at the run's start. A sensor whose rate is the suite's divided by ``k``
-    samples at calls ``0, k, 2k, ...``. The common case, an ideal mocap and the encoder
-    at every call and no other sensor, runs as one compiled call a frame
-    (:mod:`flatfloor.sim.sensors.frame`): the values of sampling them one by one, bit for bit.
+    samples at calls ``0, k, 2k, ...``. The common case, the mocap (ideal or with a
+    reality's effects) and the encoder at every call and no other sensor, runs as one
+    compiled call a frame (:mod:`flatfloor.sim.sensors.frame`): the values of sampling
+    them one by one, bit for bit.
 
     Parameters
     ----------
@@ -89,21 +90,21 @@ class Sensors:
         # Y_CHANNELS' rows are contiguous: slices, not index lists, on the hot path.
         self._y_slices = [(name, slice(rows[0], rows[-1] + 1)) for name, rows in Y_CHANNELS.items()]
         self._schedule = [(sensor, self._every[name]) for name, sensor in self.sensors.items()]
-        self._frames = self._ideal_frames()
+        self._frames = self._common_frames()
 
-    def _ideal_frames(self) -> IdealFrames | None:
+    def _common_frames(self) -> Frames | None:
         """The one-call frames of the common case (:mod:`flatfloor.sim.sensors.frame`):
-        an ideal mocap and the encoder, both at every call, and no other sensor."""
+        the mocap and the encoder, both at every call, and no other sensor."""
         mocap, encoder = self.sensors["mocap"], self.sensors["encoder"]
         if (len(self.sensors) != 2 or type(mocap) is not Mocap or type(encoder) is not Encoder
-                or mocap.effects is not None or self._every["mocap"] != 1 or self._every["encoder"] != 1
+                or self._every["mocap"] != 1 or self._every["encoder"] != 1
                 or mocap.noise.block != encoder.noise.block):
             return None
         # the frame is y in the state's order, mocap's channels then the encoder's
         names = [c.name for c in (*mocap.channels, *encoder.channels)]
         if names != list(Y_CHANNELS) or [i for rows in Y_CHANNELS.values() for i in rows] != list(range(NX)):
             return None
-        return IdealFrames(mocap.noise, encoder.noise)
+        return Frames(mocap, encoder)
 
     @property
     def rate_hz(self) -> float:
@@ -123,11 +124,13 @@ class Sensors:
         """
         frames = self._frames
         if frames is not None:
-            y = frames.next(x)
+            y = frames.next(x, self._y)
             if y is not None:  # the common frame in one call; channels are views of y
                 self._calls += 1
                 self._y = y
                 (pose, p), (velocity, v), (wheel, w) = self._y_slices
+                if frames.lost:  # a dropout: the mocap's entries held, only the wheel speed fresh
+                    return Measurement(t, y, {wheel: y[w]})
                 return Measurement(t, y, {pose: y[p], velocity: y[v], wheel: y[w]})
         fresh: dict[str, np.ndarray] = {}
         calls = self._calls
