@@ -52,3 +52,31 @@ def test_imu_and_plug_in_channels_are_logged_where_sampled():
 def test_mocap_and_encoder_alone_add_no_series():
     s, _ = _log(Sensors(SensorConfig(), np.random.default_rng(0)))
     assert sorted(s) == ["floor_wrench", "t", "tau", "valves", "x_true", "y_meas"]
+
+
+def test_a_recorded_row_is_what_was_given_and_a_wrong_width_is_refused():
+    import pytest
+
+    from flatfloor.core.messages import Estimate, Measurement
+
+    schedule = Schedule.for_rates(1e-3, 100.0, 100.0, 100.0, 0.02)
+    log = SeriesLog(schedule, 8, 9)
+    rng = np.random.default_rng(0)
+    x, y, fw, d, u = rng.normal(size=7), rng.normal(size=7), rng.normal(size=3), rng.normal(size=3), rng.normal(size=9)
+    valves = rng.random(8) < 0.5
+    est = Estimate(0.01, rng.normal(size=7), np.eye(7), d)
+    assert log.record(10, 0.01, x, Measurement(0.01, y), ValveCommand(valves, 0.25), fw, est, u) == 0
+    assert log.record(20, 0.02, y, Measurement(0.02, x), ValveCommand(~valves, -0.5), -fw) == 1  # no estimate, no u
+    s = log.series(type("T", (), {"t0": 0.0, "tf": 1.0, "state_at": staticmethod(lambda t: np.zeros((len(t), 7)))}))
+    assert s["t"].tolist() == [0.01, 0.02] and log.tick[:2].tolist() == [10, 20]
+    assert np.array_equal(s["x_true"], [x, y]) and np.array_equal(s["y_meas"], [y, x])
+    assert np.array_equal(s["valves"], [valves, ~valves]) and s["tau"].tolist() == [0.25, -0.5]
+    assert np.array_equal(s["floor_wrench"], [fw, -fw])
+    assert np.array_equal(s["x_est"][0], est.x) and np.isnan(s["x_est"][1]).all()
+    assert np.array_equal(s["disturbance_est"][0], d) and np.isnan(s["disturbance_est"][1]).all()
+    assert np.array_equal(s["u_cmd"][0], u) and np.isnan(s["u_cmd"][1]).all()
+    with pytest.raises(ValueError, match="7 entries"):
+        log.record(30, 0.03, x[:6], Measurement(0.03, y), ValveCommand(valves, 0.0), fw)
+    with pytest.raises(IndexError, match="full"):
+        for k in range(5):
+            log.record(30 + k, 0.03, x, Measurement(0.03, y), ValveCommand(valves, 0.0), fw)

@@ -1,6 +1,13 @@
 """The messages the loop's blocks exchange: a measurement, an estimate, a valve command.
 
 Each has an obvious ROS 2 counterpart (see :mod:`flatfloor.ros.codec`).
+
+The three the loop makes at every tick (:class:`Measurement`, :class:`Estimate`,
+:class:`ValveCommand`) are frozen dataclasses with their own ``__init__``, which fills
+the instance's ``__dict__`` directly: the generated frozen one calls
+``object.__setattr__`` per field, about twice the cost (~0.8 against ~0.4 us a
+message, some 60 000 messages in the 200 s circle). Same fields, same
+immutability, ``repr``, equality and :func:`dataclasses.replace`.
 """
 
 from __future__ import annotations
@@ -13,7 +20,7 @@ import numpy as np
 __all__ = ["Measurement", "Estimate", "ValveCommand", "ThrusterHealth", "FaultDetection", "Y_CHANNELS"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Measurement:
     """One sample of the sensor suite at time ``t`` (s).
 
@@ -39,6 +46,10 @@ class Measurement:
     y: np.ndarray
     channels: Mapping[str, np.ndarray] | None = None
 
+    def __init__(self, t: float, y: np.ndarray, channels: Mapping[str, np.ndarray] | None = None) -> None:
+        fields = self.__dict__  # frozen: the fields are set once, here (module notes)
+        fields["t"], fields["y"], fields["channels"] = t, y, channels
+
     def fresh(self, name: str) -> bool:
         """True when channel ``name`` was sampled at this call (``y``'s channels always,
         when ``channels`` is None)."""
@@ -51,7 +62,7 @@ class Measurement:
 Y_CHANNELS: dict[str, tuple[int, ...]] = {"pose": (0, 1, 2), "velocity": (3, 4, 5), "wheel_speed": (6,)}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Estimate:
     """Observer output.
 
@@ -73,8 +84,12 @@ class Estimate:
     covariance: np.ndarray
     disturbance: np.ndarray
 
+    def __init__(self, t: float, x: np.ndarray, covariance: np.ndarray, disturbance: np.ndarray) -> None:
+        fields = self.__dict__  # frozen: the fields are set once, here (module notes)
+        fields["t"], fields["x"], fields["covariance"], fields["disturbance"] = t, x, covariance, disturbance
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, init=False)
 class ValveCommand:
     """Modulator output: what goes to the hardware.
 
@@ -83,6 +98,10 @@ class ValveCommand:
 
     valves: np.ndarray
     tau: float
+
+    def __init__(self, valves: np.ndarray, tau: float) -> None:
+        fields = self.__dict__  # frozen: the fields are set once, here (module notes)
+        fields["valves"], fields["tau"] = valves, tau
 
 
 @dataclass(frozen=True)

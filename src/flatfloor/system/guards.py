@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.jit import njit
 from flatfloor.core.options import section_config
 
 if TYPE_CHECKING:
@@ -39,6 +40,32 @@ the others could not counter: the platform was held, then the run ended;
 
 _REF_BLOCK = 1024
 """Samples of the reference evaluated at a time (bounded memory, vectorised)."""
+
+# The guard's numbers the compiled check reads (:func:`_within`), one float array.
+(_G_FIRST, _G_T0, _G_DT, _G_MAX_XY, _G_MAX_HEADING, _G_POSITION, _G_AREA, _G_XA, _G_XB, _G_YA,
+ _G_YB) = range(11)
+
+
+@njit
+def _within(t_col, x_true, row, ref, g):  # pragma: no cover - compiled
+    """True when row ``row`` of the log (its time ``t_col``, true state ``x_true``) is
+    within every guard, by the arithmetic of :meth:`DivergenceGuard._check`; False when
+    it is not, or when its reference sample is outside the block ``ref`` (rows
+    ``(x, y, theta)`` from sample ``g[_G_FIRST]``): the Python check then decides."""
+    t = t_col[row]
+    px, py, th = x_true[row, 0], x_true[row, 1], x_true[row, 2]
+    i = int(round((t - g[_G_T0]) / g[_G_DT])) - int(g[_G_FIRST])
+    if not (0 <= i < ref.shape[0]):
+        return False
+    if g[_G_POSITION] != 0.0 and not math.hypot(px - ref[i, 0], py - ref[i, 1]) <= g[_G_MAX_XY]:
+        return False
+    if not abs(th - ref[i, 2]) <= g[_G_MAX_HEADING]:
+        return False
+    if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(th)):
+        return False
+    if g[_G_AREA] != 0.0 and not (g[_G_XA] <= px <= g[_G_XB] and g[_G_YA] <= py <= g[_G_YB]):
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -128,8 +155,11 @@ class DivergenceGuard:
         self._max_xy = config.max_position_error_m
         self._t0 = float(trajectory.t0)
         self._first = 0
-        self._ref: list[list[float]] = []  # rows (x, y, theta) of the reference from sample _first
+        self._ref = np.empty((0, 3))  # rows (x, y, theta) of the reference from sample _first
         self._check_position = True
+        area = self._area or (0.0, 0.0, 0.0, 0.0)
+        self._numbers = np.array([0.0, self._t0, self._dt, self._max_xy, self._max_heading, 1.0,
+                                  float(self._area is not None), *area])  # for _within (layout _G_*)
 
     def retarget(self, trajectory, *, position: bool = True) -> None:
         """Check the samples from now on against ``trajectory``, which starts at the
@@ -139,18 +169,20 @@ class DivergenceGuard:
         self._t0 = float(trajectory.t0)
         self._check_position = position
         self._first = 0
-        self._ref = []
+        self._ref = np.empty((0, 3))
+        self._numbers[[_G_FIRST, _G_T0, _G_POSITION]] = 0.0, self._t0, float(position)
 
     def _reference(self, k: int) -> list[float]:
-        """``(x, y, theta)`` of the reference at sample ``k``, from a block evaluated at once
-        (Python floats: the check runs once per sample, where numpy scalars cost)."""
+        """``(x, y, theta)`` of the reference at sample ``k``, from a block evaluated at once."""
         i = k - self._first
         if not 0 <= i < len(self._ref):
             tr = self._trajectory
             times = tr.t0 + self._dt * np.arange(k, k + _REF_BLOCK)
-            self._ref = tr.state_at(np.clip(times, tr.t0, tr.tf))[:, :3].tolist()
+            self._ref = np.ascontiguousarray(tr.state_at(np.clip(times, tr.t0, tr.tf))[:, :3])
             self._first, i = k, 0
-        return self._ref[i]
+            self._numbers[_G_FIRST] = k
+        rx, ry, rth = self._ref[i].tolist()
+        return [rx, ry, rth]
 
     def check(self, t: float, x: np.ndarray) -> str | None:
         """None while the sample at time ``t`` (s) of true state ``x`` (7,) is within
@@ -160,8 +192,12 @@ class DivergenceGuard:
 
     def __call__(self, log: SeriesLog, row: int) -> str | None:
         """The loop's stop check (:data:`flatfloor.system.executor.StopCheck`):
-        :meth:`check` on row ``row`` of ``log``."""
+        :meth:`check` on row ``row`` of ``log``. A row within the guards passes in one
+        compiled call (:func:`_within`, the same arithmetic); any other, and the first
+        of each reference block, goes through :meth:`check`, which says why."""
         x = log.x_true
+        if _within(log.t, x, row, self._ref, self._numbers):
+            return None
         return self._check(log.t.item(row), x.item(row, 0), x.item(row, 1), x.item(row, 2))
 
     def _check(self, t: float, px: float, py: float, th: float) -> str | None:

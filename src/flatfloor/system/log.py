@@ -12,6 +12,12 @@ sensor's) are kept when the log is given the suite's channels: one series per ch
 ``<sensor>_<channel>`` (``imu_gyro`` (N,), ``imu_accel`` (N, 2)), NaN in the rows where
 the channel was not sampled (:meth:`SeriesLog.put_channels`). A suite of mocap and
 encoder alone adds none, so such a run's series are what they always were.
+
+The float series of a row live side by side in one table (``t``, ``x_true``,
+``y_meas``, ``tau``, ``floor_wrench``, ``x_est``, ``disturbance_est``, ``u_cmd``: views
+of its columns), so :meth:`SeriesLog.record` writes a row in one compiled call
+(:func:`_record_row`) rather than ten numpy assignments (about 1 against 3 us a row,
+20001 rows in the 200 s circle).
 """
 
 from __future__ import annotations
@@ -20,11 +26,48 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from flatfloor.core.jit import njit
 from flatfloor.core.messages import Y_CHANNELS, Estimate, Measurement, ValveCommand
 from flatfloor.core.signals import NX
 from flatfloor.system.schedule import Schedule
 
 __all__ = ["SeriesLog", "channel_series"]
+
+# Columns of the float table: t, x_true, y_meas, tau, floor_wrench, x_est, disturbance_est, u_cmd.
+_T, _X_TRUE, _Y_MEAS, _TAU, _FLOOR, _X_EST, _DIST, _U = 0, 1, 1 + NX, 1 + 2 * NX, 2 + 2 * NX, 5 + 2 * NX, 5 + 3 * NX, \
+    8 + 3 * NX
+_NX = NX  # a plain int: compiled in as a constant
+_NONE = np.zeros(0)
+"""An estimate or input not given (:func:`_record_row` leaves its columns as they are)."""
+
+
+@njit
+def _record_row(table, ticks, valve_rows, i, tick, t, x_true, y, valves, tau, floor_wrench, x_est, disturbance,
+                u):  # pragma: no cover - compiled
+    """Write row ``i``: the tick, the float columns (layout ``_T`` ... ``_U``) and the
+    valve states; ``x_est``, ``disturbance`` and ``u`` only when not empty."""
+    if (x_true.shape[0] != _NX or y.shape[0] != _NX or floor_wrench.shape[0] != 3
+            or valves.shape[0] != valve_rows.shape[1] or x_est.shape[0] not in (0, _NX)
+            or disturbance.shape[0] not in (0, 3) or u.shape[0] not in (0, table.shape[1] - _U)):
+        raise ValueError("SeriesLog.record: x_true, y and x_est need 7 entries, the floor wrench and the "
+                         "disturbance 3, the valves one per thruster and u the input's width")
+    ticks[i] = tick
+    row = table[i]
+    row[_T] = t
+    for j in range(_NX):
+        row[_X_TRUE + j] = x_true[j]
+        row[_Y_MEAS + j] = y[j]
+    row[_TAU] = tau
+    for j in range(3):
+        row[_FLOOR + j] = floor_wrench[j]
+    for j in range(x_est.shape[0]):
+        row[_X_EST + j] = x_est[j]
+    for j in range(disturbance.shape[0]):
+        row[_DIST + j] = disturbance[j]
+    for j in range(u.shape[0]):
+        row[_U + j] = u[j]
+    for j in range(valves.shape[0]):
+        valve_rows[i, j] = valves[j]
 
 
 def channel_series(channels: Mapping[str, tuple]) -> dict[str, tuple[str, int]]:
@@ -59,15 +102,16 @@ class SeriesLog:
         self.closed_loop = closed_loop
         self.n = 0
         self.tick = np.empty(n, dtype=np.int64)
-        self.t = np.empty(n)
-        self.x_true = np.empty((n, NX))
-        self.y_meas = np.empty((n, NX))
         self.valves = np.empty((n, n_thrusters), dtype=bool)
-        self.tau = np.empty(n)
-        self.floor_wrench = np.empty((n, 3))
-        self.x_est = np.full((n, NX), np.nan)
-        self.disturbance_est = np.full((n, 3), np.nan)
-        self.u_cmd = np.full((n, nu), np.nan)
+        self._table = table = np.full((n, _U + nu), np.nan)  # the float series (module notes)
+        self.t = table[:, _T]
+        self.x_true = table[:, _X_TRUE:_X_TRUE + NX]
+        self.y_meas = table[:, _Y_MEAS:_Y_MEAS + NX]
+        self.tau = table[:, _TAU]
+        self.floor_wrench = table[:, _FLOOR:_FLOOR + 3]
+        self.x_est = table[:, _X_EST:_X_EST + NX]
+        self.disturbance_est = table[:, _DIST:_DIST + 3]
+        self.u_cmd = table[:, _U:_U + nu]
         self._controls: set[int] = set()
         self.channels: dict[str, tuple[str, np.ndarray]] = {
             key: (name, np.full(n if size == 1 else (n, size), np.nan))
@@ -78,18 +122,14 @@ class SeriesLog:
         """Log measurement tick ``tick`` (at time ``t``, s); returns its row.
         ``estimate`` and ``u`` may come later (:meth:`put_estimate`, :meth:`put_control`)."""
         i = self.n
-        self.tick[i] = tick
-        self.t[i] = t
-        self.x_true[i] = x_true
-        self.y_meas[i] = meas.y
-        self.valves[i] = command.valves
-        self.tau[i] = command.tau
-        self.floor_wrench[i] = floor_wrench
-        if estimate is not None:
-            self.x_est[i] = estimate.x
-            self.disturbance_est[i] = estimate.disturbance
-        if u is not None:
-            self.u_cmd[i] = u
+        if i >= len(self.tick):
+            raise IndexError(f"the series log is full: {len(self.tick)} rows (schedule.n_samples)")
+        if estimate is None:
+            x_est = disturbance = _NONE
+        else:
+            x_est, disturbance = estimate.x, estimate.disturbance
+        _record_row(self._table, self.tick, self.valves, i, tick, t, x_true, meas.y, command.valves, command.tau,
+                    floor_wrench, x_est, disturbance, _NONE if u is None else u)
         self.n = i + 1
         return i
 
