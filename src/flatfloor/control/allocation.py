@@ -216,6 +216,16 @@ def _pair_thrusts(pinv, pair_max, plus, minus, body, f):  # pragma: no cover - c
     f[minus] = np.maximum(-s, 0.0)
 
 
+@njit
+def _pair_allocate(w_thr, u, omega, max_torque, max_speed, unload_start, speed_margin, unload_torque, body, pinv,
+                   pair_max, plus, minus, out):  # pragma: no cover - compiled
+    """:class:`PairAllocator`'s whole allocation (healthy thrusters) in one call: the
+    wheel torque (:func:`_share_torque`) into ``out[0]``, the thrusts
+    (:func:`_pair_thrusts`) into ``out[1:]``."""
+    out[0] = _share_torque(w_thr, u, omega, max_torque, max_speed, unload_start, speed_margin, unload_torque, body)
+    _pair_thrusts(pinv, pair_max, plus, minus, body, out[1:])
+
+
 def counter_duty(platform: Platform, health: ThrusterHealth) -> float:
     """The least, over the ways of doing it, of the largest duty (thrust over believed
     thrust) the usable thrusters need to cancel the stuck-open thrusters' wrench; 0
@@ -344,6 +354,18 @@ class PairAllocator(_WrenchAllocator):
         f = np.empty(self.platform.n_thrusters)
         _pair_thrusts(self._pinv, self._pair_max, self._plus, self._minus, body, f)
         return f
+
+    def allocate(self, u: np.ndarray, estimate: Estimate) -> np.ndarray:
+        if self._faulty is not None:  # the bounded problem over the usable thrusters
+            return super().allocate(u, estimate)
+        if len(u) != self.platform.nu:
+            raise ValueError(f"allocate: u needs {self.platform.nu} entries [tau, thrusts], got {len(u)}")
+        wheel, cfg = self.platform.wheel, self.config
+        out = np.empty(len(u))  # the same numbers as the base class's, in one compiled call
+        _pair_allocate(self._w_thr, np.asarray(u, dtype=np.float64), float(estimate.x[6]), wheel.max_torque,
+                       wheel.max_speed, cfg.unload_start, cfg.speed_margin, cfg.unload_torque, self._body, self._pinv,
+                       self._pair_max, self._plus, self._minus, out)
+        return out
 
 
 class NNLSAllocator(_WrenchAllocator):

@@ -243,11 +243,18 @@ def _update(z, p, y, measured, r, angle_row):  # pragma: no cover - compiled
 
 
 @njit
-def _predict_update(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model, y, measured, r,
-                    angle_row):  # pragma: no cover - compiled
-    """:func:`_predict` then :func:`_update`, one call from Python instead of two."""
+def _predict_update(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model, y, measured, r, angle_row,
+                    z_out, cov_out):  # pragma: no cover - compiled
+    """:func:`_predict` then :func:`_update`, one call from Python instead of two; the
+    new ``z`` copied into ``z_out`` and its states' covariance ``P[:7, :7]`` into
+    ``cov_out`` (the estimate's arrays, made here rather than by numpy copies)."""
     _predict(z, p, thrust, valves, tau, dt, q_rate, n_dyn, wrench, model)
     _update(z, p, y, measured, r, angle_row)
+    for i in range(z.shape[0]):
+        z_out[i] = z[i]
+    for i in range(cov_out.shape[0]):
+        for j in range(cov_out.shape[1]):
+            cov_out[i, j] = p[i, j]
 
 
 class KalmanObserver:
@@ -309,9 +316,12 @@ class KalmanObserver:
         self._imu_impulse = np.zeros(2)
         self._imu_dt = 0.0
 
-    def _estimate(self) -> Estimate:
-        z = self._z.copy()  # one copy; x and d are views of it
-        return Estimate(self._t, z[:NX], self._p[:NX, :NX].copy(), z[NX:NX + 3] if self._has_d else np.zeros(3))
+    def _estimate(self, z: np.ndarray | None = None, cov: np.ndarray | None = None) -> Estimate:
+        """The estimate now, from copies ``z`` of the filter state and ``cov`` of its
+        states' covariance (made here when not given)."""
+        if z is None or cov is None:
+            z, cov = self._z.copy(), self._p[:NX, :NX].copy()  # one copy of z; x and d are views of it
+        return Estimate(self._t, z[:NX], cov, z[NX:NX + 3] if self._has_d else np.zeros(3))
 
     @property
     def imu_bias(self) -> np.ndarray:
@@ -411,10 +421,11 @@ class KalmanObserver:
         if rows is None:
             self.predict(dt, command)
             return self.update(measurement)
+        z, cov = np.empty(self._nz), np.empty((NX, NX))
         _predict_update(self._z, self._p, self._thrust, self._valves(command), float(command.tau), dt, self._q_rate,
-                        self._n_dyn, self._wrench, self._model, measurement.y, *rows)
+                        self._n_dyn, self._wrench, self._model, measurement.y, *rows, z, cov)
         self._t = measurement.t
-        return self._estimate()
+        return self._estimate(z, cov)
 
     def _fuse_imu(self, measurement: Measurement, rate_predicted: float) -> None:
         """Fuse gyro and accelerometer means over the IMU period that ends now."""
