@@ -3,9 +3,14 @@
 preset, same plan. Target (issue 11): the
 hardware run is >= 100x real time. Medians over repeats, interleaved (ideal, hardware,
 ideal, ...) so a shared machine's load hits both alike; the ratio is the figure to
-compare between machines.
+compare between machines. Each is timed in wall and in CPU time
+(``time.process_time``: the steadier figure on a machine shared with other jobs, near
+an idle machine's wall time; the target is judged on it), in a fresh process.
+``FLATFLOOR_OTHER_SRC`` names another source tree to time in the same rounds (e.g. the
+code before a change: ``git archive <commit> src | tar -x -C DIR``, then ``DIR/src``),
+``--rounds=N`` the rounds (default 1).
 
-    python -m benchmarks reality [--quick]
+    python -m benchmarks reality [--quick] [--rounds=N]
 
 ``--budget`` instead prints the wheel's momentum budget on the hardware reality: along
 each hardware case's plan (reality seeds 0-9, the true floor), the floor's own torque
@@ -43,7 +48,7 @@ from __future__ import annotations
 
 import statistics
 
-from flatfloor.experiments import resolve_config, run_experiment
+from flatfloor.experiments import run_experiment
 from flatfloor.experiments.run import build_setup, plan_waypoints
 
 TARGET = 100.0
@@ -155,6 +160,38 @@ def semicircle_start() -> int:
     return 0
 
 
+_CHILD = """
+import json, statistics, sys, time
+import flatfloor.experiments.run as R
+from flatfloor.experiments import resolve_config, run_experiment
+inner = R.run_closed_loop
+times = []
+def timed(*args, **kwargs):
+    c, w = time.process_time(), time.perf_counter()
+    out = inner(*args, **kwargs)
+    times.append((time.perf_counter() - w, time.process_time() - c))
+    return out
+R.run_closed_loop = timed
+scenario, repeats = sys.argv[1], int(sys.argv[2])
+base = resolve_config(scenario, preset="default", overrides={"floor": "default"})
+plan, _ = R.plan_waypoints(R.build_setup(base))
+configs = {"ideal": base,
+           "hardware": resolve_config(scenario, preset="default",
+                                      overrides={"floor": "default", "reality": {"preset": "hardware", "seed": 0}})}
+for cfg in configs.values():  # compile and warm up once
+    run_experiment(cfg, None, plan=plan, figures=False)
+out = {name: {"wall": [], "cpu": []} for name in configs}
+duration = 0.0
+for _ in range(repeats):
+    for name, cfg in configs.items():
+        times.clear()
+        duration = run_experiment(cfg, None, plan=plan, figures=False).metrics["duration_s"]
+        out[name]["wall"].append(times[0][0])
+        out[name]["cpu"].append(times[0][1])
+print(json.dumps({"duration": duration, **{name: {k: statistics.median(v) for k, v in d.items()} for name, d in out.items()}}))
+"""
+
+
 def main(argv: list[str]) -> int:
     if "--budget" in argv:
         return budget()
@@ -164,29 +201,36 @@ def main(argv: list[str]) -> int:
         return gap()
     if "--semicircle-start" in argv:
         return semicircle_start()
+    import os
+    from pathlib import Path
+
+    from benchmarks._timing import alternating
+
     quick = "--quick" in argv
     repeats, scenario = (2, "line") if quick else (5, "circle")
-    base = resolve_config(scenario, preset="default", overrides={"floor": "default"})
-    plan, _ = plan_waypoints(build_setup(base))
-    configs = {
-        "ideal": base,
-        "hardware": resolve_config(scenario, preset="default",
-                                   overrides={"floor": "default", "reality": {"preset": "hardware", "seed": 0}}),
-    }
-    for cfg in configs.values():  # compile and warm up once
-        run_experiment(cfg, None, plan=plan, figures=False)
-    walls: dict[str, list[float]] = {name: [] for name in configs}
-    duration = 0.0
-    for _ in range(repeats):
-        for name, cfg in configs.items():
-            m = run_experiment(cfg, None, plan=plan, figures=False).metrics
-            walls[name].append(m["wall_s"])
-            duration = m["duration_s"]
-    rates = {name: duration / statistics.median(w) for name, w in walls.items()}
-    for name, rate in rates.items():
-        print(f"  {name:>8} reality: loop median {statistics.median(walls[name]):.2f} s for {duration:.0f} s "
-              f"= {rate:.0f}x real time")
-    print(f"  hardware / ideal speed: {rates['hardware'] / rates['ideal']:.2f}")
-    met = rates["hardware"] >= TARGET
-    print(f"target hardware reality >= {TARGET:.0f}x real time: {'met' if met else 'NOT met'}")
+    trees = {"this tree": Path(__file__).resolve().parents[1] / "src"}
+    other = os.environ.get("FLATFLOOR_OTHER_SRC")
+    if other:
+        trees["other"] = Path(other)
+    rounds = next((int(a.split("=", 1)[1]) for a in argv if a.startswith("--rounds=")), 1)
+    rows = alternating(trees, _CHILD, rounds, scenario, str(repeats))
+    summary: dict[str, dict[str, tuple[float, float]]] = {}
+    for tree, runs in rows.items():
+        duration = runs[0]["duration"]
+        summary[tree] = {}
+        for name in ("ideal", "hardware"):
+            wall = statistics.median(r[name]["wall"] for r in runs)
+            cpu = statistics.median(r[name]["cpu"] for r in runs)
+            summary[tree][name] = (duration / wall, duration / cpu)
+            print(f"  {tree}, {name:>8} reality: loop median {wall:.2f} s wall = {duration / wall:.0f}x real time, "
+                  f"{cpu:.2f} s CPU = {duration / cpu:.0f}x ({duration:.0f} s {scenario})")
+        (iw, ic), (hw, hc) = summary[tree]["ideal"], summary[tree]["hardware"]
+        print(f"  {tree}, hardware / ideal speed: wall {hw / iw:.2f}, CPU {hc / ic:.2f}")
+    if "other" in summary:
+        (hw, hc), (ow, oc) = summary["this tree"]["hardware"], summary["other"]["hardware"]
+        print(f"  hardware run, this tree / other ({other}) time: wall {ow / hw:.2f}, CPU {oc / hc:.2f} (below 1: faster)")
+    print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    # CPU time is the steady figure on a shared machine (near an idle machine's wall time)
+    met = summary["this tree"]["hardware"][1] >= TARGET
+    print(f"target hardware reality >= {TARGET:.0f}x real time (CPU time): {'met' if met else 'NOT met'}")
     return 0 if met else 1

@@ -24,7 +24,20 @@ def rk4_step(
     floor_scale, flat, heights, gx0, gy0, cell, bearings,
 ):  # pragma: no cover - compiled
     """One RK4 step of the rigid-body model with input ``u`` held; returns the new
-    state (7,).
+    state (7,) (:func:`rk4_step_into` a new array)."""
+    out = np.empty(7)
+    rk4_step_into(out, x, u, wx, wy, wz, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
+                  floor_scale, flat, heights, gx0, gy0, cell, bearings)
+    return out
+
+
+@njit
+def rk4_step_into(
+    out, x, u, wx, wy, wz, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
+    floor_scale, flat, heights, gx0, gy0, cell, bearings,
+):  # pragma: no cover - compiled
+    """One RK4 step of the rigid-body model with input ``u`` held, the new state into
+    ``out`` (7,), which may be ``x`` itself (the plant's step, no array made per step).
 
     The external world wrench is ``(wx, wy, wz)`` (constant over the step) plus
     ``floor_scale`` times the floor's push, re-evaluated at every stage from the
@@ -41,7 +54,6 @@ def rk4_step(
                 floor_scale, flat, heights, gx0, gy0, cell, bearings)
     k4 = _slope(_axpy(x0, dt, k3), u, wx, wy, wz, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
                 floor_scale, flat, heights, gx0, gy0, cell, bearings)
-    out = np.empty(7)
     for j in range(7):
         out[j] = x0[j] + dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     return out

@@ -33,7 +33,7 @@ from flatfloor.core.jit import njit
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX
 from flatfloor.model.floor import Floor, floor_push_at
-from flatfloor.model.kernels import rk4_step
+from flatfloor.model.kernels import rk4_step_into
 from flatfloor.model.platform import Platform
 from flatfloor.sim.actuators import (
     ThrusterSettings,
@@ -185,8 +185,8 @@ def _advance_kernel(fs, flags, counts, cmd, tau_cmd, n_steps, tick0, ip, fp, lag
         if clipped:
             fs[_S_CLIP_TICKS] += 1.0
         u[0] = t_eff * torque_gain - wheel_friction(x[6], viscous, coulomb)
-        x[:] = rk4_step(x, u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
-                        floor_scale, flat, heights, gx0, gy0, cell, bearings)
+        rk4_step_into(x, x, u, 0.0, 0.0, 0.0, dt, wrench, mass, body_inertia, wheel_inertia, com_x, com_y,
+                      floor_scale, flat, heights, gx0, gy0, cell, bearings)
     fx, fy, mz = floor_push_at(flat, heights, gx0, gy0, cell, bearings, mass, com_x, com_y, x[0], x[1], x[2])
     fs[_F_FLOOR] = floor_scale * fx
     fs[_F_FLOOR + 1] = floor_scale * fy
