@@ -201,13 +201,18 @@ def main(argv: list[str]) -> int:
         return gap()
     if "--semicircle-start" in argv:
         return semicircle_start()
+    quick = "--quick" in argv
+    repeats, scenario = (2, "line") if quick else (5, "circle")
+    return speed(argv, scenario, repeats)
+
+
+def speed(argv: list[str], scenario: str, repeats: int) -> int:
+    """The ideal and the hardware run's loop speed (module docstring)."""
     import os
     from pathlib import Path
 
     from benchmarks._timing import alternating
 
-    quick = "--quick" in argv
-    repeats, scenario = (2, "line") if quick else (5, "circle")
     trees = {"this tree": Path(__file__).resolve().parents[1] / "src"}
     other = os.environ.get("FLATFLOOR_OTHER_SRC")
     if other:

@@ -366,13 +366,15 @@ class Plant(PlantReadouts):
         if self._delay_ticks == 0:
             self._integrate(cmd, float(tau), int(n_steps))
         else:
-            self._pending.append((self._tick + self._delay_ticks, cmd.copy(), float(tau)))
-            end = self._tick + int(n_steps)
-            while self._tick < end:
-                while self._pending and self._pending[0][0] <= self._tick:
-                    _, self._applied_cmd, self._applied_tau = self._pending.popleft()
-                nxt = min(end, self._pending[0][0]) if self._pending else end
-                self._integrate(self._applied_cmd, self._applied_tau, nxt - self._tick)
+            pending, tick = self._pending, self._tick
+            pending.append((tick + self._delay_ticks, cmd.copy(), float(tau)))
+            end = tick + int(n_steps)
+            while tick < end:
+                while pending and pending[0][0] <= tick:
+                    _, self._applied_cmd, self._applied_tau = pending.popleft()
+                nxt = min(end, pending[0][0]) if pending else end
+                self._integrate(self._applied_cmd, self._applied_tau, nxt - tick)
+                tick = self._tick
         return x.copy()
 
     def _state(self, caller: str = "state") -> np.ndarray:
