@@ -5,9 +5,11 @@ Each has an obvious ROS 2 counterpart (see :mod:`flatfloor.ros.codec`).
 The three the loop makes at every tick (:class:`Measurement`, :class:`Estimate`,
 :class:`ValveCommand`) are frozen dataclasses with their own ``__init__``, which fills
 the instance's ``__dict__`` directly: the generated frozen one calls
-``object.__setattr__`` per field, about twice the cost (~0.8 against ~0.4 us a
-message, some 60 000 messages in the 200 s circle). Same fields, same
-immutability, ``repr``, equality and :func:`dataclasses.replace`.
+``object.__setattr__`` per field, about twice the cost (``python -m timeit -s "from
+flatfloor.core.messages import Estimate; import numpy as np; a = np.zeros(3)"
+"Estimate(1.0, a, a, a)"``: 1.08 against 2.24 us on a loaded machine; some 50 000
+messages in the 200 s circle). Same fields, same immutability, ``repr``, equality and
+:func:`dataclasses.replace`.
 """
 
 from __future__ import annotations

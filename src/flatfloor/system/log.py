@@ -16,8 +16,8 @@ encoder alone adds none, so such a run's series are what they always were.
 The float series of a row live side by side in one table (``t``, ``x_true``,
 ``y_meas``, ``tau``, ``floor_wrench``, ``x_est``, ``disturbance_est``, ``u_cmd``: views
 of its columns), so :meth:`SeriesLog.record` writes a row in one compiled call
-(:func:`_record_row`) rather than ten numpy assignments (about 1 against 3 us a row,
-20001 rows in the 200 s circle).
+(:func:`_record_row`) rather than ten numpy assignments (20001 rows in the 200 s
+circle).
 """
 
 from __future__ import annotations

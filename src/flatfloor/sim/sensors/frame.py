@@ -8,8 +8,9 @@ rotation (:func:`~flatfloor.sim.sensors.quaternion.compose_yaw`), and the wheel 
 plus the true wheel speed. Done one sensor at a time in Python, with the channels
 merged into ``y``, that cost about three times what the suite now spends a frame, and
 the 200 s circle's closed loop (20001 frames) a fifth more CPU time (``python -m
-benchmarks speed``, this tree against the one before); on the hardware reality the
-per-sensor path cost ~7 us a frame against ~2.5 us. Here the two sensors' noise blocks
+benchmarks speed``, this tree against the one before); with a reality's mocap effects
+the hardware run's loop took 0.76x the CPU time once its frames came here too
+(``python -m benchmarks reality``, docs/reality.md). Here the two sensors' noise blocks
 (each drawn from the sensor's own stream by its :class:`~flatfloor.sim.streams.NormalBlocks`)
 are joined into one ``(n, 7)`` array and row ``k`` becomes frame ``k``'s ``y`` in place,
 one compiled call a frame (:func:`add_noise`; with effects :func:`mocap_frame`, which
