@@ -3,9 +3,11 @@
 preset, same plan. Target (issue 11): the
 hardware run is >= 100x real time. Medians over repeats, interleaved (ideal, hardware,
 ideal, ...) so a shared machine's load hits both alike; the ratio is the figure to
-compare between machines. Each is timed in wall and in CPU time
-(``time.process_time``: the steadier figure on a machine shared with other jobs, near
-an idle machine's wall time; the target is judged on it), in a fresh process.
+compare between machines. Each is timed in wall and in CPU time, the loop's thread's
+(``time.thread_time``: the steadier figure on a machine shared with other jobs, near an
+idle machine's wall time; the target is judged on it; the process's CPU time would also
+count BLAS worker threads still spinning after the controller's set-up, which on the
+40 s line is a third of the loop's), in a fresh process.
 ``FLATFLOOR_OTHER_SRC`` names another source tree to time in the same rounds (e.g. the
 code before a change: ``git archive <commit> src | tar -x -C DIR``, then ``DIR/src``),
 ``--rounds=N`` the rounds (default 1).
@@ -167,9 +169,9 @@ from flatfloor.experiments import resolve_config, run_experiment
 inner = R.run_closed_loop
 times = []
 def timed(*args, **kwargs):
-    c, w = time.process_time(), time.perf_counter()
+    c, w = time.thread_time(), time.perf_counter()
     out = inner(*args, **kwargs)
-    times.append((time.perf_counter() - w, time.process_time() - c))
+    times.append((time.perf_counter() - w, time.thread_time() - c))
     return out
 R.run_closed_loop = timed
 scenario, repeats = sys.argv[1], int(sys.argv[2])
