@@ -27,7 +27,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
@@ -231,6 +230,7 @@ def counter_duty(platform: Platform, health: ThrusterHealth) -> float:
     thrust) the usable thrusters need to cancel the stuck-open thrusters' wrench; 0
     with none stuck open, ``inf`` when they cannot. The wheel is not counted: it can
     absorb a torque only until it saturates."""
+    import scipy.optimize  # lazy: 0.2-0.5 s to import, unused by the pair allocator
     stuck = np.asarray(health.stuck_open, dtype=bool)
     if not stuck.any():
         return 0.0
@@ -254,6 +254,7 @@ def counter_duty(platform: Platform, health: ThrusterHealth) -> float:
 def _bounded_thrusts(stacked: np.ndarray, rhs: np.ndarray, scale: np.ndarray, body: np.ndarray) -> np.ndarray:
     """Duties ``g`` in [0, 1] of :class:`BoundedAllocator`'s stacked problem for ``body``
     (a result above 1 scaled down whole, keeping the wrench's direction)."""
+    import scipy.optimize  # lazy: 0.2-0.5 s to import, unused by the pair allocator
     rhs[:3] = scale * body
     g, _ = scipy.optimize.nnls(stacked, rhs)
     over = float(np.max(g)) if g.size else 0.0
@@ -307,6 +308,7 @@ class _WrenchAllocator:
         """Thrusts over the usable thrusters, each within its bounds (clipped, not
         scaled down whole: a stuck-open wrench must be countered first, even when the
         rest of the wrench asked for cannot be had)."""
+        import scipy.optimize  # lazy: 0.2-0.5 s to import, unused by the pair allocator
         assert self._faulty is not None
         usable, stuck, f_max, stacked, rhs, scale, stuck_wrench = self._faulty
         f = np.zeros(self.platform.n_thrusters)
@@ -375,6 +377,7 @@ class NNLSAllocator(_WrenchAllocator):
         super().__init__(context, options, "nnls")
 
     def _thrusts(self, body: np.ndarray) -> np.ndarray:
+        import scipy.optimize  # lazy: 0.2-0.5 s to import, unused by the pair allocator
         f, _ = scipy.optimize.nnls(self._w_thr, body)
         over = np.max(f / self._f_max)
         return f / over if over > 1.0 else f

@@ -128,8 +128,6 @@ def _prepare(bag: bool, figures: bool) -> tuple[BagFunction | None, str | None]:
     rosbags' type store and the serializers of the bag's message types (cached for the
     process, and for the one it forks to draw beside the bag)."""
     if figures:
-        import scipy.optimize  # noqa: F401  (imported by the platform's layout check, which the actuation figure runs)
-
         from flatfloor.viz.figures import warm_up
 
         warm_up()
