@@ -21,7 +21,9 @@ values are those of :meth:`Mocap.measure <flatfloor.sim.sensors.Mocap.measure>` 
 :meth:`Encoder.measure <flatfloor.sim.sensors.Encoder.measure>`, bit for bit (the same
 additions, and the compiled form of the same scalar angle formula: ``tests/test_sensors.py``).
 
-The frames claim the sensors' noise a block at a time (:meth:`NormalBlocks.claim`), so a
+The suite's :class:`~flatfloor.sim.sensors.suite.Frames` joins the blocks and calls these
+kernels (kept here, below the sensors, so that :mod:`~flatfloor.sim.sensors.mocap` can
+run :func:`mocap_frame` too). The frames claim the sensors' noise a block at a time (:meth:`NormalBlocks.claim`), so a
 sensor of the suite sampled on its own meanwhile draws after the claimed block; when the
 two sensors' blocks are out of step (:attr:`NormalBlocks.unread` differs) the suite
 samples them one by one instead.
@@ -29,18 +31,10 @@ samples them one by one instead.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-import numpy as np
-
 from flatfloor.core.jit import njit
 from flatfloor.sim.sensors.quaternion import compose_yaw
 
-if TYPE_CHECKING:
-    from flatfloor.sim.sensors.encoder import Encoder
-    from flatfloor.sim.sensors.mocap import Mocap
-
-__all__ = ["Frames", "add_noise", "mocap_frame"]
+__all__ = ["add_noise", "mocap_frame"]
 
 _compose_yaw = njit(compose_yaw)
 
@@ -91,60 +85,3 @@ def mocap_frame(y, x, past, ring, lost, outlier, gross, effects, held):  # pragm
         add_noise(y[:6], past[(slot + 1) % n])
     for i in range(6, y.shape[0]):
         y[i] += x[i]
-
-
-_NO_GROSS = np.zeros(3)
-
-
-class Frames:
-    """Frames of the mocap (noise width 6, effects or none) and the encoder (width 1),
-    both sampled at every frame; see the module docstring.
-
-    Parameters
-    ----------
-    mocap : Mocap
-    encoder : Encoder
-        The two sensors, their noise blocks of one size.
-    """
-
-    def __init__(self, mocap: Mocap, encoder: Encoder) -> None:
-        if mocap.noise.scale.size != 6 or encoder.noise.scale.size != 1 or mocap.noise.block != encoder.noise.block:
-            raise ValueError("Frames needs the mocap's six-wide and the encoder's one-wide noise blocks of one size")
-        self._mocap, self._encoder = mocap, encoder
-        self._real = mocap.effects is not None
-        self._rows = np.empty((0, 7))
-        self._n = self._k = 0
-        self.lost = False
-        """Whether the last frame's mocap was lost (a dropout): its ``y[:6]`` is held."""
-
-    def next(self, x: np.ndarray, held: np.ndarray) -> np.ndarray | None:
-        """The next frame's ``y`` (7,) from the true state ``x`` (7,), ``held`` (7,) the
-        last frame's (for a lost mocap frame): a new row each call (handed out, never
-        written again); None when the sensors' blocks are out of step (the caller
-        samples them one by one)."""
-        k = self._k
-        if k == self._n:
-            if not self._join():
-                return None
-            k = 0
-        self._k = k + 1
-        y = self._rows[k]
-        if self._real:
-            mocap = self._mocap
-            lost, gross = mocap.gaps()
-            self.lost = lost
-            mocap_frame(y, x, mocap.past, mocap.ring, lost, gross is not None, _NO_GROSS if gross is None else gross,
-                        mocap.outlier_sigmas, held)
-        else:
-            add_noise(y, x)
-        return y
-
-    def _join(self) -> bool:
-        """Claim the two sensors' unread noise as one ``(n, 7)`` block (a copy: the
-        frames write into it); False when their blocks are out of step."""
-        mocap, encoder = self._mocap.noise, self._encoder.noise
-        if mocap.unread != encoder.unread:
-            return False
-        self._rows = np.concatenate((mocap.claim(), encoder.claim()), axis=1)
-        self._n, self._k = len(self._rows), 0
-        return True

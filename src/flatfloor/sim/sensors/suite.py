@@ -13,7 +13,7 @@ from flatfloor.core.messages import Y_CHANNELS, Measurement
 from flatfloor.core.signals import NX
 from flatfloor.sim.sensors.config import SensorConfig, decimation, samples_at
 from flatfloor.sim.sensors.encoder import Encoder
-from flatfloor.sim.sensors.frame import Frames
+from flatfloor.sim.sensors.frame import add_noise, mocap_frame
 from flatfloor.sim.sensors.imu import GravityField, Imu
 from flatfloor.sim.sensors.mocap import Mocap
 from flatfloor.sim.streams import RandomStreams
@@ -145,3 +145,60 @@ class Sensors:
                 y[rows] = part
         self._y = y
         return Measurement(t, y, fresh)
+
+
+_NO_GROSS = np.zeros(3)
+
+
+class Frames:
+    """Frames of the mocap (noise width 6, effects or none) and the encoder (width 1),
+    both sampled at every frame; see :mod:`flatfloor.sim.sensors.frame`.
+
+    Parameters
+    ----------
+    mocap : Mocap
+    encoder : Encoder
+        The two sensors, their noise blocks of one size.
+    """
+
+    def __init__(self, mocap: Mocap, encoder: Encoder) -> None:
+        if mocap.noise.scale.size != 6 or encoder.noise.scale.size != 1 or mocap.noise.block != encoder.noise.block:
+            raise ValueError("Frames needs the mocap's six-wide and the encoder's one-wide noise blocks of one size")
+        self._mocap, self._encoder = mocap, encoder
+        self._real = mocap.effects is not None
+        self._rows = np.empty((0, 7))
+        self._n = self._k = 0
+        self.lost = False
+        """Whether the last frame's mocap was lost (a dropout): its ``y[:6]`` is held."""
+
+    def next(self, x: np.ndarray, held: np.ndarray) -> np.ndarray | None:
+        """The next frame's ``y`` (7,) from the true state ``x`` (7,), ``held`` (7,) the
+        last frame's (for a lost mocap frame): a new row each call (handed out, never
+        written again); None when the sensors' blocks are out of step (the caller
+        samples them one by one)."""
+        k = self._k
+        if k == self._n:
+            if not self._join():
+                return None
+            k = 0
+        self._k = k + 1
+        y = self._rows[k]
+        if self._real:
+            mocap = self._mocap
+            lost, gross = mocap.gaps()
+            self.lost = lost
+            mocap_frame(y, x, mocap.past, mocap.ring, lost, gross is not None, _NO_GROSS if gross is None else gross,
+                        mocap.outlier_sigmas, held)
+        else:
+            add_noise(y, x)
+        return y
+
+    def _join(self) -> bool:
+        """Claim the two sensors' unread noise as one ``(n, 7)`` block (a copy: the
+        frames write into it); False when their blocks are out of step."""
+        mocap, encoder = self._mocap.noise, self._encoder.noise
+        if mocap.unread != encoder.unread:
+            return False
+        self._rows = np.concatenate((mocap.claim(), encoder.claim()), axis=1)
+        self._n, self._k = len(self._rows), 0
+        return True
