@@ -42,15 +42,18 @@ def test_bag_and_every_figure_are_written_once_and_listed_in_the_manifest(plan_a
     assert all(size > 0 for size in files.values())
 
 
-@pytest.mark.parametrize("broken", ["flatfloor.ros.bag.write_run_bag", "flatfloor.viz.figures.actuation_figure"])
-def test_a_failing_bag_or_figure_leaves_no_folder(plan_and_run, tmp_path, monkeypatch, broken):
-    plan, _ = plan_and_run
-    module, _, name = broken.rpartition(".")
-
+def _break(monkeypatch, target: str) -> None:
+    """Make the function ``target`` (dotted path) raise a disk-full OSError."""
     def fail(*args, **kwargs):
         raise OSError("disk full (test)")
 
-    monkeypatch.setattr(f"{module}.{name}", fail)
+    monkeypatch.setattr(target, fail)
+
+
+@pytest.mark.parametrize("broken", ["flatfloor.ros.bag.write_run_bag", "flatfloor.viz.figures.actuation_figure"])
+def test_a_failing_bag_or_figure_leaves_no_folder(plan_and_run, tmp_path, monkeypatch, broken):
+    plan, _ = plan_and_run
+    _break(monkeypatch, broken)
     out = tmp_path / "run"
     with pytest.raises((RuntimeError, OSError), match="disk full"):
         run_experiment(_config(), out, plan=plan)
@@ -94,12 +97,7 @@ def test_a_failure_in_the_output_worker_leaves_no_folder(plan_and_run, tmp_path,
     plan, _ = plan_and_run
     from flatfloor.experiments.outputs import output_worker
 
-    module, _, name = broken.rpartition(".")
-
-    def fail(*args, **kwargs):
-        raise OSError("disk full (test)")
-
-    monkeypatch.setattr(f"{module}.{name}", fail)  # before the worker is forked: it has the broken one
+    _break(monkeypatch, broken)  # before the worker is forked: it has the broken one
     out = tmp_path / "run"
     with pytest.raises(RuntimeError, match="disk full"):
         with output_worker() as worker:
