@@ -40,3 +40,25 @@ def alternating(trees: dict[str, Path], script: str, rounds: int, *args: str) ->
         for name, src in trees.items():
             rows[name].append(run_in_tree(src, script, *args))
     return rows
+
+
+def loop_timer(cpu_clock: str) -> str:
+    """The opening lines of a child script (for :func:`run_in_tree`) that time every
+    tracking loop of the tree it runs on: ``flatfloor.experiments.run.run_closed_loop``
+    is wrapped so that each call appends ``(wall s, CPU s)`` to the list ``times``, CPU
+    by ``time.<cpu_clock>`` (``process_time``, or ``thread_time`` to leave out other
+    threads such as BLAS workers). Imports ``R`` (that module), ``resolve_config`` and
+    ``run_experiment``, and json, statistics, sys, time."""
+    return f"""
+import json, statistics, sys, time
+import flatfloor.experiments.run as R
+from flatfloor.experiments import resolve_config, run_experiment
+inner = R.run_closed_loop
+times = []
+def timed(*args, **kwargs):
+    c, w = time.{cpu_clock}(), time.perf_counter()
+    out = inner(*args, **kwargs)
+    times.append((time.perf_counter() - w, time.{cpu_clock}() - c))
+    return out
+R.run_closed_loop = timed
+"""

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import statistics
 
+from benchmarks._timing import loop_timer
 from flatfloor.experiments import run_experiment
 from flatfloor.experiments.run import build_setup, plan_waypoints
 
@@ -197,19 +198,7 @@ def heading(seeds: tuple[int, ...]) -> int:
     return 0
 
 
-_CHILD = """
-import json, statistics, sys, time
-import flatfloor.experiments.run as R
-from flatfloor.experiments import resolve_config, run_experiment
-inner = R.run_closed_loop
-times = []
-def timed(*args, **kwargs):
-    c, w = time.thread_time(), time.perf_counter()
-    out = inner(*args, **kwargs)
-    times.append((time.perf_counter() - w, time.thread_time() - c))
-    return out
-R.run_closed_loop = timed
-scenario, repeats = sys.argv[1], int(sys.argv[2])
+_CHILD = loop_timer("thread_time") + """scenario, repeats = sys.argv[1], int(sys.argv[2])
 base = resolve_config(scenario, preset="default", overrides={"floor": "default"})
 plan, _ = R.plan_waypoints(R.build_setup(base))
 configs = {"ideal": base,

@@ -27,24 +27,12 @@ import os
 import statistics
 from pathlib import Path
 
-from benchmarks._timing import alternating, run_in_tree
+from benchmarks._timing import alternating, loop_timer, run_in_tree
 
 REPEATS = 3
 ROUNDS = 2
 
-_CHILD = """
-import json, statistics, sys, time
-import flatfloor.experiments.run as R
-from flatfloor.experiments import resolve_config, run_experiment
-inner = R.run_closed_loop
-times = []
-def timed(*args, **kwargs):
-    c, w = time.process_time(), time.perf_counter()
-    out = inner(*args, **kwargs)
-    times.append((time.perf_counter() - w, time.process_time() - c))
-    return out
-R.run_closed_loop = timed
-config = resolve_config("circle", preset="default")
+_CHILD = loop_timer("process_time") + """config = resolve_config("circle", preset="default")
 plan = R.plan_waypoints(R.build_setup(config))[0]
 run_experiment(config, None, plan=plan, figures=False)  # warm: numba kernels loaded
 times.clear()
