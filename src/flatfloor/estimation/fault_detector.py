@@ -721,6 +721,14 @@ class FaultDetector:
         self._p[k, :] = self._p[:, k] = 0.0
         self._q_rate[k] = 0.0
 
+    def _restart_state(self, i: int, value: float) -> None:
+        """Thruster ``i``'s state restarted at ``value`` (the leak share of a stuck-open
+        valve, or a weak one's efficiency), uncorrelated, with the prior variance."""
+        k = 6 + i
+        self._x[k] = value
+        self._p[k, :] = self._p[:, k] = 0.0
+        self._p[k, k] = self.config.efficiency_sigma ** 2
+
     def _record(self, i: int, mode: str, t: float, t_onset: float, scale: float | None) -> FaultDetection:
         """Keep the declaration of thruster ``i`` (the usable set follows the new health)."""
         self._usable[:] = ~self._stuck_open & (self._efficiency > 0.0)
@@ -748,23 +756,18 @@ class FaultDetector:
         g = self._sens[onset[h], :, h]
         self._x += g * th[h]
         self._p += np.outer(g, g) / max(self._c[onset[h], h], 1e-12)
-        k = 6 + i
         if h >= n:
             mode, scale = "stuck_open", None
             self._stuck_open[i] = True
             self._efficiency[i] = 1.0
-            self._x[k] = min(max(th[h], cfg.open_above), 1.0 + 3.0 * cfg.efficiency_sigma)
-            self._p[k, :] = self._p[:, k] = 0.0
-            self._p[k, k] = cfg.efficiency_sigma ** 2
+            self._restart_state(i, min(max(th[h], cfg.open_above), 1.0 + 3.0 * cfg.efficiency_sigma))
         elif after[h] < cfg.closed_below:
             mode, scale = "stuck_closed", None
             self._believe_closed(i)
         else:
             mode, scale = "weak", float(after[h])
             self._efficiency[i] = scale
-            self._x[k] = scale
-            self._p[k, :] = self._p[:, k] = 0.0
-            self._p[k, k] = cfg.efficiency_sigma ** 2
+            self._restart_state(i, scale)
         found = self._record(i, mode, t, self._since[h], scale)
         self._restart_hypotheses(t)
         return found
