@@ -102,13 +102,20 @@ class Mocap:
             return True, None
         return False, self._uniforms.standard_normal(3) if u_outlier < self._outlier_rate else None
 
-    def _measure_real(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """:meth:`measure` with the reality's latency, dropouts and outliers
-        (:func:`~flatfloor.sim.sensors.frame.mocap_frame`)."""
+    def apply_effects(self, y: np.ndarray, x: np.ndarray, held: np.ndarray = _NOTHING) -> bool:
+        """The next frame with the reality's effects, in place on its noise ``y`` (6, or
+        7 with the encoder's wheel-speed noise), from the true state ``x``
+        (:func:`~flatfloor.sim.sensors.frame.mocap_frame`; ``held``: what a lost frame
+        reports); returns whether the frame was lost. :meth:`measure` and the suite's
+        one-call frame both run this."""
         lost, gross = self.gaps()
+        mocap_frame(y, x, self.past, self.ring, lost, gross is not None, _NO_GROSS if gross is None else gross,
+                    self.outlier_sigmas, held)
+        return lost
+
+    def _measure_real(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`measure` with the reality's latency, dropouts and outliers."""
         sample = self.noise.next().copy()  # drawn for every frame, lost or not: the noise stays frame-aligned
-        mocap_frame(sample, x, self.past, self.ring, lost, gross is not None, _NO_GROSS if gross is None else gross,
-                    self.outlier_sigmas, _NOTHING)
-        if lost:
+        if self.apply_effects(sample, x):
             return {}
         return {"pose": sample[:3], "velocity": sample[3:]}

@@ -13,7 +13,7 @@ from flatfloor.core.messages import Y_CHANNELS, Measurement
 from flatfloor.core.signals import NX
 from flatfloor.sim.sensors.config import SensorConfig, decimation, samples_at
 from flatfloor.sim.sensors.encoder import Encoder
-from flatfloor.sim.sensors.frame import add_noise, mocap_frame
+from flatfloor.sim.sensors.frame import add_noise
 from flatfloor.sim.sensors.imu import GravityField, Imu
 from flatfloor.sim.sensors.mocap import Mocap
 from flatfloor.sim.streams import RandomStreams
@@ -147,9 +147,6 @@ class Sensors:
         return Measurement(t, y, fresh)
 
 
-_NO_GROSS = np.zeros(3)
-
-
 class Frames:
     """Frames of the mocap (noise width 6, effects or none) and the encoder (width 1),
     both sampled at every frame; see :mod:`flatfloor.sim.sensors.frame`.
@@ -184,11 +181,7 @@ class Frames:
         self._k = k + 1
         y = self._rows[k]
         if self._real:
-            mocap = self._mocap
-            lost, gross = mocap.gaps()
-            self.lost = lost
-            mocap_frame(y, x, mocap.past, mocap.ring, lost, gross is not None, _NO_GROSS if gross is None else gross,
-                        mocap.outlier_sigmas, held)
+            self.lost = self._mocap.apply_effects(y, x, held)
         else:
             add_noise(y, x)
         return y
