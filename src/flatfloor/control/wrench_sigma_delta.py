@@ -70,7 +70,7 @@ from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.jit import njit
 from flatfloor.core.messages import ThrusterHealth, ValveCommand
-from flatfloor.core.options import make_config
+from flatfloor.core.options import check_rate, is_number, make_config
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -117,17 +117,16 @@ class WrenchSigmaDeltaConfig:
     def __post_init__(self) -> None:
         # The options model's range checks: run by config validation and ``flatfloor check``
         # (no modulator built) and by the constructor alike.
-        if not (_number(self.rate_hz) and self.rate_hz > 0):
-            raise ConfigError(f"modulator.rate_hz: must be > 0 (Hz), got {self.rate_hz!r}")
-        if not (_number(self.threshold) and 0.5 <= self.threshold <= 1.0):
+        check_rate(self.rate_hz, "modulator.rate_hz")
+        if not (is_number(self.threshold) and 0.5 <= self.threshold <= 1.0):
             raise ConfigError(f"modulator.threshold must be in [0.5, 1], got {self.threshold!r}")
-        if not (_number(self.torque_weight) and self.torque_weight >= 0):
+        if not (is_number(self.torque_weight) and self.torque_weight >= 0):
             raise ConfigError(f"modulator.torque_weight must be zero or positive, got {self.torque_weight!r}")
-        if not (_number(self.health_check_s) and self.health_check_s >= 0):
+        if not (is_number(self.health_check_s) and self.health_check_s >= 0):
             raise ConfigError(f"modulator.health_check_s must be zero (no health checks) or positive (s), "
                               f"got {self.health_check_s!r}")
         pulse = self.health_check_pulse_s
-        if pulse is not None and not (_number(pulse) and pulse > 0):
+        if pulse is not None and not (is_number(pulse) and pulse > 0):
             raise ConfigError(f"modulator.health_check_pulse_s must be a positive time (s), at least the valves' "
                               f"minimum on-time, got {pulse!r}; leave it out for that minimum")
         if pulse is not None and 0 < self.health_check_s <= pulse:
@@ -141,10 +140,6 @@ class WrenchSigmaDeltaConfig:
         naming the field."""
         if self.health_check_s > 0 or self.health_check_pulse_s is not None:
             health_check_periods(self, platform())
-
-
-def _number(value: object) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def health_check_periods(cfg: WrenchSigmaDeltaConfig, platform: Platform) -> tuple[int, int]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -10,7 +11,7 @@ from flatfloor.core.errors import ConfigError
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
 
-__all__ = ["make_config", "section_config"]
+__all__ = ["check_rate", "is_number", "make_config", "section_config"]
 
 _T = TypeVar("_T", bound="DataclassInstance")
 
@@ -41,3 +42,16 @@ def section_config(cls: type[_T], config: Mapping[str, Any], section: str) -> _T
         options = ", ".join(cls.__dataclass_fields__)
         raise ConfigError(f"{section} must be a mapping of options ({options}), got {value!r}")
     return make_config(cls, value, section, "key")
+
+
+def is_number(value: object) -> bool:
+    """True for a finite real number (an int or float, not a bool)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def check_rate(rate: Any, where: str) -> float:
+    """A block rate (Hz): a positive, finite number."""
+    if not (is_number(rate) and rate > 0):
+        raise ConfigError(f"{where}: must be > 0 (a rate in Hz that divides the plant rate, e.g. 10, 50, 100), "
+                          f"got {rate!r}")
+    return float(rate)

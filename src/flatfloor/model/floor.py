@@ -71,6 +71,7 @@ import yaml
 
 from flatfloor.core.errors import MapError, OutOfMapError
 from flatfloor.core.jit import njit
+from flatfloor.core.options import is_number
 from flatfloor.core.yamlio import safe_load
 
 if TYPE_CHECKING:
@@ -835,16 +836,12 @@ def _is_pow2_plus_1(n: int) -> bool:
     return m >= 2 and (m & (m - 1)) == 0
 
 
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _pair(data: dict, key: str, where: str) -> tuple[float, float] | None:
     """``data[key]`` as two finite numbers, or None when absent."""
     if key not in data or data[key] is None:
         return None
     value = data[key]
-    if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(_number(v) for v in value):
+    if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(is_number(v) for v in value):
         raise MapError(f"{where}: '{key}' must be a list of two finite numbers (m), got {value!r}")
     return float(value[0]), float(value[1])
 
@@ -861,7 +858,7 @@ def _floor_area(data: dict, extent: tuple, where: str) -> tuple[float, float, fl
     value = data.get("floor_area")
     if value is None:
         return tuple(extent)
-    if not isinstance(value, (list, tuple)) or len(value) != 4 or not all(_number(v) for v in value):
+    if not isinstance(value, (list, tuple)) or len(value) != 4 or not all(is_number(v) for v in value):
         raise MapError(f"{where}: 'floor_area' must be [x_min, x_max, y_min, y_max] (m), got {value!r}")
     xa, xb, ya, yb = (float(v) for v in value)
     if not (xa < xb and ya < yb):

@@ -84,6 +84,7 @@ from typing import Any
 import numpy as np
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.core.options import is_number
 from flatfloor.core.signals import NX, input_names
 from flatfloor.core.yamlio import read_yaml
 
@@ -711,7 +712,7 @@ def _vec2(data: dict, key: str, where: str) -> tuple[float, float]:
     if (
         not isinstance(value, (list, tuple))
         or len(value) != 2
-        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+        or not all(is_number(v) for v in value)
     ):
         raise ConfigError(f"{where}.{key}: must be a list of two finite numbers [x, y], got {value!r}")
     return (float(value[0]), float(value[1]))

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import math
 from collections.abc import Callable, Mapping
 from functools import cache
 from importlib.metadata import entry_points
@@ -37,6 +36,7 @@ from pydantic import BaseModel
 
 from flatfloor.core.errors import ConfigError, FlatfloorError, PluginError
 from flatfloor.core.interfaces import BuildContext
+from flatfloor.core.options import check_rate
 from flatfloor.system.config_model import (
     OptionsModel,
     model_from_dataclass,
@@ -237,14 +237,6 @@ def validate_section(kind: str, section: Mapping[str, Any] | None, *, need_rate:
             out["rate_hz"] = float(info.get_default(call_default_factory=True))
         check_rate(out["rate_hz"], f"{kind}.rate_hz")
     return out
-
-
-def check_rate(rate: Any, where: str) -> float:
-    """A block rate (Hz): a positive, finite number."""
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not (rate > 0 and math.isfinite(rate)):
-        raise ConfigError(f"{where}: must be > 0 (a rate in Hz that divides the plant rate, e.g. 10, 50, 100), "
-                          f"got {rate!r}")
-    return float(rate)
 
 
 def _factory_options(kind: str, name: str, section: dict[str, Any]) -> dict[str, Any]:
