@@ -34,7 +34,7 @@ from flatfloor.core.messages import Estimate, FaultDetection, Measurement, Thrus
 if TYPE_CHECKING:  # annotations only: core sits below model and sim
     from flatfloor.core.trajectory import Trajectory
     from flatfloor.model.platform import Platform
-    from flatfloor.sim.sensors import SensorConfig
+    from flatfloor.sim.sensors.config import SensorConfig
 
 __all__ = ["DEFAULT_PLANT_DT", "BuildContext", "Channel", "Sensor", "Estimate", "ValveCommand", "Controller", "Allocator", "Modulator", "Observer",
            "FaultDetector"]
