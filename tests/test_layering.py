@@ -1,7 +1,8 @@
 """The package's import graph: no cycles, and dependencies that point down the layers.
 
 Read from the source with :mod:`ast` (imports inside functions count: a lazy import is
-still a dependency). ``if TYPE_CHECKING:`` imports are exempt. A name imported from a
+still a dependency). ``if TYPE_CHECKING:`` imports are exempt from the layers (an
+annotation may name a higher layer's type) but may not close a cycle. A name imported from a
 package is followed to the module its ``__init__`` re-exports it from, so a cycle that
 only runs through a package's re-export is not one.
 """
@@ -106,10 +107,11 @@ def _reexport(package: str, name: str) -> str:
     return package
 
 
-def dependencies(module: str) -> dict[str, int]:
-    """flatfloor modules ``module`` imports (re-exports followed) -> first line."""
+def dependencies(module: str, *, type_checking: bool = False) -> dict[str, int]:
+    """flatfloor modules ``module`` imports (re-exports followed) -> first line; with
+    ``type_checking`` the ``if TYPE_CHECKING:`` imports too."""
     deps: dict[str, int] = {}
-    for source, name, line in _imports(_tree(module), module):
+    for source, name, line in _imports(_tree(module), module, type_checking=type_checking):
         if not (source == "flatfloor" or source.startswith("flatfloor.")):
             continue
         if name is not None and f"{source}.{name}" in MODULES:
@@ -124,6 +126,9 @@ def dependencies(module: str) -> dict[str, int]:
 
 
 GRAPH = {m: dependencies(m) for m in MODULES}
+TYPED_GRAPH = {m: dependencies(m, type_checking=True) for m in MODULES}
+"""The graph with the annotation-only imports as well: they may point up the layers
+(an interface annotated with a higher layer's type), but not close a cycle."""
 
 
 def rank(module: str) -> int:
@@ -176,6 +181,13 @@ def test_the_import_graph_has_no_cycles():
     described = ["  " + " <-> ".join(c) + ": " + "; ".join(
         f"{a}:{GRAPH[a][b]} imports {b}" for a in c for b in GRAPH[a] if b in c) for c in cycles]
     assert not cycles, "import cycles:\n" + "\n".join(described)
+
+
+def test_annotation_only_imports_close_no_cycle_either():
+    cycles = [c for c in find_cycles(TYPED_GRAPH) if frozenset(c) not in KNOWN_CYCLES]
+    described = ["  " + " <-> ".join(c) + ": " + "; ".join(
+        f"{a}:{TYPED_GRAPH[a][b]} imports {b}" for a in c for b in TYPED_GRAPH[a] if b in c) for c in cycles]
+    assert not cycles, "import cycles through if TYPE_CHECKING: imports:\n" + "\n".join(described)
 
 
 def test_no_layer_imports_a_higher_one():
