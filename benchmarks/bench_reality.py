@@ -48,6 +48,22 @@ semicircle runs. ``--seeds=`` (default 0,1, the development seeds) picks the rea
 
     python -m benchmarks reality --semicircle-start [--seeds=0,1]
     python -m benchmarks reality --heading [--seeds=2,3,...]
+
+``--momentum`` measures where the paper preset's wheel momentum comes from on the hardware
+reality (docs/reality.md, "Where the wheel's momentum comes from"): along each run, the
+change of the platform's total angular momentum about its centre of mass (the wheel's
+momentum when the heading is held) split into the external torques that make it: the
+floor's own torque (three pads on a curved floor), the thrusters' torque as the model
+sees it (nominal force vectors about the marker), the lever of the true centre of mass
+on the true thrust (``-c x F``: the thrusters hold the platform against the push through
+the marker, not through the centre of mass), the true force vectors' own error (thrust
+magnitude and direction), the valves' timing (each opening's impulse beyond its on-time)
+and the rest (pulse noise, blowdown, the log's sampling;
+``flatfloor.sim.reality.momentum``), with the wheel's peak each way; then the same runs with the effects off one
+at a time (centre-of-mass offset, thrust-vector errors, wheel friction). The draw order is
+unchanged by a zero sigma, so every other drawn effect is the same in each variant.
+
+    python -m benchmarks reality --momentum [--seeds=2,3,...] [--cases=line_map,semicircle_map]
 """
 
 from __future__ import annotations
@@ -198,6 +214,49 @@ def heading(seeds: tuple[int, ...]) -> int:
     return 0
 
 
+MOMENTUM_VARIANTS: dict[str, dict] = {
+    "shipped": {},
+    "no CoM offset": {"com_offset_sigma": 0.0},
+    "no thrust-vector errors": {"thrust_error_sigma": 0.0, "direction_error_deg": 0.0},
+    "no wheel friction": {"wheel_viscous": 0.0, "wheel_coulomb": 0.0},
+}
+"""The knock-outs of ``--momentum``: each sets one effect's size to zero (the draw order
+is unchanged, so the other effects are drawn the same)."""
+
+
+def _cases(argv: list[str]):
+    from flatfloor.experiments.reproduce import HARDWARE_CASES
+
+    given = [a.split("=", 1)[1] for a in argv if a.startswith("--cases=")]
+    names = given[-1].split(",") if given else [c.name for c in HARDWARE_CASES]
+    return [c for c in HARDWARE_CASES if c.name in names]
+
+
+def momentum(argv: list[str]) -> int:
+    """The wheel's momentum by cause, and with each effect off (module docstring)."""
+    from flatfloor.experiments.reproduce import case_config
+    from flatfloor.sim.reality.momentum import momentum_split
+
+    for case in _cases(argv):
+        plan = None
+        for seed in _seeds(argv):
+            for name, reality in MOMENTUM_VARIANTS.items():
+                config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed, **reality})
+                setup = build_setup(config)
+                if plan is None:
+                    plan, _ = plan_waypoints(setup)
+                result = run_experiment(config, None, plan=plan, figures=False)
+                split = momentum_split(result.loop.series, setup.reality.platform, setup.platform)
+                m = result.metrics
+                cap = split.pop("capacity")
+                cells = " ".join(f"{k} {v:+.2f}" for k, v in split.items() if not k.startswith("wheel_"))
+                print(f"  {case.name:<15} seed {seed:>2} {name:<24} {m['status']:<8} e_xy {m['e_xy']:.3f} "
+                      f"e_theta {m['e_theta_deg']:5.1f} wheel {split['wheel_min'] / cap:+.2f}..{split['wheel_max'] / cap:+.2f} "
+                      f"of range, at +/- limit {m['wheel_saturated_high_s']:.1f}/{m['wheel_saturated_low_s']:.1f} s; "
+                      f"N m s: {cells}", flush=True)
+    return 0
+
+
 _CHILD = loop_timer("thread_time") + """scenario, repeats = sys.argv[1], int(sys.argv[2])
 base = resolve_config(scenario, preset="default", overrides={"floor": "default"})
 plan, _ = R.plan_waypoints(R.build_setup(base))
@@ -229,6 +288,8 @@ def main(argv: list[str]) -> int:
         return semicircle_start(_seeds(argv))
     if "--heading" in argv:
         return heading(_seeds(argv))
+    if "--momentum" in argv:
+        return momentum(argv)
     quick = "--quick" in argv
     repeats, scenario = (2, "line") if quick else (5, "circle")
     return speed(argv, scenario, repeats)
