@@ -60,10 +60,20 @@ the marker, not through the centre of mass), the true force vectors' own error (
 magnitude and direction), the valves' timing (each opening's impulse beyond its on-time)
 and the rest (pulse noise, blowdown, the log's sampling;
 ``flatfloor.sim.reality.momentum``), with the wheel's peak each way; then the same runs with the effects off one
-at a time (centre-of-mass offset, thrust-vector errors, wheel friction). The draw order is
+at a time (centre-of-mass offset, thrust-vector errors, valve timing, wheel friction), all
+thrust-side torques off, and all of them doubled (unsourced: a diagnostic). The draw order is
 unchanged by a zero sigma, so every other drawn effect is the same in each variant.
 
     python -m benchmarks reality --momentum [--seeds=2,3,...] [--cases=line_map,semicircle_map]
+
+``--coupling`` runs the ``paper`` preset as designed and with its wheel row's gains on
+position and velocity (``x, y, xdot, ydot``) set to zero after the design (a diagnostic of
+why paper runs diverge, docs/reality.md; not a preset): on eq. (3) the heading is almost
+free to turn, so the TVLQR turns the platform to steer the along-track thrust and the
+wheel's torque follows the position errors. It also prints, per run, when the heading error
+first passed 90 deg and when the wheel first reached its limit.
+
+    python -m benchmarks reality --coupling [--seeds=...] [--cases=line_map,circle_map]
 """
 
 from __future__ import annotations
@@ -161,7 +171,7 @@ def gap(seeds: tuple[int, ...]) -> int:
             for name, reality in variants.items():
                 config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed, **reality})
                 m = run_experiment(config, None, figures=False).metrics
-                print(f"  {case.name:<15} reality seed {seed}, {name:<10}: {_cells(m)}", flush=True)
+                print(f"  {case.name:<15} reality seed {seed}, {name:<10}: {m['status']:<8} {_cells(m)}", flush=True)
     return 0
 
 
@@ -214,14 +224,24 @@ def heading(seeds: tuple[int, ...]) -> int:
     return 0
 
 
+_NO_VALVE_TIMING = {"open_delay": 0.0, "close_delay": 0.0, "rise_time": 0.0, "fall_time": 0.0}
+
 MOMENTUM_VARIANTS: dict[str, dict] = {
     "shipped": {},
     "no CoM offset": {"com_offset_sigma": 0.0},
     "no thrust-vector errors": {"thrust_error_sigma": 0.0, "direction_error_deg": 0.0},
+    "no valve timing": _NO_VALVE_TIMING,
     "no wheel friction": {"wheel_viscous": 0.0, "wheel_coulomb": 0.0},
+    "floor torque only": {"com_offset_sigma": 0.0, "thrust_error_sigma": 0.0, "direction_error_deg": 0.0,
+                          **_NO_VALVE_TIMING},
+    "thrust side x2 (unsourced)": {"com_offset_sigma": 0.04, "thrust_error_sigma": 0.10, "direction_error_deg": 4.0,
+                                   "valve_spread": 0.6},
 }
-"""The knock-outs of ``--momentum``: each sets one effect's size to zero (the draw order
-is unchanged, so the other effects are drawn the same)."""
+"""The variants of ``--momentum``: each knock-out sets one effect's size to zero (the draw
+order is unchanged, so the other effects are drawn the same); "floor torque only" sets all
+the thrust-side torques to zero; the last doubles them (the CoM sigma, the thrust spread
+and misalignment, the valves' timing spread: beyond any size sourced here, a diagnostic of
+the torque budget both-ends saturation would need, not a reality)."""
 
 
 def _cases(argv: list[str]):
@@ -250,10 +270,48 @@ def momentum(argv: list[str]) -> int:
                 m = result.metrics
                 cap = split.pop("capacity")
                 cells = " ".join(f"{k} {v:+.2f}" for k, v in split.items() if not k.startswith("wheel_"))
-                print(f"  {case.name:<15} seed {seed:>2} {name:<24} {m['status']:<8} e_xy {m['e_xy']:.3f} "
+                print(f"  {case.name:<15} seed {seed:>2} {name:<26} {m['status']:<8} e_xy {m['e_xy']:.3f} "
                       f"e_theta {m['e_theta_deg']:5.1f} wheel {split['wheel_min'] / cap:+.2f}..{split['wheel_max'] / cap:+.2f} "
                       f"of range, at +/- limit {m['wheel_saturated_high_s']:.1f}/{m['wheel_saturated_low_s']:.1f} s; "
                       f"N m s: {cells}", flush=True)
+    return 0
+
+
+def coupling(argv: list[str]) -> int:
+    """The paper preset with and without its wheel row's position coupling (module docstring)."""
+    import numpy as np
+
+    from flatfloor.experiments.reproduce import case_config
+    from flatfloor.system.registry import build_component
+
+    for case in _cases(argv):
+        plan = None
+        for seed in _seeds(argv):
+            config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed})
+            setup = build_setup(config)
+            if plan is None:
+                plan, _ = plan_waypoints(setup)
+            for mode in ("as designed", "wheel row decoupled"):
+                controller = build_component("controller", config["controller"], setup.context)
+                controller.reset(plan.trajectory)
+                gains = controller.gains
+                if mode != "as designed":
+                    gains[:, 0, [0, 1, 3, 4]] = 0.0
+                result = run_experiment(config, None, plan=plan, controller=controller, figures=False)
+                m, s = result.metrics, result.loop.series
+                x, x_ref, t = s["x_true"], s["x_ref"], s["t"]
+                past = np.flatnonzero(np.abs(x[:, 2] - x_ref[:, 2]) > np.pi / 2)
+                limit = np.flatnonzero(np.abs(x[:, 6]) >= 0.999 * setup.reality.platform.wheel.max_speed)
+                wheel_row = np.abs(gains[:, 0, :]).max(axis=0)
+                first_past = f"{t[past[0]]:.1f} s" if past.size else "-"
+                first_limit = f"{t[limit[0]]:.1f} s" if limit.size else "-"
+                print(f"  {case.name:<15} seed {seed:>2} {mode:<20} {m['status']:<8} e_xy {m['e_xy']:.3f} "
+                      f"e_theta {m['e_theta_deg']:5.1f} at +/- limit {m['wheel_saturated_high_s']:.1f}/"
+                      f"{m['wheel_saturated_low_s']:.1f} s; |heading error| > 90 deg from "
+                      f"{first_past}, wheel at its limit from "
+                      f"{first_limit}; end {t[-1]:.1f} s "
+                      f"({m['status_reason'] or 'ok'}); wheel row max |K| on y {wheel_row[1]:.2f} N m/m, "
+                      f"ydot {wheel_row[4]:.2f} N m s/m, theta {wheel_row[2]:.2f} N m/rad", flush=True)
     return 0
 
 
@@ -290,6 +348,8 @@ def main(argv: list[str]) -> int:
         return heading(_seeds(argv))
     if "--momentum" in argv:
         return momentum(argv)
+    if "--coupling" in argv:
+        return coupling(argv)
     quick = "--quick" in argv
     repeats, scenario = (2, "line") if quick else (5, "circle")
     return speed(argv, scenario, repeats)
