@@ -64,7 +64,7 @@ at a time (centre-of-mass offset, thrust-vector errors, valve timing, wheel fric
 thrust-side torques off, and all of them doubled (unsourced: a diagnostic). The draw order is
 unchanged by a zero sigma, so every other drawn effect is the same in each variant.
 
-    python -m benchmarks reality --momentum [--seeds=2,3,...] [--cases=line_map,semicircle_map]
+    python -m benchmarks reality --momentum [--seeds=2,3,...] [--cases=line_map,semicircle_map] [--variants=shipped,...]
 
 ``--coupling`` runs the ``paper`` preset as designed and with its wheel row's gains on
 position and velocity (``x, y, xdot, ydot``) set to zero after the design (a diagnostic of
@@ -257,10 +257,17 @@ def momentum(argv: list[str]) -> int:
     from flatfloor.experiments.reproduce import case_config
     from flatfloor.sim.reality.momentum import momentum_split
 
+    given = [a.split("=", 1)[1] for a in argv if a.startswith("--variants=")]
+    names = given[-1].split(",") if given else list(MOMENTUM_VARIANTS)
+    unknown = sorted(set(names) - set(MOMENTUM_VARIANTS))
+    if unknown:
+        print(f"unknown variant(s) {unknown}; known: {list(MOMENTUM_VARIANTS)}")
+        return 2
     for case in _cases(argv):
         plan = None
         for seed in _seeds(argv):
-            for name, reality in MOMENTUM_VARIANTS.items():
+            for name in names:
+                reality = MOMENTUM_VARIANTS[name]
                 config = case_config(case, "paper", 0, {"preset": "hardware", "seed": seed, **reality})
                 setup = build_setup(config)
                 if plan is None:
@@ -269,10 +276,12 @@ def momentum(argv: list[str]) -> int:
                 split = momentum_split(result.loop.series, setup.reality.platform, setup.platform)
                 m = result.metrics
                 cap = split.pop("capacity")
+                body = split.pop("body_peak")
                 cells = " ".join(f"{k} {v:+.2f}" for k, v in split.items() if not k.startswith("wheel_"))
                 print(f"  {case.name:<15} seed {seed:>2} {name:<26} {m['status']:<8} e_xy {m['e_xy']:.3f} "
                       f"e_theta {m['e_theta_deg']:5.1f} wheel {split['wheel_min'] / cap:+.2f}..{split['wheel_max'] / cap:+.2f} "
-                      f"of range, at +/- limit {m['wheel_saturated_high_s']:.1f}/{m['wheel_saturated_low_s']:.1f} s; "
+                      f"of range, body |I thetadot| peak {body / cap:.2f} of it, at +/- limit "
+                      f"{m['wheel_saturated_high_s']:.1f}/{m['wheel_saturated_low_s']:.1f} s; "
                       f"N m s: {cells}", flush=True)
     return 0
 

@@ -43,6 +43,9 @@ def test_the_causes_add_up_to_the_change_of_angular_momentum(thrust_side):
     assert s["valve timing"] == 0.0  # no delays drawn
     assert abs(s["rest"]) < 0.03 * scale(s), s  # the plant's torque is the split's: nothing missing
     assert s["wheel_min"] <= 0.0 <= s["wheel_max"] and s["capacity"] == pytest.approx(0.047 * 62.8)
+    # the body's momentum: the heading turned (line seed 4 saturates the wheel), within the
+    # platform's whole momentum budget (the wheel's range plus the impulse the run got)
+    assert 0.0 < s["body_peak"] < s["capacity"] + scale(s)
 
 
 def test_without_a_drawn_effect_its_cause_is_zero():

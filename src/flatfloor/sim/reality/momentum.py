@@ -58,8 +58,9 @@ def momentum_split(series: Mapping[str, np.ndarray], true: Platform, nominal: Pl
     dict
         ``dH`` (N m s, the change over the run), one impulse per cause of
         :data:`MOMENTUM_CAUSES` and ``rest`` (``dH`` less their sum), ``wheel_max`` and
-        ``wheel_min`` (the wheel's momentum ``I_w omega_rw`` at its extremes, N m s) and
-        ``capacity`` (``I_w max_speed``, each way).
+        ``wheel_min`` (the wheel's momentum ``I_w omega_rw`` at its extremes, N m s),
+        ``body_peak`` (the body's largest ``|I thetadot|``, N m s: the momentum a swinging
+        heading exchanges with the wheel) and ``capacity`` (``I_w max_speed``, each way).
     """
     t = np.asarray(series["t"], float)
     x = np.asarray(series["x_true"], float)
@@ -96,4 +97,5 @@ def momentum_split(series: Mapping[str, np.ndarray], true: Platform, nominal: Pl
     change = float(total[-1] - total[0])
     return {"dH": change, **parts, "rest": change - sum(parts.values()),
             "wheel_max": float(wheel.max()), "wheel_min": float(wheel.min()),
+            "body_peak": float(np.abs(true.inertia * x[:, 5]).max()),
             "capacity": float(true.wheel.inertia * true.wheel.max_speed)}
