@@ -98,6 +98,8 @@ def main(argv: list[str]) -> int:
             wrap(module, "_prepare", "worker set-up"), wrap(module.OutputWorker, "write", "bag||figures"),
             wrap(module.OutputWorker, "take_plan", "plan (wait)")),
         "flatfloor.ros.bag": wraps(("write_run_bag", "bag")),
+        "flatfloor.experiments.streamed_bag": lambda module: (
+            wrap(module.StreamedBag, "add", "bag (rows, in the loop)"), wrap(module.StreamedBag, "finish_into", "bag")),
         "flatfloor.viz.figures": wraps(("plot_run", "figures")),
         "flatfloor.control.tvlqr": lambda module: wrap(module.TVLQRController, "reset", "tvlqr"),
     }

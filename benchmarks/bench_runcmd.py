@@ -31,7 +31,7 @@ REPEATS = 3
 """Measured runs (``python -m benchmarks runcmd --repeats=N`` to change)."""
 STAGES = ("imports", "imports (tracker)", "resolve", "setup", "components", "plan", "numba set-up", "plan (wait)",
           "tvlqr", "loop", "metrics", "npz+config+metrics", "plan.json",
-          "worker set-up", "bag", "figures", "bag||figures", "rename")
+          "worker set-up", "bag (rows, in the loop)", "bag", "figures", "bag||figures", "rename")
 
 
 def _children_cpu() -> float:

@@ -92,7 +92,8 @@ def test_an_output_worker_writes_the_same_folder_with_the_plan_figure_drawn_ahea
         os.kill(pid, 0)
 
 
-@pytest.mark.parametrize("broken", ["flatfloor.ros.bag.write_run_bag", "flatfloor.viz.figures.actuation_figure"])
+@pytest.mark.parametrize("broken", ["flatfloor.ros.bag.RunBag.finish", "flatfloor.ros.bag.RunBag.add_rows",
+                                    "flatfloor.viz.figures.actuation_figure"])
 def test_a_failure_in_the_output_worker_leaves_no_folder(plan_and_run, tmp_path, monkeypatch, broken):
     plan, _ = plan_and_run
     from flatfloor.experiments.outputs import output_worker
@@ -103,6 +104,64 @@ def test_a_failure_in_the_output_worker_leaves_no_folder(plan_and_run, tmp_path,
         with output_worker() as worker:
             run_experiment(_config(), out, plan=plan, outputs=worker)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_output_worker_writes_the_bag_from_the_loop_rows_byte_for_byte_the_folder_bag(plan_and_run, tmp_path,
+                                                                                          monkeypatch):
+    """The worker's bag is the one streamed from the loop's rows (write_run_bag broken
+    before the fork: never called) and is the bag write_run_bag makes of the folder."""
+    import filecmp
+    import shutil
+
+    plan, _ = plan_and_run
+    from flatfloor.experiments.outputs import output_worker
+    from flatfloor.ros.bag import write_run_bag
+
+    config = {**_config(), "bag": {"epoch": 1_700_000_000_000_000_000}}
+    _break(monkeypatch, "flatfloor.ros.bag.write_run_bag")
+    out = tmp_path / "run"
+    with output_worker(figures=False) as worker:
+        run_experiment(config, out, plan=plan, outputs=worker, figures=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # the scratch folder is gone
+    monkeypatch.undo()
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    write_run_bag(copy)
+    for name in ("bag.mcap", "metadata.yaml"):
+        assert filecmp.cmp(out / "bag" / name, copy / "bag" / name, shallow=False)
+
+
+def test_a_streamed_bag_of_other_rows_is_dropped(plan_and_run, tmp_path):
+    """A bag streamed from rows that are not the folder's is not moved into it."""
+    import shutil
+
+    from flatfloor.experiments.streamed_bag import StreamedBag
+    from flatfloor.io.runfolder import staged_elsewhere
+    from flatfloor.planning.protocol import Plan
+
+    _, reference = plan_and_run
+    folder = tmp_path / "staged"
+    shutil.copytree(reference, folder)
+    (folder / MANIFEST).unlink()
+    shutil.rmtree(folder / "bag")
+    run = read_run(reference)
+    rows = {k: v.copy() for k, v in run.series.items() if k != "x_ref"}
+    trajectory = Plan.load(run.plan_path).trajectory
+    started = run.metrics["started_unix_ns"]
+    with staged_elsewhere(folder):
+        for change in ("y_meas", "config", None):
+            scratch = tmp_path / f"scratch-{change}"
+            scratch.mkdir()
+            block = {k: v.copy() for k, v in rows.items()}
+            if change == "y_meas":
+                block["y_meas"][7, 0] += 1e-12
+            config = {**run.config, "scenario": "other"} if change == "config" else run.config
+            stream = StreamedBag(scratch, config, trajectory, started)
+            stream.add({k: v[:10] for k, v in block.items()})
+            stream.add({k: v[10:] for k, v in block.items()})
+            assert stream.finish_into(folder) is (change is None)
+            assert (folder / "bag").is_dir() is (change is None)
+            assert list(scratch.iterdir()) == []
 
 
 def test_an_early_plan_figure_of_another_plan_is_drawn_again(plan_and_run, tmp_path):

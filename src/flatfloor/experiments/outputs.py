@@ -3,8 +3,8 @@
 so that its work overlaps the command's imports and loop on another core.
 
 :func:`write_outputs` writes the bag and draws the figures of a folder being staged
-(:func:`flatfloor.io.runfolder.staged_run`): a forked process starts with the bag,
-the calling one with the figures, and each then draws the next figure neither has
+(:func:`flatfloor.io.runfolder.staged_run`): the calling process starts with the bag,
+a forked one with the figures, and each then draws the next figure neither has
 taken (a shared counter, dearest figures first), so both end about together whatever
 each piece costs.
 
@@ -13,8 +13,12 @@ start, once its config is resolved and before the tracker is imported: it plans 
 waypoints first when asked to (:meth:`OutputWorker.take_plan`; the command imports
 the tracker meanwhile, and plans itself if the worker could not), then imports the
 figure and bag code, draws a throwaway figure, warms rosbags' type store and draws the
-plan figure, and waits for the one folder it is to finish, on which it runs
-:func:`write_outputs`; the command's own process never imports matplotlib or rosbags.
+plan figure; while the loop runs it writes the run's bag from the loop's rows as they
+come (:meth:`OutputWorker.stream_bag`, :mod:`flatfloor.experiments.streamed_bag`);
+then it waits for the one folder it is to finish, on which it runs
+:func:`write_outputs` (the streamed bag's last chunk and ``metadata.yaml``, or the
+whole bag from the folder if the stream is not that folder's); the command's own
+process never imports matplotlib or rosbags.
 A failure in the worker (or in the process it forks) is raised in the command as a
 :class:`RuntimeError` with the worker's traceback, inside the staged folder's
 ``with``, so no half-written folder is left. The worker is its own process group (the
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import queue
 import signal
 import threading
 import traceback
@@ -33,13 +38,22 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from flatfloor.io.runfolder import read_run, staged_elsewhere
+from flatfloor.io.runfolder import read_run, remove_scratch, scratch_folder, staged_elsewhere
+
+if TYPE_CHECKING:
+    from flatfloor.system.executor import RowsCallback
 
 __all__ = ["OutputWorker", "bag_function", "output_worker", "write_outputs"]
 
 BagFunction = Callable[[Path], Any]
+
+_BLOCK_ROWS = 1000
+"""Rows of the loop sent to the worker at a time for its bag (:meth:`OutputWorker.stream_bag`):
+about 20 messages of ~0.4 MB for the 200 s circle."""
+_END = object()
+"""Tells :meth:`OutputWorker`'s sending thread to stop."""
 
 _DEAREST_FIRST = ("plan.png", "actuation.png", "ground_track.png", "velocities.png", "coordinates.png",
                   "floor_push.png")
@@ -61,7 +75,8 @@ def bag_function() -> tuple[BagFunction | None, str | None]:
 def write_outputs(folder: Path, write_bag: BagFunction | None, figures: bool,
                   early_plan: tuple[Any, bytes] | None = None) -> None:
     """Write the bag of the staged run ``folder`` (unless ``write_bag`` is None) and,
-    with ``figures``, draw its figures, in two processes as the module docstring says.
+    with ``figures``, draw its figures, in two processes as the module docstring says
+    (the bag in this one: it may be a stream this process has open).
     ``early_plan``: ``(plan inputs, PNG bytes)`` of a plan figure drawn before the
     folder existed (:func:`flatfloor.viz.figures.plan_inputs`), written as
     ``plan.png`` when the folder's plan and waypoints are those it was drawn from (else
@@ -99,27 +114,27 @@ def write_outputs(folder: Path, write_bag: BagFunction | None, figures: bool,
                 return
             plot_run(run, only=(names[k],))
 
-    def bag_then_figures() -> None:
+    def figures_only() -> None:
         try:
-            if write_bag is not None:
-                write_bag(folder)
             draw_figures()
         except BaseException as exc:  # reported to the parent, which raises it
             errors.put(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
             raise SystemExit(1) from None
 
-    child = context.Process(target=bag_then_figures, name="flatfloor-bag", daemon=True)
+    child = context.Process(target=figures_only, name="flatfloor-figures", daemon=True)
     child.start()
     try:
+        if write_bag is not None:
+            write_bag(folder)
         draw_figures()
         child.join()
-    except BaseException:  # Ctrl-C, SIGTERM, a figure's error: do not wait for the bag
+    except BaseException:  # Ctrl-C, SIGTERM, the bag's or a figure's error: do not wait for the child
         child.kill()
         child.join()
         raise
     if child.exitcode != 0:
         reason = errors.get() if not errors.empty() else f"exit code {child.exitcode}"
-        raise RuntimeError(f"{folder}: the bag and figure process failed: {reason}")
+        raise RuntimeError(f"{folder}: the figure process failed: {reason}")
 
 
 def _prepare(bag: bool, figures: bool) -> tuple[BagFunction | None, str | None]:
@@ -177,6 +192,45 @@ def _plan(conn: Connection, config: dict) -> tuple[Any, Any, threading.Thread] |
     return setup, plan, sending
 
 
+def _open_stream(write_bag: BagFunction | None, scratch: str, config: dict, trajectory: Any,
+                 started_unix_ns: int) -> Any:
+    """The run's bag started in ``scratch`` (:class:`flatfloor.experiments.streamed_bag.StreamedBag`),
+    or None when there is no bag writer or it cannot be started (the bag is then made
+    from the folder, where any error shows)."""
+    if write_bag is None:
+        return None
+    from flatfloor.experiments.streamed_bag import StreamedBag
+
+    try:
+        return StreamedBag(scratch, config, trajectory, started_unix_ns)
+    except Exception:  # noqa: BLE001
+        return None
+
+
+def _add_rows(stream: Any, block: dict) -> Any:
+    """``stream`` with the rows ``block`` written, or None (dropped) if they could not be."""
+    if stream is None:
+        return None
+    try:
+        stream.add(block)
+        return stream
+    except Exception:  # noqa: BLE001  (the bag is then made from the folder, where any error shows)
+        try:
+            stream.abort()
+        except Exception:  # noqa: BLE001
+            pass
+        return None
+
+
+def _streamed_or(stream: Any, write_bag: BagFunction) -> BagFunction:
+    """A bag function that finishes ``stream`` into the folder if it is the folder's
+    bag, else makes the bag with ``write_bag``."""
+    def finish(folder: Path) -> Any:
+        return None if stream.finish_into(folder) else write_bag(folder)
+
+    return finish
+
+
 def _serve(conn: Connection, parent_end: Connection, bag: bool, figures: bool, plan_for: dict | None) -> None:
     """The worker's body: plan ``plan_for`` (a resolved config) first, if given
     (:func:`_plan`), then set up, draw that plan's figure, and take messages until a
@@ -200,13 +254,27 @@ def _serve(conn: Connection, parent_end: Connection, bag: bool, figures: bool, p
             if figures:
                 early_plan = _draw_plan(plan_figure_data(plan), recorded_waypoints(setup))
             sending.join()  # the plan is read before anything else is sent
+        stream = None
         while (message := conn.recv()) is not None:
-            if message[0] == "plan":
+            kind = message[0]
+            if kind == "plan":
                 early_plan = _draw_plan(*message[1:]) if figures else None
                 continue
+            if kind == "bag":
+                stream = _open_stream(write_bag, *message[1:])
+                continue
+            if kind == "rows":
+                stream = _add_rows(stream, message[1])
+                continue
             _, folder, want_bag, want_figures = message
+            bag_function_ = write_bag if want_bag else None
+            if stream is not None:
+                if bag_function_ is not None:
+                    bag_function_ = _streamed_or(stream, bag_function_)
+                else:
+                    stream.abort()
             with staged_elsewhere(folder):
-                write_outputs(Path(folder), write_bag if want_bag else None, want_figures, early_plan)
+                write_outputs(Path(folder), bag_function_, want_figures, early_plan)
             conn.send(("ok", missing if want_bag else None))
             break
     except EOFError:  # the command ended without a job
@@ -248,7 +316,11 @@ class OutputWorker:
         except OSError:  # it did so already, or has ended
             pass
         self._used = False
-        self._sending: threading.Thread | None = None
+        self._bag = bag
+        self._outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._sender: threading.Thread | None = None
+        self._plan_sent = False
+        self._scratch: Path | None = None
         self._planning = plan is not None
         self._planned = False
         self._early_reply: tuple | None = None
@@ -289,17 +361,58 @@ class OutputWorker:
         rows the run folder's config will record). Returns at once: the message is
         sent by a thread, as the worker may still be importing. Nothing to do when the
         worker made the plan (it has drawn it already)."""
-        if self._used or self._sending is not None or self._planned:
+        if self._used or self._plan_sent or self._planned:
             return
-        self._sending = threading.Thread(target=self._send, args=(("plan", plan, waypoints),),
-                                         name="flatfloor-outputs-plan", daemon=True)
-        self._sending.start()
+        self._plan_sent = True
+        self._post(("plan", plan, waypoints))
 
-    def _send(self, message: Any) -> None:
-        try:
-            self._conn.send(message)
-        except OSError:  # the worker is gone: write() reports it
-            pass
+    def stream_bag(self, out: str | Path, config: dict, trajectory: Any, started_unix_ns: int) -> RowsCallback | None:
+        """Have the worker write the bag of the run about to be logged (to be written
+        to ``out``, with ``config`` the config its folder will record, ``trajectory``
+        the plan tracked and ``started_unix_ns`` its start) from the loop's rows while
+        the loop runs; returns the ``on_rows`` callback to give the loop
+        (:func:`flatfloor.system.executor.run_closed_loop`), or None when it prepared no
+        bag. The bag is made in a scratch folder beside ``out``, moved into the run
+        folder by :meth:`write` if it is that folder's bag (else the bag is made from
+        the folder), and the scratch folder removed when the worker ends."""
+        if self._used or self._scratch is not None or not self._bag:
+            return None
+        self._scratch = scratch_folder(out)
+        self._post(("bag", str(self._scratch), config, trajectory, int(started_unix_ns)))
+        sent = 0
+
+        def on_rows(log, n: int, done: bool) -> None:
+            nonlocal sent
+            if n - sent >= _BLOCK_ROWS or (done and n > sent):
+                self._post(("rows", log.rows(sent, n)))
+                sent = n
+
+        return on_rows
+
+    def _post(self, message: Any) -> None:
+        """Send ``message`` to the worker in order, by a thread (the worker may still be
+        importing or busy: the caller, e.g. the loop, never waits for it)."""
+        self._outbox.put(message)
+        if self._sender is None:
+            self._sender = threading.Thread(target=self._send_all, name="flatfloor-outputs-send", daemon=True)
+            self._sender.start()
+
+    def _send_all(self) -> None:
+        gone = False
+        while (message := self._outbox.get()) is not _END:
+            if gone:
+                continue
+            try:
+                self._conn.send(message)
+            except OSError:  # the worker is gone: write() reports it
+                gone = True
+
+    def _flush(self, timeout: float | None = None) -> None:
+        """Wait until everything posted is sent (or the worker is gone)."""
+        if self._sender is not None:
+            self._outbox.put(_END)
+            self._sender.join(timeout)
+            self._sender = None
 
     def write(self, folder: str | Path, *, bag: bool, figures: bool) -> str | None:
         """Have the worker write ``folder``'s bag (``bag``) and figures (``figures``)
@@ -311,8 +424,7 @@ class OutputWorker:
             self.take_plan()
         self._used = True
         try:
-            if self._sending is not None:
-                self._sending.join()
+            self._flush()
             if self._early_reply is not None:
                 status, detail = self._early_reply
             else:
@@ -327,6 +439,7 @@ class OutputWorker:
             self.kill()
             raise
         self._process.join()
+        self._remove_scratch()
         if status != "ok":
             raise RuntimeError(f"{folder}: the bag and figure process failed: {detail}")
         return detail
@@ -340,13 +453,18 @@ class OutputWorker:
             except OSError:  # pragma: no cover - the group is gone already
                 self._process.kill()
         self._process.join()
+        self._remove_scratch()
+
+    def _remove_scratch(self) -> None:
+        if self._scratch is not None:
+            remove_scratch(self._scratch)
+            self._scratch = None
 
     def close(self) -> None:
         """Tell an idle worker there is no job and let it go; end a busy one."""
         if self._process.exitcode is None and not self._used:
             try:
-                if self._sending is not None:
-                    self._sending.join(timeout=5.0)
+                self._flush(timeout=5.0)
                 self._conn.send(None)
             except OSError:
                 pass
@@ -354,6 +472,7 @@ class OutputWorker:
         self._conn.close()
         if self._process.exitcode is None:
             self.kill()
+        self._remove_scratch()
 
 
 @contextmanager

@@ -282,11 +282,15 @@ def run_experiment(
                                  max_counter_duty=getattr(cfg, "max_counter_duty", 0.7),
                                  hold_s=getattr(cfg, "safe_stop_hold_s", 10.0),
                                  on_hold=lambda hold: guard.retarget(hold, position=False))
-    if outputs is not None and out is not None and figures:  # plan.png drawn while the loop runs
-        outputs.draw_plan(plan_figure_data(plan), recorded_waypoints(setup))
+    on_rows = None
+    if outputs is not None and out is not None:
+        if figures:  # plan.png drawn while the loop runs
+            outputs.draw_plan(plan_figure_data(plan), recorded_waypoints(setup))
+        if BagOptions.from_config(setup.config).enabled:  # and the bag written from its rows
+            on_rows = outputs.stream_bag(out, run_folder_config(setup, schedule), trajectory, started_ns)
     loop = run_closed_loop(plant, sensors, observer, controller, modulator, trajectory, schedule,
                            allocator=allocator, progress=progress,
-                           stop=guard, response=response)
+                           stop=guard, response=response, on_rows=on_rows)
     s = loop.series
     metrics = run_metrics(config, s, loop.stats, trajectory, loop.wall_s, loop.duration_s, plant.platform.wheel)
     if detector is not None or config.get("faults"):

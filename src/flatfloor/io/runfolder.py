@@ -71,7 +71,7 @@ from flatfloor.core.yamlio import safe_load
 
 __all__ = [
     "RUN_FORMAT", "REQUIRED_SERIES", "MANIFEST", "RunFolder", "RunFolderError", "check_out_path", "staged_run", "completing",
-    "staged_elsewhere",
+    "staged_elsewhere", "scratch_folder", "remove_scratch", "staging_folders",
     "write_run", "write_run_files", "write_metrics", "write_events", "read_run", "record_outputs", "dumps_json",
 ]
 
@@ -206,6 +206,24 @@ def _move_into_place(tmp: Path, path: Path) -> None:
     os.replace(tmp, path)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+def scratch_folder(path: str | Path) -> Path:
+    """A new empty folder beside the run folder ``path`` (``.NAME.scratch-XXXX``: the
+    same file system, so what is made in it can be renamed into the staged folder),
+    for files made ahead of the folder; remove it with :func:`remove_scratch`. Listed
+    by :func:`staging_folders` meanwhile, for a last-resort clean-up."""
+    path = Path(path)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{path.name}.scratch-", dir=path.absolute().parent))
+    _STAGING.add(scratch.resolve())
+    return scratch
+
+
+def remove_scratch(scratch: str | Path) -> None:
+    """Remove a :func:`scratch_folder` and what is left in it."""
+    scratch = Path(scratch)
+    shutil.rmtree(scratch, ignore_errors=True)
+    _STAGING.discard(scratch.resolve())
 
 
 def staging_folders() -> list[Path]:

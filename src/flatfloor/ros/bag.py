@@ -48,7 +48,7 @@ from flatfloor.ros.typestore import typestore
 from flatfloor.sim.sensors.config import SensorConfig
 from flatfloor.system.schedule import Schedule
 
-__all__ = ["BAG_DIR", "BAG_VERSION", "BagWriter", "run_schedule", "write_run_bag", "offered_qos"]
+__all__ = ["BAG_DIR", "BAG_VERSION", "BagWriter", "RunBag", "run_schedule", "write_run_bag", "offered_qos"]
 
 BAG_DIR = "bag"
 BAG_VERSION: Final = 8
@@ -118,10 +118,13 @@ class BagWriter:
         self._specs = {spec.key: spec for spec in topics}
         self._serialize = store.serialize_cdr
         self.counts = {spec.key: 0 for spec in topics}
+        self._stream: _ChunkStream | None = None
 
     def write(self, key: str, ns: int, data: bytes | memoryview) -> None:
         """Write serialised CDR ``data`` on topic ``key`` at sim time ``ns`` (bag time
-        ``epoch_ns + ns``)."""
+        ``epoch_ns + ns``), after any messages of :meth:`write_batches` still waiting."""
+        if self._stream is not None:
+            self.flush_batches()
         self._writer.write(self._connections[key], self.epoch_ns + int(ns), data)
         self.counts[key] += 1
 
@@ -132,9 +135,17 @@ class BagWriter:
     def write_batches(self, batches: Sequence[Batch]) -> None:
         """Write many messages at once: each batch is one topic's stamps (sim time, ns)
         and CDR payloads (:mod:`flatfloor.ros.cdr_batch`); all are merged by stamp (equal
-        stamps in the order of ``batches``) and written as zstd chunks of about 1 MiB,
-        their MCAP records and indexes built as arrays (rosbags' storage writes one
-        message at a time, ~40x slower for a run's bag)."""
+        stamps in the order of ``batches``) and written as zstd chunks, their MCAP
+        records and indexes built as arrays (rosbags' storage writes one message at a
+        time, ~40x slower for a run's bag).
+
+        Successive calls continue one stream (for a run written as its rows come, each
+        call's stamps after the last call's): a chunk is closed after the message whose
+        running byte count reaches the next multiple of :data:`_CHUNK_BYTES` (about
+        1 MiB), counted over the whole stream, and the messages after the last such
+        point wait for the next call, :meth:`flush_batches`, a one-by-one
+        :meth:`write` or :meth:`close`. So the chunks, and the bag's bytes, are the
+        same however the stream's messages were split into calls."""
         storage: Any = self._writer.storage  # rosbags' McapWriter (its chunk list, file and statistics)
         if storage is None or not hasattr(storage, "chunks"):
             raise RuntimeError(f"{self.path}: write_batches needs an open MCAP bag")
@@ -154,8 +165,10 @@ class BagWriter:
             self.counts[key] += n
         if not records or not sum(len(r) for r in records):
             return
-        if storage.chunk.bio.tell():  # messages written one by one before: their own chunk first
-            storage.close_chunk()
+        if self._stream is None:
+            if storage.chunk.bio.tell():  # messages written one by one before: their own chunk first
+                storage.close_chunk()
+            self._stream = _ChunkStream()
         which = np.concatenate([np.full(len(r), k) for k, r in enumerate(records)])
         local = np.concatenate([np.arange(len(r)) for r in records])
         log = np.concatenate(stamps)
@@ -164,14 +177,9 @@ class BagWriter:
         sizes = np.asarray(widths, dtype=np.int64)[which]
         channels = np.asarray([self._connections[key].id for key, _, _ in batches], dtype=np.uint16)[which]
         views = [memoryview(r.tobytes()) for r in records]
-        ends = np.cumsum(sizes)
-        bounds = np.searchsorted(ends, np.arange(_CHUNK_BYTES, int(ends[-1]), _CHUNK_BYTES), side="left") + 1
-        for a, b in zip(np.concatenate(([0], bounds)), np.concatenate((bounds, [len(order)]))):
-            if b <= a:
-                continue
-            parts = [views[k][j * widths[k]:(j + 1) * widths[k]] for k, j in zip(which[a:b].tolist(), local[a:b].tolist())]
-            offsets = np.concatenate(([0], np.cumsum(sizes[a:b])[:-1]))
-            _write_chunk(storage, b"".join(parts), channels[a:b], log[a:b], offsets)
+        parts = [views[k][j * widths[k]:(j + 1) * widths[k]] for k, j in zip(which.tolist(), local.tolist())]
+        for data, chunk_channels, chunk_log, offsets in self._stream.add(parts, sizes, channels, log):
+            _write_chunk(storage, data, chunk_channels, chunk_log, offsets)
         for rec, (key, _, _) in zip(records, batches):
             if len(rec):
                 cid = self._connections[key].id
@@ -183,8 +191,16 @@ class BagWriter:
         self._writer.min_timestamp = min(self._writer.min_timestamp, lo)
         self._writer.max_timestamp = max(self._writer.max_timestamp, hi)
 
+    def flush_batches(self) -> None:
+        """Write the messages of :meth:`write_batches` still waiting for their chunk to
+        fill as a last chunk, and end that stream (the next call starts another)."""
+        stream, self._stream = self._stream, None
+        if stream is not None and (last := stream.rest()) is not None:
+            _write_chunk(self._writer.storage, *last)
+
     def close(self) -> Path:
         """Finish the bag (writes ``metadata.yaml``); returns its path."""
+        self.flush_batches()
         self._writer.close()
         return self.path
 
@@ -202,6 +218,54 @@ _MESSAGE_HEAD = np.dtype({"names": ["op", "length", "channel", "sequence", "log_
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 _CHUNK_BYTES = 1 << 20
 """Uncompressed size after which a chunk is closed (rosbags' and rosbag2's order of size)."""
+
+
+class _ChunkStream:
+    """Where :meth:`BagWriter.write_batches`' messages are cut into chunks: after the
+    message whose running byte count (over the whole stream) reaches the next
+    multiple of :data:`_CHUNK_BYTES`. Keeps the messages since the last cut."""
+
+    def __init__(self) -> None:
+        self._total = 0  # bytes of the stream's messages so far
+        self._parts: list[memoryview] = []
+        self._sizes: list[np.ndarray] = []
+        self._channels: list[np.ndarray] = []
+        self._log: list[np.ndarray] = []
+
+    def add(self, parts: list[memoryview], sizes: np.ndarray, channels: np.ndarray,
+            log: np.ndarray) -> list[tuple[bytes, np.ndarray, np.ndarray, np.ndarray]]:
+        """Take the next messages (record bytes, sizes, channels, log times, in stream
+        order); returns the chunks now complete, as ``(data, channels, log, offsets)``."""
+        ends = self._total + np.cumsum(sizes)
+        before = np.concatenate(([self._total], ends[:-1]))
+        cuts = (np.flatnonzero(ends // _CHUNK_BYTES > before // _CHUNK_BYTES) + 1).tolist()
+        self._total = int(ends[-1])
+        done = []
+        lo = 0
+        for hi in cuts:
+            self._keep(parts[lo:hi], sizes[lo:hi], channels[lo:hi], log[lo:hi])
+            done.append(self._take())
+            lo = hi
+        if lo < len(parts):
+            self._keep(parts[lo:], sizes[lo:], channels[lo:], log[lo:])
+        return done
+
+    def rest(self) -> tuple[bytes, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The messages since the last cut as a last chunk, or None if there are none."""
+        return self._take() if self._parts else None
+
+    def _keep(self, parts, sizes, channels, log) -> None:
+        self._parts += parts
+        self._sizes.append(sizes)
+        self._channels.append(channels)
+        self._log.append(log)
+
+    def _take(self) -> tuple[bytes, np.ndarray, np.ndarray, np.ndarray]:
+        sizes = np.concatenate(self._sizes)
+        chunk = (b"".join(self._parts), np.concatenate(self._channels), np.concatenate(self._log),
+                 np.concatenate(([0], np.cumsum(sizes)[:-1])))
+        self._parts, self._sizes, self._channels, self._log = [], [], [], []
+        return chunk
 
 
 def _u64(value: int) -> bytes:
@@ -251,6 +315,106 @@ def run_schedule(config: dict, duration: float) -> Schedule:
     return Schedule.from_config(config, duration)
 
 
+class RunBag:
+    """A run's bag (see the module docstring), written as the run's rows come: the plan
+    topics first, then :meth:`add_rows` (any split of the rows gives the same bytes,
+    :meth:`BagWriter.write_batches`), then :meth:`finish` with the run's events.
+    :func:`write_run_bag` makes one from a run folder in one go; a command's output
+    worker (:mod:`flatfloor.experiments.outputs`) from the loop's rows while it runs.
+
+    Parameters
+    ----------
+    path : path
+        The bag directory (an earlier bag there is replaced).
+    config : dict
+        The run folder's config (its ``schedule``, ``bag``, ``sensors`` and
+        ``scenario``).
+    trajectory : Trajectory, optional
+        The plan tracked (``planned_trajectory``, ``planned_path``); its ``t0`` is the
+        bag's sim time 0, else ``t0``.
+    started_unix_ns : int, optional
+        The run's start (``metrics.json`` ``started_unix_ns``), for the bag's epoch.
+    duration : float
+        The run's length (s), for a config without ``schedule`` (older folders).
+    """
+
+    def __init__(self, path: str | Path, config: dict, trajectory=None, *, t0: float = 0.0,
+                 started_unix_ns: int | None = None, duration: float = 0.0) -> None:
+        settings = _run_bag_settings(config, trajectory, t0, started_unix_ns, duration)
+        self.t0, self.schedule, self.imu_var, self.epoch_ns, self.topics, self._name = settings
+        self._key = _settings_key(settings)
+        self.clock = codec.SimClock(self.t0, self.schedule.dt)
+        self.rows = 0
+        self._bag = BagWriter(path, topics=self.topics, epoch_ns=self.epoch_ns)
+        try:
+            if trajectory is not None:
+                t0_ns = self.clock.t0_ns
+                self._bag.write_message("planned_trajectory", t0_ns,
+                                        codec.trajectory_message(trajectory, t0_ns, self._name))
+                self._bag.write_message("planned_path", t0_ns, codec.path_message(trajectory, t0_ns))
+        except BaseException:
+            self.abort()
+            raise
+
+    @staticmethod
+    def key_of(config: dict, trajectory=None, *, t0: float = 0.0, started_unix_ns: int | None = None,
+               duration: float = 0.0) -> tuple:
+        """:meth:`key` of the bag these arguments would make (nothing is written)."""
+        return _settings_key(_run_bag_settings(config, trajectory, t0, started_unix_ns, duration))
+
+    @property
+    def path(self) -> Path:
+        return self._bag.path
+
+    def key(self) -> tuple:
+        """What the bag's messages depend on besides the rows and the plan (its sim
+        time 0, schedule, IMU variances, epoch, topics and the plan's name): two bags
+        of the same rows and plan are the same bag when their keys are equal."""
+        return self._key
+
+    def add_rows(self, s: dict) -> None:
+        """Write the next rows of the series ``s`` (run-folder keys; rows after those
+        written so far)."""
+        if len(s["t"]):
+            self._bag.write_batches(series_batches(s, self.clock, self.schedule, self.imu_var))
+            self.rows += len(s["t"])
+
+    def finish(self, events: Sequence[dict] = ()) -> Path:
+        """Write the run's ``events`` (``events.jsonl`` rows) on ``/rosout`` and close
+        the bag; returns its path."""
+        for event in events:
+            ns = round(float(event["t"]) * 1e9)
+            level = event.get("level", "info")
+            self._bag.write_message("rosout", ns, codec.log_message(ns, level if level in codec.LOG_LEVELS else "info",
+                                                                    str(event.get("node", "sim")),
+                                                                    str(event["message"])))
+        return self._bag.close()
+
+    def abort(self) -> None:
+        """Close and remove the unfinished bag."""
+        try:
+            self._bag.close()
+        finally:
+            shutil.rmtree(self._bag.path, ignore_errors=True)
+
+
+def _run_bag_settings(config: dict, trajectory, t0: float, started_unix_ns: int | None, duration: float) -> tuple:
+    """``(t0, schedule, imu variances, epoch ns, topics, plan name)`` of a run's bag
+    (:class:`RunBag`)."""
+    sensors = SensorConfig.from_dict(config.get("sensors"))
+    return (trajectory.t0 if trajectory is not None else float(t0), run_schedule(config, duration),
+            codec.imu_variances(sensors) if sensors.imu.enabled else (0.0, 0.0),
+            BagOptions.from_config(config).epoch_ns(started_unix_ns), run_topics(imu=sensors.imu.enabled),
+            str(config.get("scenario") or "plan"))
+
+
+def _settings_key(settings: tuple) -> tuple:
+    """:func:`_run_bag_settings` as plain comparable values (:meth:`RunBag.key`)."""
+    t0, schedule, imu_var, epoch_ns, topics, name = settings
+    return (float(t0), schedule.to_dict(), tuple(float(v) for v in imu_var), int(epoch_ns),
+            tuple(t.key for t in topics), name)
+
+
 def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], None] | None = None) -> Path:
     """Convert a run folder's series and plan into ``RUN_DIR/bag`` (see the module
     docstring); returns the bag's path. ``progress(done_s, total_s)`` is called as the
@@ -260,7 +424,7 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
     the bytes rosbags' serializer writes for each message) and written row by row in
     the order a recording of the loop has them."""
     run = read_run(run_dir)
-    s, config = run.series, run.config
+    s = run.series
     t = np.asarray(s["t"], dtype=float)
     trajectory = None
     if run.plan_path.is_file():
@@ -268,28 +432,17 @@ def write_run_bag(run_dir: str | Path, *, progress: Callable[[float, float], Non
 
         trajectory = Plan.load(run.plan_path).trajectory
     t0 = trajectory.t0 if trajectory is not None else (float(t[0]) if t.size else 0.0)
-    schedule = run_schedule(config, float(t[-1] - t0) if t.size else 0.0)
-    clock = codec.SimClock(t0, schedule.dt)
     total = float(t[-1] - t0) if t.size else 0.0
-    epoch = BagOptions.from_config(config).epoch_ns(run.metrics.get("started_unix_ns"))
-    sensors = SensorConfig.from_dict(config.get("sensors"))
-    topics = run_topics(imu=sensors.imu.enabled)
-    with BagWriter(Path(run_dir) / BAG_DIR, topics=topics, epoch_ns=epoch) as bag:
-        if trajectory is not None:
-            name = str(config.get("scenario") or "plan")
-            plan_msg = codec.trajectory_message(trajectory, clock.t0_ns, name)
-            bag.write_message("planned_trajectory", clock.t0_ns, plan_msg)
-            bag.write_message("planned_path", clock.t0_ns, codec.path_message(trajectory, clock.t0_ns))
-        if t.size:
-            imu_var = codec.imu_variances(sensors) if sensors.imu.enabled else (0.0, 0.0)
-            bag.write_batches(series_batches(s, clock, schedule, imu_var))
+    bag = RunBag(Path(run_dir) / BAG_DIR, run.config, trajectory, t0=t0,
+                 started_unix_ns=run.metrics.get("started_unix_ns"), duration=total)
+    try:
+        bag.add_rows(s)
         if progress is not None:
             progress(total, total)
-        for event in read_events(run_dir):
-            ns = round(float(event["t"]) * 1e9)
-            level = event.get("level", "info")
-            bag.write_message("rosout", ns, codec.log_message(ns, level if level in codec.LOG_LEVELS else "info",
-                                                              str(event.get("node", "sim")), str(event["message"])))
+        bag.finish(read_events(run_dir))
+    except BaseException:
+        bag.abort()
+        raise
     record_outputs(run_dir, sorted((Path(run_dir) / BAG_DIR).iterdir()))
     return Path(run_dir) / BAG_DIR
 

@@ -39,10 +39,15 @@ from flatfloor.system.fault_response import FaultResponse
 from flatfloor.system.log import SeriesLog
 from flatfloor.system.schedule import Schedule
 
-__all__ = ["LoopResult", "StopCheck", "run_closed_loop"]
+__all__ = ["LoopResult", "RowsCallback", "StopCheck", "run_closed_loop"]
 
 ProgressCallback = Callable[[float, float], None]
 """``progress(simulated_s, total_s)``, called now and then during a run."""
+
+RowsCallback = Callable[[SeriesLog, int, bool], None]
+"""``on_rows(log, n, done)``: the first ``n`` rows of ``log`` are logged and final;
+called now and then during a run (with the progress reports, ``done`` False) and once
+when it ends, however it ends (``done`` True): e.g. to write a run's bag while it runs."""
 
 StopCheck = Callable[[SeriesLog, int], "bool | str | None"]
 """``stop(log, row)``, called after each logged row; True or a reason string ends the
@@ -83,6 +88,7 @@ def run_closed_loop(
     progress: ProgressCallback | None = None,
     stop: StopCheck | None = None,
     response: FaultResponse | None = None,
+    on_rows: RowsCallback | None = None,
 ) -> LoopResult:
     """Track ``trajectory`` from its first state on ``schedule``; returns the logged run.
 
@@ -95,6 +101,8 @@ def run_closed_loop(
     also end the run early, with the samples so far and a status (``diverged``,
     ``interrupted``). ``response`` runs a fault detector and reacts to its detections
     (module notes); its detector must run at a multiple of the sensors' period.
+    ``on_rows(log, n, done)`` (:data:`RowsCallback`) is told of the rows logged, now and
+    then.
     """
     dt = schedule.dt
     t0 = trajectory.t0
@@ -153,14 +161,19 @@ def run_closed_loop(
                 break
             steps = gap
             x_true = actuate(plant, command, steps)
-            if progress is not None and tick + steps >= next_report:
-                progress((tick + steps) * dt, n_total * dt)
+            if tick + steps >= next_report:
+                if progress is not None:
+                    progress((tick + steps) * dt, n_total * dt)
+                if on_rows is not None:
+                    on_rows(log, log.n, False)
                 next_report = tick + steps + report_every
     except KeyboardInterrupt:
         status, reason = "interrupted", f"interrupted (Ctrl-C) at t = {t0 + tick * dt:.3f} s"
     except OutOfMapError as exc:
         status, reason = "diverged", str(exc)
     wall = _time.perf_counter() - wall0
+    if on_rows is not None:
+        on_rows(log, log.n, True)
     if status == "ok" and response is not None and response.safe_stop is not None:  # the run ended during the hold
         status, reason = "safe_stop", response.safe_stop["reason"]
     series = log.series(trajectory)

@@ -173,18 +173,29 @@ class SeriesLog:
             missing |= np.isnan(self.u_cmd[rows, 0])
         return int(np.sum(missing))
 
+    def rows(self, lo: int, hi: int) -> dict[str, np.ndarray]:
+        """Rows ``lo`` to ``hi`` (exclusive) of every logged series by run-folder key,
+        ``x_ref`` aside (copies): what a run's bag is made of, for a writer taking the
+        rows as the loop goes (:meth:`series` is these for all rows, plus ``x_ref``)."""
+        rows = slice(lo, hi)
+        out = {"t": self.t[rows].copy(), "x_true": self.x_true[rows].copy(), "y_meas": self.y_meas[rows].copy()}
+        if self.closed_loop:
+            out["x_est"] = self.x_est[rows].copy()
+            out["disturbance_est"] = self.disturbance_est[rows].copy()
+            out["u_cmd"] = self.u_cmd[rows].copy()
+        out.update(valves=self.valves[rows].copy(), tau=self.tau[rows].copy(),
+                   floor_wrench=self.floor_wrench[rows].copy())
+        for key, (_, column) in self.channels.items():
+            out[key] = column[rows].copy()
+        return out
+
     def series(self, trajectory=None) -> dict[str, np.ndarray]:
         """The logged rows by run-folder key (copies). A closed-loop log needs the
         ``trajectory`` tracked, for ``x_ref``."""
-        n = self.n
-        out = {"t": self.t[:n].copy(), "x_true": self.x_true[:n].copy(), "y_meas": self.y_meas[:n].copy()}
-        if self.closed_loop:
-            t = out["t"]
-            out["x_est"] = self.x_est[:n].copy()
-            out["disturbance_est"] = self.disturbance_est[:n].copy()
-            out["x_ref"] = trajectory.state_at(np.clip(t, trajectory.t0, trajectory.tf))
-            out["u_cmd"] = self.u_cmd[:n].copy()
-        out.update(valves=self.valves[:n].copy(), tau=self.tau[:n].copy(), floor_wrench=self.floor_wrench[:n].copy())
-        for key, (_, column) in self.channels.items():
-            out[key] = column[:n].copy()
-        return out
+        out = self.rows(0, self.n)
+        if not self.closed_loop:
+            return out
+        x_ref = trajectory.state_at(np.clip(out["t"], trajectory.t0, trajectory.tf))
+        keys = list(out)  # x_ref after the estimate, where run folders have always had it
+        at = keys.index("u_cmd")
+        return {**{k: out[k] for k in keys[:at]}, "x_ref": x_ref, **{k: out[k] for k in keys[at:]}}
