@@ -107,8 +107,8 @@ def test_each_figure_is_drawn_once(tmp_path, monkeypatch):
 @pytest.mark.parametrize("scale", [1.0, 1e4])
 def test_the_run_figures_layout_keeps_every_label_inside_the_figure_and_off_the_other_axes(tmp_path, scale):
     """MarginLayout measures the y-side margins: wide tick labels (values x 1e4) get the
-    room they need, and nothing of one axes (tick labels, titles, labels) reaches into
-    another's box or outside the figure."""
+    room they need, and nothing of one axes (tick labels, titles, labels, a legend beside
+    it) reaches into another's box or outside the figure (the run figures and the plan's)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     from flatfloor.io.runmodel import run_floor, run_platform
@@ -117,13 +117,16 @@ def test_the_run_figures_layout_keeps_every_label_inside_the_figure_and_off_the_
         coordinates_figure,
         floor_push_figure,
         ground_track_figure,
+        plan_figure,
         velocities_figure,
     )
 
     run = read_run(synthetic_circle_run(tmp_path / "run", duration=5.0))
     s = {k: (v * scale if k in ("x_true", "x_est", "x_ref", "tau", "floor_wrench") else v) for k, v in run.series.items()}
+    u = np.column_stack([s["tau"], np.abs(s["floor_wrench"][:, :2]).repeat(4, axis=1)])
     figures = [ground_track_figure(s, run_floor(run)), coordinates_figure(s), velocities_figure(s),
-               actuation_figure(s, run_platform(run)), floor_push_figure(s)]
+               actuation_figure(s, run_platform(run)), floor_push_figure(s),
+               plan_figure(s["t"], s["x_ref"], u, waypoints=s["x_ref"][::50, :2])]
     for fig in figures:
         FigureCanvasAgg(fig)
         fig.set_dpi(110)

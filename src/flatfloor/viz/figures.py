@@ -15,10 +15,10 @@ plan.png           a planned trajectory: ground track with knots, positions,   F
 =================  ==========================================================  ==========
 
 Only series present in the run are drawn (``x_ref``, ``x_est``, ``u_cmd`` are
-optional). The run figures are laid out by :class:`flatfloor.viz.layout.MarginLayout`
-(fixed gaps, measured y-side margins: 0.7-0.8x the CPU of constrained layout to make,
-lay out and draw, docs/runs.md), the plan figure, with its legends beside the axes,
-by constrained layout. Built on :class:`matplotlib.figure.Figure` directly (no pyplot,
+optional). The run figures and the plan figure are laid out by
+:class:`flatfloor.viz.layout.MarginLayout` (fixed gaps, measured y-side margins and
+legends beside the axes: 0.7-0.8x the CPU of constrained layout to make, lay out and
+draw, docs/runs.md). Built on :class:`matplotlib.figure.Figure` directly (no pyplot,
 no global state): the Agg canvas renders it whatever backend the session uses, and
 nothing is left open.
 """
@@ -473,7 +473,7 @@ def plan_figure(t: np.ndarray, x: np.ndarray, u: np.ndarray, *, waypoints: np.nd
     waypoints : (W, >=2) array, optional
         Positions the planner was asked to pass (dots on the ground track).
     """
-    fig = Figure(figsize=(11.0, 7.5), layout="constrained")
+    fig = Figure(figsize=(11.0, 7.5), layout=MarginLayout(hgap=0.55))
     grid = fig.add_gridspec(3, 2, width_ratios=(1.0, 1.3))
     ax_g = fig.add_subplot(grid[:, 0])
     ax_p = fig.add_subplot(grid[0, 1])

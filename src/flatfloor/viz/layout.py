@@ -6,8 +6,9 @@ each updating every axis's ticks: about 40 % of the CPU of drawing the run figur
 circle). :class:`MarginLayout` fixes the gaps that do not depend on the data (in
 inches: the title above, the x tick labels and x label below, the gaps between rows)
 and measures only those that do, once: the width of each grid column's y tick labels
-and y label, what a colorbar's labels need on the right, and the height of a figure
-legend below the axes (coordinates figure: 0.04 s of its 0.19 s).
+and y label, what a colorbar's labels or a legend placed beside an axes need on its
+right, and the height of a figure legend below the axes (coordinates figure: 0.04 s
+of its 0.19 s).
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ class MarginLayout(LayoutEngine):
     hgap : float
         Between rows (their titles and x tick labels, when shown).
     right : float
-        Right of the last column, unless a colorbar's labels need more.
+        Right of the last column, unless a colorbar's labels or a legend beside an
+        axes need more.
     pad : float
         Added to each measured width.
     """
@@ -63,9 +65,16 @@ class MarginLayout(LayoutEngine):
         fig.subplots_adjust(left=0.1, right=1.0 - g["right"] / width, bottom=bottom / height,
                             top=1.0 - g["top"] / height, hspace=hspace, wspace=0.0)
         left_of = [0.0] * ncols
+        right_of = [0.0] * ncols  # legends placed beside an axes, to its right
         right = g["right"]
         for (ax, _), top in zip(cells, tops):
             box = ax.get_window_extent(renderer)
+            legend = ax.get_legend()
+            if legend is not None:
+                beyond = (legend.get_window_extent(renderer).x1 - box.x1) / dpi
+                if beyond > 0:
+                    column = top.colspan.stop - 1
+                    right_of[column] = max(right_of[column], beyond + g["pad"])
             deco = ax.yaxis.get_tightbbox(renderer)
             if deco is None:
                 continue
@@ -75,6 +84,7 @@ class MarginLayout(LayoutEngine):
                 column = top.colspan.start
                 left_of[column] = max(left_of[column], (box.x0 - deco.x0) / dpi + g["pad"])
         left = left_of[0]
-        gap = max(left_of[1:], default=0.0)
+        right = max(right, right_of[-1])
+        gap = max((left_of[c + 1] + right_of[c] for c in range(ncols - 1)), default=0.0)
         cell = (width - left - right - gap * (ncols - 1)) / ncols
         fig.subplots_adjust(left=left / width, right=1.0 - right / width, wspace=gap / max(cell, 1e-3))
