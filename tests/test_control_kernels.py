@@ -10,6 +10,7 @@ import math
 import numba.core.registry
 import numpy as np
 import pytest
+import scipy.linalg
 
 from flatfloor import Platform
 from flatfloor.control import PairAllocator, TVLQRController, allocation, retime, tvlqr
@@ -222,34 +223,121 @@ def test_the_compiled_pair_allocator_is_the_numpy_one_bit_for_bit():
         np.testing.assert_array_equal(alloc.allocate(u, est), np.r_[want, f])
 
 
-def test_the_compiled_zoh_and_riccati_match_numpy():
-    rng = np.random.default_rng(6)
-    steps, n, m, period = 300, 7, 9, 0.02
-    a = rng.standard_normal((steps, n, n))
-    b = rng.standard_normal((steps, n, m))
-    ad, bd = tvlqr.discretize_zoh_batch(a, b, period)
-    block = np.zeros((steps, n + m, n + m))  # the batched numpy formulation
+def _horner_zoh(a, b, period, order):
+    """The batched numpy Horner on the (n + m) block, ``discretize_zoh_batch``'s former form."""
+    steps, n, m = b.shape
+    block = np.zeros((steps, n + m, n + m))
     block[:, :n, :n], block[:, :n, n:] = a * period, b * period
     result = np.broadcast_to(np.eye(n + m), block.shape).copy()
-    for term in range(12, 0, -1):
+    for term in range(order, 0, -1):
         result = np.eye(n + m) + block @ result / term
-    np.testing.assert_array_equal(ad, result[:, :n, :n])  # bit for bit
-    np.testing.assert_array_equal(bd, result[:, :n, n:])
+    return result[:, :n, :n], result[:, :n, n:]
+
+
+def _numpy_riccati(ad, bd, q, r, p_final):
+    """The plain numpy recursion: gains (N, m, n) and costs (N + 1, n, n)."""
+    steps, n, m = bd.shape
+    gains, costs = np.empty((steps, m, n)), np.empty((steps + 1, n, n))
+    p = costs[steps] = p_final
+    for k in range(steps - 1, -1, -1):
+        pb = p @ bd[k]
+        gains[k] = np.linalg.solve(r + bd[k].T @ pb, pb.T @ ad[k])
+        p = q + ad[k].T @ p @ (ad[k] - bd[k] @ gains[k])
+        costs[k] = p = 0.5 * (p + p.T)
+    return gains, costs
+
+
+def _assert_close_per_step(got, want, rtol):
+    """Each step's matrix to ``rtol`` of its largest entry (entries near zero carry the
+    rounding of the large ones)."""
+    scale = np.abs(want).max(axis=(1, 2))
+    assert np.all(np.abs(got - want).max(axis=(1, 2)) <= rtol * scale)
+
+
+def test_the_compiled_zoh_matches_expm_and_the_horner_series_on_a_dense_a():
+    rng = np.random.default_rng(6)
+    steps, n, m, period = 300, 7, 9, 0.02
+    a = rng.standard_normal((steps, n, n))  # no zero power: the series runs to its order
+    b = rng.standard_normal((steps, n, m))
+    ad, bd = tvlqr.discretize_zoh_batch(a, b, period)
+    h_ad, h_bd = _horner_zoh(a, b, period, 12)
+    np.testing.assert_allclose(ad, h_ad, rtol=0, atol=2e-15)
+    np.testing.assert_allclose(bd, h_bd, rtol=0, atol=2e-16)
     for k in (0, 150, steps - 1):
         ad_k, bd_k = tvlqr.discretize_zoh(a[k], b[k], period)
         np.testing.assert_allclose(ad[k], ad_k, rtol=0, atol=1e-14)
         np.testing.assert_allclose(bd[k], bd_k, rtol=0, atol=1e-14)
+    for order in (1, 2, 3):  # a truncated series is that series (not expm), term for term
+        o_ad, o_bd = tvlqr.discretize_zoh_batch(a, b, 5 * period, order)
+        h_ad, h_bd = _horner_zoh(a, b, 5 * period, order)
+        np.testing.assert_allclose(o_ad, h_ad, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(o_bd, h_bd, rtol=0, atol=1e-14)
+    assert np.abs(tvlqr.discretize_zoh_batch(a, b, 5 * period, 2)[0] - h_ad).max() > 1e-6  # the orders differ
+    with pytest.raises(ValueError, match="order must be at least 1"):
+        tvlqr.discretize_zoh_batch(a, b, period, 0)
+    with pytest.raises(ValueError, match="a must have shape"):
+        tvlqr.discretize_zoh_batch(a[:, :6], b, period)
+
+
+def test_the_compiled_zoh_is_exact_on_a_nilpotent_a_whatever_the_step():
+    """A strictly upper-triangular A (nilpotent of index 7) with ``|A| T`` far from small,
+    where a series cut short would be far off: the sum stops at the zero power only."""
+    rng = np.random.default_rng(7)
+    steps, n, m = 40, 7, 9
+    a = np.triu(rng.standard_normal((steps, n, n)), 1)
+    b = rng.standard_normal((steps, n, m))
+    ad, bd = tvlqr.discretize_zoh_batch(a, b, 3.0)
+    for k in range(steps):
+        ad_k, bd_k = tvlqr.discretize_zoh(a[k], b[k], 3.0)
+        np.testing.assert_allclose(ad[k], ad_k, rtol=1e-12, atol=1e-12 * np.abs(ad_k).max())
+        np.testing.assert_allclose(bd[k], bd_k, rtol=1e-12, atol=1e-12 * np.abs(bd_k).max())
+    long_ad, long_bd = tvlqr.discretize_zoh_batch(a, b, 3.0, order=40)  # nothing past the zero power
+    np.testing.assert_array_equal(long_ad, ad)
+    np.testing.assert_array_equal(long_bd, bd)
+
+
+def test_the_compiled_riccati_matches_the_numpy_recursion():
+    rng = np.random.default_rng(6)
+    steps, n, m, period = 300, 7, 9, 0.02
+    ad, bd = tvlqr.discretize_zoh_batch(rng.standard_normal((steps, n, n)), rng.standard_normal((steps, n, m)),
+                                        period)
     q = np.diag(rng.uniform(1.0, 10.0, n))
     r = np.diag(rng.uniform(0.1, 1.0, m))
     p_final = 10.0 * np.eye(n)
     costs = np.empty((steps + 1, n, n))
     gains = tvlqr.riccati_backward(ad, bd, q, r, p_final, costs=costs)
-    p = p_final
+    want_gains, want_costs = _numpy_riccati(ad, bd, q, r, p_final)
     np.testing.assert_array_equal(costs[steps], p_final)
-    for k in range(steps - 1, -1, -1):  # the numpy recursion
-        pb = p @ bd[k]
-        gain = np.linalg.solve(r + bd[k].T @ pb, pb.T @ ad[k])
-        p = q + ad[k].T @ p @ (ad[k] - bd[k] @ gain)
-        p = 0.5 * (p + p.T)
-        np.testing.assert_allclose(gains[k], gain, rtol=1e-12, atol=1e-12 * np.abs(gain).max())
-        np.testing.assert_allclose(costs[k], p, rtol=1e-12, atol=1e-12 * np.abs(p).max())
+    _assert_close_per_step(gains, want_gains, 1e-13)
+    _assert_close_per_step(costs, want_costs, 1e-13)
+    np.testing.assert_array_equal(tvlqr.riccati_backward(ad, bd, q, r, p_final), gains)  # costs or not
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite at step 299 of 300"):
+        tvlqr.riccati_backward(ad, bd, q, -r, p_final)
+
+
+@pytest.mark.parametrize("options", [{}, {"design_model": "printed"}])
+def test_the_tvlqr_gains_are_those_of_expm_and_a_numpy_riccati(options):
+    """The set-up end to end on a circle at 50 Hz against an independent pipeline:
+    pointwise Jacobians, scipy's expm, scipy's DARE and the numpy recursion."""
+    traj = _circle(duration=10.0, knots=21)
+    ctrl = TVLQRController(CTX, rate_hz=50.0, **options)
+    ctrl.reset(traj)
+    times = traj.t0 + 0.02 * np.arange(501)
+    x_ref, u_ref = traj.sample(times)
+    n = 7 if not options else 6
+    ads, bds = [], []
+    for x, u in zip(x_ref, u_ref):
+        if options:
+            a, b = P.jacobians_along(x[None], u[None], "printed")
+            a, b = a[0], b[0]
+        else:
+            a, b = P.jacobians(x, u)
+        ad, bd = tvlqr.discretize_zoh(a[:n, :n], b[:n], 0.02)
+        ads.append(ad)
+        bds.append(bd)
+    ad, bd = np.array(ads), np.array(bds)
+    q, r = ctrl._q[:n, :n], ctrl._r
+    want, _ = _numpy_riccati(ad, bd, q, r, scipy.linalg.solve_discrete_are(ad[-1], bd[-1], q, r))
+    assert ctrl.gains.shape == (501, 9, 7)
+    _assert_close_per_step(ctrl.gains[:, :, :n], want, 1e-12)
+    assert np.all(ctrl.gains[:, :, n:] == 0.0)

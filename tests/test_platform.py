@@ -99,6 +99,45 @@ def test_jacobians_match_finite_differences():
     np.testing.assert_allclose(b, b_fd, atol=1e-8)
 
 
+@pytest.mark.parametrize("name", ["esa_orgl", "freeflyer", "hex12", "nowheel8"])
+def test_jacobians_along_are_the_pointwise_jacobians_bit_for_bit(name):
+    """The blocked, buffer-evaluated ``jacobians_along`` against the pointwise CasADi
+    call, for counts below, at and across its block size (a padded tail)."""
+    platform = Platform.load(name)
+    rng = np.random.default_rng(3)
+    for n in (1, 255, 256, 257, 600):
+        xs = rng.normal(size=(n, 7))
+        us = rng.uniform(0.0, 1.0, (n, platform.nu))
+        a, b = platform.jacobians_along(xs, us)
+        assert a.shape == (n, 7, 7) and b.shape == (n, 7, platform.nu)
+        for k in {0, n // 2, 254, 255, 256, n - 1} & set(range(n)):
+            a_k, b_k = platform.jacobians(xs[k], us[k])
+            np.testing.assert_array_equal(a[k], a_k)
+            np.testing.assert_array_equal(b[k], b_k)
+
+
+def test_printed_jacobians_along_match_finite_differences_of_the_printed_model():
+    rng = np.random.default_rng(4)
+    xs = rng.normal(size=(300, 7))
+    us = np.column_stack([rng.uniform(-0.3, 0.3, 300), rng.uniform(0, 10, (300, 8))])
+    a, b = P.jacobians_along(xs, us, "printed")
+    eps = 1e-6
+    for k in (0, 299):
+        x, u = xs[k], us[k]
+        f = lambda x, u: P.dynamics(x, u, model="printed")  # noqa: E731
+        a_fd = np.column_stack([(f(x + eps * e, u) - f(x - eps * e, u)) / (2 * eps) for e in np.eye(7)])
+        b_fd = np.column_stack([(f(x, u + eps * e) - f(x, u - eps * e)) / (2 * eps) for e in np.eye(9)])
+        np.testing.assert_allclose(a[k], a_fd, atol=1e-8)
+        np.testing.assert_allclose(b[k], b_fd, atol=1e-8)
+
+
+def test_jacobians_along_refuses_mismatched_shapes():
+    with pytest.raises(ValueError, match=r"xs must have shape \(N, 7\) and us \(N, 9\)"):
+        P.jacobians_along(np.zeros((5, 7)), np.zeros((4, 9)))
+    with pytest.raises(ValueError, match="xs must have shape"):
+        P.jacobians_along(np.zeros((5, 6)), np.zeros((5, 9)))
+
+
 def test_another_facility_with_four_thrusters(tmp_path):
     data = P.to_dict()
     data["name"] = "small lab"

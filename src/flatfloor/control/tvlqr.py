@@ -115,9 +115,23 @@ def discretize_zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndar
 
 def discretize_zoh_batch(a: np.ndarray, b: np.ndarray, period: float, order: int = 12) -> tuple[np.ndarray, np.ndarray]:
     """:func:`discretize_zoh` for stacks ``a`` (N, n, n), ``b`` (N, n, m), by the Taylor
-    series of the block exponential (``order`` terms; exact for nilpotent ``[A B; 0 0]``
-    as on this platform, and accurate to rounding while ``|A| T`` is small)."""
+    series of the block exponential to ``order``:
+
+        expm([A B; 0 0] T) = [Phi Gamma; 0 I],  Phi = sum_{j<=order} (A T)^j / j!,
+        Gamma = Psi B T,  Psi = sum_{j<order} (A T)^j / (j + 1)!
+
+    (the block's own series, ``[A B; 0 0]^j = [A^j  A^(j-1) B; 0 0]``, on the n x n and
+    n x m blocks instead of the (n + m) square). The sum stops at the first power of
+    ``A T`` that is exactly zero, past which every term is zero: on this platform ``A``
+    is nilpotent (no state feeds the heading rate or the wheel speed), so the series is
+    exact after three or four terms. Otherwise it is accurate to rounding while
+    ``|A| T`` is small."""
+    if order < 1:
+        raise ValueError(f"discretize_zoh_batch: order must be at least 1, got {order}")
     steps, n, m = b.shape
+    if a.shape != (steps, n, n):
+        raise ValueError(f"discretize_zoh_batch: a must have shape ({steps}, {n}, {n}) to match b {b.shape}, "
+                         f"got {a.shape}")
     a_d = np.empty((steps, n, n))
     b_d = np.empty((steps, n, m))
     _discretize_kernel(np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64),
@@ -127,21 +141,58 @@ def discretize_zoh_batch(a: np.ndarray, b: np.ndarray, period: float, order: int
 
 @njit
 def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - compiled
-    """Horner on ``expm([A B; 0 0] T) = I + M/1 (I + M/2 (I + ...))``, one step at a
-    time, with numpy's products (``@`` on 2-D blocks is the same BLAS call): the
-    batched numpy formulation's bits."""
+    """:func:`discretize_zoh_batch`, one step at a time, in place on ``a_d`` and
+    ``b_d``: the powers of ``A T`` by products that skip ``A``'s zero entries (most of
+    them: exact, as a zero adds nothing to a sum), ``Phi`` and ``Psi`` summed from them,
+    then ``Gamma = Psi (B T)``. No allocation per step."""
     steps, n, m = b.shape
-    w = n + m
-    eye = np.eye(w)
-    block = np.zeros((w, w))
+    at = np.empty((n, n))
+    power = np.empty((n, n))
+    nxt = np.empty((n, n))
+    psi = np.empty((n, n))
     for k in range(steps):
-        block[:n, :n] = a[k] * period
-        block[:n, n:] = b[k] * period
-        result = eye.copy()
-        for term in range(order, 0, -1):
-            result = eye + block @ result / term
-        a_d[k] = result[:n, :n]
-        b_d[k] = result[:n, n:]
+        for i in range(n):
+            for j in range(n):
+                v = a[k, i, j] * period
+                at[i, j] = v
+                power[i, j] = v
+                a_d[k, i, j] = v
+                psi[i, j] = 0.5 * v if order > 1 else 0.0
+            a_d[k, i, i] += 1.0
+            psi[i, i] += 1.0
+        factorial = 1.0
+        for j in range(2, order + 1):  # term j: (A T)^j / j! in Phi, / (j + 1)! in Psi
+            zero = True
+            for i in range(n):
+                for c in range(n):
+                    nxt[i, c] = 0.0
+                for l in range(n):
+                    v = at[i, l]
+                    if v != 0.0:
+                        for c in range(n):
+                            nxt[i, c] += v * power[l, c]
+                for c in range(n):
+                    if nxt[i, c] != 0.0:
+                        zero = False
+            if zero:
+                break
+            factorial *= j
+            last = j == order
+            for i in range(n):
+                for c in range(n):
+                    v = nxt[i, c]
+                    a_d[k, i, c] += v / factorial
+                    if not last:
+                        psi[i, c] += v / (factorial * (j + 1))
+            power, nxt = nxt, power
+        for i in range(n):
+            for c in range(m):
+                b_d[k, i, c] = 0.0
+            for l in range(n):
+                v = psi[i, l] * period
+                if v != 0.0:
+                    for c in range(m):
+                        b_d[k, i, c] += v * b[k, l, c]
 
 
 def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray,
@@ -149,33 +200,118 @@ def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndar
     """Gains ``K_k`` (N, m, n) of the finite-horizon discrete LQR with stage cost
     ``x'Qx + u'Ru`` and terminal cost ``x'P_final x``, for ``A_d, B_d`` of shape
     (N, n, n), (N, n, m). If given, ``costs`` (N + 1, n, n) receives the cost-to-go
-    ``P_k`` (``P_N = P_final``)."""
+    ``P_k`` (``P_N = P_final``).
+
+    The recursion, from ``P_N = P_final`` down:
+
+        K_k = (R + B'P B)^-1 B'P A,   P_k = sym(Q + A'P (A - B K_k))
+
+    with ``R + B'P B`` factored by Cholesky (it is symmetric positive definite for
+    ``R > 0``, ``P >= 0``). Raises ``numpy.linalg.LinAlgError`` naming the step if it
+    is not (``R`` not positive definite, or the recursion blown up)."""
     steps, n, m = b_d.shape
     gains = np.empty((steps, m, n))
     store = costs is not None
     out = costs if costs is not None else np.empty((1, n, n))
     c = np.ascontiguousarray
-    _riccati_kernel(c(a_d, dtype=np.float64), c(b_d, dtype=np.float64), c(q, dtype=np.float64),
-                    c(r, dtype=np.float64), c(p_final, dtype=np.float64), gains, out, store)
+    failed = _riccati_kernel(c(a_d, dtype=np.float64), c(b_d, dtype=np.float64), c(q, dtype=np.float64),
+                             c(r, dtype=np.float64), c(p_final, dtype=np.float64), gains, out, store)
+    if failed >= 0:
+        raise np.linalg.LinAlgError(f"riccati_backward: R + B'P B is not positive definite at step {failed} of "
+                                    f"{steps}; R must be positive definite")
     return gains
 
 
 @njit
 def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no cover - compiled
-    """:func:`riccati_backward`'s recursion, in place on ``gains`` (and ``costs`` if ``store``)."""
-    steps = b_d.shape[0]
+    """:func:`riccati_backward`'s recursion, in place on ``gains`` (and ``costs`` if
+    ``store``): small dense loops on preallocated scratch (no allocation per step),
+    written row by row (``y[i, :] += v * x[l, :]``, which the compiler vectorises; each
+    entry is still summed in order), skipping the rows that a zero entry of ``A``
+    multiplies (exact: a zero adds nothing). Returns -1, or the step at which
+    ``R + B'P B`` was not positive definite."""
+    steps, n, m = b_d.shape
     p = p_final.copy()
+    pb = np.empty((n, m))  # P B
+    s = np.empty((m, m))  # R + B'P B, then its Cholesky factor L in the lower triangle
+    gain = np.empty((m, n))
+    closed = np.empty((n, n))  # A - B K
+    pc = np.empty((n, n))  # P (A - B K)
     if store:
         costs[steps] = p_final
     for k in range(steps - 1, -1, -1):
         a, b = a_d[k], b_d[k]
-        pb = p @ b
-        gain = np.linalg.solve(r + b.T @ pb, pb.T @ a)
+        for i in range(n):
+            pb[i, :] = 0.0
+            for l in range(n):
+                v = p[i, l]
+                for j in range(m):
+                    pb[i, j] += v * b[l, j]
+        for i in range(m):
+            s[i, :] = r[i, :]
+            gain[i, :] = 0.0
+            for l in range(n):
+                v = b[l, i]
+                for j in range(m):
+                    s[i, j] += v * pb[l, j]
+                v = pb[l, i]  # row i of B'P is column i of P B
+                for j in range(n):
+                    gain[i, j] += v * a[l, j]
+        for j in range(m):  # Cholesky S = L L', by rows of L
+            d = s[j, j]
+            for l in range(j):
+                d -= s[j, l] * s[j, l]
+            if not d > 0.0:
+                return k
+            d = math.sqrt(d)
+            s[j, j] = d
+            for i in range(j + 1, m):
+                acc = s[i, j]
+                for l in range(j):
+                    acc -= s[i, l] * s[j, l]
+                s[i, j] = acc / d
+        for i in range(m):  # gain = L^-1 gain
+            for l in range(i):
+                v = s[i, l]
+                for j in range(n):
+                    gain[i, j] -= v * gain[l, j]
+            for j in range(n):
+                gain[i, j] /= s[i, i]
+        for i in range(m - 1, -1, -1):  # gain = L'^-1 gain
+            for l in range(i + 1, m):
+                v = s[l, i]
+                for j in range(n):
+                    gain[i, j] -= v * gain[l, j]
+            for j in range(n):
+                gain[i, j] /= s[i, i]
         gains[k] = gain
-        p = q + a.T @ p @ (a - b @ gain)
-        p = 0.5 * (p + p.T)
+        for i in range(n):
+            closed[i, :] = a[i, :]
+            for l in range(m):
+                v = b[i, l]
+                for j in range(n):
+                    closed[i, j] -= v * gain[l, j]
+        for i in range(n):
+            pc[i, :] = 0.0
+            for l in range(n):
+                v = p[i, l]
+                for j in range(n):
+                    pc[i, j] += v * closed[l, j]
+        for i in range(n):  # P = Q + A' pc, then symmetrised
+            p[i, :] = q[i, :]
+            for l in range(n):
+                v = a[l, i]
+                if v != 0.0:
+                    for j in range(n):
+                        p[i, j] += v * pc[l, j]
+        for i in range(n):
+            for j in range(i):
+                v = 0.5 * (p[i, j] + p[j, i])
+                p[i, j] = v
+                p[j, i] = v
         if store:
             costs[k] = p
+    return -1
 
 
 class TVLQRController:
@@ -196,8 +332,9 @@ class TVLQRController:
         # Without a wheel, omega_rw and tau are out of the Riccati problem (uncontrollable, fixed at 0);
         # on the printed model omega_rw is (its row of eq. (3) is zero).
         wheel_state = self.platform.has_wheel and self.config.design_model == "rigid_body"
-        self._states = np.arange(NX) if wheel_state else np.arange(NX - 1)
-        self._inputs = np.arange(nu) if self.platform.has_wheel else np.arange(1, nu)
+        # Contiguous ranges (omega_rw is last, tau first): slices index views, not copies.
+        self._states = slice(0, NX if wheel_state else NX - 1)
+        self._inputs = slice(0 if self.platform.has_wheel else 1, nu)
         # Weighted least-norm input for a wanted body wrench: u = W_R w, W_R = R^-1 W' (W R^-1 W')^-1.
         w = self.platform.wrench_matrix
         r_inv = np.diag(1.0 / r)
@@ -227,21 +364,23 @@ class TVLQRController:
         times = trajectory.t0 + period * np.arange(steps + 1)
         x_ref, u_ref = trajectory.sample(times)
         xs, us = self._states, self._inputs
-        q = self._q[np.ix_(xs, xs)]
-        r = self._r[np.ix_(us, us)]
-        a_d = np.empty((len(times), len(xs), len(xs)))
-        b_d = np.empty((len(times), len(xs), len(us)))
+        q = self._q[xs, xs]
+        r = self._r[us, us]
+        a_d = np.empty((len(times), *q.shape))
+        b_d = np.empty((len(times), q.shape[0], r.shape[0]))
         for lo in range(0, len(times), _CHUNK):  # bounded memory, and Ctrl-C between chunks
             a, b = self.platform.jacobians_along(x_ref[lo:lo + _CHUNK], u_ref[lo:lo + _CHUNK],
                                                  self.config.design_model)
-            a_d[lo:lo + _CHUNK], b_d[lo:lo + _CHUNK] = discretize_zoh_batch(a[:, xs][:, :, xs], b[:, xs][:, :, us],
-                                                                           period)
+            a_d[lo:lo + _CHUNK], b_d[lo:lo + _CHUNK] = discretize_zoh_batch(a[:, xs, xs], b[:, xs, us], period)
         try:
             p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], q, r)
         except (np.linalg.LinAlgError, ValueError) as exc:
             raise ConfigError(f"controller: no stabilising LQR at the end of the plan ({exc}); check Q and R") from exc
-        gains = np.zeros((len(times), self.platform.nu, NX))
-        gains[np.ix_(np.arange(len(times)), us, xs)] = riccati_backward(a_d, b_d, q, r, p_final)
+        gains = riccati_backward(a_d, b_d, q, r, p_final)
+        if gains.shape[1:] != (self.platform.nu, NX):  # the states and inputs out of the problem get zero gain
+            full = np.zeros((len(times), self.platform.nu, NX))
+            full[:, us, xs] = gains
+            gains = full
         self._gains = gains
         self._t0 = trajectory.t0
         self._x_ref = x_ref

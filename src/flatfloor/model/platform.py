@@ -629,20 +629,33 @@ class Platform:
         a, b, _ = self.full_jacobians(x, u, wrench)
         return a, b
 
+    @cached_property
+    def _mapped_jacobians(self):
+        return _mapped_jacobian_function(self.casadi_dynamics, self.nu, "platform_jacobians_along")
+
+    @cached_property
+    def _printed_mapped_jacobians(self):
+        return _mapped_jacobian_function(self._casadi_printed_dynamics, self.nu, "printed_jacobians_along")
+
     def jacobians_along(self, xs: np.ndarray, us: np.ndarray, model: str = "rigid_body") -> tuple[np.ndarray, np.ndarray]:
         """Linearisations at many points at once (no external wrench): ``xs`` (N, 7),
-        ``us`` (N, nu) -> ``A`` (N, 7, 7), ``B`` (N, 7, nu). One CasADi call, not N.
-        ``model`` (:data:`DESIGN_MODELS`): the rigid-body dynamics (default) or the
-        paper's printed eq. (3) (:func:`printed_rhs`)."""
+        ``us`` (N, nu) -> ``A`` (N, 7, 7), ``B`` (N, 7, nu), C-contiguous. ``model``
+        (:data:`DESIGN_MODELS`): the rigid-body dynamics (default) or the paper's
+        printed eq. (3) (:func:`printed_rhs`).
+
+        The same CasADi Jacobians as :meth:`full_jacobians` (the same values, bit for
+        bit), evaluated :data:`_JACOBIAN_BLOCK` points per call of one mapped function
+        built once per platform and model, straight into the numpy results through
+        CasADi's buffer interface (no ``DM`` conversions: those took most of the time).
+        """
         _design_model(model)
-        xs = np.atleast_2d(np.asarray(xs, dtype=float))
-        us = np.atleast_2d(np.asarray(us, dtype=float))
-        n = xs.shape[0]
-        jac = self._casadi_jacobians if model == "rigid_body" else self._printed_casadi_jacobians
-        a, b, _ = jac.map(n)(xs.T, us.T, np.zeros((3, n)))
-        a = np.array(a).reshape(NX, n, NX).transpose(1, 0, 2)
-        b = np.array(b).reshape(NX, n, self.nu).transpose(1, 0, 2)
-        return a, b
+        xs = np.ascontiguousarray(np.atleast_2d(np.asarray(xs, dtype=float)))
+        us = np.ascontiguousarray(np.atleast_2d(np.asarray(us, dtype=float)))
+        if xs.ndim != 2 or xs.shape[1] != NX or us.shape != (xs.shape[0], self.nu):
+            raise ValueError(f"jacobians_along: xs must have shape (N, {NX}) and us (N, {self.nu}) for the same N, "
+                             f"got {xs.shape} and {us.shape}")
+        mapped = self._mapped_jacobians if model == "rigid_body" else self._printed_mapped_jacobians
+        return _evaluate_in_blocks(mapped, xs, us)
 
     def full_jacobians(self, x, u, wrench=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(df/dx, df/du, df/dw)``, the last (7, 3) for an external world wrench."""
@@ -674,6 +687,61 @@ def _jacobian_function(f, nu: int, name: str):
     w = ca.SX.sym("w", 3)
     xdot = f(x, u, w)
     return ca.Function(name, [x, u, w], [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w)])
+
+
+
+_JACOBIAN_BLOCK = 256
+"""Points per call of the mapped Jacobian function of :meth:`Platform.jacobians_along`:
+building a CasADi ``map`` costs time about linear in its size (~1 ms for 256, 80 ms for
+10 001), a call has a fixed overhead of some microseconds; the last block is padded."""
+
+
+def _mapped_jacobian_function(f, nu: int, name: str):
+    """``(x, u, w) -> (A, B)`` of ``f(x, u, w)`` mapped over :data:`_JACOBIAN_BLOCK`
+    points, with dense transposed outputs, so that CasADi's column-major result is the
+    C-ordered (block, 7, 7) and (block, 7, nu) stacks of ``A`` and ``B``. Same
+    expressions as :func:`_jacobian_function` (its ``df/dw`` dropped)."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", NX)
+    u = ca.SX.sym("u", nu)
+    w = ca.SX.sym("w", 3)
+    xdot = f(x, u, w)
+    single = ca.Function(name, [x, u, w], [ca.densify(ca.jacobian(xdot, x).T), ca.densify(ca.jacobian(xdot, u).T)])
+    return single.map(_JACOBIAN_BLOCK)
+
+
+def _evaluate_in_blocks(mapped, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``mapped`` (:func:`_mapped_jacobian_function`) at C-contiguous ``xs`` (N, 7),
+    ``us`` (N, nu) with zero wrench: full blocks are read from and written to slices
+    of the inputs and results in place; the tail goes through padded copies. A buffer
+    per call, so concurrent calls share nothing."""
+    n, nu, block = xs.shape[0], us.shape[1], _JACOBIAN_BLOCK
+    a = np.empty((n, NX, NX))
+    b = np.empty((n, NX, nu))
+    buffer, run = mapped.buffer()
+    wrench = np.zeros((block, 3))
+    buffer.set_arg(2, memoryview(wrench))
+    full = n - n % block
+    for lo in range(0, full, block):
+        views = [memoryview(v[lo:lo + block]) for v in (xs, us, a, b)]  # alive until run() has read them
+        buffer.set_arg(0, views[0])
+        buffer.set_arg(1, views[1])
+        buffer.set_res(0, views[2])
+        buffer.set_res(1, views[3])
+        run()
+    if full < n:
+        rest = n - full
+        x_pad, u_pad = np.zeros((block, NX)), np.zeros((block, nu))
+        a_pad, b_pad = np.empty((block, NX, NX)), np.empty((block, NX, nu))
+        x_pad[:rest], u_pad[:rest] = xs[full:], us[full:]
+        for k, view in enumerate((x_pad, u_pad)):
+            buffer.set_arg(k, memoryview(view))
+        buffer.set_res(0, memoryview(a_pad))
+        buffer.set_res(1, memoryview(b_pad))
+        run()
+        a[full:], b[full:] = a_pad[:rest], b_pad[:rest]
+    return a, b
 
 
 # ---------------------------------------------------------------------- validation helpers
