@@ -341,3 +341,39 @@ def test_the_tvlqr_gains_are_those_of_expm_and_a_numpy_riccati(options):
     assert ctrl.gains.shape == (501, 9, 7)
     _assert_close_per_step(ctrl.gains[:, :, :n], want, 1e-12)
     assert np.all(ctrl.gains[:, :, n:] == 0.0)
+
+
+_WARM = """
+import json
+from flatfloor.core import jit
+from flatfloor.control import tvlqr
+from tests.test_control_kernels import CTX, _circle
+kernels = ("_discretize_kernel", "_riccati_kernel")
+def loaded():
+    return {k: sorted(map(str, getattr(tvlqr, k).signatures)) for k in kernels}
+before = loaded()
+jit.prepare()
+prepared = loaded()
+tvlqr.TVLQRController(CTX, rate_hz=50.0).reset(_circle(duration=4.0, knots=9))
+print(json.dumps({"before": before, "prepared": prepared, "after": loaded()}))
+"""
+
+
+def test_prepare_loads_the_tvlqr_set_up_kernels_with_the_types_reset_passes():
+    """In a fresh process: ``jit.prepare`` loads both set-up kernels, and ``reset``
+    then needs no other overload (the warm-up's types are a run's)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root / "src"), str(root)])}
+    done = subprocess.run([sys.executable, "-c", _WARM], env=env, capture_output=True, text=True, timeout=300,
+                          cwd=root)
+    assert done.returncode == 0, done.stderr
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    assert seen["before"] == {"_discretize_kernel": [], "_riccati_kernel": []}
+    assert all(len(sigs) == 1 for sigs in seen["prepared"].values()), seen
+    assert seen["after"] == seen["prepared"]

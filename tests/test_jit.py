@@ -111,3 +111,24 @@ def test_an_edited_dependency_recompiles_a_cached_kernel_instead_of_running_it_s
     (pkg / "consts.py").write_text("VALUE = 2  # edited\n")
     assert run() == {"value": 2, "hits": 0, "misses": 1}  # stale entry refused, recompiled
     assert run() == {"value": 2, "hits": 1, "misses": 0}
+
+
+def test_prepare_runs_each_registered_warm_up_once(monkeypatch):
+    monkeypatch.setattr(jit, "_WARM_UPS", {})
+    monkeypatch.setattr(jit, "_WARMED", set())
+    calls = []
+
+    @jit.warm_up
+    def load_a():
+        calls.append("a")
+
+    jit.prepare()
+    jit.prepare()
+    assert calls == ["a"]
+
+    @jit.warm_up
+    def load_b():  # registered later (its module imported later): run by the next prepare
+        calls.append("b")
+
+    jit.prepare()
+    assert calls == ["a", "b"]

@@ -43,7 +43,7 @@ from flatfloor.control.retime import ReferenceClock, RetimeOptions
 from flatfloor.control.weights import WeightOptions
 from flatfloor.core.errors import ConfigError
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.jit import njit
+from flatfloor.core.jit import njit, warm_up
 from flatfloor.core.messages import Estimate
 from flatfloor.core.options import make_config
 from flatfloor.core.signals import NX, X
@@ -312,6 +312,17 @@ def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no
         if store:
             costs[k] = p
     return -1
+
+
+@warm_up
+def _load_setup_kernels() -> None:
+    """Load the set-up's kernels (:func:`flatfloor.core.jit.prepare`) with empty inputs of
+    a run's types, and CasADi, which the linearisation imports."""
+    import casadi  # noqa: F401
+
+    a, b = np.empty((0, NX, NX)), np.empty((0, NX, NX))
+    discretize_zoh_batch(a, b, 0.1)
+    riccati_backward(a, b, np.eye(NX), np.eye(NX), np.eye(NX))
 
 
 class TVLQRController:

@@ -24,7 +24,7 @@ from typing import Any
 import numba
 from numba.core import caching
 
-__all__ = ["njit", "dependency_files", "prepare", "source_stamp"]
+__all__ = ["njit", "dependency_files", "prepare", "source_stamp", "warm_up"]
 
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
 """The flatfloor package directory (module ``flatfloor.a.b`` is ``a/b.py`` or ``a/b/__init__.py`` in it)."""
@@ -163,13 +163,32 @@ def _ready(x: float) -> float:  # pragma: no cover - compiled
 
 _ready_kernel: Any = None
 
+_WARM_UPS: dict[str, Callable[[], object]] = {}
+"""Registered by :func:`warm_up`, by qualified name; run by :func:`prepare`."""
+_WARMED: set[str] = set()
+
+
+def warm_up(load: Callable[[], object]) -> Callable[[], object]:
+    """Register ``load`` (use as a decorator): a call of a module's kernels on empty
+    inputs of the types a run passes, which loads them from the disk cache (tens of
+    milliseconds a kernel) and does nothing else. :func:`prepare` runs every warm-up
+    registered by then, i.e. those of the modules imported so far, so that a process
+    waiting for something else loads the kernels it will need in the meantime."""
+    _WARM_UPS[f"{load.__module__}.{load.__qualname__}"] = load
+    return load
+
 
 def prepare() -> None:
     """Set numba's compiler up now (its typing and target registries, ~0.3 s CPU, which
     the first kernel a process loads pays for otherwise), through a trivial cached
-    kernel: for a process that waits for something else in the meantime (``flatfloor
-    run`` while its output worker plans). Idempotent."""
+    kernel, then run the kernel warm-ups registered so far (:func:`warm_up`, each once
+    per process): for a process that waits for something else in the meantime
+    (``flatfloor run`` while its output worker plans). Idempotent."""
     global _ready_kernel
     if _ready_kernel is None:
         _ready_kernel = njit(_ready)
     _ready_kernel(0.0)
+    for name, load in list(_WARM_UPS.items()):
+        if name not in _WARMED:
+            load()
+            _WARMED.add(name)
