@@ -239,3 +239,77 @@ def test_nearest_in_window_equals_numpy_argmin():
     d2 = ((ref[idx] - pos[:, None, :]) ** 2).sum(axis=2)
     expected = idx[np.arange(len(idx)), np.argmin(d2, axis=1)]
     np.testing.assert_array_equal(_nearest_in_window(ref, pos, centre, half), expected)
+
+
+def _numpy_loops(p, gap, min_size):
+    """count_loops' scan in the vectorised numpy form the compiled one replaced."""
+    a, b = p[:-1], p[1:]
+    loops, i = 0, 0
+    while i < len(a) - gap:
+        j = np.arange(i + gap, len(a))
+        d1, d2 = b[i] - a[i], b[j] - a[j]
+        den = d1[0] * d2[:, 1] - d1[1] * d2[:, 0]
+        off = a[j] - a[i]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = (off[:, 0] * d2[:, 1] - off[:, 1] * d2[:, 0]) / den
+            v = (off[:, 0] * d1[1] - off[:, 1] * d1[0]) / den
+        hit = (den != 0) & (u >= 0) & (u < 1) & (v >= 0) & (v < 1)
+        big = [k for k in j[hit] if np.hypot(*np.ptp(p[i:k + 1], axis=0)) >= min_size]
+        if big:
+            loops += 1
+            i = int(big[0]) + 1
+        else:
+            i += 1
+    return loops
+
+
+def test_the_compiled_loop_scan_equals_the_numpy_one():
+    """Random walks (many crossings, of every size) and curls, on a grid so that
+    parallel and collinear segments (den = 0) and crossings at segment ends occur."""
+    from flatfloor.system.metrics import _crossing_loops
+
+    rng = np.random.default_rng(5)
+    counts = []
+    for trial in range(12):
+        steps = rng.normal(0.0, 0.01, (400, 2))
+        if trial % 3 == 0:
+            steps = np.round(steps, 2)  # a grid: den = 0 and end-point crossings
+        p = np.cumsum(steps, axis=0)
+        if trial % 4 == 1:
+            p[rng.integers(0, 400)] = np.nan  # NaN in the box, as numpy.ptp keeps it
+        for gap, size in ((3, 0.0), (10, 0.02), (20, 0.05)):
+            want = _numpy_loops(p, gap, size)
+            assert _crossing_loops(p, gap, size) == want
+            counts.append(want)
+    assert max(counts) > 5  # the cases do cross
+
+
+def test_the_compiled_backtrack_episodes_equal_the_python_loop():
+    from flatfloor.system.metrics import _backtrack_episodes
+
+    def python(along, threshold):
+        loops, depth_sum, reached, depth, inside = 0, 0.0, -np.inf, 0.0, False
+        for s in along:
+            reached = max(reached, s)
+            behind = reached - s
+            if not inside and behind > threshold:
+                inside, depth, loops = True, behind, loops + 1
+            elif inside:
+                depth = max(depth, behind)
+                if behind < 0.5 * threshold:
+                    inside = False
+                    depth_sum += depth
+        if inside:
+            depth_sum += depth
+        return loops, depth_sum
+
+    rng = np.random.default_rng(6)
+    episodes = 0
+    for trial in range(20):
+        along = np.cumsum(rng.normal(0.002, 0.01, 2000))
+        if trial % 2:
+            along = along[:rng.integers(1, 2000)]  # ending inside an episode too
+        want = python(along, 0.02)
+        assert _backtrack_episodes(along, 0.02) == want
+        episodes += want[0]
+    assert episodes > 20

@@ -39,7 +39,7 @@ import math
 
 import numpy as np
 
-from flatfloor.core.jit import njit
+from flatfloor.core.jit import njit, warm_up
 
 __all__ = ["tracking_errors", "actuation_metrics", "mechanism_metrics", "count_loops", "LOOP_MIN_SIZE", "oscillation",
            "wheel_metrics", "sign_reversals", "backtracking"]
@@ -97,23 +97,51 @@ def count_loops(xy: np.ndarray, min_size: float = LOOP_MIN_SIZE, spacing: float 
         return 0
     grid = np.arange(0.0, s[-1], spacing)
     p = np.column_stack([np.interp(grid, s, xy[:, 0]), np.interp(grid, s, xy[:, 1])])
-    a, b = p[:-1], p[1:]
     gap = int(math.ceil(2 * min_size / spacing))  # a loop min_size across is at least twice that long
+    return int(_crossing_loops(np.ascontiguousarray(p), gap, float(min_size)))
+
+
+@njit
+def _crossing_loops(p, gap, min_size):  # pragma: no cover - compiled
+    """:func:`count_loops`' scan of the resampled track ``p`` (M, 2): from segment
+    ``i``, the first later segment ``j >= i + gap`` that crosses it (the two segments'
+    parameters ``u, v`` in [0, 1)) with the track from ``p[i]`` to ``p[j]`` at least
+    ``min_size`` across (its bounding box's diagonal) counts one loop, and the scan goes
+    on after ``j``; without one, from ``i + 1``. The same arithmetic as the vectorised
+    numpy form it replaced, a segment pair at a time; the bounding box grows with ``j``
+    (NaN sticks, as in ``numpy.ptp``)."""
+    segments = p.shape[0] - 1
     loops = 0
     i = 0
-    while i < len(a) - gap:
-        j = np.arange(i + gap, len(a))
-        d1, d2 = b[i] - a[i], b[j] - a[j]
-        den = d1[0] * d2[:, 1] - d1[1] * d2[:, 0]
-        off = a[j] - a[i]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = (off[:, 0] * d2[:, 1] - off[:, 1] * d2[:, 0]) / den
-            v = (off[:, 0] * d1[1] - off[:, 1] * d1[0]) / den
-        hit = (den != 0) & (u >= 0) & (u < 1) & (v >= 0) & (v < 1)
-        big = [k for k in j[hit] if np.hypot(*np.ptp(p[i:k + 1], axis=0)) >= min_size]
-        if big:
+    while i < segments - gap:
+        d1x, d1y = p[i + 1, 0] - p[i, 0], p[i + 1, 1] - p[i, 1]
+        lo_x = hi_x = p[i, 0]
+        lo_y = hi_y = p[i, 1]
+        boxed = i  # the box covers p[i .. boxed]
+        found = -1
+        for j in range(i + gap, segments):
+            d2x, d2y = p[j + 1, 0] - p[j, 0], p[j + 1, 1] - p[j, 1]
+            den = d1x * d2y - d1y * d2x
+            if den == 0.0:
+                continue
+            offx, offy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+            u = (offx * d2y - offy * d2x) / den
+            v = (offx * d1y - offy * d1x) / den
+            if not (u >= 0.0 and u < 1.0 and v >= 0.0 and v < 1.0):
+                continue
+            while boxed < j:
+                boxed += 1
+                x, y = p[boxed, 0], p[boxed, 1]
+                lo_x = x if (x < lo_x or x != x) and lo_x == lo_x else lo_x
+                hi_x = x if (x > hi_x or x != x) and hi_x == hi_x else hi_x
+                lo_y = y if (y < lo_y or y != y) and lo_y == lo_y else lo_y
+                hi_y = y if (y > hi_y or y != y) and hi_y == hi_y else hi_y
+            if math.hypot(hi_x - lo_x, hi_y - lo_y) >= min_size:
+                found = j
+                break
+        if found >= 0:
             loops += 1
-            i = int(big[0]) + 1  # continue after the crossing: one loop counted once
+            i = found + 1  # continue after the crossing: one loop counted once
         else:
             i += 1
     return loops
@@ -280,17 +308,38 @@ def backtracking(t: np.ndarray, x_true: np.ndarray, trajectory, threshold: float
     tt, pos = t[mask], x_true[mask, :2]
     centre = np.clip(np.round((tt - trajectory.t0) / step).astype(np.int64), 0, len(grid) - 1)
     along = arc[_nearest_in_window(np.ascontiguousarray(ref), np.ascontiguousarray(pos), centre, half)]
+    loops, depth_sum = _backtrack_episodes(along, float(threshold))
+    return {"backtracks": int(loops), "backtrack_m": float(depth_sum)}
+
+
+@njit
+def _backtrack_episodes(along, threshold):  # pragma: no cover - compiled
+    """:func:`backtracking`'s episodes of the along-track positions ``along`` (N,): their
+    number and the sum of their depths (m); the scan of the Python loop it replaced, its
+    ``max`` written out (a later value is taken only if larger)."""
     loops, depth_sum, reached, depth, inside = 0, 0.0, -np.inf, 0.0, False
     for s in along:
-        reached = max(reached, s)
+        if s > reached:
+            reached = s
         behind = reached - s
         if not inside and behind > threshold:
             inside, depth, loops = True, behind, loops + 1
         elif inside:
-            depth = max(depth, behind)
+            if behind > depth:
+                depth = behind
             if behind < 0.5 * threshold:
                 inside = False
                 depth_sum += depth
     if inside:
         depth_sum += depth
-    return {"backtracks": loops, "backtrack_m": float(depth_sum)}
+    return loops, depth_sum
+
+
+@warm_up
+def _load_kernels() -> None:
+    """Load this module's kernels (:func:`flatfloor.core.jit.prepare`) with empty inputs
+    of a run's types."""
+    empty = np.empty((0, 2))
+    _nearest_in_window(empty, empty, np.empty(0, dtype=np.int64), 1)
+    _crossing_loops(empty, 1, LOOP_MIN_SIZE)
+    _backtrack_episodes(np.empty(0), 0.02)
