@@ -248,11 +248,11 @@ def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no
                 for j in range(m):
                     pb[i, j] += v * b[l, j]
         for i in range(m):
-            s[i, :] = r[i, :]
+            s[i, :i + 1] = r[i, :i + 1]  # the lower triangle is all the factorisation reads
             gain[i, :] = 0.0
             for l in range(n):
                 v = b[l, i]
-                for j in range(m):
+                for j in range(i + 1):
                     s[i, j] += v * pb[l, j]
                 v = pb[l, i]  # row i of B'P is column i of P B
                 for j in range(n):
