@@ -166,11 +166,11 @@ def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - com
             for i in range(n):
                 for c in range(n):
                     nxt[i, c] = 0.0
-                for l in range(n):
-                    v = at[i, l]
+                for h in range(n):
+                    v = at[i, h]
                     if v != 0.0:
                         for c in range(n):
-                            nxt[i, c] += v * power[l, c]
+                            nxt[i, c] += v * power[h, c]
                 for c in range(n):
                     if nxt[i, c] != 0.0:
                         zero = False
@@ -188,11 +188,11 @@ def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - com
         for i in range(n):
             for c in range(m):
                 b_d[k, i, c] = 0.0
-            for l in range(n):
-                v = psi[i, l] * period
+            for h in range(n):
+                v = psi[i, h] * period
                 if v != 0.0:
                     for c in range(m):
-                        b_d[k, i, c] += v * b[k, l, c]
+                        b_d[k, i, c] += v * b[k, h, c]
 
 
 def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray,
@@ -226,7 +226,7 @@ def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndar
 def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no cover - compiled
     """:func:`riccati_backward`'s recursion, in place on ``gains`` (and ``costs`` if
     ``store``): small dense loops on preallocated scratch (no allocation per step),
-    written row by row (``y[i, :] += v * x[l, :]``, which the compiler vectorises; each
+    written row by row (``y[i, :] += v * x[h, :]``, which the compiler vectorises; each
     entry is still summed in order), skipping the rows that a zero entry of ``A``
     multiplies (exact: a zero adds nothing). Returns -1, or the step at which
     ``R + B'P B`` was not positive definite."""
@@ -243,67 +243,67 @@ def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no
         a, b = a_d[k], b_d[k]
         for i in range(n):
             pb[i, :] = 0.0
-            for l in range(n):
-                v = p[i, l]
+            for h in range(n):
+                v = p[i, h]
                 for j in range(m):
-                    pb[i, j] += v * b[l, j]
+                    pb[i, j] += v * b[h, j]
         for i in range(m):
             s[i, :i + 1] = r[i, :i + 1]  # the lower triangle is all the factorisation reads
             gain[i, :] = 0.0
-            for l in range(n):
-                v = b[l, i]
+            for h in range(n):
+                v = b[h, i]
                 for j in range(i + 1):
-                    s[i, j] += v * pb[l, j]
-                v = pb[l, i]  # row i of B'P is column i of P B
+                    s[i, j] += v * pb[h, j]
+                v = pb[h, i]  # row i of B'P is column i of P B
                 for j in range(n):
-                    gain[i, j] += v * a[l, j]
+                    gain[i, j] += v * a[h, j]
         for j in range(m):  # Cholesky S = L L', by rows of L
             d = s[j, j]
-            for l in range(j):
-                d -= s[j, l] * s[j, l]
+            for h in range(j):
+                d -= s[j, h] * s[j, h]
             if not d > 0.0:
                 return k
             d = math.sqrt(d)
             s[j, j] = d
             for i in range(j + 1, m):
                 acc = s[i, j]
-                for l in range(j):
-                    acc -= s[i, l] * s[j, l]
+                for h in range(j):
+                    acc -= s[i, h] * s[j, h]
                 s[i, j] = acc / d
         for i in range(m):  # gain = L^-1 gain
-            for l in range(i):
-                v = s[i, l]
+            for h in range(i):
+                v = s[i, h]
                 for j in range(n):
-                    gain[i, j] -= v * gain[l, j]
+                    gain[i, j] -= v * gain[h, j]
             for j in range(n):
                 gain[i, j] /= s[i, i]
         for i in range(m - 1, -1, -1):  # gain = L'^-1 gain
-            for l in range(i + 1, m):
-                v = s[l, i]
+            for h in range(i + 1, m):
+                v = s[h, i]
                 for j in range(n):
-                    gain[i, j] -= v * gain[l, j]
+                    gain[i, j] -= v * gain[h, j]
             for j in range(n):
                 gain[i, j] /= s[i, i]
         gains[k] = gain
         for i in range(n):
             closed[i, :] = a[i, :]
-            for l in range(m):
-                v = b[i, l]
+            for h in range(m):
+                v = b[i, h]
                 for j in range(n):
-                    closed[i, j] -= v * gain[l, j]
+                    closed[i, j] -= v * gain[h, j]
         for i in range(n):
             pc[i, :] = 0.0
-            for l in range(n):
-                v = p[i, l]
+            for h in range(n):
+                v = p[i, h]
                 for j in range(n):
-                    pc[i, j] += v * closed[l, j]
+                    pc[i, j] += v * closed[h, j]
         for i in range(n):  # P = Q + A' pc, then symmetrised
             p[i, :] = q[i, :]
-            for l in range(n):
-                v = a[l, i]
+            for h in range(n):
+                v = a[h, i]
                 if v != 0.0:
                     for j in range(n):
-                        p[i, j] += v * pc[l, j]
+                        p[i, j] += v * pc[h, j]
         for i in range(n):
             for j in range(i):
                 v = 0.5 * (p[i, j] + p[j, i])

@@ -715,32 +715,31 @@ def _evaluate_in_blocks(mapped, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndar
     """``mapped`` (:func:`_mapped_jacobian_function`) at C-contiguous ``xs`` (N, 7),
     ``us`` (N, nu) with zero wrench: full blocks are read from and written to slices
     of the inputs and results in place; the tail goes through padded copies. A buffer
-    per call, so concurrent calls share nothing."""
+    per call, so concurrent calls share nothing. (CasADi keeps the buffers' addresses:
+    the arrays bound stay referenced here until the call that reads them is done.)"""
     n, nu, block = xs.shape[0], us.shape[1], _JACOBIAN_BLOCK
     a = np.empty((n, NX, NX))
     b = np.empty((n, NX, nu))
     buffer, run = mapped.buffer()
     wrench = np.zeros((block, 3))
-    buffer.set_arg(2, memoryview(wrench))
+    buffer.set_arg(2, wrench.data)
+
+    def evaluate(x: np.ndarray, u: np.ndarray, a_out: np.ndarray, b_out: np.ndarray) -> None:
+        buffer.set_arg(0, x.data)
+        buffer.set_arg(1, u.data)
+        buffer.set_res(0, a_out.data)
+        buffer.set_res(1, b_out.data)
+        run()
+
     full = n - n % block
     for lo in range(0, full, block):
-        views = [memoryview(v[lo:lo + block]) for v in (xs, us, a, b)]  # alive until run() has read them
-        buffer.set_arg(0, views[0])
-        buffer.set_arg(1, views[1])
-        buffer.set_res(0, views[2])
-        buffer.set_res(1, views[3])
-        run()
+        evaluate(xs[lo:lo + block], us[lo:lo + block], a[lo:lo + block], b[lo:lo + block])
     if full < n:
-        rest = n - full
         x_pad, u_pad = np.zeros((block, NX)), np.zeros((block, nu))
         a_pad, b_pad = np.empty((block, NX, NX)), np.empty((block, NX, nu))
-        x_pad[:rest], u_pad[:rest] = xs[full:], us[full:]
-        for k, view in enumerate((x_pad, u_pad)):
-            buffer.set_arg(k, memoryview(view))
-        buffer.set_res(0, memoryview(a_pad))
-        buffer.set_res(1, memoryview(b_pad))
-        run()
-        a[full:], b[full:] = a_pad[:rest], b_pad[:rest]
+        x_pad[:n - full], u_pad[:n - full] = xs[full:], us[full:]
+        evaluate(x_pad, u_pad, a_pad, b_pad)
+        a[full:], b[full:] = a_pad[:n - full], b_pad[:n - full]
     return a, b
 
 
