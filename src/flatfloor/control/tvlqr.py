@@ -122,10 +122,12 @@ def discretize_zoh_batch(a: np.ndarray, b: np.ndarray, period: float, order: int
 
     (the block's own series, ``[A B; 0 0]^j = [A^j  A^(j-1) B; 0 0]``, on the n x n and
     n x m blocks instead of the (n + m) square). The sum stops at the first power of
-    ``A T`` that is exactly zero, past which every term is zero: on this platform ``A``
-    is nilpotent (no state feeds the heading rate or the wheel speed), so the series is
-    exact after three or four terms. Otherwise it is accurate to rounding while
-    ``|A| T`` is small."""
+    ``A T`` that is exactly zero, past which every term is zero: the platform's ``A`` is
+    nilpotent (no state feeds the heading rate or the wheel speed; ``omega -> theta ->
+    v -> p`` is its longest chain), ``A^4 = 0`` on every shipped platform and both
+    design models, so the series is exact after four terms (three products, the third
+    checking that ``A^4`` vanishes). Otherwise it is accurate to rounding while ``|A| T``
+    is small."""
     if order < 1:
         raise ValueError(f"discretize_zoh_batch: order must be at least 1, got {order}")
     steps, n, m = b.shape
