@@ -252,7 +252,7 @@ def test_validation_builds_nothing(tmp_path):
             if isinstance(value, numba.core.registry.CPUDispatcher) and value.signatures)
         print(json.dumps({"message": message, "gain": good["observer"]["gain"], "compiled": compiled,
                           "built": len(sys.modules["ffplug"].BUILT),
-                          "loaded": [m for m in ("casadi", "mujoco", "flatfloor.sim.mujoco_plant",
+                          "loaded": [m for m in ("casadi", "mujoco", "flatfloor.sim.mujoco_plant", "scipy.linalg",
                                                  "flatfloor.planning.collocation") if m in sys.modules]}))
     """)
     env = {"PYTHONPATH": f"{SRC}:{tmp_path}", "PATH": "/usr/bin:/bin", "NUMBA_CACHE_DIR": str(tmp_path / "nc")}
@@ -262,7 +262,8 @@ def test_validation_builds_nothing(tmp_path):
     assert report["message"] == "observer.gain: must be a number, got 'high'"
     assert report["gain"] == 2.0
     assert report["compiled"] == [] and report["built"] == 0
-    # The planner's module is imported for its signature; casadi (the NLP) and MuJoCo are not.
+    # The planner's module is imported for its signature; casadi (the NLP), MuJoCo and scipy.linalg
+    # (the TVLQR's terminal cost: flatfloor run resolves its config before forking its worker) are not.
     assert report["loaded"] == ["flatfloor.planning.collocation"]
 
 

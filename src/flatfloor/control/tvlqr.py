@@ -37,7 +37,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from flatfloor.control.retime import ReferenceClock, RetimeOptions
 from flatfloor.control.weights import WeightOptions
@@ -105,6 +104,8 @@ class TVLQRConfig(WeightOptions, RetimeOptions):
 
 def discretize_zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretisation of ``xdot = A x + B u`` over ``period`` seconds."""
+    import scipy.linalg  # here and in reset: importing the module (a config check does) does not pay for it
+
     n, m = b.shape
     block = np.zeros((n + m, n + m))
     block[:n, :n] = a
@@ -319,8 +320,10 @@ def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no
 @warm_up
 def _load_setup_kernels() -> None:
     """Load the set-up's kernels (:func:`flatfloor.core.jit.prepare`) with empty inputs of
-    a run's types, and CasADi, which the linearisation imports."""
+    a run's types, and import CasADi (the linearisation's) and scipy.linalg (the
+    terminal cost's, and numba's own linear algebra's: the online law's products)."""
     import casadi  # noqa: F401
+    import scipy.linalg  # noqa: F401
 
     a, b = np.empty((0, NX, NX)), np.empty((0, NX, NX))
     discretize_zoh_batch(a, b, 0.1)
@@ -385,6 +388,8 @@ class TVLQRController:
             a, b = self.platform.jacobians_along(x_ref[lo:lo + _CHUNK], u_ref[lo:lo + _CHUNK],
                                                  self.config.design_model)
             a_d[lo:lo + _CHUNK], b_d[lo:lo + _CHUNK] = discretize_zoh_batch(a[:, xs, xs], b[:, xs, us], period)
+        import scipy.linalg
+
         try:
             p_final = scipy.linalg.solve_discrete_are(a_d[-1], b_d[-1], q, r)
         except (np.linalg.LinAlgError, ValueError) as exc:
