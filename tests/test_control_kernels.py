@@ -315,32 +315,40 @@ def test_the_compiled_riccati_matches_the_numpy_recursion():
         tvlqr.riccati_backward(ad, bd, q, -r, p_final)
 
 
-@pytest.mark.parametrize("options", [{}, {"design_model": "printed"}])
-def test_the_tvlqr_gains_are_those_of_expm_and_a_numpy_riccati(options):
+@pytest.mark.parametrize(("platform", "model"), [("esa_orgl", "rigid_body"), ("esa_orgl", "printed"),
+                                               ("nowheel8", "rigid_body")])
+def test_the_tvlqr_gains_are_those_of_expm_and_a_numpy_riccati(platform, model):
     """The set-up end to end on a circle at 50 Hz against an independent pipeline:
-    pointwise Jacobians, scipy's expm, scipy's DARE and the numpy recursion."""
+    pointwise Jacobians, scipy's expm, scipy's DARE and the numpy recursion; the states
+    and inputs out of the problem (the printed model's wheel speed, a wheel-less
+    platform's wheel speed and torque) get zero gains."""
+    plant = Platform.load(platform)
     traj = _circle(duration=10.0, knots=21)
-    ctrl = TVLQRController(CTX, rate_hz=50.0, **options)
+    traj = Trajectory(traj.t, traj.x, np.zeros((len(traj.t), plant.nu)), traj.xdot)
+    ctrl = TVLQRController(BuildContext(plant, SensorConfig(), 1e-3, Floor.flat()), rate_hz=50.0, design_model=model)
     ctrl.reset(traj)
     times = traj.t0 + 0.02 * np.arange(501)
     x_ref, u_ref = traj.sample(times)
-    n = 7 if not options else 6
+    states = slice(0, 7 if model == "rigid_body" and plant.has_wheel else 6)
+    inputs = slice(0 if plant.has_wheel else 1, plant.nu)
     ads, bds = [], []
     for x, u in zip(x_ref, u_ref):
-        if options:
-            a, b = P.jacobians_along(x[None], u[None], "printed")
+        if model == "printed":
+            a, b = plant.jacobians_along(x[None], u[None], "printed")
             a, b = a[0], b[0]
         else:
-            a, b = P.jacobians(x, u)
-        ad, bd = tvlqr.discretize_zoh(a[:n, :n], b[:n], 0.02)
+            a, b = plant.jacobians(x, u)
+        ad, bd = tvlqr.discretize_zoh(a[states, states], b[states, inputs], 0.02)
         ads.append(ad)
         bds.append(bd)
     ad, bd = np.array(ads), np.array(bds)
-    q, r = ctrl._q[:n, :n], ctrl._r
+    q, r = ctrl._q[states, states], ctrl._r[inputs, inputs]
     want, _ = _numpy_riccati(ad, bd, q, r, scipy.linalg.solve_discrete_are(ad[-1], bd[-1], q, r))
-    assert ctrl.gains.shape == (501, 9, 7)
-    _assert_close_per_step(ctrl.gains[:, :, :n], want, 1e-12)
-    assert np.all(ctrl.gains[:, :, n:] == 0.0)
+    assert ctrl.gains.shape == (501, plant.nu, 7)
+    _assert_close_per_step(ctrl.gains[:, inputs, states], want, 1e-12)
+    untouched = np.ones(ctrl.gains.shape, dtype=bool)
+    untouched[:, inputs, states] = False
+    assert np.all(ctrl.gains[untouched] == 0.0) and untouched.any() == (platform == "nowheel8" or model == "printed")
 
 
 _WARM = """
