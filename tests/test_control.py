@@ -438,6 +438,28 @@ def test_a_stop_check_ends_the_run_at_the_row_it_saw():
     assert len(run.series["t"]) == 126 and run.duration_s == pytest.approx(1.0)
 
 
+@pytest.mark.parametrize("stop_at", [None, 1.0])
+def test_the_rows_callback_sees_every_row_once_final_and_is_told_when_the_run_ends(stop_at):
+    """on_rows (what the output worker streams the bag from): counts never go back, the
+    last call says done with every logged row, and the rows it was shown then are the
+    run's series (a stopped run too)."""
+    calls, shown = [], []
+
+    def on_rows(log, n, done):
+        lo = calls[-1][0] if calls else 0
+        calls.append((n, done))
+        shown.append(log.rows(lo, n))
+
+    stop = None if stop_at is None else (lambda log, row: log.t[row] >= stop_at)
+    run = run_closed_loop(*_tracker(), MULTI, stop=stop, on_rows=on_rows)
+    counts = [n for n, _ in calls]
+    assert counts == sorted(counts) and len(calls) > 10
+    assert [done for _, done in calls] == [False] * (len(calls) - 1) + [True]
+    assert counts[-1] == len(run.series["t"])
+    for key in ("t", "x_true", "y_meas", "x_est", "u_cmd", "valves", "tau", "floor_wrench"):
+        assert np.array_equal(np.concatenate([block[key] for block in shown]), run.series[key], equal_nan=True), key
+
+
 def test_a_component_running_at_another_rate_than_scheduled_is_refused():
     ctrl = TVLQRController(CTX, rate_hz=10.0)
     with pytest.raises(ConfigError, match=r"controller TVLQRController runs at rate_hz = 10 Hz but the config "
