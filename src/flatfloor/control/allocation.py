@@ -14,8 +14,10 @@ spreads the thrust over redundant thrusters (least thrust, each scaled by its ow
 layout is made of counter-facing pairs and the bounded allocator otherwise.
 
 Every wrench allocator reconfigures on a thruster fault (``set_health``, given a
-:class:`~flatfloor.core.messages.ThrusterHealth`): it then solves the bounded problem
-over the usable thrusters only, each with its believed thrust (a weak one's scale),
+:class:`~flatfloor.core.messages.ThrusterHealth`). While every thruster is usable (some
+weak, or all at tracked efficiencies: ``detector.online_efficiency``) it runs its own
+method with the believed thrusts as bounds. With a thruster dead or stuck open it solves
+the bounded problem over the usable thrusters only, each with its believed thrust (a weak one's scale),
 after taking away the constant wrench of any stuck-open thruster (which the output
 reports at its full thrust: it is open). :func:`counter_duty` says whether the healthy
 thrusters can cancel that wrench at all, and with what duty.
@@ -283,7 +285,8 @@ class _WrenchAllocator:
         self.config = make_config(WheelShareConfig, options, f"allocator '{name}'")
         self.platform = context.platform
         self._w_thr = np.ascontiguousarray(self.platform.wrench_matrix[:, 1:])
-        self._f_max = self.platform.thrust
+        self._f_max = self.platform.thrust  # nominal thrusts (N)
+        self._bounds = self._f_max  # the believed ones, which the allocator's own method keeps to
         self._faulty: tuple | None = None
         self._body = np.zeros(3)  # scratch: the body wrench asked of the thrusters
 
@@ -291,13 +294,17 @@ class _WrenchAllocator:
         pass
 
     def set_health(self, health: ThrusterHealth) -> None:
-        """Reconfigure over the thrusters ``health`` leaves usable (module notes)."""
-        if health.healthy:
+        """Reconfigure over the thrusters ``health`` leaves usable (module notes). While
+        every thruster is usable (none dead or stuck open, some perhaps weaker or stronger
+        than nominal) the allocator's own method runs, with the believed thrusts as bounds
+        (:meth:`_set_bounds`)."""
+        f_max = self._f_max * np.asarray(health.efficiency, dtype=float)
+        if np.all(health.usable):
             self._faulty = None
+            self._set_bounds(f_max)
             return
         usable = np.flatnonzero(health.usable)
         stuck = np.flatnonzero(health.stuck_open)
-        f_max = self._f_max * health.efficiency
         cols = self._w_thr[:, usable]
         scale = _torque_scale(self._w_thr)
         stuck_wrench = self._w_thr[:, stuck] @ self._f_max[stuck]
@@ -331,6 +338,10 @@ class _WrenchAllocator:
     def _thrusts(self, body: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def _set_bounds(self, f_max: np.ndarray) -> None:
+        """The thrust bounds (n,) that :meth:`_thrusts` keeps to (N): the believed thrusts."""
+        self._bounds = f_max
+
 
 class PairAllocator(_WrenchAllocator):
     """Least-norm signed force per counter-facing pair; needs a layout made of pairs."""
@@ -350,7 +361,11 @@ class PairAllocator(_WrenchAllocator):
         if np.linalg.matrix_rank(pair_wrench) < 3:
             raise ConfigError("allocator 'pairs': the thruster pairs cannot produce every body force and torque")
         self._pinv = np.linalg.pinv(pair_wrench)
-        self._pair_max = np.minimum(self._f_max[self._plus], self._f_max[self._minus])
+        self._set_bounds(self._f_max)
+
+    def _set_bounds(self, f_max: np.ndarray) -> None:
+        super()._set_bounds(f_max)
+        self._pair_max = np.minimum(f_max[self._plus], f_max[self._minus])
 
     def _thrusts(self, body: np.ndarray) -> np.ndarray:
         f = np.empty(self.platform.n_thrusters)
@@ -379,7 +394,7 @@ class NNLSAllocator(_WrenchAllocator):
     def _thrusts(self, body: np.ndarray) -> np.ndarray:
         import scipy.optimize  # lazy: 0.2-0.5 s to import, unused by the pair allocator
         f, _ = scipy.optimize.nnls(self._w_thr, body)
-        over = np.max(f / self._f_max)
+        over = np.max(f / self._bounds)
         return f / over if over > 1.0 else f
 
 
@@ -403,12 +418,16 @@ class BoundedAllocator(_WrenchAllocator):
             raise ConfigError(f"allocator 'bounded': regularisation must be a small positive number, got {regularisation!r}")
         self._regularisation = float(regularisation)
         self._scale = _torque_scale(self._w_thr)
-        # Unknowns g = f / f_max in [0, 1]: columns scaled by f_max.
-        self._stacked = _stacked(self._w_thr, self._f_max, self._scale, self._regularisation)
         self._rhs = np.zeros(3 + self.platform.n_thrusters)
+        self._set_bounds(self._f_max)
+
+    def _set_bounds(self, f_max: np.ndarray) -> None:
+        super()._set_bounds(f_max)
+        # Unknowns g = f / f_max in [0, 1]: columns scaled by f_max.
+        self._stacked = _stacked(self._w_thr, f_max, self._scale, self._regularisation)
 
     def _thrusts(self, body: np.ndarray) -> np.ndarray:
-        return _bounded_thrusts(self._stacked, self._rhs, self._scale, body) * self._f_max
+        return _bounded_thrusts(self._stacked, self._rhs, self._scale, body) * self._bounds
 
 
 def auto_allocator(context: BuildContext, **options):

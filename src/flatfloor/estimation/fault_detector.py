@@ -142,6 +142,16 @@ class FaultDetectorConfig:
         level test.
     level_sigmas : float
         How many sigmas the drop of the level test must be.
+    online_efficiency : bool
+        Hand the tracker (:attr:`FaultDetector.health`) each usable thruster's *tracked*
+        efficiency, not only the declared faults' scales, so that a weak thruster is
+        compensated without a declaration or an identification. Checked once per
+        ``onset_spacing_s``; the believed efficiencies change (all at once) only when
+        one of them is ``online_min_change`` off the tracked value, so the tracker is
+        not reconfigured at every update.
+    online_min_change : float
+        The hysteresis of ``online_efficiency``: the smallest change of a tracked
+        efficiency (share of the nominal thrust) that is handed on.
     """
 
     rate_hz: float | None = None
@@ -168,6 +178,8 @@ class FaultDetectorConfig:
     safe_stop_hold_s: float = 10.0
     level_window_s: float = 30.0
     level_sigmas: float = 4.0
+    online_efficiency: bool = False
+    online_min_change: float = 0.05
 
     def __post_init__(self) -> None:
         if self.rate_hz is not None and not self.rate_hz > 0:
@@ -177,7 +189,7 @@ class FaultDetectorConfig:
                 raise ConfigError(f"detector.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("isolation", "force_walk", "torque_walk", "force_sigma", "torque_sigma", "momentum_noise",
                      "angular_momentum_noise", "confirm_s", "efficiency_sigma", "efficiency_walk", "wheel_leak_sigma",
-                     "wheel_leak_walk", "timing_s", "level_window_s", "level_sigmas"):
+                     "wheel_leak_walk", "timing_s", "level_window_s", "level_sigmas", "online_min_change"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"detector.{name} must be zero or positive, got {getattr(self, name)!r}")
         if self.onset_spacing_s > self.window_s:
@@ -188,6 +200,8 @@ class FaultDetectorConfig:
                               f"{self.closed_below}, weak_below = {self.weak_below}")
         if not 0.0 < self.open_above < 1.0:
             raise ConfigError(f"detector.open_above must be in (0, 1), got {self.open_above}")
+        if not isinstance(self.online_efficiency, bool):
+            raise ConfigError(f"detector.online_efficiency must be true or false, got {self.online_efficiency!r}")
 
 
 _IDLE = -2
@@ -673,8 +687,23 @@ class FaultDetector:
             self._a[-1] = 0.0
             self._c[-1] = 0.0
             self._next_onset += self.config.onset_spacing_s
-            return self._level_test(t)
+            found = self._level_test(t)
+            if not found and self.config.online_efficiency:
+                self._hand_on_tracked()
+            return found
         return []
+
+    def _hand_on_tracked(self) -> None:
+        """``online_efficiency``: believe the usable thrusters' tracked efficiencies when
+        one of them has moved ``online_min_change`` from the believed value (all are
+        handed on then, so the tracker reconfigures once for them). They are kept within
+        ``[closed_below, 1 + 5 efficiency_sigma]``: a lower one is the detector's to
+        declare, a higher one is beyond anything the prior allows."""
+        cfg, n = self.config, self._n
+        usable = self._usable
+        tracked = np.clip(self._x[6:6 + n], cfg.closed_below, 1.0 + 5.0 * cfg.efficiency_sigma)
+        if np.any(np.abs(tracked - self._efficiency)[usable] >= cfg.online_min_change):
+            self._efficiency[usable] = tracked[usable]
 
     def _level_test(self, t: float) -> list[FaultDetection]:
         """Once per onset spacing: keep the tracked efficiencies of the last

@@ -133,7 +133,7 @@ def run_closed_loop(
                 if response is not None:
                     due = measures and tick % detect_every == 0
                     found = ticks.detect(response.detector, dt, ((steps, command),), t, meas if due else None, est)
-                    if found:
+                    if due:  # a detection, or a health the detector hands on without one
                         response.handle(found, t, est, controller)
                         controller = response.hold_controller or controller
                     if response.ends(t):

@@ -33,7 +33,17 @@ from flatfloor.core.trajectory import Trajectory
 from flatfloor.model.platform import Platform
 from flatfloor.system import ticks
 
-__all__ = ["FaultResponse", "hold_of", "hold_trajectory", "safe_stop_for"]
+__all__ = ["FaultResponse", "hold_of", "hold_trajectory", "safe_stop_for", "same_health"]
+
+
+def same_health(a: ThrusterHealth | None, b: ThrusterHealth | None) -> bool:
+    """True when two believed healths are the same (None: every thruster healthy, as at
+    the start and in a message that carries none)."""
+    a_ok, b_ok = a is None or a.healthy, b is None or b.healthy
+    if a_ok or b_ok:
+        return a_ok and b_ok
+    assert a is not None and b is not None
+    return bool(np.array_equal(a.efficiency, b.efficiency) and np.array_equal(a.stuck_open, b.stuck_open))
 
 
 def hold_trajectory(x: np.ndarray, t0: float, duration: float, nu: int) -> Trajectory:
@@ -99,13 +109,19 @@ class FaultResponse:
     hold_controller: Controller | None = None
     """The controller holding the platform during a safe stop (the loop's from then on)."""
 
+    believed: ThrusterHealth | None = None
+    """The health last handed to the components (None: the nominal one, as at the start)."""
+
     def handle(self, found: list[FaultDetection], t: float, est: Estimate, controller: Controller) -> None:
-        """Reconfigure on the faults ``found`` at time ``t`` (s); start a safe stop if a
-        stuck-open thruster cannot be countered (then :attr:`hold_controller` is set)."""
-        if not found:
+        """After a detector update at time ``t`` (s): reconfigure when the detector's health
+        changed (the faults ``found`` now, or, with ``detector.online_efficiency``, the tracked
+        efficiencies it hands on); start a safe stop if a stuck-open thruster cannot be
+        countered (then :attr:`hold_controller` is set)."""
+        health = self.detector.health
+        if not found and same_health(health, self.believed):
             return
         self.detections.extend(found)
-        health = self.detector.health
+        self.believed = health
         ticks.reconfigure(health, *self.components)
         if self.safe_stop is not None:
             return

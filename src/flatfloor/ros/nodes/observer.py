@@ -26,9 +26,9 @@ update). A command from before the node (re)started is taken as all valves close
 
 With a fault detector (``detector:`` section) the node hosts it, as the in-process
 loop runs it: :func:`flatfloor.system.ticks.detect` after the estimate, fed the same
-intervals and updated at the detector's ticks; on a detection the observer takes the
-new health (:func:`flatfloor.system.ticks.reconfigure`), and every estimate from then on
-carries it (``thruster_efficiency``, ``thruster_stuck_open``) to the controller node,
+intervals and updated at the detector's ticks; on a detection (or a health the detector
+hands on without one: ``detector.online_efficiency``) the observer takes the new health
+(:func:`flatfloor.system.ticks.reconfigure`), and every estimate from then on carries it (``thruster_efficiency``, ``thruster_stuck_open``) to the controller node,
 which hands it on with its input to the modulator node. The detections go to /rosout
 and to the node's sidecar (``nodes/observer.json``), from which the run's
 ``faults_detected`` are made. A detection that calls for a safe stop
@@ -231,10 +231,13 @@ class ObserverNode(RosNode):
         due = meas if meas is not None and tick % self._detect_every == 0 else None
         t = self.clock.time(tick)
         found = ticks.detect(self.detector, self.clock.dt, intervals, t, due, self._estimate)
-        if not found:
+        if due is None:
+            return
+        health = self.detector.health  # a detection, or a health handed on without one (online_efficiency)
+        if not found and codec.same_health(health, self._health):
             return
         self._detections.extend(found)
-        self._health = health = self.detector.health
+        self._health = health
         ticks.reconfigure(health, self.observer)
         for d in found:
             self.log("warn", f"fault detected at t = {t:.3f} s: thruster {d.name} {d.mode}")
