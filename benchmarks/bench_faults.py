@@ -25,6 +25,7 @@ import numpy as np
 
 from flatfloor.experiments import resolve_config, run_experiment
 from flatfloor.experiments.run import build_setup, plan_waypoints
+from flatfloor.system.metrics import tracking_errors
 
 FAULT_CASES = [
     # (faults [(thruster, mode, t, scale)], seed)
@@ -72,8 +73,73 @@ def _reality(argv: list[str], seed: int) -> dict:
     return {"reality": {"preset": "hardware", "seed": 100 + seed}} if "--hardware" in argv else {}
 
 
+WEAK_CASES = [(f"T{i}", 0.5 + 0.1 * (i % 4), 70 + i) for i in range(8)]
+"""(thruster, scale, seed) of the ``--online`` weak cases, at t = 60 s on the circle."""
+
+
+def _seeds(argv: list[str], default: int) -> int:
+    for arg in argv:
+        if arg.startswith("--seeds="):
+            return int(arg[len("--seeds="):])
+    return default
+
+
+def _online_run(scenario: str, plan, seed: int, online: bool, faults: list | None = None):
+    cfg = resolve_config(scenario, overrides={"seed": seed, "reality": {"preset": "hardware", "seed": 100 + seed},
+                                              "detector": {"online_efficiency": online},
+                                              **({"faults": faults} if faults else {})})
+    return run_experiment(cfg, None, plan=plan, figures=False)
+
+
+def _online(argv: list[str]) -> int:
+    """``--online``: the module notes' comparison, one line per run pair (off | on)."""
+    base_seed = _seeds(argv, 60)
+    print("detector.online_efficiency off | on, hardware reality (reality seed 100 + seed), default map")
+    print(f"  {'scenario':<10} {'seed':>4}  {'e_xy cm':>13} {'e_theta deg':>13} {'firings/s':>11} {'false al.':>9} "
+          f"{'reconf.':>7}")
+    sums: dict = {}
+    for scenario in ("circle", "line", "semicircle"):
+        plan = plan_waypoints(build_setup(resolve_config(scenario)))[0]
+        for seed in range(base_seed, base_seed + 4):
+            ms, rs = [], []
+            for online in (False, True):
+                result = _online_run(scenario, plan, seed, online)
+                ms.append(result.metrics)
+                rs.append(result.loop.response.reconfigurations if result.loop.response else 0)
+            for k, m in enumerate(ms):
+                for key in ("e_xy", "e_theta_deg", "firings_per_s"):
+                    sums.setdefault((scenario, key, k), []).append(m[key])
+            print(f"  {scenario:<10} {seed:>4}  {ms[0]['e_xy'] * 100:>6.3f} {ms[1]['e_xy'] * 100:>6.3f} "
+                  f"{ms[0]['e_theta_deg']:>6.3f} {ms[1]['e_theta_deg']:>6.3f} {ms[0]['firings_per_s']:>5.2f} "
+                  f"{ms[1]['firings_per_s']:>5.2f} {ms[0]['false_alarms']:>4} {ms[1]['false_alarms']:>4} "
+                  f"{rs[1]:>7}", flush=True)
+    for scenario in ("circle", "line", "semicircle"):
+        med = {key: [float(np.median(sums[(scenario, key, k)])) for k in (0, 1)]
+               for key in ("e_xy", "e_theta_deg", "firings_per_s")}
+        print(f"  median {scenario:<10} e_xy {med['e_xy'][0] * 100:.3f} | {med['e_xy'][1] * 100:.3f} cm, e_theta "
+              f"{med['e_theta_deg'][0]:.3f} | {med['e_theta_deg'][1]:.3f} deg, firings/s "
+              f"{med['firings_per_s'][0]:.2f} | {med['firings_per_s'][1]:.2f}", flush=True)
+    print("weak thrusters at t = 60 s on the circle: e_xy after the fault (cm), firings/s, detection (off | on)")
+    plan = plan_waypoints(build_setup(resolve_config("circle")))[0]
+    for thruster, scale, seed in WEAK_CASES:
+        cols = []
+        for online in (False, True):
+            result = _online_run("circle", plan, seed, online, [_fault(thruster, "weak", 60.0, round(scale, 2))])
+            m, s = result.metrics, result.loop.series
+            after = s["t"] >= 60.0
+            e_after = tracking_errors(s["t"][after], s["x_true"][after], s["x_ref"][after], 60.0,
+                                      float(s["t"][-1]))["e_xy"]
+            hits = [d for d in m["faults_detected"] if d["thruster"] == thruster and d["t_fault"] is not None]
+            found = (f"{hits[0]['mode']} {hits[0]['scale'] or 0:.2f} +{hits[0]['delay_s']:.1f} s" if hits else "-")
+            cols.append(f"{e_after * 100:6.3f} {m['firings_per_s']:5.2f} {found:<22} fa {m['false_alarms']}")
+        print(f"  {thruster} weak {scale:.1f} seed {seed}:  {cols[0]} | {cols[1]}", flush=True)
+    return 0
+
+
 def main(argv: list[str]) -> int:
     quick = "--quick" in argv
+    if "--online" in argv:
+        return _online(argv)
     base = resolve_config("circle")
     plan = plan_waypoints(build_setup(base))[0]
     cases = FAULT_CASES[::3] if quick else FAULT_CASES

@@ -179,7 +179,7 @@ class FaultDetectorConfig:
     level_window_s: float = 30.0
     level_sigmas: float = 4.0
     online_efficiency: bool = False
-    online_min_change: float = 0.05
+    online_min_change: float = 0.1
 
     def __post_init__(self) -> None:
         if self.rate_hz is not None and not self.rate_hz > 0:
@@ -610,6 +610,7 @@ class FaultDetector:
         self._a[:] = 0.0  # sum G' S^-1 nu
         self._c[:] = 0.0  # sum G' S^-1 G
         self._next_onset = t + self.config.onset_spacing_s
+        self._onset_t = np.full(self._onsets, float(t))  # when each onset slot started
         self._since[:] = np.nan
         self._history: list[tuple[float, np.ndarray, np.ndarray]] = []  # the level test's (t, e, var)
 
@@ -684,6 +685,8 @@ class FaultDetector:
             self._a[:-1] = self._a[1:].copy()
             self._c[:-1] = self._c[1:].copy()
             self._start_onset(self._onsets - 1)
+            self._onset_t[:-1] = self._onset_t[1:].copy()
+            self._onset_t[-1] = t
             self._a[-1] = 0.0
             self._c[-1] = 0.0
             self._next_onset += self.config.onset_spacing_s
@@ -742,6 +745,42 @@ class FaultDetector:
         self._restart_hypotheses(t)
         return [found]
 
+    def _onset_spread(self, h: int, o: int, t: float) -> np.ndarray:
+        """The state's uncertainty per unit fault that the onset grid leaves (N, N), at
+        a declaration at time ``t`` (s) on slot ``o``: the fault began somewhere between
+        the slots next to ``o`` (the previous one that started earlier; the next one
+        later, or now, where the signature is zero), not at ``o`` itself, so the
+        correction by slot ``o``'s signature is off by ``theta (g(onset) - g_o)``. With
+        the signature linear in the onset between slots and the onset spread evenly over
+        the two stretches, that error's second moment per unit ``theta^2`` is
+        ``sum_side w d d' / 3`` (``d`` the side's signature difference, ``w`` its share of
+        the time). Without it a fault between two slots left its effect before the
+        chosen onset in the floor push and the efficiencies, with a covariance that did
+        not cover it: open loop, T2 stuck open 0.6 s after T3 was declared, the floor
+        push's torque was 0.39 N m off at a sigma of 0.04 and, once the platform had
+        turned, a false "T6 stuck closed" followed (module notes)."""
+        t_o, slots = self._onset_t[o], self._onset_t
+        earlier = np.flatnonzero(slots < t_o - 1e-9)
+        later = np.flatnonzero(slots > t_o + 1e-9)
+        g = self._sens[o, :, h]
+        sides = []
+        if earlier.size:
+            k = earlier[-1]
+            sides.append((t_o - slots[k], self._sens[k, :, h]))
+        if later.size:
+            k = later[0]
+            sides.append((slots[k] - t_o, self._sens[k, :, h]))
+        else:
+            sides.append((max(t - t_o, 0.0), np.zeros_like(g)))
+        total = sum(length for length, _ in sides)
+        out = np.zeros((g.size, g.size))
+        if total <= 0.0:
+            return out
+        for length, other in sides:
+            d = other - g
+            out += (length / total) * np.outer(d, d) / 3.0
+        return out
+
     def _believe_closed(self, i: int) -> None:
         """Thruster ``i`` gives no thrust from now on: its efficiency state pinned at 0."""
         k = 6 + i
@@ -785,6 +824,7 @@ class FaultDetector:
         g = self._sens[onset[h], :, h]
         self._x += g * th[h]
         self._p += np.outer(g, g) / max(self._c[onset[h], h], 1e-12)
+        self._p += self._onset_spread(h, int(onset[h]), t) * th[h] ** 2
         if h >= n:
             mode, scale = "stuck_open", None
             self._stuck_open[i] = True

@@ -111,6 +111,8 @@ class FaultResponse:
 
     believed: ThrusterHealth | None = None
     """The health last handed to the components (None: the nominal one, as at the start)."""
+    reconfigurations: int = 0
+    """How many times the components were handed a new health."""
 
     def handle(self, found: list[FaultDetection], t: float, est: Estimate, controller: Controller) -> None:
         """After a detector update at time ``t`` (s): reconfigure when the detector's health
@@ -122,6 +124,7 @@ class FaultResponse:
             return
         self.detections.extend(found)
         self.believed = health
+        self.reconfigurations += 1
         ticks.reconfigure(health, *self.components)
         if self.safe_stop is not None:
             return
