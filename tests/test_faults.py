@@ -12,7 +12,7 @@ import yaml
 
 from flatfloor import ConfigError
 from flatfloor.cli import main
-from flatfloor.control.allocation import PairAllocator, counter_duty
+from flatfloor.control.allocation import BoundedAllocator, NNLSAllocator, PairAllocator, counter_duty
 from flatfloor.control.wrench_sigma_delta import WrenchSigmaDeltaModulator
 from flatfloor.core.interfaces import BuildContext
 from flatfloor.core.messages import Estimate, Measurement, ThrusterHealth, ValveCommand
@@ -25,6 +25,7 @@ from flatfloor.sim.faults import FaultSchedule, parse_fault_flag, parse_faults
 from flatfloor.sim.plant import Plant
 from flatfloor.sim.sensors import SensorConfig, Sensors
 from flatfloor.sim.streams import RandomStreams
+from flatfloor.system.fault_response import FaultResponse
 from flatfloor.system.registry import validate_section
 
 PLATFORM = Platform.default()
@@ -257,6 +258,79 @@ def test_a_second_fault_soon_after_the_first_is_isolated(seed):
     assert detector.health.stuck_open[2] and detector.health.efficiency[3] == 0.0
 
 
+@pytest.mark.parametrize("seed, gap", [(0, 0.6), (1, 0.6), (2, 0.45), (4, 0.75)])
+def test_a_second_fault_between_onset_slots_leaves_no_false_alarm(seed, gap):
+    # T2 sticks open ``gap`` s after T3 is declared, between two onset slots (they restart at the
+    # declaration and come every 1 s), so the correction by the chosen slot's signature is off by
+    # the fault's effect before it. Without that onset uncertainty in the covariance, seed 0 at
+    # 0.6 s declared a false "T6 stuck closed" 3.1 s after T2 stuck, once the platform had turned
+    # (the floor push's torque 0.39 N m off at a sigma of 0.04).
+    true = _hardware_like(TRUE_SCALE)
+    first = {"t": 3.0, "thruster": "T3", "mode": "stuck_closed"}
+    (found,), _ = _open_loop_detection([first], seed=seed, duration=8.0, true_platform=true)
+    second = {"t": round(found.t_detected + gap, 2), "thruster": "T2", "mode": "stuck_open"}
+    found, _ = _open_loop_detection([first, second], seed=seed, duration=second["t"] + 8.0, true_platform=true)
+    assert [(d.name, d.mode) for d in found] == [("T3", "stuck_closed"), ("T2", "stuck_open")]
+    assert found[1].t_detected - second["t"] < 2.0
+
+
+@pytest.mark.parametrize("spin, wheel_torque", [(0.0, 0.0), (3.0, 0.0), (0.0, 0.5)])
+def test_one_pulse_of_a_stuck_closed_thruster_is_enough(spin, wheel_torque):
+    # T2 dead from 1 s, commanded once, for 0.1 s, at 4 s, on hardware-like thrusters the
+    # detector does not know: at rest, spinning at 3 rad/s, or with the wheel driven.
+    true = _hardware_like(TRUE_SCALE)
+    plant = _plant([{"t": 1.0, "thruster": "T2", "mode": "stuck_closed"}], platform=true)
+    plant.reset(np.array([1.0, 1.5, 0.0, 0.0, 0.0, spin, 0.0]))
+    sensors = Sensors(SensorConfig(), RandomStreams(0))
+    detector = FaultDetector(BuildContext(PLATFORM, SensorConfig()))
+    x = plant.state
+    detector.reset(sensors.measure(0.0, x))
+    found = []
+    for k in range(1, 601):
+        valves = np.zeros(8, dtype=bool)
+        valves[2] = 400 <= k - 1 < 410
+        command = ValveCommand(valves, wheel_torque if 300 <= k < 500 else 0.0)
+        x = plant.advance(command.valves, command.tau, 10)
+        detector.predict(0.01, command)
+        if k % 2 == 0:
+            found += detector.update(k * 0.01, sensors.measure(k * 0.01, x), None)
+    assert [(d.name, d.mode) for d in found] == [("T2", "stuck_closed")]
+    assert 4.0 < found[0].t_detected < 5.5
+
+
+def _health_changes(monkeypatch, **options):
+    """Run the open-loop pulses on hardware-like thrusters; the detector, and the health it
+    believed after each update."""
+    seen = []
+    update = FaultDetector.update
+
+    def recording(self, t, measurement, estimate=None):
+        out = update(self, t, measurement, estimate)
+        seen.append(self.health.efficiency)
+        return out
+
+    monkeypatch.setattr(FaultDetector, "update", recording)
+    found, detector = _open_loop_detection([], seed=0, duration=30.0, true_platform=_hardware_like(TRUE_SCALE),
+                                           **options)
+    assert found == []
+    return detector, seen
+
+
+def test_online_efficiency_hands_the_tracked_thrusts_on_with_hysteresis(monkeypatch):
+    detector, seen = _health_changes(monkeypatch, online_efficiency=True)
+    believed = detector.health.efficiency
+    assert np.all(np.abs(believed - TRUE_SCALE) < 0.15)  # within the hysteresis and the tracking error
+    assert np.abs(believed - TRUE_SCALE).max() > 0.0 and not detector.health.healthy
+    changes = [k for k in range(1, len(seen)) if not np.array_equal(seen[k], seen[k - 1])]
+    assert 1 <= len(changes) <= 10  # 1500 updates: the tracker is not reconfigured at each
+    for k in changes:  # each change is one of at least online_min_change
+        assert np.abs(seen[k] - seen[k - 1]).max() >= 0.1 - 1e-12
+    tracked, _ = detector.efficiency_estimate()
+    assert np.abs(tracked - believed).max() < 0.1  # the last hand-on is within the hysteresis
+    detector, seen = _health_changes(monkeypatch)  # off (the default): only declarations count
+    assert all(np.array_equal(e, np.ones(8)) for e in seen)
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_level_test_raises_no_false_alarm_on_unknown_thrusts(seed):
     found, _ = _open_loop_detection([], seed=seed, duration=90.0, true_platform=_hardware_like(TRUE_SCALE))
@@ -300,6 +374,52 @@ def test_reconfigured_allocator_and_modulator_never_use_a_failed_thruster():
             assert np.allclose(got[:2], wanted[:2], atol=1e-3)
         valves = modulator.modulate(0.0, out).valves
         assert not valves[2] and not valves[5]  # dead, and stuck open (commanded closed: it may yet close)
+
+
+def test_allocators_keep_their_own_method_at_the_believed_thrusts_while_all_are_usable():
+    context = BuildContext(PLATFORM, SensorConfig())
+    efficiency = np.array([1.0, 0.9, 0.5, 1.1, 1.0, 0.8, 1.0, 0.7])
+    health = ThrusterHealth(efficiency, np.zeros(8, dtype=bool))
+    est = Estimate(0.0, np.zeros(7), np.eye(7), np.zeros(3))
+    w = PLATFORM.wrench_matrix[:, 1:]
+    bound = PLATFORM.thrust * efficiency
+    rng = np.random.default_rng(1)
+    for name in ("pairs", "bounded", "nnls"):
+        allocator = {"pairs": PairAllocator, "bounded": BoundedAllocator, "nnls": NNLSAllocator}[name](context)
+        allocator.set_health(health)
+        assert allocator._faulty is None  # no bounded problem over a subset: every thruster is usable
+        for top in (2.0, 12.0):  # a wrench within reach of the weakest, then beyond
+            for _ in range(30):
+                u = np.concatenate([[0.0], rng.uniform(0, top, 8)])
+                out = allocator.allocate(u, est)
+                assert np.all(out[1:] <= bound + 1e-9), name  # a weak thruster is asked at most its believed thrust
+                if top == 2.0:
+                    assert np.allclose(w @ out[1:], w @ u[1:], atol=1e-3), name
+        allocator.set_health(ThrusterHealth.nominal(8))
+        out = allocator.allocate(np.concatenate([[0.0], np.full(8, 20.0)]), est)
+        assert np.all(out[1:] <= PLATFORM.thrust + 1e-9)
+
+
+def test_the_loop_reconfigures_on_a_health_handed_on_without_a_detection():
+    class Detector:
+        health = ThrusterHealth.nominal(8)
+
+    class Component:
+        given: list = []
+
+        def set_health(self, health):
+            self.given.append(health)
+
+    detector, component = Detector(), Component()
+    response = FaultResponse(detector, PLATFORM, (component,))
+    est = Estimate(0.0, np.zeros(7), np.eye(7), np.zeros(3))
+    response.handle([], 1.0, est, None)
+    assert component.given == [] and response.reconfigurations == 0  # nominal, as at the start
+    detector.health = ThrusterHealth(np.array([1, 1, 0.8, 1, 1, 1, 1, 1.0]), np.zeros(8, dtype=bool))
+    response.handle([], 2.0, est, None)
+    response.handle([], 3.0, est, None)  # the same again: nothing to do
+    assert len(component.given) == 1 and component.given[0].efficiency[2] == 0.8
+    assert response.reconfigurations == 1 and response.detections == [] and response.safe_stop is None
 
 
 def test_counter_duty_says_which_stuck_open_thruster_can_be_countered():

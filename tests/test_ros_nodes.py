@@ -170,6 +170,23 @@ def test_lockstep_run_over_nodes_with_health_checks_is_the_in_process_run(tmp_pa
         assert nodes[key] == reference[key], key
 
 
+def test_lockstep_run_over_nodes_with_online_efficiency_is_the_in_process_run(tmp_path, capsys):
+    # The tracked efficiencies the observer node's detector hands on (no fault declared) reach
+    # the observer, the allocator and the modulator at the ticks they do in-process. A small
+    # hysteresis makes it hand them on a few times in these 15 s (5 times in-process).
+    sets = ["--set", "bag.enabled=false", "--set", "detector.online_efficiency=true",
+            "--set", "detector.online_min_change=0.02"]
+    reference, nodes = _in_process_and_over_nodes(tmp_path, capsys, sets, DOMAIN + 1)
+    assert reference["faults_detected"] == [] and nodes["faults_detected"] == []
+    for key in DETERMINISTIC_METRICS:
+        assert nodes[key] == reference[key], key
+    # ... and the option acted: without it the run is another.
+    assert main(["run", str(tmp_path / "arc.yaml"), "--out", str(tmp_path / "off"), "--no-figures",
+                 "--set", "bag.enabled=false"]) == 0
+    with np.load(tmp_path / "inproc" / "timeseries.npz") as a, np.load(tmp_path / "off" / "timeseries.npz") as b:
+        assert not np.array_equal(a["x_true"], b["x_true"])
+
+
 MULTI_RATE = ["controller.rate_hz=25", "modulator.rate_hz=50", "sensors.rate_hz=125"]
 """A rate per block: controller ticks every 40, modulator every 20, mocap every 8 ticks,
 so some event ticks are modulator-only and some rows fall between controller ticks."""

@@ -745,20 +745,23 @@ class FaultDetector:
         self._restart_hypotheses(t)
         return [found]
 
-    def _onset_spread(self, h: int, o: int, t: float) -> np.ndarray:
-        """The state's uncertainty per unit fault that the onset grid leaves (N, N), at
-        a declaration at time ``t`` (s) on slot ``o``: the fault began somewhere between
-        the slots next to ``o`` (the previous one that started earlier; the next one
-        later, or now, where the signature is zero), not at ``o`` itself, so the
-        correction by slot ``o``'s signature is off by ``theta (g(onset) - g_o)``. With
-        the signature linear in the onset between slots and the onset spread evenly over
-        the two stretches, that error's second moment per unit ``theta^2`` is
-        ``sum_side w d d' / 3`` (``d`` the side's signature difference, ``w`` its share of
-        the time). Without it a fault between two slots left its effect before the
-        chosen onset in the floor push and the efficiencies, with a covariance that did
-        not cover it: open loop, T2 stuck open 0.6 s after T3 was declared, the floor
-        push's torque was 0.39 N m off at a sigma of 0.04 and, once the platform had
-        turned, a false "T6 stuck closed" followed (module notes)."""
+    def _onset_spread(self, h: int, o: int) -> np.ndarray:
+        """The state's uncertainty per unit fault that the onset grid leaves (N, N), for a
+        declaration of hypothesis ``h`` on slot ``o``: the fault began somewhere between the
+        slots next to ``o`` (the previous one that started earlier, the next one later),
+        not at ``o`` itself, so the correction by slot ``o``'s signature is off by
+        ``theta (g(onset) - g_o)``. With the signature linear in the onset between slots
+        and the onset spread evenly over the two stretches, that error's second moment
+        per unit ``theta^2`` is ``sum_side w d d' / 3`` (``d`` the side's signature
+        difference, ``w`` its share of the time). Without it a fault between two slots
+        left its effect before the chosen onset in the floor push and the efficiencies,
+        with a covariance that did not cover it: open loop, T2 stuck open 0.6 s after T3
+        was declared (seed 0), the floor push's torque was 0.39 N m off at a sigma of
+        0.04 and, once the platform had turned, a false "T6 stuck closed" followed. No
+        side beyond the newest slot (an onset between it and now): counting the whole
+        signature as uncertain there loosened the filter so much at the first
+        declaration that a second fault soon after hid in it (seed 1: T2 found 1.7 s
+        after it stuck instead of 0.8 s, then a false "T6 weak")."""
         t_o, slots = self._onset_t[o], self._onset_t
         earlier = np.flatnonzero(slots < t_o - 1e-9)
         later = np.flatnonzero(slots > t_o + 1e-9)
@@ -770,8 +773,6 @@ class FaultDetector:
         if later.size:
             k = later[0]
             sides.append((slots[k] - t_o, self._sens[k, :, h]))
-        else:
-            sides.append((max(t - t_o, 0.0), np.zeros_like(g)))
         total = sum(length for length, _ in sides)
         out = np.zeros((g.size, g.size))
         if total <= 0.0:
@@ -824,7 +825,7 @@ class FaultDetector:
         g = self._sens[onset[h], :, h]
         self._x += g * th[h]
         self._p += np.outer(g, g) / max(self._c[onset[h], h], 1e-12)
-        self._p += self._onset_spread(h, int(onset[h]), t) * th[h] ** 2
+        self._p += self._onset_spread(h, int(onset[h])) * th[h] ** 2
         if h >= n:
             mode, scale = "stuck_open", None
             self._stuck_open[i] = True
