@@ -43,11 +43,15 @@ stuck-open one is seen at once.
 
 After a detection the filter's state is corrected by the fault's estimated effect, its
 covariance grows by that estimate's uncertainty (the state's response to the fault times
-theta's variance; not a reset of the floor push to its prior, in which a second fault
-soon after the first would hide), and it takes the new health (the same fault is not
+theta's variance, plus the error the onset grid leaves, :meth:`FaultDetector._onset_spread`;
+not a reset of the floor push to its prior, in which a second fault soon after the first
+would hide), and it takes the new health (the same fault is not
 found twice; a weak thruster that dies later is found again), the hypotheses restart, and :attr:`FaultDetector.health` is what
 the tracker reconfigures on (:mod:`flatfloor.system.fault_response`);
 :meth:`FaultDetector.efficiency_estimate` is what the filter has learnt of each thruster.
+With ``online_efficiency`` the health also carries those tracked efficiencies (with a
+hysteresis, ``online_min_change``), so the tracker compensates a weak or strong thruster
+without a declaration; the loop reconfigures on any change of the health.
 
 Cost: the detector runs at every sensor sample of every run, so its update is one compiled
 call (:func:`_step_packed`) that takes in the intervals :meth:`FaultDetector.predict` has

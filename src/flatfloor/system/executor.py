@@ -14,7 +14,8 @@ blocks due run in the order of the block diagram, each through its tick function
 5. the plant integrates up to the next event tick, inputs held.
 
 With a fault ``response`` (:class:`~flatfloor.system.fault_response.FaultResponse`),
-its detector is fed after the observer and updated at its rate; a detection
+its detector is fed after the observer and updated at its rate; a change of the health
+it believes (a detection, or with ``detector.online_efficiency`` the tracked efficiencies)
 reconfigures the tracker before the controller runs, and a safe stop ends the run
 with status ``safe_stop``.
 

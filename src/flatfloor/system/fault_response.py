@@ -1,7 +1,8 @@
 """What the loop does when a thruster fault is declared: reconfigure, or stop safely.
 
-On each detection (:func:`flatfloor.system.ticks.detect`) the new thruster health goes to
-the components that take it (:func:`flatfloor.system.ticks.reconfigure`: the allocator
+On each detection (:func:`flatfloor.system.ticks.detect`), and on any other change of the
+health the detector believes (``detector.online_efficiency``: its tracked efficiencies),
+the new thruster health goes to the components that take it (:func:`flatfloor.system.ticks.reconfigure`: the allocator
 rebuilds over the healthy thrusters and counters a stuck-open one's wrench, the
 modulator stops firing a failed thruster, the observer predicts with the true thrusts).
 A stuck-open thruster whose wrench the others cannot cancel with margin

@@ -15,9 +15,10 @@ blocks run in the order of the block diagram:
 6. :func:`actuate`: the plant integrates to the next event tick, inputs held.
 
 With a fault detector, :func:`detect` runs after :func:`estimate` (fed the same
-intervals; an update at the detector's ticks), and on a detection :func:`reconfigure`
-hands the new thruster health to the components that take it, before the controller
-runs at that tick.
+intervals; an update at the detector's ticks), and when its believed health changes (a
+detection, or tracked efficiencies it hands on: ``detector.online_efficiency``)
+:func:`reconfigure` hands the new thruster health to the components that take it, before
+the controller runs at that tick.
 """
 
 from __future__ import annotations
