@@ -98,7 +98,7 @@ def _online(argv: list[str]) -> int:
     print(f"  {'scenario':<10} {'seed':>4}  {'e_xy cm':>13} {'e_theta deg':>13} {'firings/s':>11} {'false al.':>9} "
           f"{'reconf.':>7}")
     sums: dict = {}
-    for scenario in ("circle", "line", "semicircle"):
+    for scenario in () if "--faults-only" in argv else ("circle", "line", "semicircle"):
         plan = plan_waypoints(build_setup(resolve_config(scenario)))[0]
         for seed in range(base_seed, base_seed + 4):
             ms, rs = [], []
@@ -113,12 +113,14 @@ def _online(argv: list[str]) -> int:
                   f"{ms[0]['e_theta_deg']:>6.3f} {ms[1]['e_theta_deg']:>6.3f} {ms[0]['firings_per_s']:>5.2f} "
                   f"{ms[1]['firings_per_s']:>5.2f} {ms[0]['false_alarms']:>4} {ms[1]['false_alarms']:>4} "
                   f"{rs[1]:>7}", flush=True)
-    for scenario in ("circle", "line", "semicircle"):
+    for scenario in sorted({key[0] for key in sums}, key=("circle", "line", "semicircle").index):
         med = {key: [float(np.median(sums[(scenario, key, k)])) for k in (0, 1)]
                for key in ("e_xy", "e_theta_deg", "firings_per_s")}
         print(f"  median {scenario:<10} e_xy {med['e_xy'][0] * 100:.3f} | {med['e_xy'][1] * 100:.3f} cm, e_theta "
               f"{med['e_theta_deg'][0]:.3f} | {med['e_theta_deg'][1]:.3f} deg, firings/s "
               f"{med['firings_per_s'][0]:.2f} | {med['firings_per_s'][1]:.2f}", flush=True)
+    if "--free-only" in argv:
+        return 0
     print("weak thrusters at t = 60 s on the circle: e_xy after the fault (cm), firings/s, detection (off | on)")
     plan = plan_waypoints(build_setup(resolve_config("circle")))[0]
     for thruster, scale, seed in WEAK_CASES:
