@@ -15,7 +15,7 @@ from flatfloor.cli import main
 from flatfloor.control.allocation import BoundedAllocator, NNLSAllocator, PairAllocator, counter_duty
 from flatfloor.control.wrench_sigma_delta import WrenchSigmaDeltaModulator
 from flatfloor.core.interfaces import BuildContext
-from flatfloor.core.messages import Estimate, Measurement, ThrusterHealth, ValveCommand
+from flatfloor.core.messages import Estimate, FaultDetection, Measurement, ThrusterHealth, ValveCommand
 from flatfloor.estimation.fault_detector import FaultDetector
 from flatfloor.experiments import resolve_config, run_experiment
 from flatfloor.io.runfolder import read_run
@@ -323,6 +323,7 @@ def test_online_efficiency_hands_the_tracked_thrusts_on_with_hysteresis(monkeypa
     assert np.abs(believed - TRUE_SCALE).max() > 0.0 and not detector.health.healthy
     changes = [k for k in range(1, len(seen)) if not np.array_equal(seen[k], seen[k - 1])]
     assert 1 <= len(changes) <= 10  # 1500 updates: the tracker is not reconfigured at each
+    assert detector.health_revision == len(changes)  # what the loop reconfigures on
     for k in changes:  # each change is one of at least online_min_change
         assert np.abs(seen[k] - seen[k - 1]).max() >= 0.1 - 1e-12
     tracked, _ = detector.efficiency_estimate()
@@ -403,9 +404,11 @@ def test_allocators_keep_their_own_method_at_the_believed_thrusts_while_all_are_
 def test_the_loop_reconfigures_on_a_health_handed_on_without_a_detection():
     class Detector:
         health = ThrusterHealth.nominal(8)
+        health_revision = 0  # how many times the health changed
 
     class Component:
-        given: list = []
+        def __init__(self):
+            self.given = []
 
         def set_health(self, health):
             self.given.append(health)
@@ -416,10 +419,20 @@ def test_the_loop_reconfigures_on_a_health_handed_on_without_a_detection():
     response.handle([], 1.0, est, None)
     assert component.given == [] and response.reconfigurations == 0  # nominal, as at the start
     detector.health = ThrusterHealth(np.array([1, 1, 0.8, 1, 1, 1, 1, 1.0]), np.zeros(8, dtype=bool))
+    detector.health_revision = 1
     response.handle([], 2.0, est, None)
-    response.handle([], 3.0, est, None)  # the same again: nothing to do
+    response.handle([], 3.0, est, None)  # no change since: nothing to do
     assert len(component.given) == 1 and component.given[0].efficiency[2] == 0.8
     assert response.reconfigurations == 1 and response.detections == [] and response.safe_stop is None
+    # A detector that does not count its changes reconfigures the tracker on detections only.
+    del Detector.health_revision
+    plain = Component()
+    response = FaultResponse(Detector(), PLATFORM, (plain,))
+    response.handle([], 4.0, est, None)
+    assert plain.given == []
+    found = [FaultDetection(2, "T2", "weak", 5.0, 4.0, 0.8)]
+    response.handle(found, 5.0, est, None)
+    assert len(plain.given) == 1 and response.detections == found
 
 
 def test_counter_duty_says_which_stuck_open_thruster_can_be_countered():

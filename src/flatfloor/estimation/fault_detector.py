@@ -535,7 +535,9 @@ class FaultDetector:
     Interface (:class:`flatfloor.core.interfaces.FaultDetector`): :meth:`reset` at the first
     measurement, :meth:`predict` over each interval with the command applied (as the
     observer), :meth:`update` at ``rate_hz`` with the measurement and the estimate,
-    returning the faults declared now; :attr:`health` is the health believed.
+    returning the faults declared now; :attr:`health` is the health believed, and
+    ``health_revision`` counts its changes (a declaration, or with ``online_efficiency``
+    tracked efficiencies handed on), which the loop reconfigures on.
     Hypothesis ``h < n`` is "thruster h loses thrust", ``h >= n`` "thruster h - n leaks".
     """
 
@@ -585,6 +587,9 @@ class FaultDetector:
         self._stuck_open[:] = False
         self._usable[:] = True
         self._detections: list[FaultDetection] = []
+        # How many times the health has changed since (a declaration, or tracked
+        # efficiencies handed on): the loop reconfigures when it moves.
+        self.health_revision = 0
 
     @property
     def health(self) -> ThrusterHealth:
@@ -711,6 +716,7 @@ class FaultDetector:
         tracked = np.clip(self._x[6:6 + n], cfg.closed_below, 1.0 + 5.0 * cfg.efficiency_sigma)
         if np.any(np.abs(tracked - self._efficiency)[usable] >= cfg.online_min_change):
             self._efficiency[usable] = tracked[usable]
+            self.health_revision += 1
 
     def _level_test(self, t: float) -> list[FaultDetection]:
         """Once per onset spacing: keep the tracked efficiencies of the last
@@ -805,6 +811,7 @@ class FaultDetector:
     def _record(self, i: int, mode: str, t: float, t_onset: float, scale: float | None) -> FaultDetection:
         """Keep the declaration of thruster ``i`` (the usable set follows the new health)."""
         self._usable[:] = ~self._stuck_open & (self._efficiency > 0.0)
+        self.health_revision += 1
         found = FaultDetection(i, self._names[i], mode, float(t), float(t_onset), scale)
         self._detections.append(found)
         return found

@@ -24,7 +24,6 @@ from flatfloor.core.signals import NX, X
 from flatfloor.core.trajectory import Trajectory
 from flatfloor.ros.typestore import typestore
 from flatfloor.sim.sensors.config import SensorConfig
-from flatfloor.system.fault_response import same_health  # the loop's test, re-exported for the nodes
 
 __all__ = [
     "WORLD_FRAME", "BODY_FRAME", "WHEEL_JOINT", "SimClock", "yaw_to_quaternion", "quaternion_to_yaw",
@@ -300,6 +299,13 @@ def health_from(msg) -> ThrusterHealth | None:
     if efficiency.size == 0:
         return None
     return ThrusterHealth(efficiency.copy(), np.array(msg.thruster_stuck_open, dtype=bool))
+
+
+def same_health(a: ThrusterHealth | None, b: ThrusterHealth | None) -> bool:
+    """True when two believed healths (None: all healthy, as a message without one) are the same."""
+    if a is None or b is None:
+        return a is b
+    return bool(np.array_equal(a.efficiency, b.efficiency) and np.array_equal(a.stuck_open, b.stuck_open))
 
 
 def estimate_message(estimate: Estimate, ns: int, health: ThrusterHealth | None = None,

@@ -34,17 +34,7 @@ from flatfloor.core.trajectory import Trajectory
 from flatfloor.model.platform import Platform
 from flatfloor.system import ticks
 
-__all__ = ["FaultResponse", "hold_of", "hold_trajectory", "safe_stop_for", "same_health"]
-
-
-def same_health(a: ThrusterHealth | None, b: ThrusterHealth | None) -> bool:
-    """True when two believed healths are the same (None: every thruster healthy, as at
-    the start and in a message that carries none)."""
-    a_ok, b_ok = a is None or a.healthy, b is None or b.healthy
-    if a_ok or b_ok:
-        return a_ok and b_ok
-    assert a is not None and b is not None
-    return bool(np.array_equal(a.efficiency, b.efficiency) and np.array_equal(a.stuck_open, b.stuck_open))
+__all__ = ["FaultResponse", "hold_of", "hold_trajectory", "safe_stop_for"]
 
 
 def hold_trajectory(x: np.ndarray, t0: float, duration: float, nu: int) -> Trajectory:
@@ -110,8 +100,8 @@ class FaultResponse:
     hold_controller: Controller | None = None
     """The controller holding the platform during a safe stop (the loop's from then on)."""
 
-    believed: ThrusterHealth | None = None
-    """The health last handed to the components (None: the nominal one, as at the start)."""
+    revision: int = 0
+    """The detector's ``health_revision`` last handed on (0: the nominal health, as at the start)."""
     reconfigurations: int = 0
     """How many times the components were handed a new health."""
 
@@ -120,11 +110,15 @@ class FaultResponse:
         changed (the faults ``found`` now, or, with ``detector.online_efficiency``, the tracked
         efficiencies it hands on); start a safe stop if a stuck-open thruster cannot be
         countered (then :attr:`hold_controller` is set)."""
-        health = self.detector.health
-        if not found and same_health(health, self.believed):
+        # A detector that counts its health's changes (``health_revision``) may change it
+        # without a detection; one that does not, only on a detection. A count, not a
+        # comparison of the healths: this runs at every detector update (20 us against 0.1).
+        revision = getattr(self.detector, "health_revision", None)
+        if not found and (revision is None or revision == self.revision):
             return
+        self.revision = revision if revision is not None else self.revision
+        health = self.detector.health
         self.detections.extend(found)
-        self.believed = health
         self.reconfigurations += 1
         ticks.reconfigure(health, *self.components)
         if self.safe_stop is not None:

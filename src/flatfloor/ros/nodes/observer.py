@@ -68,6 +68,7 @@ class ObserverNode(RosNode):
         self.detector = build_component("detector", section, ctx) if section else None
         self._detections: list[FaultDetection] = []
         self._health: ThrusterHealth | None = None  # what the estimates carry (None: all healthy)
+        self._revision = 0  # the detector's health_revision the estimates carry
         self._safe_stop: dict | None = None  # the safe stop under way, which the estimates carry
         self._detect_every = 1
         self._plan = self.plan_subscription()
@@ -231,13 +232,14 @@ class ObserverNode(RosNode):
         due = meas if meas is not None and tick % self._detect_every == 0 else None
         t = self.clock.time(tick)
         found = ticks.detect(self.detector, self.clock.dt, intervals, t, due, self._estimate)
-        if due is None:
+        # A detection, or a health the detector hands on without one (its health_revision
+        # counts the changes: online_efficiency), as FaultResponse.handle in-process.
+        revision = getattr(self.detector, "health_revision", None)
+        if not found and (due is None or revision is None or revision == self._revision):
             return
-        health = self.detector.health  # a detection, or a health handed on without one (online_efficiency)
-        if not found and codec.same_health(health, self._health):
-            return
+        self._revision = revision if revision is not None else self._revision
         self._detections.extend(found)
-        self._health = health
+        self._health = health = self.detector.health
         ticks.reconfigure(health, self.observer)
         for d in found:
             self.log("warn", f"fault detected at t = {t:.3f} s: thruster {d.name} {d.mode}")
