@@ -232,10 +232,10 @@ def counter_duty(platform: Platform, health: ThrusterHealth) -> float:
     thrust) the usable thrusters need to cancel the stuck-open thrusters' wrench; 0
     with none stuck open, ``inf`` when they cannot. The wheel is not counted: it can
     absorb a torque only until it saturates."""
-    import scipy.optimize  # lazy: 0.2-0.5 s to import, unused by the pair allocator
     stuck = np.asarray(health.stuck_open, dtype=bool)
-    if not stuck.any():
+    if not stuck.any():  # (asked at every reconfiguration, also of tracked efficiencies)
         return 0.0
+    import scipy.optimize  # lazy: 0.2-0.5 s to import, unused by the pair allocator
     w = platform.wrench_matrix[:, 1:]
     target = -(w[:, stuck] @ platform.thrust[stuck])
     usable = health.usable
