@@ -43,11 +43,15 @@ stuck-open one is seen at once.
 
 After a detection the filter's state is corrected by the fault's estimated effect, its
 covariance grows by that estimate's uncertainty (the state's response to the fault times
-theta's variance; not a reset of the floor push to its prior, in which a second fault
-soon after the first would hide), and it takes the new health (the same fault is not
+theta's variance, plus the error the onset grid leaves, :meth:`FaultDetector._onset_spread`;
+not a reset of the floor push to its prior, in which a second fault soon after the first
+would hide), and it takes the new health (the same fault is not
 found twice; a weak thruster that dies later is found again), the hypotheses restart, and :attr:`FaultDetector.health` is what
 the tracker reconfigures on (:mod:`flatfloor.system.fault_response`);
 :meth:`FaultDetector.efficiency_estimate` is what the filter has learnt of each thruster.
+With ``online_efficiency`` the health also carries those tracked efficiencies (with a
+hysteresis, ``online_min_change``), so the tracker compensates a weak or strong thruster
+without a declaration; the loop reconfigures on any change of the health.
 
 Cost: the detector runs at every sensor sample of every run, so its update is one compiled
 call (:func:`_step_packed`) that takes in the intervals :meth:`FaultDetector.predict` has
@@ -142,6 +146,16 @@ class FaultDetectorConfig:
         level test.
     level_sigmas : float
         How many sigmas the drop of the level test must be.
+    online_efficiency : bool
+        Hand the tracker (:attr:`FaultDetector.health`) each usable thruster's *tracked*
+        efficiency, not only the declared faults' scales, so that a weak thruster is
+        compensated without a declaration or an identification. Checked once per
+        ``onset_spacing_s``; the believed efficiencies change (all at once) only when
+        one of them is ``online_min_change`` off the tracked value, so the tracker is
+        not reconfigured at every update.
+    online_min_change : float
+        The hysteresis of ``online_efficiency``: the smallest change of a tracked
+        efficiency (share of the nominal thrust) that is handed on.
     """
 
     rate_hz: float | None = None
@@ -168,6 +182,8 @@ class FaultDetectorConfig:
     safe_stop_hold_s: float = 10.0
     level_window_s: float = 30.0
     level_sigmas: float = 4.0
+    online_efficiency: bool = False
+    online_min_change: float = 0.1
 
     def __post_init__(self) -> None:
         if self.rate_hz is not None and not self.rate_hz > 0:
@@ -177,7 +193,7 @@ class FaultDetectorConfig:
                 raise ConfigError(f"detector.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("isolation", "force_walk", "torque_walk", "force_sigma", "torque_sigma", "momentum_noise",
                      "angular_momentum_noise", "confirm_s", "efficiency_sigma", "efficiency_walk", "wheel_leak_sigma",
-                     "wheel_leak_walk", "timing_s", "level_window_s", "level_sigmas"):
+                     "wheel_leak_walk", "timing_s", "level_window_s", "level_sigmas", "online_min_change"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"detector.{name} must be zero or positive, got {getattr(self, name)!r}")
         if self.onset_spacing_s > self.window_s:
@@ -188,6 +204,8 @@ class FaultDetectorConfig:
                               f"{self.closed_below}, weak_below = {self.weak_below}")
         if not 0.0 < self.open_above < 1.0:
             raise ConfigError(f"detector.open_above must be in (0, 1), got {self.open_above}")
+        if not isinstance(self.online_efficiency, bool):
+            raise ConfigError(f"detector.online_efficiency must be true or false, got {self.online_efficiency!r}")
 
 
 _IDLE = -2
@@ -517,7 +535,9 @@ class FaultDetector:
     Interface (:class:`flatfloor.core.interfaces.FaultDetector`): :meth:`reset` at the first
     measurement, :meth:`predict` over each interval with the command applied (as the
     observer), :meth:`update` at ``rate_hz`` with the measurement and the estimate,
-    returning the faults declared now; :attr:`health` is the health believed.
+    returning the faults declared now; :attr:`health` is the health believed, and
+    ``health_revision`` counts its changes (a declaration, or with ``online_efficiency``
+    tracked efficiencies handed on), which the loop reconfigures on.
     Hypothesis ``h < n`` is "thruster h loses thrust", ``h >= n`` "thruster h - n leaks".
     """
 
@@ -567,6 +587,9 @@ class FaultDetector:
         self._stuck_open[:] = False
         self._usable[:] = True
         self._detections: list[FaultDetection] = []
+        # How many times the health has changed since (a declaration, or tracked
+        # efficiencies handed on): the loop reconfigures when it moves.
+        self.health_revision = 0
 
     @property
     def health(self) -> ThrusterHealth:
@@ -596,6 +619,7 @@ class FaultDetector:
         self._a[:] = 0.0  # sum G' S^-1 nu
         self._c[:] = 0.0  # sum G' S^-1 G
         self._next_onset = t + self.config.onset_spacing_s
+        self._onset_t = np.full(self._onsets, float(t))  # when each onset slot started
         self._since[:] = np.nan
         self._history: list[tuple[float, np.ndarray, np.ndarray]] = []  # the level test's (t, e, var)
 
@@ -670,11 +694,29 @@ class FaultDetector:
             self._a[:-1] = self._a[1:].copy()
             self._c[:-1] = self._c[1:].copy()
             self._start_onset(self._onsets - 1)
+            self._onset_t[:-1] = self._onset_t[1:].copy()
+            self._onset_t[-1] = t
             self._a[-1] = 0.0
             self._c[-1] = 0.0
             self._next_onset += self.config.onset_spacing_s
-            return self._level_test(t)
+            found = self._level_test(t)
+            if not found and self.config.online_efficiency:
+                self._hand_on_tracked()
+            return found
         return []
+
+    def _hand_on_tracked(self) -> None:
+        """``online_efficiency``: believe the usable thrusters' tracked efficiencies when
+        one of them has moved ``online_min_change`` from the believed value (all are
+        handed on then, so the tracker reconfigures once for them). They are kept within
+        ``[closed_below, 1 + 5 efficiency_sigma]``: a lower one is the detector's to
+        declare, a higher one is beyond anything the prior allows."""
+        cfg, n = self.config, self._n
+        usable = self._usable
+        tracked = np.clip(self._x[6:6 + n], cfg.closed_below, 1.0 + 5.0 * cfg.efficiency_sigma)
+        if np.any(np.abs(tracked - self._efficiency)[usable] >= cfg.online_min_change):
+            self._efficiency[usable] = tracked[usable]
+            self.health_revision += 1
 
     def _level_test(self, t: float) -> list[FaultDetection]:
         """Once per onset spacing: keep the tracked efficiencies of the last
@@ -713,6 +755,43 @@ class FaultDetector:
         self._restart_hypotheses(t)
         return [found]
 
+    def _onset_spread(self, h: int, o: int) -> np.ndarray:
+        """The state's uncertainty per unit fault that the onset grid leaves (N, N), for a
+        declaration of hypothesis ``h`` on slot ``o``: the fault began somewhere between the
+        slots next to ``o`` (the previous one that started earlier, the next one later),
+        not at ``o`` itself, so the correction by slot ``o``'s signature is off by
+        ``theta (g(onset) - g_o)``. With the signature linear in the onset between slots
+        and the onset spread evenly over the two stretches, that error's second moment
+        per unit ``theta^2`` is ``sum_side w d d' / 3`` (``d`` the side's signature
+        difference, ``w`` its share of the time). Without it a fault between two slots
+        left its effect before the chosen onset in the floor push and the efficiencies,
+        with a covariance that did not cover it: open loop, T2 stuck open 0.6 s after T3
+        was declared (seed 0), the floor push's torque was 0.39 N m off at a sigma of
+        0.04 and, once the platform had turned, a false "T6 stuck closed" followed. No
+        side beyond the newest slot (an onset between it and now): counting the whole
+        signature as uncertain there loosened the filter so much at the first
+        declaration that a second fault soon after hid in it (seed 1: T2 found 1.7 s
+        after it stuck instead of 0.8 s, then a false "T6 weak")."""
+        t_o, slots = self._onset_t[o], self._onset_t
+        earlier = np.flatnonzero(slots < t_o - 1e-9)
+        later = np.flatnonzero(slots > t_o + 1e-9)
+        g = self._sens[o, :, h]
+        sides = []
+        if earlier.size:
+            k = earlier[-1]
+            sides.append((t_o - slots[k], self._sens[k, :, h]))
+        if later.size:
+            k = later[0]
+            sides.append((slots[k] - t_o, self._sens[k, :, h]))
+        total = sum(length for length, _ in sides)
+        out = np.zeros((g.size, g.size))
+        if total <= 0.0:
+            return out
+        for length, other in sides:
+            d = other - g
+            out += (length / total) * np.outer(d, d) / 3.0
+        return out
+
     def _believe_closed(self, i: int) -> None:
         """Thruster ``i`` gives no thrust from now on: its efficiency state pinned at 0."""
         k = 6 + i
@@ -732,6 +811,7 @@ class FaultDetector:
     def _record(self, i: int, mode: str, t: float, t_onset: float, scale: float | None) -> FaultDetection:
         """Keep the declaration of thruster ``i`` (the usable set follows the new health)."""
         self._usable[:] = ~self._stuck_open & (self._efficiency > 0.0)
+        self.health_revision += 1
         found = FaultDetection(i, self._names[i], mode, float(t), float(t_onset), scale)
         self._detections.append(found)
         return found
@@ -756,6 +836,7 @@ class FaultDetector:
         g = self._sens[onset[h], :, h]
         self._x += g * th[h]
         self._p += np.outer(g, g) / max(self._c[onset[h], h], 1e-12)
+        self._p += self._onset_spread(h, int(onset[h])) * th[h] ** 2
         if h >= n:
             mode, scale = "stuck_open", None
             self._stuck_open[i] = True

@@ -14,7 +14,8 @@ blocks due run in the order of the block diagram, each through its tick function
 5. the plant integrates up to the next event tick, inputs held.
 
 With a fault ``response`` (:class:`~flatfloor.system.fault_response.FaultResponse`),
-its detector is fed after the observer and updated at its rate; a detection
+its detector is fed after the observer and updated at its rate; a change of the health
+it believes (a detection, or with ``detector.online_efficiency`` the tracked efficiencies)
 reconfigures the tracker before the controller runs, and a safe stop ends the run
 with status ``safe_stop``.
 
@@ -141,7 +142,7 @@ def run_closed_loop(
                 if response is not None:
                     due = measures and tick % detect_every == 0
                     found = ticks.detect(response.detector, dt, ((steps, command),), t, meas if due else None, est)
-                    if found:
+                    if due:  # a detection, or a health the detector hands on without one
                         response.handle(found, t, est, controller)
                         controller = response.hold_controller or controller
                     if response.ends(t):

@@ -1,7 +1,8 @@
 """What the loop does when a thruster fault is declared: reconfigure, or stop safely.
 
-On each detection (:func:`flatfloor.system.ticks.detect`) the new thruster health goes to
-the components that take it (:func:`flatfloor.system.ticks.reconfigure`: the allocator
+On each detection (:func:`flatfloor.system.ticks.detect`), and on any other change of the
+health the detector believes (``detector.online_efficiency``: its tracked efficiencies),
+the new thruster health goes to the components that take it (:func:`flatfloor.system.ticks.reconfigure`: the allocator
 rebuilds over the healthy thrusters and counters a stuck-open one's wrench, the
 modulator stops firing a failed thruster, the observer predicts with the true thrusts).
 A stuck-open thruster whose wrench the others cannot cancel with margin
@@ -99,13 +100,26 @@ class FaultResponse:
     hold_controller: Controller | None = None
     """The controller holding the platform during a safe stop (the loop's from then on)."""
 
+    revision: int = 0
+    """The detector's ``health_revision`` last handed on (0: the nominal health, as at the start)."""
+    reconfigurations: int = 0
+    """How many times the components were handed a new health."""
+
     def handle(self, found: list[FaultDetection], t: float, est: Estimate, controller: Controller) -> None:
-        """Reconfigure on the faults ``found`` at time ``t`` (s); start a safe stop if a
-        stuck-open thruster cannot be countered (then :attr:`hold_controller` is set)."""
-        if not found:
+        """After a detector update at time ``t`` (s): reconfigure when the detector's health
+        changed (the faults ``found`` now, or, with ``detector.online_efficiency``, the tracked
+        efficiencies it hands on); start a safe stop if a stuck-open thruster cannot be
+        countered (then :attr:`hold_controller` is set)."""
+        # A detector that counts its health's changes (``health_revision``) may change it
+        # without a detection; one that does not, only on a detection. A count, not a
+        # comparison of the healths: this runs at every detector update (20 us against 0.1).
+        revision = getattr(self.detector, "health_revision", None)
+        if not found and (revision is None or revision == self.revision):
             return
-        self.detections.extend(found)
+        self.revision = revision if revision is not None else self.revision
         health = self.detector.health
+        self.detections.extend(found)
+        self.reconfigurations += 1
         ticks.reconfigure(health, *self.components)
         if self.safe_stop is not None:
             return

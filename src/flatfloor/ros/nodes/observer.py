@@ -26,9 +26,9 @@ update). A command from before the node (re)started is taken as all valves close
 
 With a fault detector (``detector:`` section) the node hosts it, as the in-process
 loop runs it: :func:`flatfloor.system.ticks.detect` after the estimate, fed the same
-intervals and updated at the detector's ticks; on a detection the observer takes the
-new health (:func:`flatfloor.system.ticks.reconfigure`), and every estimate from then on
-carries it (``thruster_efficiency``, ``thruster_stuck_open``) to the controller node,
+intervals and updated at the detector's ticks; on a detection (or a health the detector
+hands on without one: ``detector.online_efficiency``) the observer takes the new health
+(:func:`flatfloor.system.ticks.reconfigure`), and every estimate from then on carries it (``thruster_efficiency``, ``thruster_stuck_open``) to the controller node,
 which hands it on with its input to the modulator node. The detections go to /rosout
 and to the node's sidecar (``nodes/observer.json``), from which the run's
 ``faults_detected`` are made. A detection that calls for a safe stop
@@ -68,6 +68,7 @@ class ObserverNode(RosNode):
         self.detector = build_component("detector", section, ctx) if section else None
         self._detections: list[FaultDetection] = []
         self._health: ThrusterHealth | None = None  # what the estimates carry (None: all healthy)
+        self._revision = 0  # the detector's health_revision the estimates carry
         self._safe_stop: dict | None = None  # the safe stop under way, which the estimates carry
         self._detect_every = 1
         self._plan = self.plan_subscription()
@@ -231,8 +232,12 @@ class ObserverNode(RosNode):
         due = meas if meas is not None and tick % self._detect_every == 0 else None
         t = self.clock.time(tick)
         found = ticks.detect(self.detector, self.clock.dt, intervals, t, due, self._estimate)
-        if not found:
+        # A detection, or a health the detector hands on without one (its health_revision
+        # counts the changes: online_efficiency), as FaultResponse.handle in-process.
+        revision = getattr(self.detector, "health_revision", None)
+        if not found and (due is None or revision is None or revision == self._revision):
             return
+        self._revision = revision if revision is not None else self._revision
         self._detections.extend(found)
         self._health = health = self.detector.health
         ticks.reconfigure(health, self.observer)
