@@ -52,6 +52,21 @@ def test_a_written_folder_has_a_manifest_of_every_file(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no staging folder left beside it
 
 
+def test_a_run_folder_has_the_permissions_of_any_folder_the_user_makes(tmp_path):
+    """Staged in a folder of its own, it is not left private (tempfile.mkdtemp's 0o700):
+    the lab's other users read it as they read the user's other folders."""
+    import os
+    import stat
+
+    umask = os.umask(0o022)
+    try:
+        out = write_run(tmp_path / "run", CONFIG, _series(), {})
+        (tmp_path / "plain").mkdir()
+        assert stat.S_IMODE(out.stat().st_mode) == stat.S_IMODE((tmp_path / "plain").stat().st_mode) == 0o755
+    finally:
+        os.umask(umask)
+
+
 def test_an_interrupted_write_leaves_nothing_behind(tmp_path):
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):

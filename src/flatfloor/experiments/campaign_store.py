@@ -29,6 +29,7 @@ from typing import Any
 import yaml
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.io.runfolder import sibling_folder
 
 __all__ = ["CampaignStore", "atomic_write", "table_format"]
 
@@ -100,7 +101,7 @@ class CampaignStore:
 
     def _unpack(self, run_id: str, blob: bytes) -> None:
         target = self.runs_dir / run_id
-        tmp = Path(tempfile.mkdtemp(prefix=f".{run_id}.", dir=self._mkdir(self.runs_dir)))
+        tmp = sibling_folder(self._mkdir(self.runs_dir), f".{run_id}.")
         with zipfile.ZipFile(io.BytesIO(blob)) as zf:
             zf.extractall(tmp)
         if target.exists():

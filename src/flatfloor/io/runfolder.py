@@ -52,6 +52,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import secrets
 import shutil
 import tempfile
 import zipfile
@@ -71,7 +72,7 @@ from flatfloor.core.yamlio import safe_load
 
 __all__ = [
     "RUN_FORMAT", "REQUIRED_SERIES", "MANIFEST", "RunFolder", "RunFolderError", "check_out_path", "staged_run", "completing",
-    "staged_elsewhere", "scratch_folder", "remove_scratch", "staging_folders",
+    "staged_elsewhere", "scratch_folder", "remove_scratch", "staging_folders", "sibling_folder",
     "write_run", "write_run_files", "write_metrics", "write_events", "read_run", "record_outputs", "dumps_json",
 ]
 
@@ -182,7 +183,7 @@ def staged_run(path: str | Path, *, overwrite: bool = False, keep_failed: bool =
     read; :func:`read_run` refuses it)."""
     path = check_out_path(path, overwrite=overwrite)
     parent = path.absolute().parent
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.partial-", dir=parent))
+    tmp = sibling_folder(parent, f".{path.name}.partial-")
     _STAGING.add(tmp.resolve())
     try:
         yield tmp
@@ -195,6 +196,22 @@ def staged_run(path: str | Path, *, overwrite: bool = False, keep_failed: bool =
         raise
     finally:
         _STAGING.discard(tmp.resolve())
+
+
+def sibling_folder(parent: str | Path, prefix: str) -> Path:
+    """A new empty folder ``parent/PREFIXxxxxxxxx`` (a random suffix), made with the
+    permissions of any folder the user makes (``0o777`` less the umask): unlike
+    :func:`tempfile.mkdtemp`'s private ``0o700``, a run folder renamed from it can be
+    read by the lab's other users as the user's other folders can."""
+    parent = Path(parent)
+    for _ in range(100):
+        candidate = parent / f"{prefix}{secrets.token_hex(4)}"
+        try:
+            candidate.mkdir(mode=0o777)
+        except FileExistsError:
+            continue
+        return candidate
+    raise FileExistsError(f"{parent}: no free name for a new folder {prefix}*")  # pragma: no cover
 
 
 def _move_into_place(tmp: Path, path: Path) -> None:
@@ -214,7 +231,7 @@ def scratch_folder(path: str | Path) -> Path:
     for files made ahead of the folder; remove it with :func:`remove_scratch`. Listed
     by :func:`staging_folders` meanwhile, for a last-resort clean-up."""
     path = Path(path)
-    scratch = Path(tempfile.mkdtemp(prefix=f".{path.name}.scratch-", dir=path.absolute().parent))
+    scratch = sibling_folder(path.absolute().parent, f".{path.name}.scratch-")
     _STAGING.add(scratch.resolve())
     return scratch
 
