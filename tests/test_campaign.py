@@ -112,7 +112,7 @@ def test_ctrl_c_leaves_a_consistent_table_and_the_rest_runs_on_resume(done, tmp_
     assert [r["run_id"] for r in table] == [r.run_id for r in campaign.runs[:2]]  # one whole batch
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stored"] == 2 and summary["complete"] is False and summary["passed"] is False
-    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]  # no half-written files
+    assert not [p for p in out.rglob("*") if p.name.endswith((".tmp", ".partial"))]  # no half-written files
     (out / "batches" / "garbled.json").write_text('{"format": "flatfloor.campaign.ba')  # a foreign, broken file
     rest = run_campaign(campaign, out, workers=0)
     assert rest.ran == 4 and rest.skipped == 2

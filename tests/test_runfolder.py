@@ -186,3 +186,28 @@ def test_the_series_archive_deflates_what_shrinks_and_stores_noise_reading_back_
     packed = tmp_path / "packed.npz"
     np.savez_compressed(packed, **arrays)
     assert path.stat().st_size < 1.1 * packed.stat().st_size  # the stored noise costs little
+
+
+def test_an_atomic_write_is_whole_or_not_at_all_and_has_the_users_permissions(tmp_path):
+    import os
+    import stat
+
+    from flatfloor.io.atomic import atomic_write
+
+    target = tmp_path / "a.yaml"
+    umask = os.umask(0o022)
+    try:
+        atomic_write(target, "old: 1\n")
+        assert stat.S_IMODE(target.stat().st_mode) == 0o644
+    finally:
+        os.umask(umask)
+
+    def refuse(path):
+        assert path.read_text() == "new: 2\n"  # the check reads what was written
+        raise ValueError("not a platform (test)")
+
+    with pytest.raises(ValueError, match="not a platform"):
+        atomic_write(target, "new: 2\n", check=refuse)
+    assert target.read_text() == "old: 1\n" and [p.name for p in tmp_path.iterdir()] == ["a.yaml"]
+    atomic_write(target, b"new: 3\n", durable=True)
+    assert target.read_text() == "new: 3\n" and [p.name for p in tmp_path.iterdir()] == ["a.yaml"]

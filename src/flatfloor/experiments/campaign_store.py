@@ -20,7 +20,6 @@ import io
 import json
 import math
 import os
-import tempfile
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -29,6 +28,7 @@ from typing import Any
 import yaml
 
 from flatfloor.core.errors import ConfigError
+from flatfloor.io.atomic import atomic_write as write_file_atomically
 from flatfloor.io.runfolder import sibling_folder
 
 __all__ = ["CampaignStore", "atomic_write", "table_format"]
@@ -37,19 +37,10 @@ BATCH_FORMAT = "flatfloor.campaign.batch/1"
 
 
 def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    """Write ``data`` to ``path`` atomically and durably (:func:`flatfloor.io.atomic.atomic_write`),
+    making its folder first."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_file_atomically(path, data, durable=True)
 
 
 def table_format() -> str:
