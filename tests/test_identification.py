@@ -236,8 +236,14 @@ def test_excitation_scenario_is_a_valid_run_config(tmp_path):
     program = config["modulator"]["program"]
     fired = {i for e in program for i in e.get("thrusters", [])}
     assert fired == set(range(NOMINAL.n_thrusters))
-    lengths = {round(e["stop"] - e["start"], 2) for e in program if e.get("thrusters")}
-    assert len(lengths) >= 4
+    # two lengths far apart, every thruster with many of each: the impulse's slope over
+    # the length is the thrust, its intercept the delays' difference (excite.PULSE_LENGTHS)
+    for i in range(NOMINAL.n_thrusters):
+        lengths = [round(e["stop"] - e["start"], 2) for e in program if i in e.get("thrusters", [])]
+        assert len(lengths) >= 55
+        short = sum(x <= NOMINAL.valves.min_on_time + 1e-9 for x in lengths)
+        assert 0.15 * len(lengths) <= short <= 0.35 * len(lengths)
+        assert sum(x >= 0.5 - 1e-9 for x in lengths) >= 0.5 * len(lengths)
     assert any(e.get("tau") == 0.0 for e in program) and any((e.get("tau") or 0) < 0 for e in program)
     assert max(e["stop"] for e in program) <= 600.0
     assert sorted({w["theta"] for w in read_yaml(out, "scenario")["waypoints"]}) == pytest.approx(
@@ -380,3 +386,35 @@ def test_the_motion_captures_latency_behind_the_encoder_is_estimated(truth, seri
     # without the latency in the model the inertia came out 0.075 % high here (115 sigma)
     assert r.inertia == pytest.approx(truth.inertia, rel=3e-4)
     assert abs(r.inertia - truth.inertia) < 4 * float(r.sigma["inertia"]) + 2e-4 * truth.inertia
+
+
+def test_the_rigid_body_constraint_is_imposed_by_minimum_distance():
+    """rigid_body moves the fit onto q_i = mu (p_i - c) x g_i: exactly satisfied after,
+    a fit already on it is left alone (chi-square zero), and the parameters the fit
+    measured precisely move least."""
+    from flatfloor.identification.rigid import rigid_body
+
+    rng = np.random.default_rng(3)
+    n = 4
+    positions = rng.normal(0.0, 0.3, (n, 2))
+    g = rng.normal(0.0, 0.05, (n, 2))
+    c = np.array([0.01, -0.02])
+    mu = 20.0
+    arm = (positions[:, 0] - c[0]) * g[:, 1] - (positions[:, 1] - c[1]) * g[:, 0]
+    ig, ic, iq = 0, 2 * n, 2 * n + 2
+    p = np.concatenate([g.ravel(), c, mu * arm, [0.5]])  # one parameter outside the constraint
+    active = np.arange(p.size)
+    cov = np.diag(np.r_[np.full(2 * n, 1e-6), 1e-6, 1e-6, np.full(n, 1e-4), 1.0])
+    same, _, mu_same, chi2_same = rigid_body(p, cov, active, ig, ic, iq, positions)
+    np.testing.assert_allclose(same, p, atol=1e-12)
+    assert mu_same == pytest.approx(mu) and chi2_same == pytest.approx(0.0, abs=1e-12)
+    off = p.copy()
+    off[iq:iq + n] += np.array([0.05, -0.05, 0.05, 0.0])  # the torques 5 sigma off the constraint
+    fixed, cov_c, mu_c, chi2 = rigid_body(off, cov, active, ig, ic, iq, positions)
+    gf, cf = fixed[ig:ic].reshape(n, 2), fixed[ic:ic + 2]
+    arm_f = (positions[:, 0] - cf[0]) * gf[:, 1] - (positions[:, 1] - cf[1]) * gf[:, 0]
+    np.testing.assert_allclose(fixed[iq:iq + n], mu_c * arm_f, rtol=1e-9, atol=1e-12)
+    assert chi2 > 20.0  # about (5 sigma)^2 per thruster off, less what mu absorbs
+    # q (variance 1e-4) takes the correction, g and c (1e-6) hardly move
+    assert np.abs(fixed[iq:iq + n] - off[iq:iq + n]).max() > 10 * np.abs(fixed[:iq] - off[:iq]).max()
+    assert np.all(np.diag(cov_c) <= np.diag(cov) + 1e-15)

@@ -73,6 +73,7 @@ from flatfloor.identification.data import IdentificationError, IdentLog
 from flatfloor.identification.gls import joint_lsq, pulse_gls
 from flatfloor.identification.regressors import Grid, cumtrapz2, pulse_responses, ramps
 from flatfloor.identification.result import Identification, IdentifyConfig
+from flatfloor.identification.rigid import rigid_body
 from flatfloor.identification.wheel import wheel_fit
 from flatfloor.identification.windows import Windows
 from flatfloor.model.platform import Platform
@@ -242,6 +243,14 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
                 break
             gls += 1  # the last passes weigh each pulse's own thrust error (random effects)
     cov = cov[np.ix_(active, active)]
+    positions = np.array([th_.position for th_ in nominal.thrusters])
+    rigid: dict[str, float] = {}
+    if config.rigid_body:
+        # each thruster's torque is its mount point's arm times its force: the heading
+        # then measures the thrust too (a diagnostic: the data reject it beyond the
+        # covariance, docs/identification.md, "The rigid-body constraint")
+        p, cov, _mu, chi2 = rigid_body(p, cov, active, ig, ic, iq, positions)
+        rigid = {"rigid_body_chi2": chi2, "rigid_body_dof": n - 1}
     # uncertainty: window-clustered (sandwich) covariance of the last linearised step,
     # propagated to the derived quantities by sampling
     rng = np.random.default_rng(config.seed)
@@ -260,8 +269,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         cc = pv[ic:ir]
         inertia = nominal.wheel.inertia / pv[ir] if nominal.has_wheel else float("nan")
         tq = inertia * pv[iq:io]
-        pos = np.array([th_.position for th_ in nominal.thrusters])
-        arm = (pos[:, 0] - cc[0]) * gg[:, 1] - (pos[:, 1] - cc[1]) * gg[:, 0]
+        arm = (positions[:, 0] - cc[0]) * gg[:, 1] - (positions[:, 1] - cc[1]) * gg[:, 0]
         mass = float(np.dot(tq, arm) / np.dot(arm, arm))
         return {"mass": np.array(mass), "inertia": np.array(inertia), "com": cc, "force": mass * gg, "torque": tq,
                 "open": pv[io:ix], "close": pv[ix:ib], "blowdown": np.array(pv[ib]),
@@ -291,7 +299,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         residual_rms={"position_m": sig_p, "heading_rad": sig_th, **({"rotor_rad": wheel[2]} if wheel else {})},
         info={"iterations": len(history), "pulse_noise": math.sqrt(pulse_var), "motor_delay_s": motor_delay, "windows": int(win.n_windows), "samples": int(n_s),
               "dropped_samples": int(t.size - n_s), "duration_s": float(t[-1] - t[0]),
-              "pose_lag_s": pose_lag,
+              "pose_lag_s": pose_lag, **rigid,
               **({"floor_gain_xy": 1.0 + float(p[ikx])} if fit_kx else {}),
               **({"floor_gain_rot": 1.0 + float(p[ikt])} if fit_kt else {})},
     )

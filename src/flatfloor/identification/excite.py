@@ -36,18 +36,29 @@ import numpy as np
 from flatfloor.core.errors import ConfigError
 from flatfloor.model.platform import Platform
 
-__all__ = ["PULSE_LENGTHS", "torque_partners", "excitation_program", "excitation_scenario"]
+__all__ = ["PULSE_LENGTHS", "torque_partners", "pulse_blocks", "excitation_program", "excitation_scenario"]
 
-PULSE_LENGTHS = (0.2, 0.4, 0.3, 0.1, 0.5, 0.24, 0.36, 0.14)
-"""Scripted pulse lengths (s), used in this order (spread to decorrelate them from time).
-At most 0.5 s: a 1 s pulse of one ESA thruster turns the platform by ~20 deg before
-its partner stops it. With lengths up to 1 s (and 3 s to settle, 0.4 s gaps) the
-station keeping strayed up to 0.45-0.68 m and 18-27 deg from its point on hardware seeds
-0-4 (0.42-0.84 m with the blocks in their calm order; 1 m, a guard stop, on seed 6),
-spending 3180-3970 N s; with these (2 s to settle, 0.3 s gaps) 0.10-0.15 m and 7-8 deg,
-2340-2690 N s, and 46 pulses per thruster instead of 31."""
+PULSE_LENGTHS = (0.5, 0.1, 0.5, 0.5, 0.5, 0.1, 0.5, 0.4)
+"""Scripted pulse lengths (s), used in this order: mostly long pulses, a quarter at the
+valves' shortest on-time. A pulse's impulse is ``F (1 + eps) (L + d_close - d_open)``
+with ``eps`` its own 3 % thrust noise, so ``F`` is the slope of the impulse over the
+length and the delays' difference its intercept: two lengths far apart pin both (a
+spread of lengths between them adds little leverage), and the long ones carry ``F``
+(the fraction of short ones near the optimum of that two-point design, 1/6-1/4). At
+most 0.5 s: a 1 s pulse of one ESA thruster turns the platform by ~20 deg before its
+partner stops it (0.7 s pulses: 0.38 m excursion on hardware seed 6). Measured on
+hardware seeds 5-7 (``docs/identification.md``): with 1 s to settle and 0.15 s gaps,
+the thrust's 1-sigma 0.62-0.64 % against 0.72-0.80 % with the earlier
+(0.2, 0.4, 0.3, 0.1, 0.5, 0.24, 0.36, 0.14), 2 s and 0.3 s; 60 scripted pulses per
+thruster instead of 46; excursion 0.07-0.09 m (0.12-0.16 before)."""
 
 HEADINGS_DEG = (0.0, 90.0, 180.0, 270.0)
+
+GAP = 0.15
+"""Seconds between the steps of a block."""
+
+SETTLE = 1.0
+"""Seconds of station keeping after each block."""
 
 
 def torque_partners(platform: Platform) -> list[int]:
@@ -98,7 +109,7 @@ def _calm_order(w: np.ndarray, block: tuple[int, ...]) -> tuple[int, ...]:
     return min(((lead, *perm) for perm in itertools.permutations(rest)), key=excursion)
 
 
-def excitation_program(platform: Platform, duration: float, *, gap: float = 0.3, settle: float = 2.0,
+def excitation_program(platform: Platform, duration: float, *, gap: float = GAP, settle: float = SETTLE,
                        wheel_torque: float | None = None, guard: float = 0.3,
                        lengths: tuple[float, ...] = PULSE_LENGTHS) -> list[dict[str, Any]]:
     """The excitation modulator's program for a run of ``duration`` s (see module notes)."""

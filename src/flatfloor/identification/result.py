@@ -47,6 +47,11 @@ class IdentifyConfig:
     pulse_noise : bool
         Model each pulse's own thrust error (valve repeatability) as a random effect
         (generalised least squares, its variance estimated); else plain least squares.
+    rigid_body : bool
+        Impose ``tau_i = (p_i - c) x F_i`` on the fitted thruster accelerations
+        (:mod:`~flatfloor.identification.rigid`: the heading then measures each thrust
+        too); False leaves force and torque separate parameters (a diagnostic, and for
+        mount points not known).
     seed : int
         Seed of the generator that propagates the uncertainties.
     """
@@ -62,6 +67,7 @@ class IdentifyConfig:
     min_rotation_deg: float = 60.0
     floor_gain: bool = True
     pulse_noise: bool = True
+    rigid_body: bool = False
     seed: int = 0
 
 
