@@ -8,7 +8,8 @@
   :mod:`~flatfloor.identification.regressors` (flows, ramps, pulse responses),
   :mod:`~flatfloor.identification.windows` (nuisance projection),
   :mod:`~flatfloor.identification.gls` (weighted fits, clustered covariance),
-  :mod:`~flatfloor.identification.wheel` (rotor) and
+  :mod:`~flatfloor.identification.wheel` (rotor),
+  :mod:`~flatfloor.identification.rigid` (the rigid-body constraint, a diagnostic) and
   :mod:`~flatfloor.identification.result` (config and result types);
 - :mod:`~flatfloor.identification.output`: the identified platform file, written atomically.
 """
