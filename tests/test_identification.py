@@ -279,8 +279,11 @@ def test_excitation_runs_without_the_fault_detector():
     assert resolve_config(excitation_scenario("default", 120.0)).get("detector") is None
 
 
-def test_pulse_gls_is_the_dense_generalised_least_squares():
-    """The sparse low-rank pass equals the dense GLS with C_w = I + var U_w U_w' per window."""
+@pytest.mark.parametrize("own_heading_shape", [False, True])
+def test_pulse_gls_is_the_dense_generalised_least_squares(own_heading_shape):
+    """The sparse low-rank pass equals the dense GLS with C_w = I + var U_w U_w' per window,
+    also when the heading's rows see each pulse through a shape of their own (its windows'
+    nuisance polynomial differing from the translation's: ``push_drift``)."""
     from scipy.sparse import csr_matrix
 
     from flatfloor.identification.gls import pulse_gls
@@ -301,13 +304,15 @@ def test_pulse_gls_is_the_dense_generalised_least_squares():
     for i in range(k):
         rows = np.arange(win.bounds[w[i]], win.bounds[w[i] + 1])
         shape[i, rows] = rng.standard_normal(rows.size)
+    shape_rot = shape * rng.standard_normal(shape.shape) if own_heading_shape else shape
     gain, var = rng.standard_normal((k, 3)), 0.3
     x, _, _, new_var = pulse_gls([(jx, zx, tcols, 2), (jr, zt, rcols, 1)], win, n_par,
-                                 PulseResponses(w, csr_matrix(shape), gain), var)
+                                 PulseResponses(w, csr_matrix(shape), gain,
+                                                csr_matrix(shape_rot) if own_heading_shape else None), var)
     a = np.zeros((3 * n, n_par))
     a[:2 * n, tcols], a[2 * n:, rcols] = jx, jr
     z = np.concatenate([zx, zt])
-    u = np.hstack([gain[:, c:c + 1] * shape for c in range(3)])  # (k, 3n): each pulse's response rows
+    u = np.hstack([gain[:, c:c + 1] * sh for c, sh in enumerate((shape, shape, shape_rot))])  # (k, 3n)
     c_inv = np.linalg.inv(np.eye(3 * n) + var * u.T @ u)
     x_dense = np.linalg.solve(a.T @ c_inv @ a, a.T @ c_inv @ z)
     assert np.allclose(x, x_dense, rtol=1e-9, atol=1e-12)

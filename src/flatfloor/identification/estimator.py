@@ -81,6 +81,17 @@ from flatfloor.model.platform import Platform
 __all__ = ["IdentifyConfig", "Identification", "identify", "check_excitation"]
 
 
+def _project(win: Windows, win_r: Windows, m: np.ndarray) -> np.ndarray:
+    """Columns x, y of ``m`` (samples, 3) projected in the translation's windows, the
+    heading's column in the heading's."""
+    if win_r is win:
+        return win.project(m)
+    out = np.empty_like(m)
+    out[:, :2] = win.project(m[:, :2])
+    out[:, 2:] = win_r.project(m[:, 2:])
+    return out
+
+
 def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfig | None = None) -> Identification:
     """Estimate the platform from ``log`` (see the module notes); ``floor`` is the map
     the platform ran on (its push is subtracted), None for none."""
@@ -122,7 +133,12 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         rcx, rcy = cx * cos_a - cy * sin_a, cx * sin_a + cy * cos_a
         torque = w[:, 2] - (rcx * w[:, 1] - rcy * w[:, 0])
         floor_acc = cumtrapz2(tv, np.vstack([w[:, 0] / nominal.mass, w[:, 1] / nominal.mass, torque / nominal.inertia]))
-    win = Windows(t, valid, config.window, 2 + config.floor_drift, float(t[0]), config.cluster)
+    # the translation's windows may take a push changing within them (push_drift), the
+    # heading's keep the floor torque's constant (their windows are the same, only the
+    # nuisance polynomial differs)
+    win = Windows(t, valid, config.window, 2 + config.floor_drift + config.push_drift, float(t[0]), config.cluster)
+    win_r = Windows(t, valid, config.window, 2 + config.floor_drift, float(t[0]), config.cluster) \
+        if config.push_drift else win
     px, py, th = pose[vidx, 0], pose[vidx, 1], pose[vidx, 2]
     cos_s, sin_s = np.cos(th_s[vidx]), np.sin(th_s[vidx])
 
@@ -144,17 +160,17 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
     # what does not change between iterations, projected once: data, CoM and wheel columns
     zxy = win.project(np.column_stack([px - floor_acc[0], py - floor_acc[1]]))
     zx = np.concatenate([zxy[:, 0], zxy[:, 1]])
-    zt = win.project((th - floor_acc[2])[:, None])[:, 0]
+    zt = win_r.project((th - floor_acc[2])[:, None])[:, 0]
     com_x = win.project(np.column_stack([-cos_s, sin_s]))
     com_y = win.project(np.column_stack([-sin_s, -cos_s]))
-    phi_p = win.project(-phi[:, None])[:, 0]
+    phi_p = win_r.project(-phi[:, None])[:, 0]
     # the motion capture's latency: the heading a pose shows is the one of tau_m ago, the
     # encoder's wheel angle is now, so theta(t) + rho phi(t - tau_m) is the momentum:
     # rho phi(t) - kappa omega(t), kappa = rho tau_m (it biased I by -0.7 % at 10 ms)
-    omega_p = win.project(omega[:, None])[:, 0]
+    omega_p = win_r.project(omega[:, None])[:, 0]
     fl_xy = win.project(floor_acc[:2].T)  # the map push's columns (its gain less one)
     fl_x = np.concatenate([fl_xy[:, 0], fl_xy[:, 1]])
-    fl_t = win.project(floor_acc[2][:, None])[:, 0]
+    fl_t = win_r.project(floor_acc[2][:, None])[:, 0]
     # a gain is fitted where the map's push shows in the poses: where its column alone
     # would give it to +-0.1 or better at the poses' noise (a map without torque, e.g. a
     # bowl, leaves kth out)
@@ -183,7 +199,7 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
         by = np.zeros(grid.k)
         bt = np.zeros(grid.k)
         for i, a in enumerate(flows):
-            pr = win.project(grid.double(np.vstack([a * left * cos_m, a * left * sin_m, a * left])).T)
+            pr = _project(win, win_r, grid.double(np.vstack([a * left * cos_m, a * left * sin_m, a * left])).T)
             jx[:n_s, 2 * i], jx[:n_s, 2 * i + 1] = pr[:, 0], -pr[:, 1]
             jx[n_s:, 2 * i], jx[n_s:, 2 * i + 1] = pr[:, 1], pr[:, 0]
             jr[:, 1 + i] = pr[:, 2]
@@ -208,17 +224,17 @@ def identify(log: IdentLog, nominal: Platform, floor=None, config: IdentifyConfi
                     f = sign * np.interp(edges, t, left_t)
                     wx = f * (g[i, 0] * ce - g[i, 1] * se)
                     wy = f * (g[i, 0] * se + g[i, 1] * ce)
-                    r = win.project(ramps(tv, edges, np.vstack([wx, wy, f * q[i]])).T)
+                    r = _project(win, win_r, ramps(tv, edges, np.vstack([wx, wy, f * q[i]])).T)
                     col = ir + off + i  # position of the delay column in jx (after g, c)
                     jx[:n_s, col], jx[n_s:, col] = r[:, 0], r[:, 1]
                     jr[:, 1 + n + off + i] = r[:, 2]
-            rb = win.project(grid.double(np.vstack([bx, by, bt])).T)
+            rb = _project(win, win_r, grid.double(np.vstack([bx, by, bt])).T)
             jx[:n_s, nbx], jx[n_s:, nbx], jr[:, nbt] = rb[:, 0], rb[:, 1], rb[:, 2]
         # model: z = J_lin p_lin + J_nl (d - d_cur); both blocks weighted by their noise
         blocks = [(jx / sig_p, zx / sig_p, tcols, 2), (jr / sig_th, zt / sig_th, rcols, 1)]
         if gls:
             resp = pulse_responses(pulses, d_open, d_close, g, q, t, cos_t, sin_t, np.interp(t, grid.mid, left), win,
-                                   sig_p, sig_th)
+                                   sig_p, sig_th, None if win_r is win else win_r)
             sol, cov, (res_x, res_t), pulse_var = pulse_gls(blocks, win, n_par, resp, pulse_var)
         else:
             sol, cov, (res_x, res_t) = joint_lsq(blocks, win, n_par)

@@ -131,6 +131,7 @@ def pulse_gls(blocks: list[Block], win: Windows, n_par: int, resp: PulseResponse
     (jx, zx, tcols, _), (jr, zt, rcols, _) = blocks
     n = win.rows.size
     v_k, h = resp.shape, resp.gain
+    v_r = resp.shape if resp.shape_rot is None else resp.shape_rot  # the heading's projection
     n_k = h.shape[0]
     m, v = _normal(blocks, n_par)
 
@@ -138,11 +139,11 @@ def pulse_gls(blocks: list[Block], win: Windows, n_par: int, resp: PulseResponse
     # U' J and U' z: each pulse's response against the x, y and heading rows
     ua = np.zeros((n_k, n_par))
     ua[:, tcols] = hx * (v_k @ jx[:n]) + hy * (v_k @ jx[n:])
-    ua[:, rcols] += ht * (v_k @ jr)
+    ua[:, rcols] += ht * (v_r @ jr)
 
     def along(x_rows: np.ndarray, t_rows: np.ndarray) -> np.ndarray:
         """``U' r`` for a residual vector (x and y stacked; heading)."""
-        return h[:, 0] * (v_k @ x_rows[:n]) + h[:, 1] * (v_k @ x_rows[n:]) + h[:, 2] * (v_k @ t_rows)
+        return h[:, 0] * (v_k @ x_rows[:n]) + h[:, 1] * (v_k @ x_rows[n:]) + h[:, 2] * (v_r @ t_rows)
 
     uz = along(zx, zt)
     # per window, the core (I / var + U_w' U_w)^-1 of Woodbury's identity
@@ -151,9 +152,9 @@ def pulse_gls(blocks: list[Block], win: Windows, n_par: int, resp: PulseResponse
     groups = np.split(order, cuts) if n_k else []
     cores = []
     for ks in groups:
-        vs = v_k[ks]
+        vs, vr = v_k[ks], v_r[ks]
         hh = h[ks]
-        uu = (vs @ vs.T).toarray() * (hh @ hh.T)
+        uu = (vs @ vs.T).toarray() * (hh[:, :2] @ hh[:, :2].T) + (vr @ vr.T).toarray() * np.outer(hh[:, 2], hh[:, 2])
         cores.append(np.linalg.inv(np.eye(ks.size) / var + uu))
 
     def core_times(a: np.ndarray) -> np.ndarray:
@@ -171,7 +172,7 @@ def pulse_gls(blocks: list[Block], win: Windows, n_par: int, resp: PulseResponse
     eps = core_times(along(res_x, res_t)[:, None])[:, 0]  # the pulses' factors (posterior means)
     # the score of each window's whitened residual: r - U eps
     rc_x = res_x - np.concatenate([v_k.T @ (h[:, 0] * eps), v_k.T @ (h[:, 1] * eps)])
-    rc_t = res_t - v_k.T @ (h[:, 2] * eps)
+    rc_t = res_t - v_r.T @ (h[:, 2] * eps)
     score = _score(blocks, [rc_x, rc_t], win, n_par)
     diag = np.zeros(n_k)
     for ks, core in zip(groups, cores):

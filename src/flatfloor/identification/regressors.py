@@ -103,17 +103,21 @@ def cumtrapz2(t: np.ndarray, a: np.ndarray) -> np.ndarray:
 class PulseResponses(NamedTuple):
     """Each pulse's response in the window it starts in: ``window`` (K,) its window,
     ``shape`` (K, samples) sparse, the response's time shape at the valid samples
-    (projected like the data), and ``gain`` (K, 3) what multiplies it in x, y and
-    heading (weighted by those rows' noise)."""
+    (projected like the translation's data), ``gain`` (K, 3) what multiplies it in x,
+    y and heading (weighted by those rows' noise), and ``shape_rot`` the shape
+    projected like the heading's data when its windows' nuisance differs (None: the
+    same as ``shape``)."""
 
     window: np.ndarray
     shape: csr_matrix
     gain: np.ndarray
+    shape_rot: csr_matrix | None = None
 
 
 def pulse_responses(pulses: list[tuple[np.ndarray, np.ndarray]], d_open: np.ndarray, d_close: np.ndarray,
                     g: np.ndarray, q: np.ndarray, t: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray,
-                    left_t: np.ndarray, win: Windows, sig_p: float, sig_th: float) -> PulseResponses:
+                    left_t: np.ndarray, win: Windows, sig_p: float, sig_th: float,
+                    win_rot: Windows | None = None) -> PulseResponses:
     """The response of every pulse (x, y, heading) to its own thrust error, in the window
     it starts in: ``iint`` of its flow, at the heading and tank level of its middle, the
     window's nuisance polynomial projected out. A pulse that starts after the last valid
@@ -143,11 +147,17 @@ def pulse_responses(pulses: list[tuple[np.ndarray, np.ndarray]], d_open: np.ndar
     owner = np.repeat(np.arange(w.size), length)
     rows = np.arange(indptr[-1]) - indptr[owner] + lo[owner]
     tt = tv[rows]
-    v = 0.5 * (np.maximum(tt - s1[owner], 0.0) ** 2 - np.maximum(tt - e1[owner], 0.0) ** 2)
-    if w.size:  # minus the window's polynomial fit, pulse by pulse
-        basis = win.basis[rows]
-        moments = np.add.reduceat(basis * v[:, None], indptr[:-1], axis=0)
-        coef = np.einsum("kab,kb->ka", win.inv[w], moments)
-        v -= np.einsum("ra,ra->r", basis, coef[owner])
-        v[~win.usable[w][owner]] = 0.0
-    return PulseResponses(w, csr_matrix((v, rows, indptr), shape=(w.size, tv.size)), gain)
+    v0 = 0.5 * (np.maximum(tt - s1[owner], 0.0) ** 2 - np.maximum(tt - e1[owner], 0.0) ** 2)
+
+    def projected(wn: Windows) -> csr_matrix:
+        """The shapes minus their window's polynomial fit in ``wn``, pulse by pulse."""
+        v = v0.copy()
+        if w.size:
+            basis = wn.basis[rows]
+            moments = np.add.reduceat(basis * v[:, None], indptr[:-1], axis=0)
+            coef = np.einsum("kab,kb->ka", wn.inv[w], moments)
+            v -= np.einsum("ra,ra->r", basis, coef[owner])
+            v[~wn.usable[w][owner]] = 0.0
+        return csr_matrix((v, rows, indptr), shape=(w.size, tv.size))
+
+    return PulseResponses(w, projected(win), gain, None if win_rot is None else projected(win_rot))

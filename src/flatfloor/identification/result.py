@@ -23,6 +23,13 @@ class IdentifyConfig:
     floor_drift : int
         0: the unmodelled push is a constant per window; 1: it may also change
         linearly over the window (a cubic in time for the position).
+    push_drift : int
+        1: the unmodelled push in translation may also change linearly over a window
+        (one more degree of the translation's nuisance polynomial than ``floor_drift``
+        gives, the heading's left as it is), as the platform moves through the floor's
+        unmapped error field; 0 (default): as the heading's. Measured on 32 hardware
+        instances (docs/identification.md): mass z rms 1.34 against 1.57, 1 % on every
+        thrust on 11 against 6, ~10 % more CPU; not yet the default.
     cluster : int
         Consecutive windows the uncertainty treats as one cluster of correlated
         residuals (the unmapped floor and the station keeping's wander last longer
@@ -58,6 +65,7 @@ class IdentifyConfig:
 
     window: float = 10.0
     floor_drift: int = 0
+    push_drift: int = 0
     cluster: int = 1
     fine_dt: float = 5e-3
     iterations: int = 8
