@@ -23,6 +23,13 @@ class IdentifyConfig:
     floor_drift : int
         0: the unmodelled push is a constant per window; 1: it may also change
         linearly over the window (a cubic in time for the position).
+    push_drift : int
+        1: the unmodelled push in translation may also change linearly over a window
+        (one more degree of the translation's nuisance polynomial than ``floor_drift``
+        gives, the heading's left as it is), as the platform moves through the floor's
+        unmapped error field; 0 (default): as the heading's. Measured on 32 hardware
+        instances (docs/identification.md): mass z rms 1.34 against 1.57, 1 % on every
+        thrust on 11 against 6, ~10 % more CPU; not yet the default.
     cluster : int
         Consecutive windows the uncertainty treats as one cluster of correlated
         residuals (the unmapped floor and the station keeping's wander last longer
@@ -47,12 +54,18 @@ class IdentifyConfig:
     pulse_noise : bool
         Model each pulse's own thrust error (valve repeatability) as a random effect
         (generalised least squares, its variance estimated); else plain least squares.
+    rigid_body : bool
+        Impose ``tau_i = (p_i - c) x F_i`` on the fitted thruster accelerations
+        (:mod:`~flatfloor.identification.rigid`: the heading then measures each thrust
+        too); False leaves force and torque separate parameters (a diagnostic, and for
+        mount points not known).
     seed : int
         Seed of the generator that propagates the uncertainties.
     """
 
     window: float = 10.0
     floor_drift: int = 0
+    push_drift: int = 0
     cluster: int = 1
     fine_dt: float = 5e-3
     iterations: int = 8
@@ -62,6 +75,7 @@ class IdentifyConfig:
     min_rotation_deg: float = 60.0
     floor_gain: bool = True
     pulse_noise: bool = True
+    rigid_body: bool = False
     seed: int = 0
 
 
