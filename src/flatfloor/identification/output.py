@@ -11,8 +11,6 @@ renamed into place.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +19,7 @@ import yaml
 
 from flatfloor.core.errors import ConfigError
 from flatfloor.identification.estimator import Identification
+from flatfloor.io.atomic import atomic_write
 from flatfloor.model.platform import Platform
 
 __all__ = ["write_platform", "report_rows", "report_dict"]
@@ -35,15 +34,7 @@ def write_platform(result: Identification, nominal: Platform, path: str | Path) 
     data = result.platform_dict(nominal)
     text = "# Identified by flatfloor identify from logs; uncertainties in the command's report.\n" + yaml.safe_dump(
         data, sort_keys=False, default_flow_style=None)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        Platform.from_file(tmp)  # it loads back, or nothing is written
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, text, check=Platform.from_file)  # it loads back, or nothing is written
     return path
 
 
