@@ -37,7 +37,7 @@ from flatfloor.core.messages import Estimate, ThrusterHealth
 from flatfloor.core.options import make_config
 from flatfloor.model.platform import Platform
 
-__all__ = ["ClipAllocator", "PairAllocator", "NNLSAllocator", "BoundedAllocator", "auto_allocator",
+__all__ = ["prepare_reconfiguration", "ClipAllocator", "PairAllocator", "NNLSAllocator", "BoundedAllocator", "auto_allocator",
            "find_counter_facing_pairs", "PAIR_ANGLE_TOL_DEG", "PAIR_OFFSET_TOL", "pairs_span_wrenches", "counter_duty", "WheelShareConfig", "wheel_share"]
 
 
@@ -225,6 +225,14 @@ def _pair_allocate(w_thr, u, omega, max_torque, max_speed, unload_start, speed_m
     (:func:`_pair_thrusts`) into ``out[1:]``."""
     out[0] = _share_torque(w_thr, u, omega, max_torque, max_speed, unload_start, speed_margin, unload_torque, body)
     _pair_thrusts(pinv, pair_max, plus, minus, body, out[1:])
+
+
+def prepare_reconfiguration() -> None:
+    """Import now what reconfiguring the tracker for a fault uses (scipy.optimize, for
+    the bounded and NNLS allocations and :func:`counter_duty`: 0.2-0.5 s), which the
+    modules here import only when it is needed: for a process that must answer a fault
+    within a deadline, e.g. a ROS node in lockstep with the simulator's command timeout."""
+    import scipy.optimize  # noqa: F401
 
 
 def counter_duty(platform: Platform, health: ThrusterHealth) -> float:

@@ -156,7 +156,13 @@ class RosNode:
 
         Objects made so far (modules, the plan, the components) are frozen out of the
         garbage collector's reach (:func:`gc.freeze`): a full collection in the loop
-        would otherwise walk them all and stall a tick by tens of milliseconds."""
+        would otherwise walk them all and stall a tick by tens of milliseconds. With a
+        fault detector, what a fault's reconfiguration imports is loaded first, so that
+        a detection does not wait for it (:func:`flatfloor.control.allocation.prepare_reconfiguration`)."""
+        if self.config.get("detector"):
+            from flatfloor.control.allocation import prepare_reconfiguration
+
+            prepare_reconfiguration()
         gc.collect()
         gc.freeze()
         self.log("info", f"{self.role} ready on domain {self.settings.domain_id}")
