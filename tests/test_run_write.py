@@ -106,10 +106,12 @@ def test_a_failure_in_the_output_worker_leaves_no_folder(plan_and_run, tmp_path,
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("imu", [False, True])
 def test_the_output_worker_writes_the_bag_from_the_loop_rows_byte_for_byte_the_folder_bag(plan_and_run, tmp_path,
-                                                                                          monkeypatch):
+                                                                                          monkeypatch, imu):
     """The worker's bag is the one streamed from the loop's rows (write_run_bag broken
-    before the fork: never called) and is the bag write_run_bag makes of the folder."""
+    before the fork: never called) and is the bag write_run_bag makes of the folder
+    (with the IMU's channels too)."""
     import filecmp
     import shutil
 
@@ -118,11 +120,14 @@ def test_the_output_worker_writes_the_bag_from_the_loop_rows_byte_for_byte_the_f
     from flatfloor.ros.bag import write_run_bag
 
     config = {**_config(), "bag": {"epoch": 1_700_000_000_000_000_000}}
+    if imu:
+        config = resolve_config({**config, "sensors": {"imu": {"enabled": True}}})
     _break(monkeypatch, "flatfloor.ros.bag.write_run_bag")
     out = tmp_path / "run"
     with output_worker(figures=False) as worker:
         run_experiment(config, out, plan=plan, outputs=worker, figures=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # the scratch folder is gone
+    assert ("imu_gyro" in read_run(out).series) is imu
     monkeypatch.undo()
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
