@@ -10,7 +10,8 @@ Every run writes ``RUN_DIR/bag/`` (``bag.mcap`` and ``metadata.yaml``), readable
   samples taken off DDS);
 - an in-process run, and a lockstep run over nodes, is converted from its run folder
   by :func:`write_run_bag` (the same function for both, so their bags can be compared
-  message for message): the
+  message for message; ``flatfloor run`` makes the same bytes from the loop's rows
+  while it runs, through :class:`RunBag`, which :func:`write_run_bag` uses too): the
   series rows (one per measurement tick) give ``/clock``, the sensor topics (``imu``,
   with the IMU enabled, at the rows where it sampled: ``imu_gyro`` finite),
   ``ground_truth/odom``, ``wrench/floor``, ``estimate`` and ``odom``; ``control`` is
