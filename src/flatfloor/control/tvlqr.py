@@ -143,6 +143,21 @@ def discretize_zoh_batch(a: np.ndarray, b: np.ndarray, period: float, order: int
 
 
 @njit
+def _product_into(out, x, y):  # pragma: no cover - compiled
+    """``out = x @ y`` in place, row by row (``out[i, :] += x[i, h] y[h, :]``, which the
+    compiler vectorises; each entry is still summed in order of ``h``), skipping the
+    rows of ``y`` that a zero entry of ``x`` multiplies (exact: a zero adds nothing):
+    the set-up kernels' products, on preallocated scratch."""
+    for i in range(x.shape[0]):
+        out[i, :] = 0.0
+        for h in range(x.shape[1]):
+            v = x[i, h]
+            if v != 0.0:
+                for j in range(y.shape[1]):
+                    out[i, j] += v * y[h, j]
+
+
+@njit
 def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - compiled
     """:func:`discretize_zoh_batch`, one step at a time, in place on ``a_d`` and
     ``b_d``: the powers of ``A T`` by products that skip ``A``'s zero entries (most of
@@ -165,19 +180,8 @@ def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - com
             psi[i, i] += 1.0
         factorial = 1.0
         for j in range(2, order + 1):  # term j: (A T)^j / j! in Phi, / (j + 1)! in Psi
-            zero = True
-            for i in range(n):
-                for c in range(n):
-                    nxt[i, c] = 0.0
-                for h in range(n):
-                    v = at[i, h]
-                    if v != 0.0:
-                        for c in range(n):
-                            nxt[i, c] += v * power[h, c]
-                for c in range(n):
-                    if nxt[i, c] != 0.0:
-                        zero = False
-            if zero:
+            _product_into(nxt, at, power)
+            if not np.any(nxt):
                 break
             factorial *= j
             last = j == order
@@ -188,14 +192,8 @@ def _discretize_kernel(a, b, period, order, a_d, b_d):  # pragma: no cover - com
                     if not last:
                         psi[i, c] += v / (factorial * (j + 1))
             power, nxt = nxt, power
-        for i in range(n):
-            for c in range(m):
-                b_d[k, i, c] = 0.0
-            for h in range(n):
-                v = psi[i, h] * period
-                if v != 0.0:
-                    for c in range(m):
-                        b_d[k, i, c] += v * b[k, h, c]
+        psi *= period
+        _product_into(b_d[k], psi, b[k])
 
 
 def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndarray, p_final: np.ndarray,
@@ -229,10 +227,9 @@ def riccati_backward(a_d: np.ndarray, b_d: np.ndarray, q: np.ndarray, r: np.ndar
 def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no cover - compiled
     """:func:`riccati_backward`'s recursion, in place on ``gains`` (and ``costs`` if
     ``store``): small dense loops on preallocated scratch (no allocation per step),
-    written row by row (``y[i, :] += v * x[h, :]``, which the compiler vectorises; each
-    entry is still summed in order), skipping the rows that a zero entry of ``A``
-    multiplies (exact: a zero adds nothing). Returns -1, or the step at which
-    ``R + B'P B`` was not positive definite."""
+    written row by row as :func:`_product_into` (which does the plain products),
+    skipping the rows that a zero entry of ``A`` multiplies (exact: a zero adds
+    nothing). Returns -1, or the step at which ``R + B'P B`` was not positive definite."""
     steps, n, m = b_d.shape
     p = p_final.copy()
     pb = np.empty((n, m))  # P B
@@ -244,12 +241,7 @@ def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no
         costs[steps] = p_final
     for k in range(steps - 1, -1, -1):
         a, b = a_d[k], b_d[k]
-        for i in range(n):
-            pb[i, :] = 0.0
-            for h in range(n):
-                v = p[i, h]
-                for j in range(m):
-                    pb[i, j] += v * b[h, j]
+        _product_into(pb, p, b)
         for i in range(m):
             s[i, :i + 1] = r[i, :i + 1]  # the lower triangle is all the factorisation reads
             gain[i, :] = 0.0
@@ -294,12 +286,7 @@ def _riccati_kernel(a_d, b_d, q, r, p_final, gains, costs, store):  # pragma: no
                 v = b[i, h]
                 for j in range(n):
                     closed[i, j] -= v * gain[h, j]
-        for i in range(n):
-            pc[i, :] = 0.0
-            for h in range(n):
-                v = p[i, h]
-                for j in range(n):
-                    pc[i, j] += v * closed[h, j]
+        _product_into(pc, p, closed)
         for i in range(n):  # P = Q + A' pc, then symmetrised
             p[i, :] = q[i, :]
             for h in range(n):
