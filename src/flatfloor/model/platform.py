@@ -620,10 +620,6 @@ class Platform:
     def _casadi_jacobians(self):
         return _jacobian_function(self.casadi_dynamics, self.nu, "platform_jacobians")
 
-    @cached_property
-    def _printed_casadi_jacobians(self):
-        return _jacobian_function(self._casadi_printed_dynamics, self.nu, "printed_jacobians")
-
     def jacobians(self, x: np.ndarray, u: np.ndarray, wrench: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Linearisation ``(A, B) = (df/dx, df/du)`` at ``(x, u)``; shapes (7, 7), (7, nu)."""
         a, b, _ = self.full_jacobians(x, u, wrench)
@@ -678,16 +674,23 @@ def _design_model(model: str) -> str:
     return model
 
 
-def _jacobian_function(f, nu: int, name: str):
-    """CasADi ``(x, u, w) -> (df/dx, df/du, df/dw)`` of a dynamics function ``f(x, u, w)``."""
+def _jacobians(f, nu: int) -> tuple:
+    """``([x, u, w], (df/dx, df/du, df/dw))``: CasADi symbols and the Jacobians of a
+    dynamics function ``f(x, u, w)`` in them."""
     import casadi as ca
 
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", nu)
     w = ca.SX.sym("w", 3)
     xdot = f(x, u, w)
-    return ca.Function(name, [x, u, w], [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w)])
+    return [x, u, w], (ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(xdot, w))
 
+
+def _jacobian_function(f, nu: int, name: str):
+    """CasADi ``(x, u, w) -> (df/dx, df/du, df/dw)`` of a dynamics function ``f(x, u, w)``."""
+    import casadi as ca
+
+    return ca.Function(name, *_jacobians(f, nu))
 
 
 _JACOBIAN_BLOCK = 256
@@ -703,11 +706,8 @@ def _mapped_jacobian_function(f, nu: int, name: str):
     expressions as :func:`_jacobian_function` (its ``df/dw`` dropped)."""
     import casadi as ca
 
-    x = ca.SX.sym("x", NX)
-    u = ca.SX.sym("u", nu)
-    w = ca.SX.sym("w", 3)
-    xdot = f(x, u, w)
-    single = ca.Function(name, [x, u, w], [ca.densify(ca.jacobian(xdot, x).T), ca.densify(ca.jacobian(xdot, u).T)])
+    symbols, (a, b, _) = _jacobians(f, nu)
+    single = ca.Function(name, symbols, [ca.densify(a.T), ca.densify(b.T)])
     return single.map(_JACOBIAN_BLOCK)
 
 
