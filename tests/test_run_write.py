@@ -136,19 +136,26 @@ def test_the_output_worker_writes_the_bag_from_the_loop_rows_byte_for_byte_the_f
         assert filecmp.cmp(out / "bag" / name, copy / "bag" / name, shallow=False)
 
 
+def _staged_copy(reference, folder, *, without: str):
+    """A copy of the run folder ``reference`` as it is while being staged (no manifest)
+    and before its outputs ``without`` (``bag`` or ``figures``) are made."""
+    import shutil
+
+    shutil.copytree(reference, folder)
+    (folder / MANIFEST).unlink()
+    shutil.rmtree(folder / without)
+    return folder
+
+
 def test_a_streamed_bag_of_other_rows_is_dropped(plan_and_run, tmp_path):
     """A bag streamed from rows that are not the folder's is not moved into it."""
-    import shutil
 
     from flatfloor.experiments.streamed_bag import StreamedBag
     from flatfloor.io.runfolder import staged_elsewhere
     from flatfloor.planning.protocol import Plan
 
     _, reference = plan_and_run
-    folder = tmp_path / "staged"
-    shutil.copytree(reference, folder)
-    (folder / MANIFEST).unlink()
-    shutil.rmtree(folder / "bag")
+    folder = _staged_copy(reference, tmp_path / "staged", without="bag")
     run = read_run(reference)
     rows = {k: v.copy() for k, v in run.series.items() if k != "x_ref"}
     trajectory = Plan.load(run.plan_path).trajectory
@@ -170,17 +177,13 @@ def test_a_streamed_bag_of_other_rows_is_dropped(plan_and_run, tmp_path):
 
 
 def test_an_early_plan_figure_of_another_plan_is_drawn_again(plan_and_run, tmp_path):
-    import shutil
 
     from flatfloor.experiments.outputs import write_outputs
     from flatfloor.io.runfolder import staged_elsewhere
     from flatfloor.viz.figures import plan_inputs
 
     _, reference = plan_and_run
-    folder = tmp_path / "staged"
-    shutil.copytree(reference, folder)
-    (folder / MANIFEST).unlink()
-    shutil.rmtree(folder / "figures")
+    folder = _staged_copy(reference, tmp_path / "staged", without="figures")
     t, x, u, wp = plan_inputs(folder / "plan.json", read_run(reference).config.get("waypoints"))
     with staged_elsewhere(folder):
         write_outputs(folder, None, True, early_plan=((t, x + 1e-9, u, wp), b"not this one"))
