@@ -110,13 +110,10 @@ class FaultResponse:
         changed (the faults ``found`` now, or, with ``detector.online_efficiency``, the tracked
         efficiencies it hands on); start a safe stop if a stuck-open thruster cannot be
         countered (then :attr:`hold_controller` is set)."""
-        # A detector that counts its health's changes (``health_revision``) may change it
-        # without a detection; one that does not, only on a detection. A count, not a
-        # comparison of the healths: this runs at every detector update (20 us against 0.1).
-        revision = getattr(self.detector, "health_revision", None)
-        if not found and (revision is None or revision == self.revision):
+        revision = ticks.health_revision(self.detector, found, self.revision)
+        if revision is None:
             return
-        self.revision = revision if revision is not None else self.revision
+        self.revision = revision
         health = self.detector.health
         self.detections.extend(found)
         self.reconfigurations += 1

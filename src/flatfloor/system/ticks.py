@@ -89,6 +89,19 @@ def detect(detector: FaultDetector, dt: float, intervals: Iterable[tuple[int, Va
     return detector.update(t, meas, est)
 
 
+def health_revision(detector: FaultDetector, found: list[FaultDetection], handed: int) -> int | None:
+    """The revision of the detector's health to hand on after an update that found
+    ``found``, or None when it has not changed since revision ``handed`` was. A detector
+    that counts its health's changes (``health_revision``) may change it without a
+    detection (``detector.online_efficiency``); one that does not, only on a detection.
+    A count, not a comparison of the healths: this runs at every detector update (20 us
+    against 0.1)."""
+    revision = getattr(detector, "health_revision", None)
+    if not found and (revision is None or revision == handed):
+        return None
+    return handed if revision is None else revision
+
+
 def reconfigure(health: ThrusterHealth, *components: object) -> None:
     """Hand ``health`` to every component that reconfigures on it (``set_health``)."""
     for component in components:

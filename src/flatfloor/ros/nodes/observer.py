@@ -232,12 +232,12 @@ class ObserverNode(RosNode):
         due = meas if meas is not None and tick % self._detect_every == 0 else None
         t = self.clock.time(tick)
         found = ticks.detect(self.detector, self.clock.dt, intervals, t, due, self._estimate)
-        # A detection, or a health the detector hands on without one (its health_revision
-        # counts the changes: online_efficiency), as FaultResponse.handle in-process.
-        revision = getattr(self.detector, "health_revision", None)
-        if not found and (due is None or revision is None or revision == self._revision):
+        # A detection, or a health the detector hands on without one at its update, as
+        # FaultResponse.handle in-process.
+        revision = None if due is None and not found else ticks.health_revision(self.detector, found, self._revision)
+        if revision is None:
             return
-        self._revision = revision if revision is not None else self._revision
+        self._revision = revision
         self._detections.extend(found)
         self._health = health = self.detector.health
         ticks.reconfigure(health, self.observer)
